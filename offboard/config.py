@@ -1,0 +1,497 @@
+"""Configuration: YAML loaded into frozen, validated dataclasses.
+
+Every section is a frozen dataclass whose defaults are the paper's values, so ``Config()`` is
+the paper's vehicle and tuning and ``config/default.yaml`` spells the same values out. The
+loader is generic: it walks the dataclass type hints, refuses unknown keys and wrong types,
+and every section validates its own invariants in ``__post_init__``. Errors name the file and
+the dotted key. Loading is all-or-nothing: a bad file never half-applies.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
+
+import yaml
+
+from offboard.errors import ConfigError
+
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+OUTPUT_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
+"""Names of the model outputs y = [x, y, z, phi, theta, psi] (model frame, NWU/FLU)."""
+
+
+def _require(condition: bool, key: str, message: str) -> None:
+    """Raise a :class:`ConfigError` on ``key`` unless ``condition`` holds."""
+    if not condition:
+        raise ConfigError(message, key=key)
+
+
+def _finite(values: tuple[float, ...] | float) -> bool:
+    items = values if isinstance(values, tuple) else (values,)
+    return all(math.isfinite(v) for v in items)
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """Physical parameters of the quadrotor (paper Fig. 1) and its motor limits.
+
+    Motors are numbered as in the paper: 1 front, 2 right, 3 rear, 4 left; 1 and 3 spin
+    clockwise seen from above.
+    """
+
+    mass_kg: float = 4.0
+    gravity_m_s2: float = 9.81
+    inertia_kg_m2: tuple[float, float, float] = (0.033, 0.033, 0.066)
+    arm_length_m: float = 0.5
+    thrust_coefficient_n_s2: float = 2.64e-4
+    drag_coefficient_n_m_s2: float = 7.5e-7
+    motor_min_rpm: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    motor_max_rpm: tuple[float, float, float, float] = (4500.0, 4500.0, 4500.0, 4500.0)
+
+    def __post_init__(self) -> None:
+        _require(self.mass_kg > 0 and _finite(self.mass_kg), "mass_kg", "must be positive")
+        _require(self.gravity_m_s2 > 0, "gravity_m_s2", "must be positive")
+        _require(
+            all(i > 0 for i in self.inertia_kg_m2) and _finite(self.inertia_kg_m2),
+            "inertia_kg_m2",
+            "every inertia must be positive",
+        )
+        _require(self.arm_length_m > 0, "arm_length_m", "must be positive")
+        _require(self.thrust_coefficient_n_s2 > 0, "thrust_coefficient_n_s2", "must be positive")
+        _require(self.drag_coefficient_n_m_s2 > 0, "drag_coefficient_n_m_s2", "must be positive")
+        _require(
+            all(v >= 0 for v in self.motor_min_rpm) and _finite(self.motor_min_rpm),
+            "motor_min_rpm",
+            "motor speeds must be finite and >= 0",
+        )
+        _require(_finite(self.motor_max_rpm), "motor_max_rpm", "must be finite")
+        for i, (lo, hi) in enumerate(zip(self.motor_min_rpm, self.motor_max_rpm, strict=True)):
+            _require(lo < hi, "motor_max_rpm", f"motor {i + 1}: min {lo} >= max {hi}")
+
+    @property
+    def motor_min_rad_s(self) -> tuple[float, ...]:
+        """Per-motor lower speed limit, rad/s."""
+        return tuple(v * RPM_TO_RAD_S for v in self.motor_min_rpm)
+
+    @property
+    def motor_max_rad_s(self) -> tuple[float, ...]:
+        """Per-motor upper speed limit, rad/s."""
+        return tuple(v * RPM_TO_RAD_S for v in self.motor_max_rpm)
+
+
+@dataclass(frozen=True)
+class OutputConstraint:
+    """A band ``min <= y_j <= max`` held over the whole prediction horizon.
+
+    Angles (roll, pitch, yaw) are given in degrees, positions in metres.
+    """
+
+    output: Literal["x", "y", "z", "roll", "pitch", "yaw"]
+    min: float
+    max: float
+
+    def __post_init__(self) -> None:
+        _require(_finite((self.min, self.max)), "min", "bounds must be finite")
+        _require(self.min < self.max, "min", f"min {self.min} >= max {self.max}")
+
+    @property
+    def index(self) -> int:
+        """Index of the output in y = [x, y, z, phi, theta, psi]."""
+        return OUTPUT_NAMES.index(self.output)
+
+    @property
+    def bounds_si(self) -> tuple[float, float]:
+        """(min, max) in SI units (rad for angles, m for positions)."""
+        scale = math.radians(1.0) if self.index >= 3 else 1.0
+        return self.min * scale, self.max * scale
+
+
+def _default_output_constraints() -> tuple[OutputConstraint, ...]:
+    return (OutputConstraint("roll", -5.0, 5.0), OutputConstraint("pitch", -5.0, 5.0))
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """The condensed incremental MPC of paper eqs. 5-12.
+
+    Attributes:
+        period_s: control period Ts, s.
+        prediction_horizon: N, steps.
+        control_horizon: M, steps (M <= N).
+        output_weights: mu for y = [x, y, z, phi, theta, psi].
+        input_weights: rho for the four rotor-speed increments.
+        output_constraints: fictitious bands (default roll and pitch +-5 deg).
+        prediction_model: ``derived`` (linearised from the dynamics) or ``paper`` (eq. 4).
+        hover_altitude_m: altitude of the linearisation point (the paper's 10 m).
+        slack_weight: quadratic weight on the output-constraint slack of the relaxed QP.
+        slack_linear_weight: linear (exact-penalty) weight on that slack.
+        max_shifted_ticks: ticks the previous plan may be replayed before the LQR takes over.
+    """
+
+    period_s: float = 0.05
+    prediction_horizon: int = 70
+    control_horizon: int = 5
+    output_weights: tuple[float, float, float, float, float, float] = (1, 1, 1, 0, 0, 10)
+    input_weights: tuple[float, float, float, float] = (0.01, 0.01, 0.01, 0.01)
+    output_constraints: tuple[OutputConstraint, ...] = field(
+        default_factory=_default_output_constraints
+    )
+    prediction_model: Literal["derived", "paper"] = "derived"
+    hover_altitude_m: float = 10.0
+    slack_weight: float = 1.0e4
+    slack_linear_weight: float = 1.0e3
+    max_shifted_ticks: int = 4
+
+    def __post_init__(self) -> None:
+        _require(self.period_s > 0 and _finite(self.period_s), "period_s", "must be positive")
+        _require(self.prediction_horizon >= 1, "prediction_horizon", "must be >= 1")
+        _require(self.control_horizon >= 1, "control_horizon", "must be >= 1")
+        _require(
+            self.control_horizon <= self.prediction_horizon,
+            "control_horizon",
+            f"M = {self.control_horizon} > N = {self.prediction_horizon}",
+        )
+        _require(
+            all(w >= 0 for w in self.output_weights) and _finite(self.output_weights),
+            "output_weights",
+            "weights must be finite and >= 0",
+        )
+        _require(
+            all(w > 0 for w in self.input_weights) and _finite(self.input_weights),
+            "input_weights",
+            "weights must be finite and > 0",
+        )
+        names = [c.output for c in self.output_constraints]
+        _require(len(set(names)) == len(names), "output_constraints", "duplicate output")
+        _require(self.slack_weight > 0, "slack_weight", "must be positive")
+        _require(self.slack_linear_weight >= 0, "slack_linear_weight", "must be >= 0")
+        _require(self.max_shifted_ticks >= 0, "max_shifted_ticks", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """QP backend and the checks applied to every solution.
+
+    Attributes:
+        backend: ``daqp`` (persistent dense active-set, the default) or any qpsolvers name.
+        primal_tolerance: largest constraint violation accepted in a solution.
+        iteration_limit: solver iteration cap.
+        deadline_s: a solve slower than this counts as an overrun (ladder step 3).
+    """
+
+    backend: str = "daqp"
+    primal_tolerance: float = 1.0e-6
+    iteration_limit: int = 1000
+    deadline_s: float = 0.025
+
+    def __post_init__(self) -> None:
+        _require(bool(self.backend), "backend", "must name a solver")
+        _require(self.primal_tolerance > 0, "primal_tolerance", "must be positive")
+        _require(self.iteration_limit > 0, "iteration_limit", "must be positive")
+        _require(self.deadline_s > 0, "deadline_s", "must be positive")
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """The MAVLink plant emulator (``offboard-sim``): identity, rates, failsafe, true vehicle.
+
+    Owned by the sim; the daemon never reads it.
+    """
+
+    listen_url: str = "udpin:127.0.0.1:14560"
+    system_id: int = 1
+    component_id: int = 1
+    telemetry_rate_hz: float = 50.0
+    command_timeout_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        _require(1 <= self.system_id <= 255, "system_id", "must be 1..255")
+        _require(0 <= self.component_id <= 255, "component_id", "must be 0..255")
+        _require(self.telemetry_rate_hz > 0, "telemetry_rate_hz", "must be positive")
+        _require(self.command_timeout_s > 0, "command_timeout_s", "must be positive")
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """The daemon's MAVLink endpoints and identity.
+
+    Attributes:
+        vehicle_url: pymavlink URL of the vehicle link (default: the emulator's port).
+        gcs_url: URL on which ground stations and ``offboard mission`` reach the daemon.
+        system_id, component_id: the daemon's own ids (same sysid as the vehicle, compid 191).
+        vehicle_system_id, vehicle_component_id: the vehicle it commands.
+        heartbeat_timeout_s: a peer is lost after this long without a HEARTBEAT.
+    """
+
+    vehicle_url: str = "udpout:127.0.0.1:14560"
+    gcs_url: str = "udpin:127.0.0.1:14551"
+    system_id: int = 1
+    component_id: int = 191
+    vehicle_system_id: int = 1
+    vehicle_component_id: int = 1
+    heartbeat_timeout_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        for key in ("system_id", "vehicle_system_id"):
+            _require(1 <= getattr(self, key) <= 255, key, "must be 1..255")
+        for key in ("component_id", "vehicle_component_id"):
+            _require(0 <= getattr(self, key) <= 255, key, "must be 0..255")
+        _require(self.heartbeat_timeout_s > 0, "heartbeat_timeout_s", "must be positive")
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    """The ``offboard run`` loop.
+
+    Attributes:
+        clock: ``realtime`` (monotonic 20 Hz) or ``lockstep`` (one tick per emulator state).
+        output_mode: ``actuator`` (controls normalised 0..1 of each motor's max speed) or
+            ``motor_speed`` (controls in rad/s).
+        motor_channels: controls[] index of motors 1..4.
+        arm_on_start: arm the vehicle once its link is up.
+        log_dir: where the per-run flight logs go.
+    """
+
+    clock: Literal["realtime", "lockstep"] = "realtime"
+    output_mode: Literal["actuator", "motor_speed"] = "actuator"
+    motor_channels: tuple[int, int, int, int] = (0, 1, 2, 3)
+    arm_on_start: bool = True
+    log_dir: str = "/var/log/offboard"
+
+    def __post_init__(self) -> None:
+        _require(
+            sorted(self.motor_channels) == sorted(set(self.motor_channels))
+            and all(0 <= c < 8 for c in self.motor_channels),
+            "motor_channels",
+            "must be four distinct indices in 0..7",
+        )
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Watchdogs and envelope of the daemon (rung 5 of the ladder).
+
+    Attributes:
+        stale_state_periods: the state is stale after this many control periods without one.
+        max_tilt_deg: roll or pitch beyond this leaves the envelope.
+        min_altitude_m, max_altitude_m: altitude envelope (model frame z, up).
+        geofence_radius_m: horizontal distance from the origin allowed.
+    """
+
+    stale_state_periods: float = 3.0
+    max_tilt_deg: float = 45.0
+    min_altitude_m: float = -1.0
+    max_altitude_m: float = 120.0
+    geofence_radius_m: float = 200.0
+
+    def __post_init__(self) -> None:
+        _require(self.stale_state_periods > 0, "stale_state_periods", "must be positive")
+        _require(0 < self.max_tilt_deg < 90, "max_tilt_deg", "must be in (0, 90)")
+        _require(self.min_altitude_m < self.max_altitude_m, "min_altitude_m", "min >= max")
+        _require(self.geofence_radius_m > 0, "geofence_radius_m", "must be positive")
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """The reference the daemon flies until a mission is started.
+
+    Attributes:
+        kind: ``hold`` (hold ``position_m``), ``steps`` or ``helix`` (section 5.1).
+        position_m: hold position / start of the steps, model frame (x fwd, y left, z up), m.
+        yaw_deg: yaw reference, deg.
+        steps: timed steps, each ``{at_s, output, value}`` (value in m or deg).
+    """
+
+    kind: Literal["hold", "steps", "helix"] = "hold"
+    position_m: tuple[float, float, float] = (0.0, 0.0, 10.0)
+    yaw_deg: float = 0.0
+    steps: tuple[StepConfig, ...] = ()
+
+
+@dataclass(frozen=True)
+class StepConfig:
+    """One timed step of a ``steps`` reference."""
+
+    at_s: float
+    output: Literal["x", "y", "z", "yaw"]
+    value: float
+
+    def __post_init__(self) -> None:
+        _require(self.at_s >= 0, "at_s", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """The daemon's mission microservice.
+
+    Attributes:
+        max_items: largest mission accepted (MAV_MISSION_NO_SPACE beyond).
+        storage_path: where the accepted mission is persisted (atomically).
+    """
+
+    max_items: int = 256
+    storage_path: str = "/var/lib/offboard/mission.json"
+
+    def __post_init__(self) -> None:
+        _require(self.max_items >= 1, "max_items", "must be >= 1")
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration; sections default to the paper's values."""
+
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    mpc: MPCConfig = field(default_factory=MPCConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    controller: Literal["mpc", "pid", "backstepping"] = "mpc"
+    emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
+    daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    mission: MissionConfig = field(default_factory=MissionConfig)
+
+    def replace(self, **sections: Any) -> Config:
+        """A copy with whole sections replaced (validated like a loaded file)."""
+        return dataclasses.replace(self, **sections)
+
+
+T = TypeVar("T")
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
+
+
+def _convert(tp: Any, value: Any, key: str) -> Any:
+    """Convert a YAML value to the annotated type ``tp`` or raise ConfigError on ``key``."""
+    origin = get_origin(tp)
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        return _build(tp, value, key)
+    if origin is Literal:
+        if value not in get_args(tp):
+            allowed = ", ".join(repr(a) for a in get_args(tp))
+            raise ConfigError(f"{value!r} is not one of {allowed}", key=key)
+        return value
+    if origin in (Union, types.UnionType):
+        args = get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _convert(inner[0], value, key)
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"expected a list, got {type(value).__name__}", key=key)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{key}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"expected {len(args)} values, got {len(value)}", key=key)
+        return tuple(
+            _convert(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True))
+        )
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"expected true or false, got {value!r}", key=key)
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"expected an integer, got {value!r}", key=key)
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"expected a number, got {value!r}", key=key)
+        if not math.isfinite(value):
+            raise ConfigError(f"expected a finite number, got {value!r}", key=key)
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"expected a string, got {value!r}", key=key)
+        return value
+    raise ConfigError(f"unsupported type {_type_name(tp)}", key=key)
+
+
+def _build(cls: type[T], data: Any, prefix: str) -> T:
+    """Build the dataclass ``cls`` from a mapping, refusing unknown keys."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"expected a mapping, got {type(data).__name__}", key=prefix or None)
+    hints = get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - names)
+    if unknown:
+        key = f"{prefix}.{unknown[0]}" if prefix else str(unknown[0])
+        raise ConfigError(f"unknown key (known: {', '.join(sorted(names))})", key=key)
+    kwargs = {
+        name: _convert(hints[name], value, f"{prefix}.{name}" if prefix else name)
+        for name, value in data.items()
+    }
+    try:
+        return cls(**kwargs)
+    except ConfigError as err:
+        key = f"{prefix}.{err.key}" if prefix and err.key else (err.key or prefix)
+        raise ConfigError(str(err).split(": ", 1)[-1], key=key) from None
+    except TypeError as err:
+        raise ConfigError(str(err), key=prefix or None) from err
+
+
+def config_from_mapping(data: Mapping[str, Any], source: str | None = None) -> Config:
+    """Validate a parsed mapping into a :class:`Config`.
+
+    Raises:
+        ConfigError: naming ``source`` and the dotted key of the first bad value.
+    """
+    try:
+        return _build(Config, data, "")
+    except ConfigError as err:
+        message = str(err).split(": ", 1)[-1] if err.key else str(err)
+        raise ConfigError(message, path=source, key=err.key) from None
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """Load and validate a YAML config file; ``None`` gives the built-in paper defaults.
+
+    Raises:
+        ConfigError: the file cannot be read or parsed, or a value is invalid. The message
+            names the file and the dotted key.
+    """
+    if path is None:
+        return Config()
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"cannot read: {err.strerror}", path=source) from err
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"invalid YAML: {err}", path=source) from err
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError("top level must be a mapping", path=source)
+    return config_from_mapping(data, source)
+
+
+def default_config_path() -> Path:
+    """Path of ``config/default.yaml`` in the source tree."""
+    return Path(__file__).resolve().parents[1] / "config" / "default.yaml"
+
+
+__all__ = [
+    "OUTPUT_NAMES",
+    "RPM_TO_RAD_S",
+    "Config",
+    "MPCConfig",
+    "OutputConstraint",
+    "SolverConfig",
+    "VehicleConfig",
+    "config_from_mapping",
+    "default_config_path",
+    "load_config",
+]

@@ -1,0 +1,1 @@
+"""Controllers: the condensed MPC, its QP layer and the fallback LQR."""

@@ -1,0 +1,376 @@
+"""The paper's single-layer MPC: condensed incremental formulation of eqs. 5-12.
+
+Prediction (eqs. 8-10), with Delta x(k) = x(k) - x(k-1) and the inputs held after M moves::
+
+    Y_hat = G dU + F,   F = S_dx Delta x(k) + Gamma y(k)
+
+where block (i, j) of G is the step response sum_{t=0}^{i-j} C A^t B and block i of S_dx is
+sum_{t=1}^{i+1} C A^t. The cost (eq. 11) is 1/2 dU' H dU + f' dU with H = 2 (G' Wy G + Wu)
+and f = 2 G' Wy (F - R). Constraints (eq. 12) are kept two-sided::
+
+    u_min - u(k-1) <= T_M dU <= u_max - u(k-1)          (M steps, every motor)
+    y_min - F_c    <= G_c dU <= y_max - F_c              (N steps, constrained outputs)
+
+G, S_dx, H and the constraint matrix are built once per configuration; a tick computes only
+the linear term and the bounds (a few small matrix-vector products) and solves.
+
+The MPC also owns rungs 2-4 of the fallback ladder (design.md): an infeasible QP is
+re-solved with one slack on the output constraints (``relaxed``); a solver failure, a
+rejected solution or a deadline overrun replays the next move of the last plan
+(``shifted``) for a bounded number of ticks; after that a saturated hover LQR
+(``fallback``) flies until a solve succeeds again.
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from offboard.config import Config
+from offboard.control.lqr import HoverLQR
+from offboard.control.qp import QPSolver, make_solver
+from offboard.errors import InfeasibleError, OffboardError, SolverError
+from offboard.model import (
+    N_OUTPUTS,
+    PSI,
+    FloatArray,
+    LinearModel,
+    VehicleParams,
+    linearise_hover,
+    paper_model,
+)
+
+YAW_OUTPUT = 5
+
+
+class MPCStatus(str, enum.Enum):
+    """How the command of a tick was obtained (the ladder's rungs 1-4)."""
+
+    OPTIMAL = "optimal"
+    RELAXED = "relaxed"
+    SHIFTED = "shifted"
+    FALLBACK = "fallback"
+
+
+class ControlInputError(OffboardError):
+    """The state or preview handed to a controller has the wrong shape or is not finite."""
+
+
+@dataclass(frozen=True)
+class MPCResult:
+    """The outcome of one MPC tick.
+
+    Attributes:
+        u: rotor speeds to apply, rad/s (inside the motor limits).
+        status: which rung of the ladder produced ``u``.
+        solve_time_s: wall time spent in QP solves this tick, s.
+        iterations: QP iterations this tick (nominal plus relaxed).
+        slack: output-constraint slack of a relaxed solve (rad or m), else 0.
+        predicted_outputs: N x 6 predicted y(k+1..k+N) for the move sequence behind ``u``.
+        reason: why the tick left the optimal rung (empty when optimal).
+    """
+
+    u: FloatArray
+    status: MPCStatus
+    solve_time_s: float
+    iterations: int
+    slack: float
+    predicted_outputs: FloatArray
+    reason: str = ""
+
+
+def prediction_model(config: Config) -> LinearModel:
+    """The linear model the config selects (``mpc.prediction_model``)."""
+    params = VehicleParams.from_config(config.vehicle)
+    if config.mpc.prediction_model == "paper":
+        return paper_model(params, config.mpc.hover_altitude_m)
+    return linearise_hover(params, config.mpc.period_s, config.mpc.hover_altitude_m)
+
+
+@dataclass(frozen=True)
+class CondensedPrediction:
+    """The condensed prediction Y_hat = G dU + S_dx Delta x + Gamma y of eqs. 9-10.
+
+    Attributes:
+        g: (N q) x (M p) dynamic matrix.
+        s_dx: (N q) x n free response to the state increment.
+        gamma: (N q) x q stack of identities (free response to the current output).
+    """
+
+    g: FloatArray
+    s_dx: FloatArray
+    gamma: FloatArray
+
+    @classmethod
+    def build(cls, model: LinearModel, horizon: int, control_horizon: int) -> CondensedPrediction:
+        """Build G, S_dx and Gamma for prediction horizon N and control horizon M."""
+        a, b, c = model.a, model.b, model.c
+        q, n = c.shape
+        p = b.shape[1]
+        ca_powers = np.empty((horizon + 1, q, n))  # C A^t, t = 0..N
+        ca_powers[0] = c
+        for t in range(1, horizon + 1):
+            ca_powers[t] = ca_powers[t - 1] @ a
+        step_response = np.cumsum(ca_powers[:horizon] @ b, axis=0)  # S_k = sum_{t<=k} C A^t B
+        free = np.cumsum(ca_powers[1:], axis=0)  # sum_{t=1}^{i+1} C A^t
+        g = np.zeros((horizon * q, control_horizon * p))
+        for i in range(horizon):
+            for j in range(min(i + 1, control_horizon)):
+                g[i * q : (i + 1) * q, j * p : (j + 1) * p] = step_response[i - j]
+        return cls(
+            g=g,
+            s_dx=free.reshape(horizon * q, n),
+            gamma=np.tile(np.eye(q), (horizon, 1)),
+        )
+
+    def predict(self, du: FloatArray, dx: FloatArray, y: FloatArray) -> FloatArray:
+        """Y_hat for stacked increments ``du`` (M p), state increment ``dx`` and output ``y``."""
+        return self.g @ du + self.s_dx @ dx + self.gamma @ y
+
+
+def _wrap_to_pi(angle_rad: float) -> float:
+    return float(np.arctan2(np.sin(angle_rad), np.cos(angle_rad)))
+
+
+class MPC:
+    """The paper's MPC, matrices built once.
+
+    Args:
+        config: the whole configuration (vehicle, mpc, solver sections are used).
+        model: prediction model; default is the one ``config.mpc.prediction_model`` selects.
+        solver, relaxed_solver: QP backends for the hard and the relaxed problem; default
+            from ``config.solver.backend``.
+        clock: monotonic seconds, used only to time solves against ``solver.deadline_s``.
+    """
+
+    def __init__(
+        self,
+        config: Config,
+        model: LinearModel | None = None,
+        solver: QPSolver | None = None,
+        relaxed_solver: QPSolver | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+    ):
+        mpc = config.mpc
+        self.config = config
+        self.model = model if model is not None else prediction_model(config)
+        self.horizon = mpc.prediction_horizon
+        self.control_horizon = mpc.control_horizon
+        self.period_s = mpc.period_s
+        self._clock = clock
+        self._deadline_s = config.solver.deadline_s
+        self._max_shifted = mpc.max_shifted_ticks
+        params = VehicleParams.from_config(config.vehicle)
+        self.u_min = params.u_min_rad_s
+        self.u_max = params.u_max_rad_s
+        n_in = self.model.b.shape[1]
+        self.n_inputs = n_in
+        nu = self.control_horizon * n_in
+
+        self.prediction = CondensedPrediction.build(self.model, self.horizon, self.control_horizon)
+        g = self.prediction.g
+        wy = np.tile(np.asarray(mpc.output_weights, dtype=float), self.horizon)
+        wu = np.tile(np.asarray(mpc.input_weights, dtype=float), self.control_horizon)
+        gt_wy = g.T * wy  # G' Wy with Wy diagonal
+        self.hessian = 2.0 * (gt_wy @ g + np.diag(wu))
+        self._k_ref = 2.0 * gt_wy  # f = K_dx dx + K_y y - K_ref R
+        self._k_dx = self._k_ref @ self.prediction.s_dx
+        self._k_y = self._k_ref @ self.prediction.gamma
+
+        # Constrained output rows of G and of the free response.
+        rows = [
+            i * N_OUTPUTS + c.index for i in range(self.horizon) for c in mpc.output_constraints
+        ]
+        self._g_c = g[rows]
+        self._s_dx_c = self.prediction.s_dx[rows]
+        self._gamma_c = self.prediction.gamma[rows]
+        bands = [c.bounds_si for c in mpc.output_constraints]
+        self._y_min_c = np.tile([lo for lo, _ in bands], self.horizon)
+        self._y_max_c = np.tile([hi for _, hi in bands], self.horizon)
+        self._t_m = np.kron(
+            np.tril(np.ones((self.control_horizon, self.control_horizon))), np.eye(n_in)
+        )
+        self.constraint_matrix = np.vstack([self._t_m, self._g_c])
+        n_out_rows = len(rows)
+        self._n_out_rows = n_out_rows
+
+        tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
+        self._solver = solver or make_solver(config.solver.backend, tol, iters)
+        self._solver.setup(self.hessian, self.constraint_matrix)
+        self._relaxed: QPSolver | None = None
+        if n_out_rows:
+            self._relaxed = relaxed_solver or make_solver(config.solver.backend, tol, iters)
+            h_rel = np.zeros((nu + 1, nu + 1))
+            h_rel[:nu, :nu] = self.hessian
+            h_rel[nu, nu] = 2.0 * mpc.slack_weight
+            ones = np.ones((n_out_rows, 1))
+            a_rel = np.block(
+                [
+                    [self._t_m, np.zeros((nu, 1))],
+                    [self._g_c, ones],
+                    [self._g_c, -ones],
+                    [np.zeros((1, nu)), np.ones((1, 1))],
+                ]
+            )
+            self._relaxed.setup(h_rel, a_rel)
+            self._slack_linear = mpc.slack_linear_weight
+            self._inf_rows = np.full(n_out_rows, np.inf)
+        self.lqr = HoverLQR(self.model, self.u_min, self.u_max)
+        self._x_prev = self.model.xi_bar.copy()
+        self._u_prev = self.model.u_bar.copy()
+        self._plan = np.tile(self._u_prev, (self.control_horizon, 1))
+        self._plan_valid = False
+        self._ticks_since_plan = 0
+
+    @property
+    def u_prev(self) -> FloatArray:
+        """The command applied at the previous tick, rad/s."""
+        return self._u_prev.copy()
+
+    def reset(self, state: FloatArray, u_prev: FloatArray) -> None:
+        """Start from ``state`` with ``u_prev`` (rad/s) as the last applied command.
+
+        The previous state is reconstructed from the model, x(k-1) = A^-1 (x(k) - B du), so
+        the first Delta x is consistent with a vehicle already in motion.
+        """
+        state = self._checked_state(state)
+        u_prev = np.clip(np.asarray(u_prev, dtype=float), self.u_min, self.u_max)
+        m = self.model
+        deviation = state - m.xi_bar - m.b @ (u_prev - m.u_bar)
+        self._x_prev = m.xi_bar + np.linalg.solve(m.a, deviation)
+        self._u_prev = u_prev
+        self._plan = np.tile(u_prev, (self.control_horizon, 1))
+        self._plan_valid = False
+        self._ticks_since_plan = 0
+
+    def _checked_state(self, state: FloatArray) -> FloatArray:
+        xi = np.asarray(state, dtype=float)
+        if xi.shape != self.model.xi_bar.shape or not np.all(np.isfinite(xi)):
+            raise ControlInputError(f"state must be a finite {self.model.xi_bar.shape[0]}-vector")
+        return xi
+
+    def _checked_preview(self, preview: FloatArray, psi_rad: float) -> FloatArray:
+        r = np.array(preview, dtype=float)
+        if r.shape != (self.horizon, N_OUTPUTS) or not np.all(np.isfinite(r)):
+            raise ControlInputError(f"preview must be a finite {self.horizon} x {N_OUTPUTS} array")
+        # Track yaw the short way round: shift the whole yaw preview by whole turns.
+        offset = psi_rad - r[0, YAW_OUTPUT]
+        r[:, YAW_OUTPUT] += offset - _wrap_to_pi(offset)
+        return r
+
+    def linear_term(self, state: FloatArray, preview: FloatArray) -> FloatArray:
+        """f of eq. (11) for this tick (uses the stored previous state)."""
+        xi = self._checked_state(state)
+        r = self._checked_preview(preview, float(xi[PSI]))
+        return (
+            self._k_dx @ (xi - self._x_prev)
+            + self._k_y @ (self.model.c @ xi)
+            - self._k_ref @ r.ravel()
+        )
+
+    def step(self, state: FloatArray, preview: FloatArray) -> MPCResult:
+        """One receding-horizon tick.
+
+        Args:
+            state: measured 12-vector xi(k) in the model frame.
+            preview: N x 6 reference r(k+1..k+N) for y = [x, y, z, phi, theta, psi].
+
+        Returns:
+            The command for [t_k, t_k + Ts] and how it was obtained.
+
+        Raises:
+            ControlInputError: ``state`` or ``preview`` is malformed or not finite.
+        """
+        xi = self._checked_state(state)
+        r = self._checked_preview(preview, float(xi[PSI]))
+        dx = xi - self._x_prev
+        y = self.model.c @ xi
+        f = self._k_dx @ dx + self._k_y @ y - self._k_ref @ r.ravel()
+        free_c = self._s_dx_c @ dx + self._gamma_c @ y
+        in_lo = np.tile(self.u_min - self._u_prev, self.control_horizon)
+        in_hi = np.tile(self.u_max - self._u_prev, self.control_horizon)
+        out_lo = self._y_min_c - free_c
+        out_hi = self._y_max_c - free_c
+
+        status = MPCStatus.OPTIMAL
+        reason = ""
+        slack = 0.0
+        iterations = 0
+        du: FloatArray | None = None
+        start = self._clock()
+        try:
+            sol = self._solver.solve(
+                f, np.concatenate([in_lo, out_lo]), np.concatenate([in_hi, out_hi])
+            )
+            du, iterations = sol.x, sol.iterations
+        except InfeasibleError as err:
+            reason = str(err)
+            if self._relaxed is not None:
+                du, slack, iterations, reason = self._solve_relaxed(f, in_lo, in_hi, out_lo, out_hi)
+                status = MPCStatus.RELAXED
+        except SolverError as err:
+            reason = str(err)
+        solve_time_s = self._clock() - start
+        if du is not None and solve_time_s > self._deadline_s:
+            reason = f"deadline overrun: solve took {solve_time_s * 1e3:.2f} ms"
+            du = None
+
+        if du is not None:
+            moves = du.reshape(self.control_horizon, self.n_inputs)
+            self._plan = self._u_prev + np.cumsum(moves, axis=0)
+            self._plan_valid = True
+            self._ticks_since_plan = 0
+            u = np.clip(self._plan[0], self.u_min, self.u_max)
+        elif self._plan_valid and self._ticks_since_plan < self._max_shifted:
+            self._ticks_since_plan += 1
+            status = MPCStatus.SHIFTED
+            u = np.clip(
+                self._plan[min(self._ticks_since_plan, self.control_horizon - 1)],
+                self.u_min,
+                self.u_max,
+            )
+        else:
+            self._plan_valid = False
+            status = MPCStatus.FALLBACK
+            target = r[0, [0, 1, 2, YAW_OUTPUT]]
+            u = self.lqr.command(xi, target)
+        if du is None:
+            du = np.zeros(self.control_horizon * self.n_inputs)
+            du[: self.n_inputs] = u - self._u_prev
+        predicted = self.prediction.predict(du, dx, y).reshape(self.horizon, N_OUTPUTS)
+        self._x_prev = xi
+        self._u_prev = u
+        return MPCResult(
+            u=u.copy(),
+            status=status,
+            solve_time_s=solve_time_s,
+            iterations=iterations,
+            slack=slack,
+            predicted_outputs=predicted,
+            reason=reason,
+        )
+
+    def _solve_relaxed(
+        self,
+        f: FloatArray,
+        in_lo: FloatArray,
+        in_hi: FloatArray,
+        out_lo: FloatArray,
+        out_hi: FloatArray,
+    ) -> tuple[FloatArray | None, float, int, str]:
+        """Re-solve with one slack s >= 0 widening every output band by s (exact penalty)."""
+        relaxed = self._relaxed
+        if relaxed is None:
+            return None, 0.0, 0, "no output constraints to relax"
+        inf = self._inf_rows
+        lower = np.concatenate([in_lo, out_lo, -inf, [0.0]])
+        upper = np.concatenate([in_hi, inf, out_hi, [np.inf]])
+        try:
+            sol = relaxed.solve(np.append(f, self._slack_linear), lower, upper)
+        except SolverError as err:
+            return None, 0.0, 0, f"relaxed QP failed: {err}"
+        return sol.x[:-1], float(sol.x[-1]), sol.iterations, "hard QP infeasible"
