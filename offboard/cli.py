@@ -21,7 +21,7 @@ EXIT_USAGE = 2
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
-    from offboard import bench, demo  # noqa: PLC0415 - keeps `offboard --help` light
+    from offboard import bench, demo
 
     parser = argparse.ArgumentParser(prog="offboard", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"offboard {__version__}")

@@ -8,33 +8,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 
-from offboard.model import N_OUTPUTS, OUTPUT_STATE_INDEX, FloatArray
+from offboard.control.base import Controller
+from offboard.model import OUTPUT_STATE_INDEX, FloatArray
 from offboard.reference import Reference, preview
 from sim.plant import Plant
-
-
-class TickResult(Protocol):
-    """What a controller returns per tick (``MPCResult`` satisfies it)."""
-
-    @property
-    def u(self) -> FloatArray: ...
-
-    @property
-    def status(self) -> object: ...
-
-
-class Controller(Protocol):
-    """A controller flying the model-frame state towards an N-step preview."""
-
-    horizon: int
-
-    def reset(self, state: FloatArray, u_prev: FloatArray) -> None: ...
-
-    def step(self, state: FloatArray, preview: FloatArray) -> TickResult: ...
 
 
 @dataclass
@@ -89,9 +69,8 @@ def fly(
         log.state.append(state)
         log.reference.append(reference.sample(np.array([t]))[0])
         log.command_rad_s.append(np.asarray(result.u, dtype=float))
-        status = result.status
-        log.status.append(str(getattr(status, "value", status)))
-        log.solve_time_s.append(float(getattr(result, "solve_time_s", 0.0)))
+        log.status.append(result.status.value)
+        log.solve_time_s.append(result.solve_time_s)
         if lost is not None and lost(state):
             break
         plant.advance(result.u, period_s)
@@ -107,4 +86,4 @@ def tracking_rms_m(log: FlightLog, after_s: float = 0.0) -> float:
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
-__all__ = ["N_OUTPUTS", "Controller", "FlightLog", "fly", "tracking_rms_m"]
+__all__ = ["FlightLog", "fly", "tracking_rms_m"]

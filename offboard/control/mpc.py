@@ -23,7 +23,6 @@ rejected solution or a deadline overrun replays the next move of the last plan
 
 from __future__ import annotations
 
-import enum
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -31,9 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from offboard.config import Config
+from offboard.control.base import ControlInputError, ControlResult, ControlStatus
 from offboard.control.lqr import HoverLQR
 from offboard.control.qp import QPSolver, make_solver
-from offboard.errors import InfeasibleError, OffboardError, SolverError
+from offboard.errors import InfeasibleError, SolverError
 from offboard.model import (
     N_OUTPUTS,
     PSI,
@@ -47,40 +47,10 @@ from offboard.model import (
 YAW_OUTPUT = 5
 
 
-class MPCStatus(str, enum.Enum):
-    """How the command of a tick was obtained (the ladder's rungs 1-4)."""
-
-    OPTIMAL = "optimal"
-    RELAXED = "relaxed"
-    SHIFTED = "shifted"
-    FALLBACK = "fallback"
-
-
-class ControlInputError(OffboardError):
-    """The state or preview handed to a controller has the wrong shape or is not finite."""
-
-
-@dataclass(frozen=True)
-class MPCResult:
-    """The outcome of one MPC tick.
-
-    Attributes:
-        u: rotor speeds to apply, rad/s (inside the motor limits).
-        status: which rung of the ladder produced ``u``.
-        solve_time_s: wall time spent in QP solves this tick, s.
-        iterations: QP iterations this tick (nominal plus relaxed).
-        slack: output-constraint slack of a relaxed solve (rad or m), else 0.
-        predicted_outputs: N x 6 predicted y(k+1..k+N) for the move sequence behind ``u``.
-        reason: why the tick left the optimal rung (empty when optimal).
-    """
-
-    u: FloatArray
-    status: MPCStatus
-    solve_time_s: float
-    iterations: int
-    slack: float
-    predicted_outputs: FloatArray
-    reason: str = ""
+MPCStatus = ControlStatus
+"""Alias: the MPC reports the rungs of :class:`ControlStatus`."""
+MPCResult = ControlResult
+"""Alias: the MPC returns :class:`ControlResult`."""
 
 
 def prediction_model(config: Config) -> LinearModel:
