@@ -256,6 +256,9 @@ class DaemonConfig:
         motor_channels: controls[] index of motors 1..4.
         arm_on_start: arm the vehicle once its link is up.
         log_dir: where the per-run flight logs go.
+        stream_rate_hz: ATTITUDE / LOCAL_POSITION_NED rate requested from the vehicle, Hz.
+        telemetry_decimation: solver telemetry (DEBUG_VECT) goes out every this many ticks.
+        tlog: also record every MAVLink datagram of the vehicle link in a ``.tlog``.
     """
 
     clock: Literal["realtime", "lockstep"] = "realtime"
@@ -263,8 +266,13 @@ class DaemonConfig:
     motor_channels: tuple[int, int, int, int] = (0, 1, 2, 3)
     arm_on_start: bool = True
     log_dir: str = "/var/log/offboard"
+    stream_rate_hz: float = 50.0
+    telemetry_decimation: int = 1
+    tlog: bool = False
 
     def __post_init__(self) -> None:
+        _require(self.stream_rate_hz > 0, "stream_rate_hz", "must be positive")
+        _require(self.telemetry_decimation >= 1, "telemetry_decimation", "must be >= 1")
         _require(
             sorted(self.motor_channels) == sorted(set(self.motor_channels))
             and all(0 <= c < 8 for c in self.motor_channels),
@@ -282,6 +290,10 @@ class SafetyConfig:
         max_tilt_deg: roll or pitch beyond this leaves the envelope.
         min_altitude_m, max_altitude_m: altitude envelope (model frame z, up).
         geofence_radius_m: horizontal distance from the origin allowed.
+        max_fallback_ticks: consecutive ticks on the LQR fallback (rung 4) before the daemon
+            stops commanding and hands over to the vehicle's failsafe.
+        max_consecutive_overruns: consecutive control ticks that miss their period before the
+            daemon hands over.
     """
 
     stale_state_periods: float = 3.0
@@ -289,8 +301,12 @@ class SafetyConfig:
     min_altitude_m: float = -1.0
     max_altitude_m: float = 120.0
     geofence_radius_m: float = 200.0
+    max_fallback_ticks: int = 40
+    max_consecutive_overruns: int = 10
 
     def __post_init__(self) -> None:
+        _require(self.max_fallback_ticks >= 1, "max_fallback_ticks", "must be >= 1")
+        _require(self.max_consecutive_overruns >= 1, "max_consecutive_overruns", "must be >= 1")
         _require(self.stale_state_periods > 0, "stale_state_periods", "must be positive")
         _require(0 < self.max_tilt_deg < 90, "max_tilt_deg", "must be in (0, 90)")
         _require(self.min_altitude_m < self.max_altitude_m, "min_altitude_m", "min >= max")
@@ -306,12 +322,30 @@ class ReferenceConfig:
         position_m: hold position / start of the steps, model frame (x fwd, y left, z up), m.
         yaw_deg: yaw reference, deg.
         steps: timed steps, each ``{at_s, output, value}`` (value in m or deg).
+        helix_radius_m, helix_omega_rad_s, helix_climb_rate_m_s: the helix (section 5.1);
+            it starts at ``position_m`` (its centre is ``helix_radius_m`` behind it in x).
+        helix_start_s: flight time at which the helix starts (held before), s.
+        helix_duration_s: after this long the helix holds its last point (None: never), s.
     """
 
     kind: Literal["hold", "steps", "helix"] = "hold"
     position_m: tuple[float, float, float] = (0.0, 0.0, 10.0)
     yaw_deg: float = 0.0
     steps: tuple[StepConfig, ...] = ()
+    helix_radius_m: float = 2.0
+    helix_omega_rad_s: float = 0.2
+    helix_climb_rate_m_s: float = 0.2
+    helix_start_s: float = 0.0
+    helix_duration_s: float | None = None
+
+    def __post_init__(self) -> None:
+        _require(self.helix_radius_m >= 0, "helix_radius_m", "must be >= 0")
+        _require(self.helix_start_s >= 0, "helix_start_s", "must be >= 0")
+        _require(
+            self.helix_duration_s is None or self.helix_duration_s > 0,
+            "helix_duration_s",
+            "must be positive",
+        )
 
 
 @dataclass(frozen=True)
