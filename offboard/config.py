@@ -377,6 +377,96 @@ class MissionConfig:
 
 
 @dataclass(frozen=True)
+class PIDConfig:
+    """Gains of the PID attitude and altitude stabiliser (``controller: pid``).
+
+    The law of Castillo et al. (2004): thrust ``m (g + a_z) / (cos phi cos theta)`` with
+    ``a_z`` a PID on the altitude error, and a PID per angle giving an angular acceleration
+    that is multiplied by the axis inertia. Gains are per unit mass / inertia, so they are
+    the coefficients of the closed-loop polynomials: ``kp`` in 1/s^2, ``ki`` in 1/s^3,
+    ``kd`` in 1/s. x and y are not controlled.
+
+    Attributes:
+        altitude_gains: (kp, ki, kd) on z.
+        roll_pitch_gains: (kp, ki, kd) on roll and on pitch.
+        yaw_gains: (kp, ki, kd) on yaw.
+        integral_limit: each integrator state (error x time) is clipped to +- this (m s or
+            rad s): anti-windup.
+        integral_zone_m, integral_zone_deg: an integrator accumulates only while its error
+            is inside +- this zone (conditional integration: no windup during a 10 m step).
+        max_vertical_accel_m_s2: the altitude PID's acceleration demand is clipped to +- this.
+    """
+
+    altitude_gains: tuple[float, float, float] = (2.25, 0.3, 3.0)
+    roll_pitch_gains: tuple[float, float, float] = (100.0, 20.0, 14.0)
+    yaw_gains: tuple[float, float, float] = (4.0, 0.5, 4.0)
+    integral_limit: float = 2.0
+    integral_zone_m: float = 1.0
+    integral_zone_deg: float = 2.0
+    max_vertical_accel_m_s2: float = 9.0
+
+    def __post_init__(self) -> None:
+        for key in ("altitude_gains", "roll_pitch_gains", "yaw_gains"):
+            gains = getattr(self, key)
+            _require(
+                all(g >= 0 for g in gains) and _finite(gains) and gains[0] > 0,
+                key,
+                "gains must be finite and >= 0, kp > 0",
+            )
+        _require(self.integral_limit >= 0, "integral_limit", "must be >= 0")
+        _require(self.integral_zone_m > 0, "integral_zone_m", "must be positive")
+        _require(self.integral_zone_deg > 0, "integral_zone_deg", "must be positive")
+        _require(self.max_vertical_accel_m_s2 > 0, "max_vertical_accel_m_s2", "must be positive")
+
+
+@dataclass(frozen=True)
+class BacksteppingConfig:
+    """Gains of the backstepping controller of Bouabdallah and Siegwart (2005).
+
+    Each subsystem (roll, pitch, yaw, z, x, y) is a double integrator closed by two
+    backstepping steps with positive gains (alpha_1, alpha_2); the tracking errors then obey
+    ``e'' + (a1 + a2) e' + (1 + a1 a2) e = 0`` (units 1/s). x and y produce virtual roll and
+    pitch commands for the attitude loops.
+
+    Attributes:
+        roll_alphas, pitch_alphas, yaw_alphas, z_alphas, x_alphas, y_alphas: (alpha_1,
+            alpha_2) per subsystem, 1/s.
+        max_tilt_deg: virtual roll and pitch commands are clipped to +- this, deg.
+        max_vertical_accel_m_s2: the z subsystem's acceleration demand is clipped to +- this.
+        max_feedforward_speed_m_s, max_feedforward_accel_m_s2: reference derivatives taken
+            from the preview are clipped to these (a step would otherwise look infinitely
+            fast).
+    """
+
+    roll_alphas: tuple[float, float] = (10.0, 10.0)
+    pitch_alphas: tuple[float, float] = (10.0, 10.0)
+    yaw_alphas: tuple[float, float] = (2.0, 2.0)
+    z_alphas: tuple[float, float] = (1.5, 1.5)
+    x_alphas: tuple[float, float] = (0.7, 3.0)
+    y_alphas: tuple[float, float] = (0.7, 3.0)
+    max_tilt_deg: float = 35.0
+    max_vertical_accel_m_s2: float = 12.0
+    max_feedforward_speed_m_s: float = 3.0
+    max_feedforward_accel_m_s2: float = 3.0
+
+    def __post_init__(self) -> None:
+        for key in (
+            "roll_alphas",
+            "pitch_alphas",
+            "yaw_alphas",
+            "z_alphas",
+            "x_alphas",
+            "y_alphas",
+        ):
+            alphas = getattr(self, key)
+            _require(all(a > 0 for a in alphas) and _finite(alphas), key, "must be positive")
+        _require(0 < self.max_tilt_deg < 90, "max_tilt_deg", "must be in (0, 90)")
+        _require(self.max_vertical_accel_m_s2 > 0, "max_vertical_accel_m_s2", "must be positive")
+        _require(self.max_feedforward_speed_m_s >= 0, "max_feedforward_speed_m_s", "must be >= 0")
+        _require(self.max_feedforward_accel_m_s2 >= 0, "max_feedforward_accel_m_s2", "must be >= 0")
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole configuration; sections default to the paper's values."""
 
@@ -384,6 +474,8 @@ class Config:
     mpc: MPCConfig = field(default_factory=MPCConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
     controller: Literal["mpc", "pid", "backstepping"] = "mpc"
+    pid: PIDConfig = field(default_factory=PIDConfig)
+    backstepping: BacksteppingConfig = field(default_factory=BacksteppingConfig)
     emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
     link: LinkConfig = field(default_factory=LinkConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
