@@ -43,6 +43,7 @@ class ControlResult:
         iterations: QP iterations this tick (nominal plus relaxed).
         slack: output-constraint slack of a relaxed solve (rad or m), else 0.
         predicted_outputs: N x 6 predicted y(k+1..k+N) behind ``u`` (None if not predicted).
+        planned_inputs: M x 4 planned rotor speeds u(k..k+M-1), rad/s (None if no plan).
         reason: why the tick left the optimal rung (empty otherwise).
     """
 
@@ -52,6 +53,7 @@ class ControlResult:
     iterations: int = 0
     slack: float = 0.0
     predicted_outputs: FloatArray | None = None
+    planned_inputs: FloatArray | None = None
     reason: str = ""
 
 

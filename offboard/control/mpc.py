@@ -23,6 +23,7 @@ rejected solution or a deadline overrun replays the next move of the last plan
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,6 +37,7 @@ from offboard.control.qp import QPSolver, make_solver
 from offboard.errors import InfeasibleError, SolverError
 from offboard.model import (
     N_OUTPUTS,
+    OUTPUT_STATE_INDEX,
     PSI,
     FloatArray,
     LinearModel,
@@ -103,7 +105,7 @@ class CondensedPrediction:
 
 
 def _wrap_to_pi(angle_rad: float) -> float:
-    return float(np.arctan2(np.sin(angle_rad), np.cos(angle_rad)))
+    return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
 
 
 class MPC:
@@ -147,17 +149,25 @@ class MPC:
         wu = np.tile(np.asarray(mpc.input_weights, dtype=float), self.control_horizon)
         gt_wy = g.T * wy  # G' Wy with Wy diagonal
         self.hessian = 2.0 * (gt_wy @ g + np.diag(wu))
-        self._k_ref = 2.0 * gt_wy  # f = K_dx dx + K_y y - K_ref R
-        self._k_dx = self._k_ref @ self.prediction.s_dx
-        self._k_y = self._k_ref @ self.prediction.gamma
+        k_ref = 2.0 * gt_wy
+        # Per tick, z = [Delta x (n), y (q), R (N q)] and f = 2 G' Wy (F - R) = K z.
+        self._k_all = np.hstack(
+            [k_ref @ self.prediction.s_dx, k_ref @ self.prediction.gamma, -k_ref]
+        )
+        n_x, n_y = self.model.a.shape[0], N_OUTPUTS
+        self._n_free = n_x + n_y
+        # v = [u(k-1), Delta x, y, R]: every per-tick quantity is a product with a slice of v.
+        self._v = np.zeros(n_in + n_x + n_y + self.horizon * n_y)
+        self._output_index = list(OUTPUT_STATE_INDEX)
+        # Y_hat = [G, S_dx, Gamma] [dU; Delta x; y].
+        self._predict_all = np.hstack([g, self.prediction.s_dx, self.prediction.gamma])
 
         # Constrained output rows of G and of the free response.
         rows = [
             i * N_OUTPUTS + c.index for i in range(self.horizon) for c in mpc.output_constraints
         ]
         self._g_c = g[rows]
-        self._s_dx_c = self.prediction.s_dx[rows]
-        self._gamma_c = self.prediction.gamma[rows]
+        self._free_c = np.hstack([self.prediction.s_dx[rows], self.prediction.gamma[rows]])
         bands = [c.bounds_si for c in mpc.output_constraints]
         self._y_min_c = np.tile([lo for lo, _ in bands], self.horizon)
         self._y_max_c = np.tile([hi for _, hi in bands], self.horizon)
@@ -166,7 +176,16 @@ class MPC:
         )
         self.constraint_matrix = np.vstack([self._t_m, self._g_c])
         n_out_rows = len(rows)
-        self._n_out_rows = n_out_rows
+        self._nu = nu
+        # Bounds are affine in w = [u(k-1), Delta x, y]: lower = lo0 - L w, upper = hi0 - L w.
+        n_w = n_in + self._n_free
+        self._bound_map = np.zeros((nu + n_out_rows, n_w))
+        self._bound_map[:nu, :n_in] = np.tile(np.eye(n_in), (self.control_horizon, 1))
+        self._bound_map[nu:, n_in:] = self._free_c
+        self._lower0 = np.concatenate([np.tile(self.u_min, self.control_horizon), self._y_min_c])
+        self._upper0 = np.concatenate([np.tile(self.u_max, self.control_horizon), self._y_max_c])
+        self._lower = np.empty(nu + n_out_rows)
+        self._upper = np.empty(nu + n_out_rows)
 
         tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
         self._solver = solver or make_solver(config.solver.backend, tol, iters)
@@ -218,29 +237,23 @@ class MPC:
         self._ticks_since_plan = 0
 
     def _checked_state(self, state: FloatArray) -> FloatArray:
-        xi = np.asarray(state, dtype=float)
-        if xi.shape != self.model.xi_bar.shape or not np.all(np.isfinite(xi)):
+        """A private float copy of ``state`` (finite 12-vector) or ControlInputError."""
+        xi = np.array(state, dtype=float)
+        if xi.shape != self.model.xi_bar.shape or not math.isfinite(xi.sum()):
             raise ControlInputError(f"state must be a finite {self.model.xi_bar.shape[0]}-vector")
         return xi
 
     def _checked_preview(self, preview: FloatArray, psi_rad: float) -> FloatArray:
-        r = np.array(preview, dtype=float)
-        if r.shape != (self.horizon, N_OUTPUTS) or not np.all(np.isfinite(r)):
+        """The preview, with yaw shifted by whole turns to be tracked the short way round."""
+        r = np.asarray(preview, dtype=float)
+        if r.shape != (self.horizon, N_OUTPUTS) or not math.isfinite(r.sum()):
             raise ControlInputError(f"preview must be a finite {self.horizon} x {N_OUTPUTS} array")
-        # Track yaw the short way round: shift the whole yaw preview by whole turns.
-        offset = psi_rad - r[0, YAW_OUTPUT]
-        r[:, YAW_OUTPUT] += offset - _wrap_to_pi(offset)
+        offset = psi_rad - float(r[0, YAW_OUTPUT])
+        turns = offset - _wrap_to_pi(offset)
+        if turns != 0.0:
+            r = r.copy()
+            r[:, YAW_OUTPUT] += turns
         return r
-
-    def linear_term(self, state: FloatArray, preview: FloatArray) -> FloatArray:
-        """f of eq. (11) for this tick (uses the stored previous state)."""
-        xi = self._checked_state(state)
-        r = self._checked_preview(preview, float(xi[PSI]))
-        return (
-            self._k_dx @ (xi - self._x_prev)
-            + self._k_y @ (self.model.c @ xi)
-            - self._k_ref @ r.ravel()
-        )
 
     def step(self, state: FloatArray, preview: FloatArray) -> MPCResult:
         """One receding-horizon tick.
@@ -257,14 +270,16 @@ class MPC:
         """
         xi = self._checked_state(state)
         r = self._checked_preview(preview, float(xi[PSI]))
-        dx = xi - self._x_prev
-        y = self.model.c @ xi
-        f = self._k_dx @ dx + self._k_y @ y - self._k_ref @ r.ravel()
-        free_c = self._s_dx_c @ dx + self._gamma_c @ y
-        in_lo = np.tile(self.u_min - self._u_prev, self.control_horizon)
-        in_hi = np.tile(self.u_max - self._u_prev, self.control_horizon)
-        out_lo = self._y_min_c - free_c
-        out_hi = self._y_max_c - free_c
+        v, n_in, n_free = self._v, self.n_inputs, self._n_free
+        v[:n_in] = self._u_prev
+        np.subtract(xi, self._x_prev, out=v[n_in : n_in + n_free - N_OUTPUTS])
+        v[n_in + n_free - N_OUTPUTS : n_in + n_free] = xi[self._output_index]
+        v[n_in + n_free :] = r.ravel()
+        free = v[n_in : n_in + n_free]  # [Delta x, y]
+        f = self._k_all @ v[n_in:]
+        shift = self._bound_map @ v[: n_in + n_free]
+        lower = np.subtract(self._lower0, shift, out=self._lower)
+        upper = np.subtract(self._upper0, shift, out=self._upper)
 
         status = MPCStatus.OPTIMAL
         reason = ""
@@ -273,14 +288,12 @@ class MPC:
         du: FloatArray | None = None
         start = self._clock()
         try:
-            sol = self._solver.solve(
-                f, np.concatenate([in_lo, out_lo]), np.concatenate([in_hi, out_hi])
-            )
+            sol = self._solver.solve(f, lower, upper)
             du, iterations = sol.x, sol.iterations
         except InfeasibleError as err:
             reason = str(err)
             if self._relaxed is not None:
-                du, slack, iterations, reason = self._solve_relaxed(f, in_lo, in_hi, out_lo, out_hi)
+                du, slack, iterations, reason = self._solve_relaxed(f, lower, upper)
                 status = MPCStatus.RELAXED
         except SolverError as err:
             reason = str(err)
@@ -294,7 +307,7 @@ class MPC:
             self._plan = self._u_prev + np.cumsum(moves, axis=0)
             self._plan_valid = True
             self._ticks_since_plan = 0
-            u = np.clip(self._plan[0], self.u_min, self.u_max)
+            u = np.minimum(np.maximum(self._plan[0], self.u_min), self.u_max)
         elif self._plan_valid and self._ticks_since_plan < self._max_shifted:
             self._ticks_since_plan += 1
             status = MPCStatus.SHIFTED
@@ -311,7 +324,9 @@ class MPC:
         if du is None:
             du = np.zeros(self.control_horizon * self.n_inputs)
             du[: self.n_inputs] = u - self._u_prev
-        predicted = self.prediction.predict(du, dx, y).reshape(self.horizon, N_OUTPUTS)
+        predicted = (self._predict_all @ np.concatenate([du, free])).reshape(
+            self.horizon, N_OUTPUTS
+        )
         self._x_prev = xi
         self._u_prev = u
         return MPCResult(
@@ -321,24 +336,26 @@ class MPC:
             iterations=iterations,
             slack=slack,
             predicted_outputs=predicted,
+            planned_inputs=self._plan.copy()
+            if status in (MPCStatus.OPTIMAL, MPCStatus.RELAXED)
+            else None,
             reason=reason,
         )
 
     def _solve_relaxed(
-        self,
-        f: FloatArray,
-        in_lo: FloatArray,
-        in_hi: FloatArray,
-        out_lo: FloatArray,
-        out_hi: FloatArray,
+        self, f: FloatArray, hard_lower: FloatArray, hard_upper: FloatArray
     ) -> tuple[FloatArray | None, float, int, str]:
-        """Re-solve with one slack s >= 0 widening every output band by s (exact penalty)."""
+        """Re-solve with one slack s >= 0 widening every output band by s (exact penalty).
+
+        Rows: motor rows as in the hard QP; ``G_c dU + s >= y_min - F_c``;
+        ``G_c dU - s <= y_max - F_c``; ``s >= 0``.
+        """
         relaxed = self._relaxed
         if relaxed is None:
             return None, 0.0, 0, "no output constraints to relax"
-        inf = self._inf_rows
-        lower = np.concatenate([in_lo, out_lo, -inf, [0.0]])
-        upper = np.concatenate([in_hi, inf, out_hi, [np.inf]])
+        nu, inf = self._nu, self._inf_rows
+        lower = np.concatenate([hard_lower, -inf, [0.0]])
+        upper = np.concatenate([hard_upper[:nu], inf, hard_upper[nu:], [np.inf]])
         try:
             sol = relaxed.solve(np.append(f, self._slack_linear), lower, upper)
         except SolverError as err:

@@ -13,6 +13,7 @@ check raises :class:`SolverError`, an infeasible problem :class:`InfeasibleError
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,30 +53,24 @@ class QPData:
     upper: FloatArray
 
 
-def _row_tolerance(bound: FloatArray, tolerance: float) -> FloatArray:
-    """Per-row residual tolerance: ``tolerance * (1 + |bound|)``; infinite bounds count as 0."""
-    return tolerance * (1.0 + np.where(np.isfinite(bound), np.abs(bound), 0.0))
-
-
 def check_solution(
     x: FloatArray, data: QPData, tolerance: float, iterations: int, solve_time_s: float
 ) -> QPSolution:
     """Check a backend's answer and wrap it, or raise :class:`SolverError`.
 
-    The primal residual is accepted up to ``tolerance * (1 + |bound|)`` row by row.
+    Checks that ``x`` is a finite vector of the right size and that its primal residual
+    (the largest amount by which ``A x`` leaves [lower, upper]) is at most ``tolerance``,
+    in the rows' own units (rad/s for motor rows, rad or m for output rows).
     """
-    if x.shape != data.f.shape or not np.all(np.isfinite(x)):
+    if x.shape != data.f.shape or not math.isfinite(float(x @ x)):
         raise SolverError("not_finite", "solution is not a finite vector of the right size", data)
     ax = data.a @ x
-    low = data.lower - ax
-    high = ax - data.upper
-    if np.any(low > _row_tolerance(data.lower, tolerance)) or np.any(
-        high > _row_tolerance(data.upper, tolerance)
-    ):
-        worst = float(max(np.max(low), np.max(high)))
-        raise SolverError("residual", f"primal residual {worst:.3g} exceeds tolerance", data)
-    viol = float(max(0.0, np.max(low, initial=0.0), np.max(high, initial=0.0)))
-    return QPSolution(x=x, iterations=iterations, solve_time_s=solve_time_s, max_violation=viol)
+    violation = max(0.0, float((data.lower - ax).max()), float((ax - data.upper).max()))
+    if violation > tolerance:
+        raise SolverError("residual", f"primal residual {violation:.3g} exceeds tolerance", data)
+    return QPSolution(
+        x=x, iterations=iterations, solve_time_s=solve_time_s, max_violation=violation
+    )
 
 
 class QPSolver(abc.ABC):

@@ -1,0 +1,173 @@
+"""``offboard bench``: benchmarks that print JSON figures (never timed assertions).
+
+``offboard bench mpc`` replays the QPs of a real closed-loop flight (a 10 m x step from
+hover, then the helix) for each (N, M) and backend and reports the whole MPC step time
+(p50/p99) next to the bare solve time of the same problems, measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from offboard.config import Config, load_config
+from offboard.control.mpc import MPC
+from offboard.control.qp import QPSolution, QPSolver, make_solver
+from offboard.model import FloatArray, VehicleParams, hover_trim
+from offboard.reference import Helix, Step, Steps
+
+
+class RecordingSolver(QPSolver):
+    """Wraps a backend and keeps every (f, lower, upper) it is asked to solve."""
+
+    def __init__(self, inner: QPSolver):
+        super().__init__(inner.tolerance, inner.iteration_limit)
+        self.inner = inner
+        self.name = inner.name
+        self.problems: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+
+    def _setup(self) -> None:
+        self.inner.setup(self._h, self._a)
+
+    def solve(self, f: FloatArray, lower: FloatArray, upper: FloatArray) -> QPSolution:
+        self.problems.append((f.copy(), lower.copy(), upper.copy()))
+        return self.inner.solve(f, lower, upper)
+
+    def _solve(
+        self, f: FloatArray, lower: FloatArray, upper: FloatArray
+    ) -> tuple[FloatArray | None, int, float, bool]:
+        return self.inner._solve(f, lower, upper)
+
+
+def _percentiles_us(samples_s: list[float]) -> dict[str, float]:
+    arr = np.asarray(samples_s) * 1e6
+    return {
+        "p50_us": round(float(np.percentile(arr, 50)), 2),
+        "p99_us": round(float(np.percentile(arr, 99)), 2),
+        "max_us": round(float(arr.max()), 2),
+    }
+
+
+def _flight_inputs(config: Config, ticks: int) -> list[tuple[FloatArray, FloatArray]]:
+    """States and previews of a closed-loop flight (x step, then helix) under ``config``."""
+    from sim.closed_loop import fly
+    from sim.plant import Plant
+
+    params = VehicleParams.from_config(config.vehicle)
+    ts = config.mpc.period_s
+    xi, u = hover_trim(params, 10.0)
+    half = ticks // 2
+    step = fly(
+        MPC(config), Plant(params, xi), Steps((0, 0, 10), (Step(0, 0, 10.0),)), half * ts, ts, u
+    )
+    xi2, u2 = hover_trim(params, 0.0)
+    xi2[0] = 2.0
+    helix = fly(MPC(config), Plant(params, xi2), Helix(), (ticks - half) * ts, ts, u2)
+    from offboard.reference import preview
+
+    out: list[tuple[FloatArray, FloatArray]] = []
+    for log, ref in ((step, Steps((0, 0, 10), (Step(0, 0, 10.0),))), (helix, Helix())):
+        for t, state in zip(log.time_s, log.state, strict=True):
+            out.append((state, preview(ref, t, ts, config.mpc.prediction_horizon)))
+    return out
+
+
+def bench_case(config: Config, backends: list[str], ticks: int) -> dict[str, Any]:
+    """Step and bare-solve timings of one (N, M) for every backend."""
+    inputs = _flight_inputs(config, ticks)
+    params = VehicleParams.from_config(config.vehicle)
+    results: dict[str, Any] = {}
+    for backend in backends:
+        tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
+        recorder = RecordingSolver(make_solver(backend, tol, iters))
+        mpc = MPC(config, solver=recorder, relaxed_solver=make_solver(backend, tol, iters))
+        _, u0 = hover_trim(params, 10.0)
+        step_times: list[float] = []
+        statuses: dict[str, int] = {}
+        for i, (state, ref) in enumerate(inputs):
+            if i == 0 or i == ticks // 2:
+                mpc.reset(state, u0)
+            start = time.perf_counter()
+            result = mpc.step(state, ref)
+            step_times.append(time.perf_counter() - start)
+            statuses[result.status.value] = statuses.get(result.status.value, 0) + 1
+        bare = make_solver(backend, tol, iters)
+        bare.setup(mpc.hessian, mpc.constraint_matrix)
+        solve_times: list[float] = []
+        for f, lower, upper in recorder.problems:
+            start = time.perf_counter()
+            bare._solve(f, lower, upper)
+            solve_times.append(time.perf_counter() - start)
+        results[backend] = {
+            "step": _percentiles_us(step_times),
+            "bare_solve": _percentiles_us(solve_times),
+            "statuses": statuses,
+            "ticks": len(step_times),
+        }
+    return results
+
+
+def run_mpc_bench(args: argparse.Namespace) -> int:
+    """Print the MPC benchmark as JSON on stdout."""
+    base = load_config(args.config)
+    import qpsolvers
+
+    backends = (
+        args.backends.split(",")
+        if args.backends
+        else (["daqp"] + [f"qpsolvers:{name}" for name in sorted(qpsolvers.available_solvers)])
+    )
+    slow = {"qpsolvers:osqp", "qpsolvers:clarabel", "qpsolvers:piqp", "qpsolvers:proxqp"}
+    grid = [(n, 5) for n in (20, 30, 50, 70, 90)] + [(70, m) for m in (3, 10)]
+    report: dict[str, Any] = {"ticks_per_case": args.ticks, "cases": []}
+    for n, m in grid:
+        config = base.replace(
+            mpc=dataclasses.replace(base.mpc, prediction_horizon=n, control_horizon=m)
+        )
+        chosen = (
+            backends
+            if (n, m) == (70, 5) or args.all_backends_everywhere
+            else [b for b in backends if b not in slow]
+        )
+        print(f"bench N={n} M={m}: {', '.join(chosen)}", file=sys.stderr)
+        ticks = args.ticks if (n, m) == (70, 5) else max(100, args.ticks // 2)
+        report["cases"].append({"N": n, "M": m, "backends": bench_case(config, chosen, ticks)})
+    main = next(c for c in report["cases"] if (c["N"], c["M"]) == (70, 5))["backends"]
+    fastest = min(main, key=lambda b: main[b]["bare_solve"]["p99_us"])
+    report["summary_N70_M5"] = {
+        "step_p99_us": main["daqp"]["step"]["p99_us"] if "daqp" in main else None,
+        "fastest_bare_backend": fastest,
+        "fastest_bare_p99_us": main[fastest]["bare_solve"]["p99_us"],
+        "step_p99_over_fastest_bare_p99": round(
+            main.get("daqp", main[fastest])["step"]["p99_us"]
+            / main[fastest]["bare_solve"]["p99_us"],
+            2,
+        ),
+    }
+    json.dump(report, sys.stdout, indent=1)
+    print()
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``bench`` and its subcommands to the ``offboard`` CLI."""
+    bench = subparsers.add_parser("bench", help="benchmarks that print JSON figures")
+    kinds = bench.add_subparsers(dest="bench", required=True, metavar="KIND")
+    mpc = kinds.add_parser("mpc", help="MPC step and bare QP solve times over (N, M) and backends")
+    mpc.add_argument("--config", default=None, help="YAML config (default: built-in paper tuning)")
+    mpc.add_argument("--ticks", type=int, default=400, help="ticks replayed at N=70, M=5")
+    mpc.add_argument(
+        "--backends", default="", help="comma list (default: daqp + every qpsolvers one)"
+    )
+    mpc.add_argument(
+        "--all-backends-everywhere",
+        action="store_true",
+        help="also run the slow backends on every (N, M), not only N=70, M=5",
+    )
+    mpc.set_defaults(func=run_mpc_bench)

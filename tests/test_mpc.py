@@ -1,0 +1,213 @@
+"""The condensed MPC: closed form, prediction, constraints and every rung of the ladder."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from offboard.config import Config
+from offboard.control.base import ControlInputError, ControlStatus
+from offboard.control.mpc import MPC, CondensedPrediction, prediction_model
+from offboard.control.qp import DaqpSolver, QPSolution
+from offboard.errors import SolverError
+from offboard.model import PHI, THETA, FloatArray, VehicleParams, hover_trim
+
+CONFIG = Config()
+PARAMS = VehicleParams.from_config(CONFIG.vehicle)
+FIVE_DEG = math.radians(5.0)
+
+
+def hold_preview(x: float = 0.0, y: float = 0.0, z: float = 10.0, n: int = 70) -> FloatArray:
+    r = np.zeros((n, 6))
+    r[:, 0], r[:, 1], r[:, 2] = x, y, z
+    return r
+
+
+def unconstrained_config() -> Config:
+    return CONFIG.replace(mpc=dataclasses.replace(CONFIG.mpc, output_constraints=()))
+
+
+def test_unconstrained_step_equals_the_closed_form() -> None:
+    config = unconstrained_config()
+    mpc = MPC(config)
+    xi, u = hover_trim(PARAMS, 10.0)
+    xi[1] = 0.2  # moving forward, so Delta x(k) is not zero
+    mpc.reset(xi, u)
+    preview = hold_preview(x=0.3, y=-0.2, z=10.1)
+    result = mpc.step(xi, preview)
+
+    # Closed form of the paper, built independently of the MPC's factorisation.
+    model = prediction_model(config)
+    pred = CondensedPrediction.build(model, 70, 5)
+    dx = xi - np.linalg.solve(model.a, xi - model.xi_bar) - model.xi_bar  # as reset() reconstructs
+    f_free = pred.s_dx @ dx + pred.gamma @ (model.c @ xi)
+    wy = np.diag(np.tile(config.mpc.output_weights, 70).astype(float))
+    wu = np.diag(np.tile(config.mpc.input_weights, 5))
+    g = pred.g
+    du_star = np.linalg.solve(g.T @ wy @ g + wu, g.T @ wy @ (preview.ravel() - f_free))
+
+    assert result.status is ControlStatus.OPTIMAL
+    np.testing.assert_allclose(result.u, u + du_star[:4], rtol=0, atol=1e-6)
+    assert result.predicted_outputs is not None
+    np.testing.assert_allclose(
+        result.predicted_outputs.ravel(), g @ du_star + f_free, rtol=0, atol=1e-6
+    )
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(st.floats(-5, 5), min_size=20, max_size=20),
+    st.lists(st.floats(-0.2, 0.2), min_size=12, max_size=12),
+)
+def test_condensed_prediction_equals_rolling_the_incremental_model(
+    moves: list[float], dx_list: list[float]
+) -> None:
+    model = prediction_model(CONFIG)
+    pred = CondensedPrediction.build(model, 70, 5)
+    du = np.array(moves)
+    dx = np.array(dx_list)
+    y = model.c @ (model.xi_bar + np.arange(12) * 0.01)
+    rolled = []
+    d_state, out = dx.copy(), y.copy()
+    for i in range(70):
+        d_u = du[4 * i : 4 * i + 4] if i < 5 else np.zeros(4)
+        d_state = model.a @ d_state + model.b @ d_u
+        out = out + model.c @ d_state
+        rolled.append(out)
+    np.testing.assert_allclose(pred.predict(du, dx, y), np.concatenate(rolled), atol=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(0, 30)),
+    st.tuples(st.floats(-4, 4), st.floats(-4, 4), st.floats(-30, 30)),
+    st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(-2, 2)),
+)
+def test_returned_plan_satisfies_every_constraint(
+    target: tuple[float, float, float],
+    attitude_deg: tuple[float, float, float],
+    velocity: tuple[float, float, float],
+) -> None:
+    mpc = MPC(CONFIG)
+    xi, u = hover_trim(PARAMS, 10.0)
+    xi[[PHI, THETA, 10]] = np.radians(attitude_deg)
+    xi[[1, 3, 5]] = velocity
+    mpc.reset(xi, u)
+    result = mpc.step(xi, hold_preview(*target))
+    assert result.status is ControlStatus.OPTIMAL
+    assert result.planned_inputs is not None and result.predicted_outputs is not None
+    tol = 1e-5
+    assert np.all(result.planned_inputs >= PARAMS.u_min_rad_s - tol)
+    assert np.all(result.planned_inputs <= PARAMS.u_max_rad_s + tol)
+    np.testing.assert_allclose(result.u, result.planned_inputs[0])
+    angles = result.predicted_outputs[:, 3:5]
+    assert np.all(np.abs(angles) <= FIVE_DEG + tol)
+
+
+def test_roll_outside_the_band_returns_relaxed_with_a_finite_command() -> None:
+    mpc = MPC(CONFIG)
+    xi, u = hover_trim(PARAMS, 10.0)
+    # 30 deg and rolling away at 5 rad/s: even full differential thrust cannot bring the
+    # predicted roll into the band at k+1, so the hard QP has no feasible point.
+    xi[PHI] = math.radians(30.0)
+    xi[7] = 5.0
+    mpc.reset(xi, u)
+    result = mpc.step(xi, hold_preview())
+    assert result.status is ControlStatus.RELAXED
+    assert result.slack > 0.0
+    assert np.all(np.isfinite(result.u))
+    assert np.all(result.u >= PARAMS.u_min_rad_s) and np.all(result.u <= PARAMS.u_max_rad_s)
+    assert result.u[3] < result.u[1]  # motor 4 (left) slower than 2 (right): roll back
+
+
+class FailingSolver(DaqpSolver):
+    """The real DAQP backend that starts raising after ``ok_solves`` solves."""
+
+    def __init__(self, ok_solves: int):
+        super().__init__()
+        self.remaining = ok_solves
+
+    def solve(self, f: FloatArray, lower: FloatArray, upper: FloatArray) -> QPSolution:
+        if self.remaining <= 0:
+            raise SolverError("failed", "injected solver failure")
+        self.remaining -= 1
+        return super().solve(f, lower, upper)
+
+
+def test_solver_failure_shifts_the_previous_plan_then_falls_back_to_lqr() -> None:
+    mpc = MPC(CONFIG, solver=FailingSolver(ok_solves=1))
+    xi, u = hover_trim(PARAMS, 10.0)
+    mpc.reset(xi, u)
+    preview = hold_preview(x=5.0)
+    first = mpc.step(xi, preview)
+    assert first.status is ControlStatus.OPTIMAL
+    assert first.planned_inputs is not None
+    statuses = []
+    for k in range(1, 8):
+        result = mpc.step(xi, preview)
+        statuses.append(result.status)
+        if result.status is ControlStatus.SHIFTED:
+            np.testing.assert_allclose(result.u, first.planned_inputs[min(k, 4)])
+        assert "injected" in result.reason
+        assert np.all(result.u >= PARAMS.u_min_rad_s) and np.all(result.u <= PARAMS.u_max_rad_s)
+    max_shifted = CONFIG.mpc.max_shifted_ticks
+    assert statuses[:max_shifted] == [ControlStatus.SHIFTED] * max_shifted
+    assert statuses[max_shifted:] == [ControlStatus.FALLBACK] * (7 - max_shifted)
+
+
+def test_failure_without_any_plan_goes_straight_to_fallback() -> None:
+    mpc = MPC(CONFIG, solver=FailingSolver(ok_solves=0))
+    xi, u = hover_trim(PARAMS, 10.0)
+    mpc.reset(xi, u)
+    assert mpc.step(xi, hold_preview()).status is ControlStatus.FALLBACK
+
+
+def test_a_deadline_overrun_counts_as_a_failure() -> None:
+    ticks = iter(np.arange(0.0, 100.0, 0.5))  # every clock read is 0.5 s later
+    mpc = MPC(CONFIG, clock=lambda: float(next(ticks)))
+    xi, u = hover_trim(PARAMS, 10.0)
+    mpc.reset(xi, u)
+    result = mpc.step(xi, hold_preview(x=1.0))
+    assert result.status is ControlStatus.FALLBACK
+    assert "deadline" in result.reason
+
+
+def test_recovery_after_failure_returns_to_optimal() -> None:
+    solver = FailingSolver(ok_solves=1)
+    mpc = MPC(CONFIG, solver=solver)
+    xi, u = hover_trim(PARAMS, 10.0)
+    mpc.reset(xi, u)
+    mpc.step(xi, hold_preview())
+    assert mpc.step(xi, hold_preview()).status is ControlStatus.SHIFTED
+    solver.remaining = 10
+    assert mpc.step(xi, hold_preview()).status is ControlStatus.OPTIMAL
+
+
+def test_bad_inputs_are_refused() -> None:
+    mpc = MPC(CONFIG)
+    xi, u = hover_trim(PARAMS, 10.0)
+    mpc.reset(xi, u)
+    bad = xi.copy()
+    bad[0] = math.nan
+    with pytest.raises(ControlInputError):
+        mpc.step(bad, hold_preview())
+    with pytest.raises(ControlInputError):
+        mpc.step(xi, hold_preview(n=69))
+
+
+def test_yaw_reference_is_tracked_the_short_way_round() -> None:
+    mpc = MPC(CONFIG)
+    xi, u = hover_trim(PARAMS, 10.0)
+    xi[10] = math.radians(179.0)
+    mpc.reset(xi, u)
+    preview = hold_preview()
+    preview[:, 5] = math.radians(-179.0)  # 2 degrees away, not 358
+    result = mpc.step(xi, preview)
+    # Yaw increases (psid row of B: +motors 1,3): 1 and 3 speed up a little, not a full turn.
+    assert result.u[0] > result.u[1]
+    assert abs(result.u[0] - result.u[1]) < 40.0
