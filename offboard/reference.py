@@ -27,7 +27,7 @@ class Reference(Protocol):
 
 def preview(reference: Reference, t_s: float, period_s: float, horizon: int) -> FloatArray:
     """r(t + i Ts) for i = 1..N as an N x 6 array."""
-    times = t_s + period_s * np.arange(1, horizon + 1)
+    times: FloatArray = t_s + period_s * np.arange(1, horizon + 1, dtype=np.float64)
     return reference.sample(times)
 
 

@@ -56,5 +56,5 @@ class HoverLQR:
         error[PSI] = np.arctan2(
             np.sin(state[PSI] - target_xyz_yaw[3]), np.cos(state[PSI] - target_xyz_yaw[3])
         )
-        u = self.u_bar - self.gain @ error
-        return np.clip(u, self.u_min, self.u_max)
+        u: FloatArray = np.clip(self.u_bar - self.gain @ error, self.u_min, self.u_max)
+        return u
