@@ -124,7 +124,7 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
         else (["daqp"] + [f"qpsolvers:{name}" for name in sorted(qpsolvers.available_solvers)])
     )
     slow = {"qpsolvers:osqp", "qpsolvers:clarabel", "qpsolvers:piqp", "qpsolvers:proxqp"}
-    grid = [(n, 5) for n in (20, 30, 50, 70, 90)] + [(70, m) for m in (3, 10)]
+    grid = [(n, m) for n in (20, 30, 50, 70, 90) for m in (3, 5, 10)]
     report: dict[str, Any] = {"ticks_per_case": args.ticks, "cases": []}
     for n, m in grid:
         config = base.replace(

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from offboard.config import Config
 from offboard.control.mpc import MPC, prediction_model
 from offboard.model import (
+    OUTPUT_STATE_INDEX,
     PAPER_A_PRINTED,
     PAPER_A_ROWS,
     PAPER_B,
@@ -19,6 +20,7 @@ from offboard.model import (
     hover_trim,
     jacobians,
     linearise_hover,
+    output_matrix,
 )
 from sim.plant import rk4_step
 
@@ -140,3 +142,10 @@ def test_rk4_plant_agrees_with_the_linear_model_near_hover() -> None:
         x = rk4_step(x, u + du, 0.005, PARAMS)
     # Agreement to first order: the residual is the second-order b du^2 thrust term.
     np.testing.assert_allclose(x - xi, model.b @ du, atol=1e-5)
+
+
+def test_outputs_are_every_other_state() -> None:
+    # The MPC's hot path reads y = C xi as xi[0::2]; that relies on this layout.
+    assert tuple(range(12))[0::2] == OUTPUT_STATE_INDEX
+    xi = np.arange(12.0)
+    np.testing.assert_array_equal(output_matrix() @ xi, xi[0::2])

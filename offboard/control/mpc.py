@@ -37,7 +37,6 @@ from offboard.control.qp import QPSolver, make_solver
 from offboard.errors import InfeasibleError, SolverError
 from offboard.model import (
     N_OUTPUTS,
-    OUTPUT_STATE_INDEX,
     PSI,
     FloatArray,
     LinearModel,
@@ -158,9 +157,11 @@ class MPC:
         self._n_free = n_x + n_y
         # v = [u(k-1), Delta x, y, R]: every per-tick quantity is a product with a slice of v.
         self._v = np.zeros(n_in + n_x + n_y + self.horizon * n_y)
-        self._output_index = list(OUTPUT_STATE_INDEX)
+        # y = C xi picks every other state: OUTPUT_STATE_INDEX = (0, 2, 4, 6, 8, 10).
+        self._output_slice = slice(0, n_x, 2)
         # Y_hat = [G, S_dx, Gamma] [dU; Delta x; y].
         self._predict_all = np.hstack([g, self.prediction.s_dx, self.prediction.gamma])
+        self._stacked = np.zeros(self._predict_all.shape[1])
 
         # Constrained output rows of G and of the free response.
         rows = [
@@ -273,7 +274,7 @@ class MPC:
         v, n_in, n_free = self._v, self.n_inputs, self._n_free
         v[:n_in] = self._u_prev
         np.subtract(xi, self._x_prev, out=v[n_in : n_in + n_free - N_OUTPUTS])
-        v[n_in + n_free - N_OUTPUTS : n_in + n_free] = xi[self._output_index]
+        v[n_in + n_free - N_OUTPUTS : n_in + n_free] = xi[self._output_slice]  # y = C xi
         v[n_in + n_free :] = r.ravel()
         free = v[n_in : n_in + n_free]  # [Delta x, y]
         f = self._k_all @ v[n_in:]
@@ -324,19 +325,20 @@ class MPC:
         if du is None:
             du = np.zeros(self.control_horizon * self.n_inputs)
             du[: self.n_inputs] = u - self._u_prev
-        predicted = (self._predict_all @ np.concatenate([du, free])).reshape(
-            self.horizon, N_OUTPUTS
-        )
+        stacked = self._stacked
+        stacked[: self._nu] = du
+        stacked[self._nu :] = free
+        predicted = (self._predict_all @ stacked).reshape(self.horizon, N_OUTPUTS)
         self._x_prev = xi
         self._u_prev = u
         return MPCResult(
-            u=u.copy(),
+            u=u,
             status=status,
             solve_time_s=solve_time_s,
             iterations=iterations,
             slack=slack,
             predicted_outputs=predicted,
-            planned_inputs=self._plan.copy()
+            planned_inputs=self._plan  # a new array per solve, never mutated
             if status in (MPCStatus.OPTIMAL, MPCStatus.RELAXED)
             else None,
             reason=reason,

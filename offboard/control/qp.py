@@ -54,23 +54,25 @@ class QPData:
 
 
 def check_solution(
-    x: FloatArray, data: QPData, tolerance: float, iterations: int, solve_time_s: float
-) -> QPSolution:
-    """Check a backend's answer and wrap it, or raise :class:`SolverError`.
+    x: FloatArray,
+    a: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    tolerance: float,
+) -> float:
+    """Check a backend's answer; return its primal residual or raise :class:`SolverError`.
 
     Checks that ``x`` is a finite vector of the right size and that its primal residual
     (the largest amount by which ``A x`` leaves [lower, upper]) is at most ``tolerance``,
     in the rows' own units (rad/s for motor rows, rad or m for output rows).
     """
-    if x.shape != data.f.shape or not math.isfinite(float(x @ x)):
-        raise SolverError("not_finite", "solution is not a finite vector of the right size", data)
-    ax = data.a @ x
-    violation = max(0.0, float((data.lower - ax).max()), float((ax - data.upper).max()))
+    if x.shape != (a.shape[1],) or not math.isfinite(float(x @ x)):
+        raise SolverError("not_finite", "solution is not a finite vector of the right size")
+    ax = a @ x
+    violation = max(0.0, float(np.maximum(lower - ax, ax - upper).max()))
     if violation > tolerance:
-        raise SolverError("residual", f"primal residual {violation:.3g} exceeds tolerance", data)
-    return QPSolution(
-        x=x, iterations=iterations, solve_time_s=solve_time_s, max_violation=violation
-    )
+        raise SolverError("residual", f"primal residual {violation:.3g} exceeds tolerance")
+    return violation
 
 
 class QPSolver(abc.ABC):
@@ -106,12 +108,16 @@ class QPSolver(abc.ABC):
             SolverError: the backend failed or its answer did not pass the checks.
         """
         x, iterations, solve_time_s, infeasible = self._solve(f, lower, upper)
-        data = QPData(self._h, f, self._a, lower, upper)
-        if infeasible:
-            raise InfeasibleError(f"{self.name}: constraints are infeasible", data)
-        if x is None:
-            raise SolverError("failed", f"{self.name}: no solution", data)
-        return check_solution(x, data, self.tolerance * 10.0, iterations, solve_time_s)
+        try:
+            if infeasible:
+                raise InfeasibleError(f"{self.name}: constraints are infeasible")
+            if x is None:
+                raise SolverError("failed", f"{self.name}: no solution")
+            violation = check_solution(x, self._a, lower, upper, self.tolerance * 10.0)
+        except SolverError as err:
+            err.problem = QPData(self._h, f.copy(), self._a, lower.copy(), upper.copy())
+            raise
+        return QPSolution(x, iterations, solve_time_s, violation)
 
     @abc.abstractmethod
     def _solve(
