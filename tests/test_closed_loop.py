@@ -126,7 +126,9 @@ def test_simultaneous_steps_run_relaxed_and_still_reach_the_target() -> None:
     counts = Counter(log.status)
     y = log.outputs()
     peak_deg = float(np.degrees(np.abs(y[:, 3:5]).max()))
-    print(f"simultaneous xyz steps: {counts['relaxed']} relaxed ticks, peak angle {peak_deg:.1f} deg")
+    print(
+        f"simultaneous xyz steps: {counts['relaxed']} relaxed ticks, peak angle {peak_deg:.1f} deg"
+    )
     assert counts["relaxed"] >= 1  # the hard QP did turn infeasible
     assert log.status.index("relaxed") < 20  # within a few ticks of the start
     assert log.time_s[-1] == pytest.approx(40.0 - TS)  # not lost
