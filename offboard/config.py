@@ -201,20 +201,118 @@ class SolverConfig:
 class EmulatorConfig:
     """The MAVLink plant emulator (``offboard-sim``): identity, rates, failsafe, true vehicle.
 
-    Owned by the sim; the daemon never reads it.
+    Owned by the sim; the daemon never reads it. Vectors are NED (world) / FRD (body), as on
+    the wire; the sim converts them to the model frame.
+
+    Attributes:
+        listen_url: ``udpin:HOST:PORT`` to listen on (port 0: ephemeral) or
+            ``udpout:HOST:PORT`` to send to.
+        system_id, component_id: the vehicle's MAVLink ids.
+        telemetry_rate_hz: default ATTITUDE and LOCAL_POSITION_NED rate (real time), Hz.
+        esc_rate_hz: default ESC_STATUS rate (real time), Hz.
+        command_timeout_s: while armed, no valid motor command for this long (sim time)
+            engages the command-loss failsafe, s.
+        clock: ``realtime`` (wall clock) or ``lockstep`` (one state per mpc.period_s, waiting
+            for the command stamped with it).
+        lockstep_timeout_s: lockstep: advance without a command after this long (wall), s.
+        lockstep_resend_s: lockstep: re-send the current state this often while waiting, s.
+        initial: ``hover`` (level at ``initial_altitude_m``, the paper's start) or ``ground``.
+        initial_altitude_m: altitude of the ``hover`` start, m.
+        physics_step_s: real time: plant step (the failsafe stabiliser's period), s.
+        failsafe_descent_m_s: descent speed of the failsafe landing, m/s.
+        max_touchdown_speed_m_s: a touchdown faster than this is reported as a crash, m/s.
+        mass_scale, inertia_scale, thrust_scale, drag_scale: true vehicle / config factors.
+        motor_max_rpm: true per-motor limits (motors 1..4), RPM; ``null`` keeps vehicle's.
+        motor_lag_s: first-order motor time constant, s (0: none).
+        input_delay_s: delay before a command acts, s.
+        wind_ned_m_s: steady wind velocity, NED, m/s.
+        gust_std_m_s: random gust standard deviation per axis, m/s.
+        wind_drag_n_s_m: linear drag coefficient through which wind acts, N s/m.
+        gusts: scheduled pulses, each ``[at_s, duration_s, f_north_n, f_east_n, f_down_n,
+            t_roll_n_m, t_pitch_n_m, t_yaw_n_m]`` (force NED, torque FRD; trailing values may
+            be left out and are 0).
+        noise_position_m, noise_velocity_m_s, noise_angle_deg, noise_rate_deg_s: sensor
+            noise standard deviations on the reported state.
+        seed: seed of the gust and noise generators.
     """
 
     listen_url: str = "udpin:127.0.0.1:14560"
     system_id: int = 1
     component_id: int = 1
     telemetry_rate_hz: float = 50.0
+    esc_rate_hz: float = 10.0
     command_timeout_s: float = 0.5
+    clock: Literal["realtime", "lockstep"] = "realtime"
+    lockstep_timeout_s: float = 1.0
+    lockstep_resend_s: float = 0.25
+    initial: Literal["hover", "ground"] = "hover"
+    initial_altitude_m: float = 10.0
+    physics_step_s: float = 0.01
+    failsafe_descent_m_s: float = 0.7
+    max_touchdown_speed_m_s: float = 1.0
+    mass_scale: float = 1.0
+    inertia_scale: float = 1.0
+    thrust_scale: float = 1.0
+    drag_scale: float = 1.0
+    motor_max_rpm: tuple[float, float, float, float] | None = None
+    motor_lag_s: float = 0.0
+    input_delay_s: float = 0.0
+    wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gust_std_m_s: float = 0.0
+    wind_drag_n_s_m: float = 0.3
+    gusts: tuple[tuple[float, ...], ...] = ()
+    noise_position_m: float = 0.0
+    noise_velocity_m_s: float = 0.0
+    noise_angle_deg: float = 0.0
+    noise_rate_deg_s: float = 0.0
+    seed: int = 0
 
     def __post_init__(self) -> None:
+        _require(
+            self.listen_url.startswith(("udpin:", "udpout:")),
+            "listen_url",
+            "must be udpin:HOST:PORT or udpout:HOST:PORT",
+        )
         _require(1 <= self.system_id <= 255, "system_id", "must be 1..255")
         _require(0 <= self.component_id <= 255, "component_id", "must be 0..255")
-        _require(self.telemetry_rate_hz > 0, "telemetry_rate_hz", "must be positive")
-        _require(self.command_timeout_s > 0, "command_timeout_s", "must be positive")
+        for key in (
+            "telemetry_rate_hz",
+            "esc_rate_hz",
+            "command_timeout_s",
+            "lockstep_timeout_s",
+            "lockstep_resend_s",
+            "physics_step_s",
+            "failsafe_descent_m_s",
+            "max_touchdown_speed_m_s",
+            "mass_scale",
+            "inertia_scale",
+            "thrust_scale",
+            "drag_scale",
+        ):
+            _require(getattr(self, key) > 0, key, "must be positive")
+        _require(self.initial_altitude_m > 0, "initial_altitude_m", "must be positive")
+        for key in (
+            "motor_lag_s",
+            "input_delay_s",
+            "gust_std_m_s",
+            "wind_drag_n_s_m",
+            "noise_position_m",
+            "noise_velocity_m_s",
+            "noise_angle_deg",
+            "noise_rate_deg_s",
+        ):
+            _require(getattr(self, key) >= 0, key, "must be >= 0")
+        _require(
+            self.motor_max_rpm is None or all(v > 0 for v in self.motor_max_rpm),
+            "motor_max_rpm",
+            "every limit must be positive",
+        )
+        for i, gust in enumerate(self.gusts):
+            _require(
+                2 <= len(gust) <= 8 and gust[0] >= 0 and gust[1] > 0,
+                f"gusts[{i}]",
+                "must be [at_s >= 0, duration_s > 0, up to 3 force and 3 torque values]",
+            )
 
 
 @dataclass(frozen=True)
@@ -362,18 +460,64 @@ class StepConfig:
 
 @dataclass(frozen=True)
 class MissionConfig:
-    """The daemon's mission microservice.
+    """The daemon's mission microservice (offboard/mission): transfer, storage and motion.
+
+    The geofence that mission items must respect is ``safety`` (radius and altitude band).
 
     Attributes:
         max_items: largest mission accepted (MAV_MISSION_NO_SPACE beyond).
         storage_path: where the accepted mission is persisted (atomically).
+        item_timeout_s: wait for the next item / request before retrying (QGC's 1.5 s).
+        max_retries: retries of one request before the transfer is cancelled.
+        cruise_speed_m_s: default horizontal speed along waypoint legs, m/s.
+        max_speed_m_s: largest horizontal speed DO_CHANGE_SPEED may set, m/s.
+        climb_speed_m_s, descent_speed_m_s: default vertical speeds, m/s.
+        max_vertical_speed_m_s: largest vertical speed DO_CHANGE_SPEED may set, m/s.
+        horizontal_accel_m_s2: peak horizontal acceleration of a leg, m/s^2 (the +-5 degree
+            tilt band allows about g tan 5 deg = 0.86 m/s^2).
+        vertical_accel_m_s2: peak vertical acceleration of a leg, m/s^2.
+        yaw_rate_deg_s: largest yaw rate of a leg, deg/s.
+        acceptance_radius_m: acceptance radius of items that give 0, m.
+        land_descent_speed_m_s: vertical speed of NAV_LAND, m/s.
+        current_interval_s: period of the MISSION_CURRENT stream, s.
     """
 
     max_items: int = 256
     storage_path: str = "/var/lib/offboard/mission.json"
+    item_timeout_s: float = 1.5
+    max_retries: int = 5
+    cruise_speed_m_s: float = 2.0
+    max_speed_m_s: float = 5.0
+    climb_speed_m_s: float = 1.0
+    descent_speed_m_s: float = 0.7
+    max_vertical_speed_m_s: float = 2.0
+    horizontal_accel_m_s2: float = 0.5
+    vertical_accel_m_s2: float = 0.5
+    yaw_rate_deg_s: float = 30.0
+    acceptance_radius_m: float = 0.5
+    land_descent_speed_m_s: float = 0.5
+    current_interval_s: float = 1.0
 
     def __post_init__(self) -> None:
         _require(self.max_items >= 1, "max_items", "must be >= 1")
+        _require(self.max_retries >= 0, "max_retries", "must be >= 0")
+        for key in (
+            "item_timeout_s",
+            "cruise_speed_m_s",
+            "max_speed_m_s",
+            "climb_speed_m_s",
+            "descent_speed_m_s",
+            "max_vertical_speed_m_s",
+            "horizontal_accel_m_s2",
+            "vertical_accel_m_s2",
+            "yaw_rate_deg_s",
+            "acceptance_radius_m",
+            "land_descent_speed_m_s",
+            "current_interval_s",
+        ):
+            value = getattr(self, key)
+            _require(value > 0 and _finite(value), key, "must be positive and finite")
+        _require(self.cruise_speed_m_s <= self.max_speed_m_s, "cruise_speed_m_s", "> max_speed_m_s")
 
 
 @dataclass(frozen=True)

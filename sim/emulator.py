@@ -1,0 +1,317 @@
+"""The MAVLink vehicle emulator: a thin UDP shell around :class:`sim.vehicle.Vehicle`.
+
+Connection (pymavlink URL syntax):
+
+* ``udpin:HOST:PORT`` listens (port 0 picks a free port, see :attr:`Emulator.port`) and
+  sends to every peer heard from in the last :data:`PEER_TIMEOUT_S` seconds (a daemon
+  connects with ``udpout:HOST:PORT``);
+* ``udpout:HOST:PORT`` sends to that address from an ephemeral port (the peer listens with
+  ``udpin:``) and accepts replies from anyone.
+
+Clocks:
+
+* **Real time**: sim time follows ``time.monotonic``; the plant advances in
+  ``emulator.physics_step_s`` steps; ATTITUDE and LOCAL_POSITION_NED stream at
+  ``telemetry_rate_hz`` (MAV_CMD_SET_MESSAGE_INTERVAL changes it), ESC_STATUS at
+  ``esc_rate_hz``, HEARTBEAT and SYS_STATUS at 1 Hz, all stamped with sim time.
+* **Lockstep**: at sim time t_k the emulator sends ATTITUDE then LOCAL_POSITION_NED, both
+  with ``time_boot_ms = round(t_k * 1000)``, then ESC_STATUS (``time_usec`` = t_k in us);
+  it then waits for a SET_ACTUATOR_CONTROL_TARGET addressed to it whose ``time_usec`` equals
+  ``time_boot_ms * 1000`` (other stamps are stale and ignored). When it arrives, the
+  command (if armed and valid) is applied over [t_k, t_k + Ts], Ts = ``mpc.period_s``; the
+  plant advances and the state at t_k+1 is published. While waiting it re-sends the current
+  state every ``lockstep_resend_s`` of wall time and sends HEARTBEAT / SYS_STATUS at 1 Hz
+  wall. If no matching command comes within ``lockstep_timeout_s`` of wall time it advances
+  one step as if none came (so command loss shows in sim time and the failsafe engages).
+
+No busy waiting: the loop sleeps in ``select`` on the socket and a wake-up socket that
+:meth:`Emulator.stop` writes to (safe from a signal handler or another thread).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import select
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+from offboard.config import Config
+from offboard.errors import LinkError
+from sim.mavcodec import Encoder, decode_datagram
+from sim.scenario import plant_setup
+from sim.vehicle import StepRecord, Vehicle, VehicleSettings
+
+PEER_TIMEOUT_S = 10.0
+"""udpin: a peer not heard from for this long no longer receives telemetry, s."""
+MAX_DATAGRAM = 65535
+MAX_CATCH_UP_S = 0.5
+"""Real time: a stall longer than this is skipped rather than integrated in a burst, s."""
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """A parsed ``udpin:`` / ``udpout:`` URL."""
+
+    mode: Literal["udpin", "udpout"]
+    host: str
+    port: int
+
+    def url(self, port: int | None = None) -> str:
+        """The URL, with ``port`` in place of the configured one if given."""
+        return f"{self.mode}:{self.host}:{self.port if port is None else port}"
+
+
+def parse_endpoint(url: str) -> Endpoint:
+    """Parse ``udpin:HOST:PORT`` or ``udpout:HOST:PORT``.
+
+    Raises:
+        LinkError: another scheme, or a malformed host or port.
+    """
+    scheme, _, rest = url.partition(":")
+    host, _, port_text = rest.rpartition(":")
+    if scheme not in ("udpin", "udpout") or not host or not port_text.isdigit():
+        raise LinkError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {url!r}")
+    port = int(port_text)
+    if port > 65535 or (scheme == "udpout" and port == 0):
+        raise LinkError(f"bad port in {url!r}")
+    mode: Literal["udpin", "udpout"] = "udpin" if scheme == "udpin" else "udpout"
+    return Endpoint(mode=mode, host=host, port=port)
+
+
+class UdpLink:
+    """The emulator's UDP socket and its peers.
+
+    Args:
+        endpoint: where to listen (udpin) or send (udpout).
+        clock: wall clock for peer expiry, s.
+
+    Raises:
+        LinkError: the socket cannot be opened or bound.
+    """
+
+    def __init__(self, endpoint: Endpoint, clock: Callable[[], float] = time.monotonic):
+        self.endpoint = endpoint
+        self._clock = clock
+        self._peers: dict[tuple[str, int], float] = {}
+        self._fixed: tuple[str, int] | None = None
+        self.send_errors = 0
+        try:
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            if endpoint.mode == "udpin":
+                self.sock.bind((endpoint.host, endpoint.port))
+            else:
+                self.sock.bind(("0.0.0.0", 0))
+                self._fixed = (socket.gethostbyname(endpoint.host), endpoint.port)
+            self.sock.setblocking(False)
+        except OSError as err:
+            raise LinkError(f"cannot open {endpoint.url()}: {err.strerror or err}") from err
+
+    @property
+    def port(self) -> int:
+        """The local port actually bound (the ephemeral one for port 0)."""
+        return int(self.sock.getsockname()[1])
+
+    def fileno(self) -> int:
+        """The socket's descriptor, for ``select``."""
+        return self.sock.fileno()
+
+    def receive(self) -> list[bytes]:
+        """Every datagram waiting now (non-blocking); remembers senders as peers."""
+        out: list[bytes] = []
+        while True:
+            try:
+                data, address = self.sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except ConnectionRefusedError:
+                continue  # an ICMP error from an earlier send; the socket stays usable
+            self._peers[(address[0], int(address[1]))] = self._clock()
+            out.append(data)
+
+    def send(self, frame: bytes) -> None:
+        """Send one frame to the fixed destination (udpout) or to every live peer (udpin)."""
+        now = self._clock()
+        targets = [self._fixed] if self._fixed is not None else []
+        targets += [a for a, seen in self._peers.items() if now - seen < PEER_TIMEOUT_S]
+        for address in dict.fromkeys(targets):
+            try:
+                self.sock.sendto(frame, address)
+            except OSError:
+                self.send_errors += 1
+
+    def close(self) -> None:
+        """Close the socket."""
+        self.sock.close()
+
+
+class Emulator:
+    """The vehicle on a UDP socket, in real time or lockstep.
+
+    Args:
+        config: the whole configuration (``emulator``, ``vehicle``, ``mpc.period_s``,
+            ``daemon.motor_channels``).
+        url: override of ``emulator.listen_url``.
+        lockstep: override of ``emulator.clock``.
+        recorder: called with every physics step (the CSV log).
+
+    Raises:
+        LinkError: the URL is malformed or the socket cannot be bound.
+    """
+
+    def __init__(
+        self,
+        config: Config,
+        *,
+        url: str | None = None,
+        lockstep: bool | None = None,
+        recorder: Callable[[StepRecord], None] | None = None,
+    ):
+        self.config = config
+        self.settings = VehicleSettings.from_config(config, lockstep=lockstep)
+        self.vehicle = Vehicle(
+            self.settings, plant_setup(config, config.emulator.physics_step_s), recorder
+        )
+        self.endpoint = parse_endpoint(url or config.emulator.listen_url)
+        self.link = UdpLink(self.endpoint)
+        self.encoder = Encoder(self.settings.system_id, self.settings.component_id)
+        self._stop = threading.Event()
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        self.overruns = 0
+        """Real time: stalls longer than MAX_CATCH_UP_S that were skipped."""
+
+    @property
+    def port(self) -> int:
+        """The local UDP port (the actual one when the URL asked for port 0)."""
+        return self.link.port
+
+    @property
+    def url(self) -> str:
+        """The URL served, with the actual port for ``udpin``."""
+        port = self.port if self.endpoint.mode == "udpin" else None
+        return self.endpoint.url(port)
+
+    def summary(self) -> str:
+        """One line saying what is served."""
+        s, emu = self.settings, self.config.emulator
+        clock = f"lockstep Ts {s.period_us / 1e6:g} s" if s.lockstep else "real time"
+        start = f"hover at {emu.initial_altitude_m:g} m" if emu.initial == "hover" else "ground"
+        return (
+            f"offboard-sim: MAV_TYPE_QUADROTOR sysid {s.system_id} compid {s.component_id} "
+            f"on {self.url} port {self.port}, {clock}, start {start}, "
+            f"command timeout {emu.command_timeout_s:g} s"
+        )
+
+    def stop(self) -> None:
+        """Ask :meth:`run` to return (thread- and signal-handler-safe)."""
+        self._stop.set()
+        with contextlib.suppress(OSError):  # wake-up socket full or closed: the flag will do
+            self._wake_w.send(b"\x00")
+
+    @property
+    def stopping(self) -> bool:
+        """Whether :meth:`stop` was called."""
+        return self._stop.is_set()
+
+    def close(self) -> None:
+        """Release the sockets (after :meth:`run` has returned)."""
+        self.link.close()
+        self._wake_r.close()
+        self._wake_w.close()
+
+    def run(self) -> None:
+        """Serve until :meth:`stop`."""
+        if self.settings.lockstep:
+            self._run_lockstep()
+        else:
+            self._run_realtime()
+
+    # ------------------------------------------------------------------ plumbing
+    def _flush(self) -> None:
+        for message in self.vehicle.drain():
+            self.link.send(self.encoder.encode(message))
+
+    def _wait(self, timeout_s: float) -> bool:
+        """Sleep until a datagram, a stop request or the timeout; True if data is waiting."""
+        link_fd, wake_fd = self.link.fileno(), self._wake_r.fileno()
+        readable, _, _ = select.select([link_fd, wake_fd], [], [], max(0.0, timeout_s))
+        if wake_fd in readable:
+            with contextlib.suppress(BlockingIOError):  # drained already: the flag counts
+                self._wake_r.recv(64)
+        return link_fd in readable
+
+    def _receive(self) -> bool:
+        """Handle every waiting datagram; True if one carried the lockstep command."""
+        matched = False
+        for datagram in self.link.receive():
+            for message in decode_datagram(datagram):
+                matched = self.vehicle.handle(message) or matched
+        self._flush()
+        return matched
+
+    # ------------------------------------------------------------------ clocks
+    def _run_realtime(self) -> None:
+        vehicle = self.vehicle
+        step_us = self.settings.physics_step_us
+        start = time.monotonic()
+        vehicle.periodic(vehicle.time_us)
+        self._flush()
+        while not self.stopping:
+            target_us = int((time.monotonic() - start) * 1e6)
+            if target_us - vehicle.time_us > MAX_CATCH_UP_S * 1e6:
+                self.overruns += 1
+                start += (target_us - vehicle.time_us) * 1e-6
+                target_us = vehicle.time_us
+            while vehicle.time_us + step_us <= target_us:
+                vehicle.step(step_us)
+                vehicle.periodic(vehicle.time_us)
+            self._flush()
+            wake_us = vehicle.time_us + step_us
+            due_us = vehicle.next_due_us()
+            if due_us is not None:
+                wake_us = min(wake_us, due_us)
+            if self._wait(start + wake_us * 1e-6 - time.monotonic()):
+                self._receive()
+
+    def _run_lockstep(self) -> None:
+        vehicle = self.vehicle
+        emu = self.config.emulator
+        wall_start = time.monotonic()
+
+        def wall_us() -> int:
+            return int((time.monotonic() - wall_start) * 1e6)
+
+        while not self.stopping:
+            vehicle.publish_state()
+            vehicle.periodic(wall_us())
+            self._flush()
+            now = time.monotonic()
+            deadline = now + emu.lockstep_timeout_s
+            resend_at = now + emu.lockstep_resend_s
+            matched = False
+            while not matched and not self.stopping:
+                now = time.monotonic()
+                if now >= deadline:
+                    vehicle.lockstep_timeout()
+                    break
+                if now >= resend_at:
+                    vehicle.publish_state()
+                    resend_at = now + emu.lockstep_resend_s
+                vehicle.periodic(wall_us())
+                self._flush()
+                wake = min(deadline, resend_at)
+                due_us = vehicle.next_due_us()
+                if due_us is not None:
+                    wake = min(wake, wall_start + due_us * 1e-6)
+                if self._wait(wake - time.monotonic()):
+                    matched = self._receive()
+            if not self.stopping:
+                vehicle.step(self.settings.period_us)
+
+
+__all__ = ["Emulator", "Endpoint", "UdpLink", "parse_endpoint"]

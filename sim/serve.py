@@ -1,0 +1,182 @@
+"""``offboard-sim serve``: run the emulator until SIGINT or SIGTERM.
+
+Command-line options override the ``emulator`` section of the config file; vectors are NED
+(world) and FRD (body), as on the wire. Prints one summary line on stdout (with the actual
+port, also written to ``--port-file`` if given), logs true state and commands to ``--log``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import signal
+import sys
+import threading
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from offboard.config import Config, load_config
+from offboard.errors import ConfigError, OffboardError
+from sim.csvlog import CsvLog
+from sim.emulator import Emulator
+
+
+def _floats(count: int) -> Any:
+    """An argparse type: ``count`` comma-separated numbers."""
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(f"expected numbers, got {text!r}") from err
+        if len(values) != count:
+            raise argparse.ArgumentTypeError(f"expected {count} values, got {len(values)}")
+        return values
+
+    return parse
+
+
+def _gust(text: str) -> tuple[float, ...]:
+    """``AT_S:DURATION_S[:FN,FE,FD[:TROLL,TPITCH,TYAW]]`` as a config gust row."""
+    parts = text.split(":")
+    if not 2 <= len(parts) <= 4:
+        raise argparse.ArgumentTypeError(f"expected AT_S:DURATION_S[:F,F,F[:T,T,T]], got {text!r}")
+    try:
+        row = [float(parts[0]), float(parts[1])]
+        for vector in parts[2:]:
+            values = [float(v) for v in vector.split(",")]
+            if len(values) != 3:
+                raise argparse.ArgumentTypeError(f"expected 3 values in {vector!r}")
+            row += values
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"bad number in {text!r}") from err
+    return tuple(row)
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``serve`` subcommand."""
+    p = subparsers.add_parser("serve", help="serve the MAVLink vehicle (default)")
+    p.add_argument("--config", type=Path, help="YAML config (default: built-in paper values)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--listen", metavar="URL", help="udpin:HOST:PORT (port 0: any free)")
+    where.add_argument("--connect", metavar="URL", help="udpout:HOST:PORT")
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--lockstep", action="store_true", help="lockstep with the controller")
+    clock.add_argument("--realtime", action="store_true", help="wall-clock time (default)")
+    p.add_argument("--initial", choices=("hover", "ground"), help="start state")
+    p.add_argument("--altitude-m", type=float, help="altitude of the hover start, m")
+    p.add_argument("--motor-max-rpm", type=_floats(4), metavar="R1,R2,R3,R4")
+    p.add_argument("--mass-scale", type=float, help="true mass / config mass")
+    p.add_argument("--inertia-scale", type=float, help="true inertia / config inertia")
+    p.add_argument("--motor-lag-s", type=float, help="motor time constant, s")
+    p.add_argument("--input-delay-s", type=float, help="command delay, s")
+    p.add_argument("--wind", type=_floats(3), metavar="N,E,D", help="steady wind NED, m/s")
+    p.add_argument("--gust-std", type=float, metavar="M_S", help="random gusts std, m/s")
+    p.add_argument(
+        "--gust",
+        type=_gust,
+        action="append",
+        metavar="AT_S:DUR_S[:FN,FE,FD[:TR,TP,TY]]",
+        help="scheduled pulse: force NED (N), torque FRD (N m); repeatable",
+    )
+    p.add_argument("--noise", action="store_true", help="sensor noise 2 cm, 0.2 deg ...")
+    p.add_argument("--seed", type=int, help="seed of gusts and noise")
+    p.add_argument("--command-timeout-s", type=float, help="command-loss failsafe delay, s")
+    p.add_argument("--lockstep-timeout-s", type=float, help="lockstep: advance alone after, s")
+    p.add_argument("--telemetry-rate-hz", type=float, help="ATTITUDE/LOCAL_POSITION_NED rate")
+    p.add_argument("--log", type=Path, help="CSV log of true state and commands")
+    p.add_argument("--port-file", type=Path, help="write the actual UDP port here")
+    p.set_defaults(func=run)
+
+
+def emulator_config(args: argparse.Namespace) -> Config:
+    """The config file with the command-line overrides applied.
+
+    Raises:
+        ConfigError: the file or an override is invalid (naming the key).
+    """
+    config = load_config(args.config)
+    changes: dict[str, Any] = {}
+    if args.listen or args.connect:
+        changes["listen_url"] = args.listen or args.connect
+    if args.lockstep:
+        changes["clock"] = "lockstep"
+    elif args.realtime:
+        changes["clock"] = "realtime"
+    simple = {
+        "initial": "initial",
+        "altitude_m": "initial_altitude_m",
+        "motor_max_rpm": "motor_max_rpm",
+        "mass_scale": "mass_scale",
+        "inertia_scale": "inertia_scale",
+        "motor_lag_s": "motor_lag_s",
+        "input_delay_s": "input_delay_s",
+        "wind": "wind_ned_m_s",
+        "gust_std": "gust_std_m_s",
+        "seed": "seed",
+        "command_timeout_s": "command_timeout_s",
+        "lockstep_timeout_s": "lockstep_timeout_s",
+        "telemetry_rate_hz": "telemetry_rate_hz",
+    }
+    for arg, key in simple.items():
+        value = getattr(args, arg)
+        if value is not None:
+            changes[key] = value
+    if args.gust:
+        changes["gusts"] = tuple(args.gust)
+    if args.noise:
+        changes.update(
+            noise_position_m=0.02,
+            noise_velocity_m_s=0.02,
+            noise_angle_deg=0.2,
+            noise_rate_deg_s=0.5,
+        )
+    try:
+        emulator = dataclasses.replace(config.emulator, **changes)
+    except ConfigError as err:
+        raise ConfigError(str(err).split(": ", 1)[-1], key=f"emulator.{err.key}") from None
+    return config.replace(emulator=emulator)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve until SIGINT / SIGTERM; returns the exit code."""
+    config = emulator_config(args)
+    log = CsvLog(args.log) if args.log else None
+    try:
+        emulator = Emulator(config, recorder=log)
+        try:
+            return _serve(emulator, args.port_file)
+        finally:
+            emulator.close()
+    finally:
+        if log is not None:
+            log.close()
+
+
+def _serve(emulator: Emulator, port_file: Path | None) -> int:
+    if port_file is not None:
+        try:
+            port_file.write_text(f"{emulator.port}\n", encoding="utf-8")
+        except OSError as err:
+            raise OffboardError(f"cannot write {port_file}: {err.strerror}") from err
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        emulator.stop()
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
+    print(emulator.summary(), flush=True)
+    emulator.run()
+    vehicle = emulator.vehicle
+    c = vehicle.counters
+    print(
+        f"offboard-sim: stopped at sim time {vehicle.time_us / 1e6:.2f} s; commands accepted "
+        f"{c.accepted}, refused invalid {c.refused_invalid} / disarmed {c.refused_disarmed} / "
+        f"failsafe {c.refused_failsafe}; not addressed {c.not_addressed}, stale {c.stale}, "
+        f"bad frames {c.bad_frames}",
+        file=sys.stderr,
+        flush=True,
+    )
+    return 0

@@ -1,0 +1,553 @@
+"""The emulated vehicle and its autopilot: pure logic driven by sim time and decoded inputs.
+
+:class:`Vehicle` owns the plant and everything a flight controller would decide: arming,
+validation of motor commands, the command-loss failsafe, telemetry scheduling and the
+events reported as STATUSTEXT. It never touches a socket or a clock: the shell
+(:mod:`sim.emulator`) feeds it :data:`sim.messages.Inbound` values, tells it when to
+advance simulated time, and sends what :meth:`Vehicle.drain` returns.
+
+Rules (see also the README):
+
+* Motor commands (SET_ACTUATOR_CONTROL_TARGET) count only when addressed exactly to the
+  vehicle (target system and component); they are decoded with
+  :func:`offboard.protocol.decode_controls` (actuator 0..1 of the config's motor maximum, or
+  rad/s); an invalid one is refused and counted, never applied; a valid one is applied only
+  while armed and not in failsafe, and then held (zero-order) until the next one.
+* In lockstep, a command counts for the current step only when ``time_usec`` equals
+  ``time_boot_ms * 1000`` of the state just published; other stamps are stale and ignored.
+  In real time, a stamp older than the last accepted one is stale.
+* Failsafe: armed and no valid command for ``command_timeout_s`` of sim time: the internal
+  stabiliser (:mod:`sim.stabiliser`) levels the vehicle and descends at
+  ``failsafe_descent_m_s``; at touchdown it disarms and reports the touchdown speed. The
+  failsafe is latched: motor commands are refused until the vehicle is disarmed and re-armed.
+* A vehicle that starts in the air (the paper's hover at 10 m) is frozen, hovering, until it
+  is first armed: a convenience so that a controller can connect at leisure. On the ground it
+  simply sits.
+* Disarming in flight needs the force value (param2 = 21196); the motors then stop.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from offboard.config import Config
+from offboard.errors import MessageError
+from offboard.frames import mavlink_from_state
+from offboard.model import N_INPUTS, FloatArray, hover_trim
+from offboard.protocol import decode_controls
+from sim.messages import (
+    ARM_FORCE_MAGIC,
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MAV_MODE_FLAG_GUIDED_ENABLED,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+    MAV_RESULT_UNSUPPORTED,
+    MAV_SEVERITY_CRITICAL,
+    MAV_SEVERITY_INFO,
+    MAV_SEVERITY_NOTICE,
+    MAV_SEVERITY_WARNING,
+    MAV_STATE_ACTIVE,
+    MAV_STATE_CRITICAL,
+    MAV_STATE_STANDBY,
+    MSG_ATTITUDE,
+    MSG_ESC_STATUS,
+    MSG_HEARTBEAT,
+    MSG_LOCAL_POSITION_NED,
+    MSG_SYS_STATUS,
+    ActuatorTarget,
+    Attitude,
+    BadFrame,
+    CommandAck,
+    CommandLong,
+    EscStatus,
+    Heartbeat,
+    Inbound,
+    LocalPosition,
+    Outbound,
+    PeerHeartbeat,
+    Source,
+    StatusText,
+    SysStatus,
+)
+from sim.plant import Plant
+from sim.scenario import PlantSetup
+from sim.stabiliser import Stabiliser
+
+CUSTOM_MODE_OFFBOARD = 1
+"""HEARTBEAT.custom_mode while following (or waiting for) offboard motor commands."""
+CUSTOM_MODE_FAILSAFE_LAND = 2
+"""HEARTBEAT.custom_mode while the command-loss failsafe lands the vehicle."""
+
+STATE_MESSAGES = (MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_ESC_STATUS)
+RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+REPEAT_TEXT_US = 1_000_000
+"""A repeated refusal is reported at most once per this much sim time, us."""
+MIN_INTERVAL_US = 1000
+
+
+@dataclass(frozen=True)
+class VehicleSettings:
+    """What the vehicle core needs from the configuration (times in integer microseconds).
+
+    Attributes:
+        system_id, component_id: the vehicle's MAVLink ids.
+        lockstep: lockstep clock (state messages per step, not on a schedule).
+        period_us: lockstep step, the control period Ts, us.
+        physics_step_us: plant step and failsafe stabiliser period, us.
+        command_timeout_us: command-loss failsafe delay, us.
+        telemetry_interval_us: default ATTITUDE / LOCAL_POSITION_NED interval, us.
+        esc_interval_us: default ESC_STATUS interval, us.
+        failsafe_descent_m_s: failsafe descent speed, m/s.
+        max_touchdown_speed_m_s: faster touchdowns are reported as crashes, m/s.
+        motor_channels: controls[] index of motors 1..4.
+        command_max_rad_s: per-motor speed that actuator value 1.0 means (config), rad/s.
+    """
+
+    system_id: int
+    component_id: int
+    lockstep: bool
+    period_us: int
+    physics_step_us: int
+    command_timeout_us: int
+    telemetry_interval_us: int
+    esc_interval_us: int
+    failsafe_descent_m_s: float
+    max_touchdown_speed_m_s: float
+    motor_channels: tuple[int, int, int, int]
+    command_max_rad_s: tuple[float, ...]
+
+    @classmethod
+    def from_config(cls, config: Config, *, lockstep: bool | None = None) -> VehicleSettings:
+        """Settings from a loaded config (``lockstep`` overrides ``emulator.clock``)."""
+        emu = config.emulator
+        return cls(
+            system_id=emu.system_id,
+            component_id=emu.component_id,
+            lockstep=emu.clock == "lockstep" if lockstep is None else lockstep,
+            period_us=round(config.mpc.period_s * 1e6),
+            physics_step_us=round(emu.physics_step_s * 1e6),
+            command_timeout_us=round(emu.command_timeout_s * 1e6),
+            telemetry_interval_us=round(1e6 / emu.telemetry_rate_hz),
+            esc_interval_us=round(1e6 / emu.esc_rate_hz),
+            failsafe_descent_m_s=emu.failsafe_descent_m_s,
+            max_touchdown_speed_m_s=emu.max_touchdown_speed_m_s,
+            motor_channels=config.daemon.motor_channels,
+            command_max_rad_s=config.vehicle.motor_max_rad_s,
+        )
+
+
+@dataclass
+class Counters:
+    """What the vehicle has received and done with it."""
+
+    accepted: int = 0
+    refused_invalid: int = 0
+    refused_disarmed: int = 0
+    refused_failsafe: int = 0
+    not_addressed: int = 0
+    stale: int = 0
+    bad_frames: int = 0
+    lockstep_timeouts: int = 0
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One physics step, for the log: true state after it, what was commanded and spun.
+
+    Attributes:
+        time_s: sim time at the end of the step, s.
+        armed, failsafe: vehicle status during the step.
+        state: true model-frame state.
+        command_rad_s: rotor speeds requested of the plant, rad/s.
+        omega_rad_s: actual rotor speeds (after limits, delay, lag), rad/s.
+    """
+
+    time_s: float
+    armed: bool
+    failsafe: bool
+    state: FloatArray
+    command_rad_s: FloatArray
+    omega_rad_s: FloatArray
+
+
+@dataclass
+class _Schedule:
+    """Periodic messages: interval (us, ``None`` = off) and next due time per message id."""
+
+    interval_us: dict[int, int | None]
+    default_us: dict[int, int | None]
+    next_us: dict[int, int] = field(default_factory=dict)
+
+    def due(self, now_us: int, ids: tuple[int, ...]) -> list[int]:
+        """Ids among ``ids`` due at ``now_us``; their next time moves one interval on."""
+        out = []
+        for msg_id in ids:
+            interval = self.interval_us.get(msg_id)
+            if interval is None:
+                continue
+            next_us = self.next_us.get(msg_id, now_us)
+            if now_us >= next_us:
+                out.append(msg_id)
+                next_us += interval
+                self.next_us[msg_id] = next_us if next_us > now_us else now_us + interval
+        return out
+
+
+class Vehicle:
+    """The emulated quadrotor and its autopilot.
+
+    Args:
+        settings: identity, clock and timing.
+        setup: nominal and true vehicle, plant options, initial state.
+        recorder: called with a :class:`StepRecord` after every physics step (the log).
+    """
+
+    def __init__(
+        self,
+        settings: VehicleSettings,
+        setup: PlantSetup,
+        recorder: Callable[[StepRecord], None] | None = None,
+    ):
+        self.settings = settings
+        self.nominal = setup.nominal
+        self.plant = Plant(setup.true, setup.initial_state, setup.options)
+        self.counters = Counters()
+        self.time_us = 0
+        self.armed = False
+        self.failsafe = False
+        self.frozen = not self.plant.landed
+        """Started in the air and never armed: the plant does not move."""
+        self.touchdown_speeds_m_s: list[float] = []
+        """Vertical speed of every reported touchdown, m/s (> 0 down)."""
+        self.failsafe_touchdown_m_s: float | None = None
+        """Touchdown speed of the last failsafe landing, m/s."""
+        self._recorder = recorder
+        self._stabiliser = Stabiliser(setup.nominal)
+        self._held_rad_s = np.zeros(N_INPUTS)
+        self._last_valid_us = 0
+        self._last_stamp_us = -1
+        self._seen_touchdowns = 0
+        self._peers: set[Source] = set()
+        self._text_times_us: dict[str, int] = {}
+        self._outbox: list[Outbound] = []
+        self._measured: tuple[int, FloatArray] | None = None
+        state_interval = None if settings.lockstep else settings.telemetry_interval_us
+        esc_interval = None if settings.lockstep else settings.esc_interval_us
+        defaults: dict[int, int | None] = {
+            MSG_HEARTBEAT: 1_000_000,
+            MSG_SYS_STATUS: 1_000_000,
+            MSG_ATTITUDE: state_interval,
+            MSG_LOCAL_POSITION_NED: state_interval,
+            MSG_ESC_STATUS: esc_interval,
+        }
+        self._schedule = _Schedule(interval_us=dict(defaults), default_us=defaults)
+        clock = "lockstep" if settings.lockstep else "real time"
+        where = "in the air (frozen until armed)" if self.frozen else "on the ground"
+        self._text(MAV_SEVERITY_INFO, f"emulator up, {clock}, {where}")
+
+    # ------------------------------------------------------------------ time and state
+    @property
+    def time_boot_ms(self) -> int:
+        """Sim time in whole milliseconds (what ATTITUDE / LOCAL_POSITION_NED carry)."""
+        return (self.time_us + 500) // 1000
+
+    @property
+    def expected_stamp_us(self) -> int:
+        """Lockstep: the ``time_usec`` a command for the current state must carry."""
+        return self.time_boot_ms * 1000
+
+    @property
+    def custom_mode(self) -> int:
+        """HEARTBEAT.custom_mode: offboard or failsafe landing."""
+        return CUSTOM_MODE_FAILSAFE_LAND if self.failsafe else CUSTOM_MODE_OFFBOARD
+
+    @property
+    def system_status(self) -> int:
+        """HEARTBEAT.system_status (MAV_STATE)."""
+        if self.failsafe:
+            return MAV_STATE_CRITICAL
+        return MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
+
+    def measured_state(self) -> FloatArray:
+        """The reported (noisy) state, sampled once per sim time instant."""
+        if self._measured is None or self._measured[0] != self.time_us:
+            self._measured = (self.time_us, self.plant.measure())
+        return self._measured[1]
+
+    def drain(self) -> list[Outbound]:
+        """Messages produced since the last call, oldest first."""
+        out, self._outbox = self._outbox, []
+        return out
+
+    # ------------------------------------------------------------------ telemetry
+    def publish_state(self) -> None:
+        """Queue ATTITUDE, LOCAL_POSITION_NED (same time_boot_ms) and ESC_STATUS now."""
+        for msg_id in STATE_MESSAGES:
+            self._outbox.append(self._message(msg_id))
+
+    def periodic(self, now_us: int) -> None:
+        """Queue the scheduled messages due at ``now_us``.
+
+        In real time ``now_us`` is sim time and every message is scheduled; in lockstep it is
+        the wall clock since start and only HEARTBEAT and SYS_STATUS are (state messages are
+        published once per step by :meth:`publish_state`).
+        """
+        for msg_id in self._schedule.due(now_us, self._scheduled_ids()):
+            self._outbox.append(self._message(msg_id))
+
+    def next_due_us(self) -> int | None:
+        """Earliest time a scheduled message is due (``periodic``'s clock), or ``None``."""
+        times = [
+            self._schedule.next_us.get(i, 0)
+            for i in self._scheduled_ids()
+            if self._schedule.interval_us.get(i) is not None
+        ]
+        return min(times) if times else None
+
+    def _scheduled_ids(self) -> tuple[int, ...]:
+        ids = (MSG_HEARTBEAT, MSG_SYS_STATUS)
+        return ids if self.settings.lockstep else ids + STATE_MESSAGES
+
+    def _message(self, msg_id: int) -> Outbound:
+        if msg_id == MSG_HEARTBEAT:
+            return self.heartbeat()
+        if msg_id == MSG_SYS_STATUS:
+            c = self.counters
+            return SysStatus(
+                errors_comm=c.bad_frames,
+                errors_count1=c.refused_invalid,
+                errors_count2=c.refused_disarmed + c.refused_failsafe,
+                errors_count3=c.not_addressed + c.stale,
+                errors_count4=c.lockstep_timeouts,
+            )
+        if msg_id == MSG_ESC_STATUS:
+            omega = np.zeros(N_INPUTS) if self.frozen else self.plant.omega_rad_s
+            rpm = [round(float(w) * RAD_S_TO_RPM) for w in omega]
+            return EscStatus(time_usec=self.time_us, rpm=(rpm[0], rpm[1], rpm[2], rpm[3]))
+        attitude, position = mavlink_from_state(self.measured_state())
+        if msg_id == MSG_ATTITUDE:
+            return Attitude(self.time_boot_ms, attitude)
+        return LocalPosition(self.time_boot_ms, position)
+
+    def heartbeat(self) -> Heartbeat:
+        """The current HEARTBEAT."""
+        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_GUIDED_ENABLED
+        if self.armed:
+            base |= MAV_MODE_FLAG_SAFETY_ARMED
+        return Heartbeat(base, self.custom_mode, self.system_status)
+
+    # ------------------------------------------------------------------ inputs
+    def handle(self, message: Inbound) -> bool:
+        """React to one decoded message.
+
+        Returns:
+            ``True`` when it is a motor command addressed to the vehicle whose stamp matches
+            the current lockstep step (it then counts for the step, applied or not).
+        """
+        if isinstance(message, ActuatorTarget):
+            return self._actuator(message)
+        if isinstance(message, CommandLong):
+            self._command_long(message)
+        elif isinstance(message, BadFrame):
+            self.counters.bad_frames += 1
+            self._repeated("bad", MAV_SEVERITY_WARNING, f"{self.counters.bad_frames} bad frames")
+        elif isinstance(message, PeerHeartbeat) and message.source not in self._peers:
+            self._peers.add(message.source)
+            src = message.source
+            self._text(MAV_SEVERITY_INFO, f"peer {src.system_id}/{src.component_id} seen")
+        return False
+
+    def _addressed(self, target_system: int, target_component: int, exact: bool) -> bool:
+        s = self.settings
+        if exact:
+            return target_system == s.system_id and target_component == s.component_id
+        return target_system in (0, s.system_id) and target_component in (0, s.component_id)
+
+    def _actuator(self, message: ActuatorTarget) -> bool:
+        if not self._addressed(message.target_system, message.target_component, exact=True):
+            self.counters.not_addressed += 1
+            return False
+        if self.settings.lockstep:
+            if message.time_usec != self.expected_stamp_us:
+                self.counters.stale += 1
+                return False
+        elif message.time_usec < self._last_stamp_us:
+            self.counters.stale += 1
+            return False
+        try:
+            command = decode_controls(
+                message.controls,
+                message.group_mlx,
+                self.settings.motor_channels,
+                self.settings.command_max_rad_s,
+                message.time_usec,
+            )
+        except MessageError as err:
+            self.counters.refused_invalid += 1
+            n = self.counters.refused_invalid
+            self._repeated("invalid", MAV_SEVERITY_WARNING, f"cmd refused ({n}): {err}")
+            return True
+        if not self.armed:
+            self.counters.refused_disarmed += 1
+            n = self.counters.refused_disarmed
+            self._repeated("disarmed", MAV_SEVERITY_NOTICE, f"cmd ignored, disarmed ({n})")
+            return True
+        if self.failsafe:
+            self.counters.refused_failsafe += 1
+            n = self.counters.refused_failsafe
+            self._repeated("failsafe", MAV_SEVERITY_WARNING, f"cmd ignored, failsafe ({n})")
+            return True
+        if self.counters.accepted == 0:
+            self._text(MAV_SEVERITY_INFO, "offboard motor commands flowing")
+        self.counters.accepted += 1
+        self._held_rad_s = np.asarray(command.omega_rad_s, dtype=float)
+        self._last_valid_us = self.time_us
+        self._last_stamp_us = message.time_usec
+        return True
+
+    def _command_long(self, message: CommandLong) -> None:
+        if not self._addressed(message.target_system, message.target_component, exact=False):
+            self.counters.not_addressed += 1
+            return
+        if message.command == MAV_CMD_COMPONENT_ARM_DISARM:
+            result = self._arm_disarm(message.params[0], message.params[1])
+        elif message.command == MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._set_interval(message.params[0], message.params[1])
+        else:
+            result = MAV_RESULT_UNSUPPORTED
+            self._text(MAV_SEVERITY_NOTICE, f"command {message.command} unsupported")
+        src = message.source
+        self._outbox.append(CommandAck(message.command, result, src.system_id, src.component_id))
+
+    def _arm_disarm(self, arm: float, force: float) -> int:
+        if arm == 1.0:
+            return self._arm()
+        if arm != 0.0:
+            self._text(MAV_SEVERITY_WARNING, f"arm/disarm: bad param1 {arm}")
+            return MAV_RESULT_DENIED
+        if not self.armed:
+            return MAV_RESULT_ACCEPTED
+        if not (self.plant.landed or self.frozen or force == ARM_FORCE_MAGIC):
+            self._text(MAV_SEVERITY_WARNING, "disarm refused in flight (force 21196)")
+            return MAV_RESULT_DENIED
+        self._disarm("disarmed" if self.plant.landed else "disarmed in flight (forced)")
+        return MAV_RESULT_ACCEPTED
+
+    def _arm(self) -> int:
+        if self.armed:
+            return MAV_RESULT_ACCEPTED
+        if self.failsafe:
+            self._text(MAV_SEVERITY_WARNING, "arm refused: failsafe active")
+            return MAV_RESULT_TEMPORARILY_REJECTED
+        self.armed = True
+        if self.frozen:
+            self.frozen = False
+            self.plant.time_s = self.time_us * 1e-6
+        airborne = not self.plant.landed
+        self._held_rad_s = hover_trim(self.nominal)[1] if airborne else np.zeros(N_INPUTS)
+        self._last_valid_us = self.time_us
+        self._stabiliser.reset()
+        self._text(MAV_SEVERITY_INFO, "armed")
+        return MAV_RESULT_ACCEPTED
+
+    def _disarm(self, reason: str) -> None:
+        self.armed = False
+        self.failsafe = False
+        self._held_rad_s = np.zeros(N_INPUTS)
+        self._text(MAV_SEVERITY_INFO, reason)
+
+    def _set_interval(self, msg_id_param: float, interval_param: float) -> int:
+        msg_id = round(msg_id_param)
+        if msg_id not in self._schedule.default_us or not math.isfinite(interval_param):
+            return MAV_RESULT_UNSUPPORTED if math.isfinite(interval_param) else MAV_RESULT_DENIED
+        interval_us = round(interval_param)
+        if interval_us == -1:
+            self._schedule.interval_us[msg_id] = None
+        elif interval_us == 0:
+            self._schedule.interval_us[msg_id] = self._schedule.default_us[msg_id]
+        elif interval_us >= MIN_INTERVAL_US:
+            self._schedule.interval_us[msg_id] = interval_us
+            self._schedule.next_us.pop(msg_id, None)
+        else:
+            return MAV_RESULT_DENIED
+        self._text(MAV_SEVERITY_INFO, f"msg {msg_id} interval {interval_us} us")
+        return MAV_RESULT_ACCEPTED
+
+    # ------------------------------------------------------------------ dynamics
+    def step(self, duration_us: int) -> None:
+        """Advance sim time by ``duration_us`` in physics steps, flying what is in force."""
+        steps = max(1, round(duration_us / self.settings.physics_step_us))
+        start_us = self.time_us
+        for i in range(steps):
+            end_us = start_us + (duration_us * (i + 1)) // steps
+            self._physics_step(end_us - self.time_us)
+
+    def lockstep_timeout(self) -> None:
+        """Lockstep: no matching command came in time; the step is advanced without one."""
+        self.counters.lockstep_timeouts += 1
+
+    def _physics_step(self, dt_us: int) -> None:
+        dt_s = dt_us * 1e-6
+        s = self.settings
+        lost_us = self.time_us - self._last_valid_us
+        if self.armed and not self.failsafe and lost_us > s.command_timeout_us:
+            self.failsafe = True
+            self._stabiliser.reset()
+            self._text(
+                MAV_SEVERITY_CRITICAL, f"FAILSAFE: no command {lost_us / 1e6:.2f} s, landing"
+            )
+        if not self.armed:
+            command = np.zeros(N_INPUTS)
+        elif self.failsafe:
+            command = self._stabiliser.command(self.plant.state, s.failsafe_descent_m_s, dt_s)
+        else:
+            command = self._held_rad_s
+        if not self.frozen:
+            self.plant.advance(command, dt_s)
+        self.time_us += dt_us
+        self._check_touchdowns()
+        if self._recorder is not None:
+            self._recorder(
+                StepRecord(
+                    time_s=self.time_us * 1e-6,
+                    armed=self.armed,
+                    failsafe=self.failsafe,
+                    state=self.plant.state.copy(),
+                    command_rad_s=np.array(command, dtype=float),
+                    omega_rad_s=self.plant.omega_rad_s.copy(),
+                )
+            )
+
+    def _check_touchdowns(self) -> None:
+        touchdowns = self.plant.touchdowns
+        for touchdown in touchdowns[self._seen_touchdowns :]:
+            speed = touchdown.descent_speed_m_s
+            self.touchdown_speeds_m_s.append(speed)
+            limit = self.settings.max_touchdown_speed_m_s
+            if speed > limit:
+                self._text(MAV_SEVERITY_CRITICAL, f"CRASH: touchdown {speed:.2f} m/s > {limit}")
+            else:
+                self._text(MAV_SEVERITY_INFO, f"touchdown {speed:.2f} m/s")
+            if self.failsafe:
+                self.failsafe_touchdown_m_s = speed
+                self._disarm(f"failsafe landed at {speed:.2f} m/s, disarmed")
+        self._seen_touchdowns = len(touchdowns)
+
+    # ------------------------------------------------------------------ events
+    def _text(self, severity: int, text: str) -> None:
+        self._outbox.append(StatusText(severity, text))
+
+    def _repeated(self, kind: str, severity: int, text: str) -> None:
+        """A STATUSTEXT for a repeating event, at most once per second of sim time."""
+        last = self._text_times_us.get(kind)
+        if last is None or self.time_us - last >= REPEAT_TEXT_US:
+            self._text_times_us[kind] = self.time_us
+            self._text(severity, text)
