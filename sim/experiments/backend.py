@@ -1,0 +1,110 @@
+"""Who flies a :class:`~sim.experiments.flights.FlightSpec`: the swappable flight backend.
+
+:class:`InProcessBackend` runs controller and plant in this process, tick by tick (fast,
+deterministic). A MAVLink backend (emulator + daemon over UDP) implements the same
+:class:`FlightBackend` protocol, so every experiment, metric and figure is the same whichever
+backend flew it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+
+from offboard.control.factory import make_controller
+from offboard.model import FloatArray, VehicleParams
+from offboard.reference import preview
+from sim.experiments.flights import FlightRecord, FlightSpec, is_lost
+from sim.plant import Plant, true_params
+
+
+class FlightBackend(Protocol):
+    """Flies a spec and returns what happened."""
+
+    name: str
+
+    def fly(self, spec: FlightSpec) -> FlightRecord:
+        """Fly ``spec`` to its end (or until the vehicle is lost)."""
+        ...
+
+
+class InProcessBackend:
+    """Controller and RK4 plant in this process; the controller sees ``plant.measure()``.
+
+    Args:
+        clock: monotonic seconds, used only to time the controller's steps.
+    """
+
+    name = "in-process"
+
+    def __init__(self, clock: Callable[[], float] = time.perf_counter):
+        self._clock = clock
+
+    def fly(self, spec: FlightSpec) -> FlightRecord:
+        """Fly ``spec``: each tick the controller gets the measured state and the preview, its
+        command is held for one period Ts (zero-order hold)."""
+        started = self._clock()
+        config = spec.config
+        period = spec.period_s
+        nominal = VehicleParams.from_config(config.vehicle)
+        true = true_params(nominal, spec.scales)
+        hover = np.full(4, nominal.hover_speed_rad_s)
+        plant = Plant(
+            true,
+            np.asarray(spec.initial_state, dtype=float),
+            spec.plant_options,
+            omega_rad_s=hover,
+        )
+        controller = make_controller(config)
+        controller.reset(plant.measure(), hover)
+        ticks = round(spec.duration_s / period)
+        times: list[float] = []
+        states: list[FloatArray] = []
+        refs: list[FloatArray] = []
+        commands: list[FloatArray] = []
+        rotors: list[FloatArray] = []
+        status: list[str] = []
+        solve: list[float] = []
+        step: list[float] = []
+        lost_at: float | None = None
+        for k in range(ticks):
+            t = k * period
+            true_state = plant.state.copy()
+            ref_now = spec.reference.sample(np.array([t]))[0]
+            rotors.append(plant.omega_rad_s.copy())
+            measured = plant.measure()
+            r = preview(spec.reference, t, period, controller.horizon)
+            t0 = self._clock()
+            result = controller.step(measured, r)
+            step.append(self._clock() - t0)
+            times.append(t)
+            states.append(true_state)
+            refs.append(ref_now)
+            commands.append(np.asarray(result.u, dtype=float))
+            status.append(result.status.value)
+            solve.append(result.solve_time_s)
+            if is_lost(true_state, ref_now):
+                lost_at = t
+                break
+            plant.advance(result.u, period)
+        return FlightRecord(
+            spec=spec,
+            backend=self.name,
+            time_s=np.asarray(times),
+            state=np.asarray(states),
+            reference=np.asarray(refs),
+            command_rad_s=np.asarray(commands),
+            rotor_rad_s=np.asarray(rotors),
+            status=tuple(status),
+            solve_time_s=np.asarray(solve),
+            step_time_s=np.asarray(step),
+            lost_at_s=lost_at,
+            u_max_rad_s=true.u_max_rad_s,
+            wall_time_s=self._clock() - started,
+        )
+
+
+__all__ = ["FlightBackend", "InProcessBackend"]

@@ -1,0 +1,432 @@
+"""Each claim of the paper's section 5, set beside our measured number.
+
+A claim function reads the metrics (and, where it needs a time window, the records) of the
+flights its experiment flew and returns :class:`Claim` values whose verdict is computed from
+the numbers: ``reproduced``, ``partly`` or ``differs``. Nothing here is a stored result.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from sim.experiments.flights import FlightRecord
+from sim.experiments.metrics import FlightMetrics
+from sim.experiments.scenarios import HORIZONS_M
+
+REPRODUCED = "reproduced"
+PARTLY = "partly"
+DIFFERS = "differs"
+BAND_TOLERANCE_DEG = 0.05
+"""A measured angle this far beyond the 5 deg band still counts as inside (inter-sample)."""
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper and what we measured.
+
+    Attributes:
+        key: short identifier (``5.2-N20`` ...).
+        section: where the paper says it (section / figure).
+        paper: the paper's claim, in its words or close to them.
+        paper_value: the paper's number or qualitative value.
+        ours: our measured number(s).
+        verdict: ``reproduced``, ``partly`` or ``differs``.
+        note: why we differ, or what the number means.
+    """
+
+    key: str
+    section: str
+    paper: str
+    paper_value: str
+    ours: str
+    verdict: str
+    note: str = ""
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return asdict(self)
+
+
+Metrics = Mapping[str, FlightMetrics]
+Records = Mapping[str, FlightRecord]
+ClaimFunction = Callable[[Metrics, Records], list[Claim]]
+
+
+def _fmt(value: float | None, unit: str = "", digits: int = 2) -> str:
+    if value is None:
+        return "never"
+    return f"{value:.{digits}f}{unit}"
+
+
+def _verdict(ok: bool, partly: bool = False) -> str:
+    if ok:
+        return REPRODUCED
+    return PARTLY if partly else DIFFERS
+
+
+def _settle(m: FlightMetrics, output: str, at_s: float = 0.0) -> float:
+    """Settling time, +inf when the output never settles (so comparisons stay honest)."""
+    value = m.step(output, at_s).settling_time_s
+    return math.inf if value is None or m.lost_at_s is not None else value
+
+
+def horizon_claims(metrics: Metrics, records: Records) -> list[Claim]:
+    """Section 5.2: the N sweep at M = 5 and the M sweep at N = 70."""
+    claims: list[Claim] = []
+    get = {k: metrics.get(f"mpc-x-step-N{k[0]}-M{k[1]}") for k in [(20, 5), (30, 5), (70, 5)]}
+    n20, n30, n70 = get[(20, 5)], get[(30, 5)], get[(70, 5)]
+    n90 = metrics.get("mpc-x-step-N90-M5")
+    if n20 is not None:
+        x = n20.step("x")
+        unstable = n20.lost_at_s is not None
+        claims.append(
+            Claim(
+                "5.2-N20",
+                "5.2",
+                "Setting N = 20 (or smaller) rendered the control loop unstable.",
+                "unstable",
+                f"{'lost at ' + _fmt(n20.lost_at_s, ' s') if unstable else 'stable'}; "
+                f"overshoot {_fmt(x.overshoot_pct, ' %', 1)}, "
+                f"settling {_fmt(x.settling_time_s, ' s', 1)}",
+                _verdict(unstable),
+                ""
+                if unstable
+                else "With the model derived from the dynamics (B differs from "
+                "the printed one, design.md) N = 20 is poorly damped but stable.",
+            )
+        )
+    if n30 is not None and n70 is not None:
+        ov30, ov70 = n30.step("x").overshoot_pct, n70.step("x").overshoot_pct
+        claims.append(
+            Claim(
+                "5.2-N30",
+                "5.2, Fig. 3a",
+                "A small prediction horizon (N = 30) gives a closed-loop response with low "
+                "damping.",
+                "low damping at N = 30 (Fig. 3a)",
+                f"overshoot N=30 {ov30:.1f} % vs N=70 {ov70:.1f} %",
+                _verdict(ov30 > 2.0 * ov70 and ov30 > 10.0),
+            )
+        )
+    if n70 is not None and n90 is not None:
+        a, b = n70.step("x"), n90.step("x")
+        d_ov = abs(a.overshoot_pct - b.overshoot_pct)
+        d_ts = abs(_settle(n70, "x") - _settle(n90, "x"))
+        claims.append(
+            Claim(
+                "5.2-N70-N90",
+                "5.2, Fig. 3a",
+                "The differences between N = 70 and N = 90 are minor.",
+                "minor differences",
+                f"overshoot {a.overshoot_pct:.1f} % vs {b.overshoot_pct:.1f} %, settling "
+                f"{_fmt(a.settling_time_s, ' s', 1)} vs {_fmt(b.settling_time_s, ' s', 1)}",
+                _verdict(d_ov < 5.0 and d_ts < 1.5),
+            )
+        )
+    m_runs = {m: metrics.get(f"mpc-x-step-N70-M{m}") for m in HORIZONS_M}
+    if all(v is not None for v in m_runs.values()):
+        scores = {
+            m: (_settle(v, "x"), v.step("x").overshoot_pct)
+            for m, v in m_runs.items()
+            if v is not None
+        }
+        best = min(scores, key=lambda m: scores[m])
+        ours = ", ".join(
+            f"M={m}: settling {_fmt(s, ' s', 1)}, overshoot {o:.1f} %"
+            for m, (s, o) in scores.items()
+        )
+        claims.append(
+            Claim(
+                "5.2-M",
+                "5.2, Fig. 3b",
+                "With N = 70, the best result is obtained with M = 5 (of 3, 5, 10).",
+                "M = 5 best",
+                f"{ours}; best (shortest settling): M={best}",
+                _verdict(best == 5),
+                ""
+                if best == 5
+                else "The paper judges 'best' from the plot; we rank by 2 % "
+                "settling time, then overshoot.",
+            )
+        )
+    return claims
+
+
+def _peak_tilt_before(record: FlightRecord, until_s: float) -> float:
+    sel = record.time_s < until_s
+    y = record.outputs[sel]
+    return float(np.degrees(np.max(np.abs(y[:, 3:5])))) if len(y) else 0.0
+
+
+def constraint_claims(metrics: Metrics, records: Records) -> list[Claim]:
+    """Section 5.3: with and without the +-5 deg roll and pitch bands."""
+    con = metrics.get("mpc-5.3-constrained")
+    unc = metrics.get("mpc-5.3-unconstrained")
+    claims: list[Claim] = []
+    if unc is not None:
+        lost = unc.lost_at_s
+        claims.append(
+            Claim(
+                "5.3-unconstrained",
+                "5.3, Fig. 4",
+                "Without output constraints the loop is stable for the first 40 s, then the "
+                "simultaneous change of all three references at t = 40 s makes it unstable.",
+                "unstable at about t = 40 s",
+                f"lost at {_fmt(lost, ' s', 1)}" if lost is not None else "not lost",
+                _verdict(lost is not None and 35.0 <= lost <= 50.0, partly=lost is not None),
+                "The preview sees the 40 s change N Ts = 3.5 s early, so the manoeuvre (and "
+                "the loss) starts before 40 s.",
+            )
+        )
+        rec = records.get("mpc-5.3-unconstrained")
+        if rec is not None:
+            tilt = _peak_tilt_before(rec, 36.0)
+            claims.append(
+                Claim(
+                    "5.3-unconstrained-angles",
+                    "5.3, Fig. 4",
+                    "Before t = 40 s the unconstrained roll and pitch reach large amplitudes "
+                    "(close to 60 and -60 deg), but not simultaneously.",
+                    "about +-60 deg",
+                    f"peak |roll|, |pitch| before 36 s: {tilt:.1f} deg",
+                    _verdict(40.0 <= tilt <= 80.0, partly=tilt > 15.0),
+                )
+            )
+    if con is not None:
+        inside = con.band_violation_deg <= BAND_TOLERANCE_DEG
+        claims.append(
+            Claim(
+                "5.3-constrained",
+                "5.3, Fig. 4",
+                "With the +-5 deg bounds the loop is stable and roll and pitch stay in the band.",
+                "stable, inside +-5 deg",
+                f"{'lost' if con.lost_at_s is not None else 'stable'}; peak roll "
+                f"{con.peak_roll_deg:.2f} deg, pitch {con.peak_pitch_deg:.2f} deg; "
+                f"statuses {con.status_counts}",
+                _verdict(con.lost_at_s is None and inside),
+            )
+        )
+    if con is not None and unc is not None:
+        # Settling of the first step only: a loss after 36 s does not undo it.
+        raw = (con.step("x", 5.0).settling_time_s, unc.step("x", 5.0).settling_time_s)
+        t_con, t_unc = (math.inf if v is None else v for v in raw)
+        claims.append(
+            Claim(
+                "5.3-slower",
+                "5.3, Fig. 4",
+                "The price paid for stability is a slower response.",
+                "constrained slower",
+                f"x step at 5 s settles in {_fmt(t_con, ' s', 1)} (constrained) vs "
+                f"{_fmt(t_unc, ' s', 1)} (unconstrained)",
+                _verdict(t_con > t_unc),
+            )
+        )
+    return claims
+
+
+def helix_claims(metrics: Metrics, records: Records) -> list[Claim]:
+    """Section 5.3, Fig. 5: the helix."""
+    m = metrics.get("mpc-helix")
+    if m is None:
+        return []
+    rec = records.get("mpc-helix")
+    yaw_deg = float(np.degrees(np.max(np.abs(rec.outputs[:, 5])))) if rec is not None else 0.0
+    ok = m.lost_at_s is None and m.tracking_rms_m < 0.05 and m.band_violation_deg < 0.05
+    return [
+        Claim(
+            "5.3-helix",
+            "5.3, Fig. 5",
+            "The MPC follows the helix offset-free without violating the angle bounds, and "
+            "takes yaw to zero.",
+            "tracks well (no number given)",
+            f"RMS 3-D error after 10 s {m.tracking_rms_m * 1e3:.3f} mm; peak roll "
+            f"{m.peak_roll_deg:.2f} deg, pitch {m.peak_pitch_deg:.2f} deg; peak |yaw| "
+            f"{yaw_deg:.3f} deg",
+            _verdict(ok),
+        )
+    ]
+
+
+def pid_claims(metrics: Metrics, records: Records) -> list[Claim]:
+    """Section 5.4, Fig. 6: MPC against the PID stabiliser on the 10 m z step."""
+    mpc, pid = metrics.get("mpc-z-step"), metrics.get("pid-z-step")
+    if mpc is None or pid is None:
+        return []
+    drift_pid = math.hypot(*pid.final_position_error_m[0:2])
+    drift_mpc = math.hypot(*mpc.final_position_error_m[0:2])
+    zm, zp = mpc.step("z"), pid.step("z")
+    sse = {
+        out: (mpc.step(out).steady_state_error, pid.step(out).steady_state_error)
+        for out in ("z", "roll", "pitch", "yaw")
+    }
+    rise_ok = zm.rise_time_s is not None and (
+        zp.rise_time_s is None or zm.rise_time_s < zp.rise_time_s
+    )
+    roll_m, roll_p = _settle(mpc, "roll"), _settle(pid, "roll")
+    return [
+        Claim(
+            "5.4-xy-drift",
+            "5.4, Fig. 6",
+            "PID control could not keep the helicopter stationary in the xy plane; the MPC does.",
+            "PID drifts, MPC holds x, y",
+            f"horizontal offset after 30 s: PID {drift_pid:.2f} m, MPC {drift_mpc * 1e3:.2f} mm",
+            _verdict(drift_pid > 0.5 and drift_mpc < 0.05),
+        ),
+        Claim(
+            "5.4-z-rise",
+            "5.4, Fig. 6",
+            "In elevation (z) the MPC has a lower response time than the PID and almost the "
+            "same overshoot.",
+            "MPC faster in z, similar overshoot",
+            f"rise time MPC {_fmt(zm.rise_time_s, ' s')} vs PID {_fmt(zp.rise_time_s, ' s')}; "
+            f"overshoot {zm.overshoot_pct:.1f} % vs {zp.overshoot_pct:.1f} %",
+            _verdict(rise_ok and abs(zm.overshoot_pct - zp.overshoot_pct) < 5.0, rise_ok),
+            "PID tuned to about the same peak rotor speed as the MPC on this step "
+            "(offboard/control/pid.py); a stiffer PID would rise faster.",
+        ),
+        Claim(
+            "5.4-sse",
+            "5.4, Fig. 6",
+            "The MPC has null steady-state error; the PID a small error in z, roll, pitch and yaw.",
+            "MPC 0, PID small",
+            "; ".join(
+                f"{out} MPC {a:.2g} vs PID {b:.2g} {'m' if out == 'z' else 'deg'}"
+                for out, (a, b) in sse.items()
+            ),
+            _verdict(
+                sse["z"][0] < 1e-3 and all(b > a for a, b in sse.values()),
+                sse["z"][0] < 1e-3,
+            ),
+            "Our PID has integral action with conditional integration, so its errors decay "
+            "too (slowly).",
+        ),
+        Claim(
+            "5.4-stabilisation",
+            "5.4, Fig. 6",
+            "Both stabilise the vehicle, but the MPC is slower and less damped (roll, pitch).",
+            "MPC slower, less damped",
+            f"roll settles in {_fmt(roll_m, ' s')} (MPC) vs {_fmt(roll_p, ' s')} (PID)",
+            _verdict(
+                mpc.lost_at_s is None and pid.lost_at_s is None and roll_m > roll_p,
+                mpc.lost_at_s is None and pid.lost_at_s is None,
+            ),
+        ),
+    ]
+
+
+def backstepping_claims(metrics: Metrics, records: Records) -> list[Claim]:
+    """Section 5.5, Figs. 7-8: MPC against backstepping on the x, y, z step."""
+    mpc, bs = metrics.get("mpc-xyz-step"), metrics.get("backstepping-xyz-step")
+    if mpc is None or bs is None:
+        return []
+    axes = ("x", "y", "z")
+    faster = [_settle(bs, a) < _settle(mpc, a) for a in axes]
+    settle = ", ".join(
+        f"{a} {_fmt(bs.step(a).settling_time_s, ' s', 1)} vs "
+        f"{_fmt(mpc.step(a).settling_time_s, ' s', 1)}"
+        for a in axes
+    )
+    overshoot = ", ".join(
+        f"{a} {bs.step(a).overshoot_pct:.1f} % vs {mpc.step(a).overshoot_pct:.1f} %" for a in axes
+    )
+    peak_more = bs.motor_rate_peak_rad_s2 > mpc.motor_rate_peak_rad_s2
+    rms_more = bs.motor_rate_rms_rad_s2 > mpc.motor_rate_rms_rad_s2
+    tilt_bs = max(bs.peak_roll_deg, bs.peak_pitch_deg)
+    tilt_mpc = max(mpc.peak_roll_deg, mpc.peak_pitch_deg)
+    relaxed = mpc.status_counts.get("relaxed", 0)
+    return [
+        Claim(
+            "5.5-settling",
+            "5.5, Fig. 7",
+            "The backstepping controller (BC) brings x, y and z to rest faster than the MPC, "
+            "with almost the same overshoot.",
+            "BC faster, similar overshoot",
+            f"2 % settling BC vs MPC: {settle}; overshoot {overshoot}",
+            _verdict(all(faster), any(faster)),
+        ),
+        Claim(
+            "5.5-motor-stress",
+            "5.5, Fig. 8",
+            "The BC's performance is achieved by greater stress on the actuators (fast "
+            "varying rotor speeds).",
+            "BC higher motor-rate",
+            f"motor-speed rate peak BC {bs.motor_rate_peak_rad_s2:.0f} vs MPC "
+            f"{mpc.motor_rate_peak_rad_s2:.0f} rad/s^2, RMS {bs.motor_rate_rms_rad_s2:.0f} vs "
+            f"{mpc.motor_rate_rms_rad_s2:.0f} rad/s^2",
+            _verdict(peak_more and rms_more, peak_more or rms_more),
+            ""
+            if peak_more and rms_more
+            else "Our MPC rides the 5 deg bands at the start of "
+            f"this manoeuvre ({relaxed} relaxed ticks) with near bang-bang rotor commands; "
+            "the BC here has a tilt clip and a vertical-acceleration clip and stays smooth.",
+        ),
+        Claim(
+            "5.5-steep",
+            "5.5, Fig. 7",
+            "The BC takes the quadrotor to very steep orientations.",
+            "BC steeper",
+            f"peak tilt BC {tilt_bs:.1f} deg vs MPC {tilt_mpc:.1f} deg",
+            _verdict(tilt_bs > tilt_mpc),
+        ),
+    ]
+
+
+def asymmetric_claims(metrics: Metrics, records: Records) -> list[Claim]:
+    """Fig. 9: motor 3 limited to 2700 RPM."""
+    mpc = metrics.get("mpc-xyz-step-m3-2700rpm")
+    bs = metrics.get("backstepping-xyz-step-m3-2700rpm")
+    claims: list[Claim] = []
+    limit = 2700.0 * 2.0 * math.pi / 60.0
+    if mpc is not None:
+        settled = all(math.isfinite(_settle(mpc, a)) for a in ("x", "y", "z"))
+        within = mpc.motor_max_rad_s[2] <= limit + 1e-6
+        claims.append(
+            Claim(
+                "fig9-mpc",
+                "5.5, Fig. 9",
+                "With motor 3 limited to 2700 RPM the MPC, which knows the limit, circumvents "
+                "it and still reaches the target.",
+                "converges",
+                f"{'lost' if mpc.lost_at_s is not None else 'converges'}; settling x, y, z "
+                + ", ".join(_fmt(mpc.step(a).settling_time_s, " s", 1) for a in ("x", "y", "z"))
+                + f"; motor 3 peak {mpc.motor_max_rad_s[2] * 60 / (2 * math.pi):.0f} RPM",
+                _verdict(mpc.lost_at_s is None and settled and within),
+            )
+        )
+    if bs is not None:
+        failed = bs.lost_at_s is not None or not all(
+            math.isfinite(_settle(bs, a)) for a in ("x", "y", "z")
+        )
+        claims.append(
+            Claim(
+                "fig9-bc",
+                "5.5, Fig. 9",
+                "The BC is unable to recover from the saturation of motor 3.",
+                "BC fails",
+                f"lost at {_fmt(bs.lost_at_s, ' s')}"
+                if bs.lost_at_s is not None
+                else "BC " + ("does not settle" if failed else "converges"),
+                _verdict(failed),
+            )
+        )
+    return claims
+
+
+__all__ = [
+    "DIFFERS",
+    "PARTLY",
+    "REPRODUCED",
+    "Claim",
+    "ClaimFunction",
+    "asymmetric_claims",
+    "backstepping_claims",
+    "constraint_claims",
+    "helix_claims",
+    "horizon_claims",
+    "pid_claims",
+]

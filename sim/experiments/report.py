@@ -1,0 +1,208 @@
+"""The markdown report and the metrics document of an experiment run.
+
+The report sets each claim of the paper beside our measured number with a computed verdict,
+then gives per-experiment metric tables, the robustness table and the figures.
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+from typing import TYPE_CHECKING, Any
+
+from sim.experiments.claims import DIFFERS, PARTLY, REPRODUCED
+from sim.experiments.metrics import FlightMetrics
+from sim.experiments.scenarios import CONTROLLER_LABELS, ROBUSTNESS_CASES
+
+if TYPE_CHECKING:
+    from sim.experiments.runner import ExperimentResult
+
+ROBUSTNESS_CONTROLLERS = ("mpc", "pid", "backstepping")
+VERDICT_MARK = {REPRODUCED: "reproduced", PARTLY: "partly", DIFFERS: "**differs**"}
+FIGURE_CAPTIONS = {
+    "fig3_horizons": "Fig. 3: 10 m x step, (a) N sweep at M = 5, (b) M sweep at N = 70",
+    "fig4_constraints": "Fig. 4: section 5.3 schedule with and without the +-5 deg bands",
+    "fig5_helix": "Fig. 5: the helix in 3-D",
+    "fig6_pid": "Fig. 6: MPC and PID, 10 m z step from roll = pitch = -4 deg, yaw = 10 deg",
+    "fig7_backstepping": "Fig. 7: MPC and backstepping, 10 m x, y, z steps",
+    "fig8_motors": "Fig. 8: rotor speeds of MPC and backstepping",
+    "fig9_asymmetric": "Fig. 9: motor 3 limited to 2700 RPM",
+    "robustness": "Robustness: helix RMS error and peak tilt per case",
+}
+
+
+def robustness_rows(metrics: dict[str, FlightMetrics]) -> list[dict[str, Any]]:
+    """One row per (case, controller) that was flown: RMS, z RMS, peak tilt, lost."""
+    rows = []
+    for case, description in ROBUSTNESS_CASES:
+        for kind in ROBUSTNESS_CONTROLLERS:
+            m = metrics.get(f"robust-{kind}-{case}")
+            if m is None:
+                continue
+            rows.append(
+                {
+                    "case": case,
+                    "description": description,
+                    "controller": kind,
+                    "helix_rms_m": m.tracking_rms_m,
+                    "z_rms_m": m.z_rms_m,
+                    "peak_tilt_deg": max(m.peak_roll_deg, m.peak_pitch_deg),
+                    "lost_at_s": m.lost_at_s,
+                    "status_counts": m.status_counts,
+                }
+            )
+    return rows
+
+
+def metrics_document(result: ExperimentResult) -> dict[str, Any]:
+    """The JSON document: run info, per-flight metrics, claims, robustness table."""
+    return {
+        "experiment": result.name,
+        "experiments": list(result.experiments),
+        "backend": result.backend,
+        "wall_time_s": result.wall_time_s,
+        "python": platform.python_version(),
+        "flights": {key: m.to_json() for key, m in result.metrics.items()},
+        "claims": [c.to_json() for c in result.claims],
+        "robustness": robustness_rows(result.metrics),
+    }
+
+
+def _cell(value: float | None, digits: int = 2) -> str:
+    if value is None:
+        return "-"
+    if math.isinf(value):
+        return "inf"
+    return f"{value:.{digits}f}"
+
+
+def _md_escape(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def claims_table(result: ExperimentResult) -> list[str]:
+    """The claims as a markdown table."""
+    lines = [
+        "| # | Where | The paper says | Paper | Ours | Verdict |",
+        "|---|---|---|---|---|---|",
+    ]
+    for i, c in enumerate(result.claims, start=1):
+        lines.append(
+            f"| {i} | {c.section} | {_md_escape(c.paper)} | {_md_escape(c.paper_value)} | "
+            f"{_md_escape(c.ours)} | {VERDICT_MARK.get(c.verdict, c.verdict)} |"
+        )
+    notes = [(i, c) for i, c in enumerate(result.claims, start=1) if c.note]
+    if notes:
+        lines.append("")
+        lines.extend(f"- ({i}) {c.note}" for i, c in notes)
+    return lines
+
+
+def flights_table(metrics: list[FlightMetrics]) -> list[str]:
+    """Step metrics (one row per flight and axis) and flight-level metrics."""
+    lines = [
+        "| Flight | Axis | Rise (s) | Settling (s) | Overshoot (%) | SS error (m/deg) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for m in metrics:
+        for s in m.steps:
+            lines.append(
+                f"| {m.label} | {s.output} @ {s.at_s:g} s | {_cell(s.rise_time_s)} | "
+                f"{_cell(s.settling_time_s)} | {_cell(s.overshoot_pct, 1)} | "
+                f"{s.steady_state_error:.3g} |"
+            )
+    lines += [
+        "",
+        "| Flight | Lost at (s) | Peak roll / pitch (deg) | Band excess (deg) | "
+        "Motor max (rad/s) | Motor-rate peak / RMS (rad/s^2) | Statuses | "
+        "Solve p50 / p99 (ms) | Step p50 / p99 (ms) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m in metrics:
+        statuses = ", ".join(f"{k} {v}" for k, v in m.status_counts.items())
+        lines.append(
+            f"| {m.label} | {_cell(m.lost_at_s)} | {m.peak_roll_deg:.1f} / "
+            f"{m.peak_pitch_deg:.1f} | {m.band_violation_deg:.2f} | "
+            f"{max(m.motor_max_rad_s):.0f} | {m.motor_rate_peak_rad_s2:.0f} / "
+            f"{m.motor_rate_rms_rad_s2:.0f} | {statuses} | {m.solve_time_p50_ms:.3f} / "
+            f"{m.solve_time_p99_ms:.3f} | {m.step_time_p50_ms:.3f} / {m.step_time_p99_ms:.3f} |"
+        )
+    return lines
+
+
+def robustness_table(metrics: dict[str, FlightMetrics]) -> list[str]:
+    """Helix RMS (3-D and z) and peak tilt per case and controller."""
+    rows = robustness_rows(metrics)
+    if not rows:
+        return []
+    header = "| Case | " + " | ".join(
+        f"{CONTROLLER_LABELS[k]} RMS 3-D / z (m), peak tilt (deg)" for k in ROBUSTNESS_CONTROLLERS
+    )
+    lines = [header + " |", "|---|" + "---|" * len(ROBUSTNESS_CONTROLLERS)]
+    for case, description in ROBUSTNESS_CASES:
+        cells = []
+        for kind in ROBUSTNESS_CONTROLLERS:
+            row = next((r for r in rows if r["case"] == case and r["controller"] == kind), None)
+            if row is None:
+                cells.append("-")
+                continue
+            lost = f", LOST at {row['lost_at_s']:.1f} s" if row["lost_at_s"] is not None else ""
+            cells.append(
+                f"{row['helix_rms_m']:.4f} / {row['z_rms_m']:.4f}, {row['peak_tilt_deg']:.1f}{lost}"
+            )
+        lines.append(f"| {case} ({description}) | " + " | ".join(cells) + " |")
+    return lines
+
+
+def markdown(result: ExperimentResult, figure_note: str) -> str:
+    """The whole report."""
+    from sim.experiments.runner import EXPERIMENTS
+
+    verdicts = [c.verdict for c in result.claims]
+    lines = [
+        f"# Reproducing the paper's section 5: `{result.name}`",
+        "",
+        f"Backend: {result.backend}. Experiments: {', '.join(result.experiments)}. "
+        f"Flights: {len(result.metrics)}. Wall time: {result.wall_time_s:.1f} s.",
+        "",
+        "Our plant is the RK4 model of design.md at Ts/10 with the paper's Fig. 1 parameters; "
+        "the MPC predicts with the model linearised from those dynamics (its B differs from "
+        "the paper's printed B, which no choice of the Fig. 1 parameters reproduces), so "
+        "numbers are expected to differ from the paper's figures in detail.",
+        "",
+    ]
+    if result.claims:
+        lines += [
+            "## The paper's claims beside our numbers",
+            "",
+            f"{verdicts.count(REPRODUCED)} reproduced, {verdicts.count(PARTLY)} partly, "
+            f"{verdicts.count(DIFFERS)} differ.",
+            "",
+            *claims_table(result),
+            "",
+        ]
+    for name in result.experiments:
+        experiment = EXPERIMENTS[name]
+        lines += [f"## {name}: {experiment.title}", ""]
+        if name == "robustness":
+            lines += [
+                "Helix of section 5.1 for 40 s, RMS over t >= 10 s. The PID does not "
+                "control x and y (by design), so its 3-D RMS is its drift; its z RMS is "
+                "the comparable number.",
+                "",
+                *robustness_table(result.metrics),
+                "",
+            ]
+        else:
+            keys = result.flight_keys.get(name, ())
+            lines += [*flights_table([result.metrics[k] for k in keys]), ""]
+        for figure in experiment.figures:
+            path = f"{figure}.png"
+            if any(f.name == path for f in result.files):
+                lines += [f"![{FIGURE_CAPTIONS.get(figure, figure)}]({path})", ""]
+    if figure_note:
+        lines += [f"_Figures: {figure_note}_", ""]
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["markdown", "metrics_document", "robustness_rows", "robustness_table"]

@@ -1,0 +1,219 @@
+"""Section 5 reproduced: one test per claim of the paper, with numbers, plus the runner.
+
+The whole ``paper`` experiment is flown once (module fixture, in-process, no figures) and
+every test reads its metrics; figures and the CLI are exercised on the small ``helix``
+experiment.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.experiments.claims import DIFFERS, REPRODUCED
+from sim.experiments.cli import main
+from sim.experiments.flights import StepAxis
+from sim.experiments.metrics import FlightMetrics, step_metrics
+from sim.experiments.runner import ExperimentResult, UnknownExperimentError, run_experiment
+from sim.experiments.scenarios import ROBUSTNESS_CASES
+
+RPM_2700_RAD_S = 2700.0 * 2.0 * math.pi / 60.0
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory: pytest.TempPathFactory) -> ExperimentResult:
+    out = tmp_path_factory.mktemp("paper")
+    return run_experiment("paper", out, progress=lambda _line: None, plots=False)
+
+
+def _m(paper: ExperimentResult, key: str) -> FlightMetrics:
+    return paper.metrics[key]
+
+
+def _claim_verdict(paper: ExperimentResult, key: str) -> str:
+    return next(c.verdict for c in paper.claims if c.key == key)
+
+
+# --- 5.2: horizons ---------------------------------------------------------------------------
+
+
+def test_n30_overshoots_more_than_n70_and_n70_is_close_to_n90(paper: ExperimentResult) -> None:
+    ov = {n: _m(paper, f"mpc-x-step-N{n}-M5").step("x").overshoot_pct for n in (30, 70, 90)}
+    assert ov[30] > 20.0
+    assert ov[30] > 3.0 * ov[70]
+    assert abs(ov[70] - ov[90]) < 3.0
+    settle = {n: _m(paper, f"mpc-x-step-N{n}-M5").step("x").settling_time_s for n in (70, 90)}
+    assert settle[70] is not None
+    assert settle[90] is not None
+    assert abs(settle[70] - settle[90]) < 1.0
+
+
+def test_n20_is_stable_but_least_damped_unlike_the_paper(paper: ExperimentResult) -> None:
+    n20, n30 = _m(paper, "mpc-x-step-N20-M5"), _m(paper, "mpc-x-step-N30-M5")
+    assert n20.lost_at_s is None
+    assert n20.step("x").overshoot_pct > n30.step("x").overshoot_pct
+    assert _claim_verdict(paper, "5.2-N20") == DIFFERS
+
+
+# --- 5.3: constraints and helix --------------------------------------------------------------
+
+
+def test_unconstrained_is_lost_near_40_s_constrained_stays_in_band(
+    paper: ExperimentResult,
+) -> None:
+    unc, con = _m(paper, "mpc-5.3-unconstrained"), _m(paper, "mpc-5.3-constrained")
+    assert unc.lost_at_s is not None
+    assert 36.0 <= unc.lost_at_s <= 45.0
+    assert con.lost_at_s is None
+    assert con.band_violation_deg < 0.05
+    assert max(con.peak_roll_deg, con.peak_pitch_deg) > 4.9  # it does use the band
+    for axis in ("x", "y", "z"):
+        final = con.step(axis, 40.0)
+        assert final.settling_time_s is not None
+        assert final.steady_state_error < 1e-3
+
+
+def test_helix_is_tracked_to_well_under_a_millimetre_inside_the_band(
+    paper: ExperimentResult,
+) -> None:
+    helix = _m(paper, "mpc-helix")
+    assert helix.lost_at_s is None
+    assert helix.tracking_rms_m < 1e-3
+    assert helix.band_violation_deg < 0.05
+    assert helix.status_counts == {"optimal": 1200}
+
+
+# --- 5.4: PID ----------------------------------------------------------------------------------
+
+
+def test_pid_lets_x_y_drift_while_the_mpc_holds_them(paper: ExperimentResult) -> None:
+    pid, mpc = _m(paper, "pid-z-step"), _m(paper, "mpc-z-step")
+    assert math.hypot(*pid.final_position_error_m[:2]) > 1.0
+    assert math.hypot(*mpc.final_position_error_m[:2]) < 0.01
+    assert abs(pid.final_position_error_m[2]) < 0.05  # but it does hold z
+
+
+def test_mpc_rises_faster_than_pid_in_z_with_similar_overshoot(paper: ExperimentResult) -> None:
+    mpc, pid = _m(paper, "mpc-z-step").step("z"), _m(paper, "pid-z-step").step("z")
+    assert mpc.rise_time_s is not None
+    assert pid.rise_time_s is not None
+    assert mpc.rise_time_s < pid.rise_time_s
+    assert abs(mpc.overshoot_pct - pid.overshoot_pct) < 5.0
+
+
+# --- 5.5: backstepping and motors -------------------------------------------------------------
+
+
+def test_backstepping_settles_faster_than_mpc(paper: ExperimentResult) -> None:
+    bs, mpc = _m(paper, "backstepping-xyz-step"), _m(paper, "mpc-xyz-step")
+    for axis in ("x", "y"):
+        t_bs, t_mpc = bs.step(axis).settling_time_s, mpc.step(axis).settling_time_s
+        assert t_bs is not None
+        assert t_mpc is not None
+        assert t_bs < t_mpc
+    assert max(bs.peak_roll_deg, bs.peak_pitch_deg) > max(mpc.peak_roll_deg, mpc.peak_pitch_deg)
+
+
+def test_motor_rate_peak_is_higher_for_the_mpc_here_unlike_fig8(paper: ExperimentResult) -> None:
+    """The paper: BC stresses the motors more. Ours: the MPC's first ticks are near bang-bang
+    (it rides the 5 deg band, relaxed QP ticks), so its rate peak and RMS are the larger."""
+    bs, mpc = _m(paper, "backstepping-xyz-step"), _m(paper, "mpc-xyz-step")
+    assert mpc.motor_rate_peak_rad_s2 > bs.motor_rate_peak_rad_s2
+    assert mpc.status_counts.get("relaxed", 0) > 0
+    assert _claim_verdict(paper, "5.5-motor-stress") == DIFFERS
+
+
+def test_motor_3_at_2700_rpm_mpc_converges_within_limit_backstepping_is_lost(
+    paper: ExperimentResult,
+) -> None:
+    mpc = _m(paper, "mpc-xyz-step-m3-2700rpm")
+    assert mpc.lost_at_s is None
+    assert mpc.motor_max_rad_s[2] <= RPM_2700_RAD_S + 1e-6
+    assert mpc.motor_max_rad_s[2] > 0.99 * RPM_2700_RAD_S  # the limit is active
+    for axis in ("x", "y", "z"):
+        step = mpc.step(axis)
+        assert step.settling_time_s is not None
+        assert step.steady_state_error < 1e-3
+    bs = _m(paper, "backstepping-xyz-step-m3-2700rpm")
+    assert bs.lost_at_s is not None  # what backstepping does: it flips within a second
+    assert bs.lost_at_s < 2.0
+
+
+# --- beyond the paper --------------------------------------------------------------------------
+
+
+def test_robustness_table_covers_every_case_and_controller(paper: ExperimentResult) -> None:
+    for case, _ in ROBUSTNESS_CASES:
+        for kind in ("mpc", "pid", "backstepping"):
+            assert f"robust-{kind}-{case}" in paper.metrics
+    assert _m(paper, "robust-mpc-nominal").tracking_rms_m < 1e-3
+    assert _m(paper, "robust-mpc-mass+20%").lost_at_s is None
+    assert _m(paper, "robust-pid-nominal").z_rms_m < 0.05
+
+
+# --- runner, outputs, metrics definitions ------------------------------------------------------
+
+
+def test_paper_run_writes_metrics_and_report_with_every_claim(paper: ExperimentResult) -> None:
+    out = paper.files[0].parent
+    doc = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    assert set(doc["flights"]) == set(paper.metrics)
+    flight = doc["flights"]["mpc-helix"]
+    for key in (
+        "steps",
+        "peak_roll_deg",
+        "band_violation_deg",
+        "motor_rate_peak_rad_s2",
+        "motor_rate_rms_rad_s2",
+        "status_counts",
+        "solve_time_p50_ms",
+        "solve_time_p99_ms",
+    ):
+        assert key in flight
+    assert len(doc["claims"]) == len(paper.claims) >= 15
+    assert len(doc["robustness"]) == 3 * len(ROBUSTNESS_CASES)
+    report = (out / "report.md").read_text(encoding="utf-8")
+    for claim in paper.claims:
+        assert claim.paper.replace("|", "\\|") in report
+    assert sum(c.verdict == REPRODUCED for c in paper.claims) >= 10
+    assert paper.wall_time_s < 120.0
+
+
+def test_step_metrics_of_a_known_second_order_response() -> None:
+    t = np.arange(0.0, 20.0, 0.01)
+    zeta, wn = 0.5, 2.0
+    wd = wn * math.sqrt(1 - zeta**2)
+    phase = math.acos(zeta)
+    y = 1 - np.exp(-zeta * wn * t) * np.sin(wd * t + phase) / math.sqrt(1 - zeta**2)
+    m = step_metrics(t, 10.0 * y, StepAxis(0, 0.0, 0.0, 10.0))
+    assert m.overshoot_pct == pytest.approx(100 * math.exp(-math.pi * zeta / math.sqrt(0.75)), 0.01)
+    assert m.settling_time_s == pytest.approx(3.9, abs=0.3)  # about 4 / (zeta wn)
+    assert m.rise_time_s is not None
+    assert 0.5 < m.rise_time_s < 1.0
+    assert m.steady_state_error < 1e-6
+
+
+def test_unknown_experiment_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(UnknownExperimentError, match="known:"):
+        run_experiment("nope", tmp_path, progress=lambda _line: None)
+
+
+def test_cli_runs_helix_and_draws_its_figure(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(["helix", "--out", str(tmp_path)])
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "mpc-helix" in err
+    assert "report:" in err
+    assert (tmp_path / "metrics.json").is_file()
+    assert (tmp_path / "report.md").is_file()
+    if importlib.util.find_spec("matplotlib") is not None:
+        assert (tmp_path / "fig5_helix.png").stat().st_size > 10_000
+    else:
+        assert "matplotlib is not installed" in err
