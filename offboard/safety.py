@@ -200,10 +200,21 @@ class SafetyMonitor:
         verdict = Verdict.HANDOVER if faults else Verdict.COMMAND
         return self._conclude(now_s, verdict, tuple(faults))
 
-    def _conclude(self, now_s: float, verdict: Verdict, faults: tuple[Fault, ...]) -> Assessment:
+    def standby(self, now_s: float, reason: str) -> Assessment:
+        """Not flying on purpose (vehicle link not up, or disarmed): the verdict is WAITING.
+
+        Args:
+            now_s: current time, s.
+            reason: why (for the transition event).
+        """
+        return self._conclude(now_s, Verdict.WAITING, (), reason)
+
+    def _conclude(
+        self, now_s: float, verdict: Verdict, faults: tuple[Fault, ...], why: str = ""
+    ) -> Assessment:
         events: tuple[SafetyEvent, ...] = ()
         if verdict is not self.verdict:
-            reason = ",".join(f.value for f in faults) if faults else "all clear"
+            reason = why or (",".join(f.value for f in faults) if faults else "all clear")
             severity = Severity.CRITICAL if verdict is Verdict.HANDOVER else Severity.NOTICE
             events = (
                 SafetyEvent(now_s, "verdict", self.verdict.value, verdict.value, reason, severity),

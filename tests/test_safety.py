@@ -195,3 +195,14 @@ def test_event_text_fits_statustext() -> None:
     flying(m)
     ev = m.record_control(0.0, ControlStatus.FALLBACK, overran=False, reason="x" * 200)
     assert len(ev[0].text) <= 50
+
+
+def test_standby_is_waiting_and_reported() -> None:
+    m = monitor()
+    flying(m)
+    a = m.standby(1.0, "vehicle disarmed")
+    assert a.verdict is Verdict.WAITING
+    assert a.events[0].reason == "vehicle disarmed"
+    assert a.events[0].previous == "command"
+    assert m.standby(1.1, "vehicle disarmed").events == ()
+    assert m.assess(1.2, hover_state(), 1.2, 1.2).verdict is Verdict.COMMAND

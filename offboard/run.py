@@ -1,0 +1,243 @@
+"""``offboard run``: the daemon as a service runs it (and as the tests and the demo start it).
+
+Options override the config file for the vehicle URL, the clock and the log directory, so a
+test can point a daemon at an emulator on an ephemeral port. Logs are structured (one JSON
+object per line on stderr by default); the flight log is a CSV per run in ``--log-dir``. At
+exit the run summary (ticks, latency, jitter, counters) is printed as one JSON line on
+stdout and, with ``--summary-file``, written there.
+
+Signals: SIGTERM and SIGINT stop the loop (STOPPING=1 is sent); the exit code is 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import json
+import logging
+import os
+import signal
+import socket
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from offboard.config import Config, load_config
+from offboard.control.base import Controller
+from offboard.daemon import Daemon, RunSummary
+from offboard.errors import OffboardError
+from offboard.flightlog import FlightLog, run_stem
+from offboard.link import GcsLink, UdpEndpoint, VehicleLink
+from offboard.notify import Notifier
+from offboard.seams import GcsHandlerFactory
+
+_LOG = logging.getLogger("offboard.run")
+
+
+class JsonFormatter(logging.Formatter):
+    """One JSON object per record: time, level, logger, message and the ``fields`` extra."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        """The record as a JSON line."""
+        data: dict[str, Any] = {
+            "time": round(record.created, 6),
+            "level": record.levelname.lower(),
+            "logger": record.name,
+            "msg": record.getMessage(),
+        }
+        fields = getattr(record, "fields", None)
+        if isinstance(fields, dict):
+            data.update(fields)
+        if record.exc_info:
+            data["exc"] = self.formatException(record.exc_info)
+        return json.dumps(data, default=str)
+
+
+def setup_logging(level: str, fmt: str) -> None:
+    """Configure the root logger: JSON lines (``json``) or plain text (``text``) on stderr."""
+    handler = logging.StreamHandler(sys.stderr)
+    if fmt == "json":
+        handler.setFormatter(JsonFormatter())
+    else:
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s %(message)s"))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(level.upper())
+
+
+def make_controller(config: Config) -> Controller:
+    """The configured controller (the factory of ``offboard.control`` if present, else MPC)."""
+    try:
+        factory = importlib.import_module("offboard.control.factory")
+    except ImportError:
+        from offboard.control.mpc import MPC
+
+        return MPC(config)
+    controller: Controller = factory.make_controller(config)
+    return controller
+
+
+def default_handler_factory(config: Config) -> GcsHandlerFactory | None:
+    """The missions package's GCS handler, if it provides one.
+
+    Convention: ``offboard.mission`` exports ``make_gcs_handler(port, config) -> GcsHandler``.
+    Without it the daemon's :class:`~offboard.seams.BasicGcsHandler` is used.
+    """
+    try:
+        mission = importlib.import_module("offboard.mission")
+    except ImportError:
+        return None
+    make = getattr(mission, "make_gcs_handler", None)
+    if make is None:
+        return None
+
+    def factory(port: Any) -> Any:
+        return make(port, config)
+
+    return factory
+
+
+def apply_overrides(config: Config, args: argparse.Namespace) -> Config:
+    """The config with the command-line overrides applied (validated like the file)."""
+    link = config.link
+    if args.vehicle_url:
+        link = dataclasses.replace(link, vehicle_url=args.vehicle_url)
+    if args.gcs_url:
+        link = dataclasses.replace(link, gcs_url=args.gcs_url)
+    daemon = config.daemon
+    if args.clock:
+        daemon = dataclasses.replace(daemon, clock=args.clock)
+    if args.log_dir:
+        daemon = dataclasses.replace(daemon, log_dir=args.log_dir)
+    if args.no_arm:
+        daemon = dataclasses.replace(daemon, arm_on_start=False)
+    reference = config.reference
+    if args.reference:
+        reference = dataclasses.replace(reference, kind=args.reference)
+    return config.replace(link=link, daemon=daemon, reference=reference)
+
+
+def build_daemon(
+    config: Config,
+    environ: dict[str, str] | None = None,
+    wakeup_fd: int | None = None,
+    handler_factory: GcsHandlerFactory | None = None,
+    log_path: Path | None = None,
+) -> Daemon:
+    """Open the links and the flight log and build the daemon (does not run it).
+
+    Raises:
+        LinkError: an endpoint cannot be opened.
+    """
+    cfg = config.link
+    tlog = None
+    log_dir = Path(config.daemon.log_dir)
+    stem = run_stem()
+    if config.daemon.tlog:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        tlog = (log_dir / f"{stem}.tlog").open("wb")
+    endpoint = UdpEndpoint(cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog)
+    vehicle = VehicleLink(endpoint, cfg.vehicle_system_id, cfg.vehicle_component_id)
+    gcs = None
+    if cfg.gcs_url and cfg.gcs_url != "none":
+        gcs = GcsLink(UdpEndpoint(cfg.gcs_url, cfg.system_id, cfg.component_id), cfg.system_id)
+    flight_log = FlightLog(log_path or log_dir / f"{stem}.csv")
+    notifier = Notifier.from_environ(dict(os.environ) if environ is None else environ, os.getpid())
+    return Daemon(
+        config,
+        vehicle,
+        gcs,
+        make_controller(config),
+        notifier,
+        flight_log=flight_log,
+        handler_factory=handler_factory or default_handler_factory(config),
+        wakeup_fd=wakeup_fd,
+    )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``offboard run``."""
+    parser.add_argument("--config", type=Path, help="YAML config (default: built-in defaults)")
+    parser.add_argument("--vehicle-url", help="override link.vehicle_url (udpout:HOST:PORT)")
+    parser.add_argument("--gcs-url", help="override link.gcs_url (udpin:HOST:PORT, or 'none')")
+    parser.add_argument("--clock", choices=("realtime", "lockstep"), help="override daemon.clock")
+    parser.add_argument("--log-dir", help="override daemon.log_dir")
+    parser.add_argument(
+        "--reference", choices=("hold", "steps", "helix"), help="override reference.kind"
+    )
+    parser.add_argument("--no-arm", action="store_true", help="do not arm on start")
+    parser.add_argument("--duration", type=float, help="stop after this much flight time, s")
+    parser.add_argument("--max-wall", type=float, help="stop after this much wall time, s")
+    parser.add_argument("--summary-file", type=Path, help="write the run summary JSON here")
+    parser.add_argument("--log-level", default="info", help="logging level (default info)")
+    parser.add_argument("--log-format", choices=("json", "text"), default="json")
+
+
+def command(args: argparse.Namespace) -> int:
+    """Run the daemon until a signal or the time limits."""
+    setup_logging(args.log_level, args.log_format)
+    config = apply_overrides(load_config(args.config), args)
+    stop_requested = False
+
+    wake_r, wake_w = socket.socketpair()
+    wake_r.setblocking(False)
+    wake_w.setblocking(False)
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        nonlocal stop_requested
+        stop_requested = True
+
+    previous = signal.set_wakeup_fd(wake_w.fileno())
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        daemon = build_daemon(config, wakeup_fd=wake_r.fileno())
+        summary = daemon.run(lambda: stop_requested, args.duration, args.max_wall)
+    finally:
+        signal.set_wakeup_fd(previous)
+        wake_r.close()
+        wake_w.close()
+    _close(daemon, summary)
+    text = summary.to_json()
+    print(text, flush=True)
+    if args.summary_file:
+        args.summary_file.write_text(text + "\n", encoding="utf-8")
+    _LOG.info("stopped", extra={"fields": {"ticks": summary.ticks}})
+    return 0
+
+
+def _close(daemon: Daemon, summary: RunSummary) -> None:
+    if daemon.flight_log is not None:
+        daemon.flight_log.close()
+    daemon.vehicle.endpoint.close()
+    if daemon.gcs is not None:
+        daemon.gcs.endpoint.close()
+    daemon.notifier.close()
+
+
+def register(subparsers: Any) -> None:
+    """Add ``run`` to the ``offboard`` command line."""
+    parser = subparsers.add_parser(
+        "run", help="run the offboard daemon", description=__doc__.splitlines()[0]
+    )
+    add_arguments(parser)
+    parser.set_defaults(func=command)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m offboard.run``: the same as ``offboard run``."""
+    parser = argparse.ArgumentParser(prog="offboard run", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return command(args)
+    except OffboardError as err:
+        print(f"offboard run: error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
