@@ -1,0 +1,268 @@
+"""``offboard mission ...``: upload, helix, download, clear, start, pause, resume, land,
+status, and ``serve`` (the mission service alone, without a vehicle, for trying clients).
+
+Exit codes: 0 done; 1 other error; 2 usage; 3 refused by the daemon (MISSION_ACK or
+COMMAND_ACK error, with the item and reason); 4 no answer (timeout); 5 bad mission file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from offboard.config import load_config
+from offboard.errors import OffboardError
+from offboard.mission.client import (
+    CommandFailedError,
+    MissionClient,
+    MissionRejectedError,
+    TransferTimeoutError,
+)
+from offboard.mission.files import MissionFileError, load_items, wpl_text
+from offboard.mission.items import RawItem, raw_helix
+
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_USAGE = 2
+EXIT_REJECTED = 3
+EXIT_TIMEOUT = 4
+EXIT_BAD_FILE = 5
+
+DEFAULT_URL = "udpout:127.0.0.1:14551"
+CMD_NAV_LAND = 21
+CMD_DO_PAUSE_CONTINUE = 193
+CMD_MISSION_START = 300
+STATE_NAMES = {
+    0: "unknown",
+    1: "no mission",
+    2: "not started",
+    3: "active",
+    4: "paused",
+    5: "complete",
+}
+
+
+def _progress(verb: str) -> Any:
+    def report(done: int, total: int) -> None:
+        end = "\n" if done >= total else ""
+        print(f"\r{verb} {done}/{total} items", end=end, file=sys.stderr, flush=True)
+
+    return report
+
+
+def _client(args: argparse.Namespace) -> MissionClient:
+    return MissionClient(
+        args.connect,
+        target_system=args.target_system,
+        target_component=args.target_component,
+        timeout_s=args.timeout,
+        retries=args.retries,
+    )
+
+
+def _upload(args: argparse.Namespace, items: list[RawItem]) -> int:
+    with _client(args) as client:
+        report = client.upload(items, _progress("upload"))
+        print(
+            f"uploaded {report.count} items in {report.duration_s * 1000:.0f} ms"
+            f" ({report.resent} re-sent)"
+        )
+        if args.start:
+            client.command(CMD_MISSION_START, [0, 0])
+            print("mission started")
+    return EXIT_OK
+
+
+def _cmd_upload(args: argparse.Namespace) -> int:
+    return _upload(args, load_items(args.file))
+
+
+def _cmd_helix(args: argparse.Namespace) -> int:
+    item = raw_helix(
+        0,
+        (args.centre_north, args.centre_east, -args.altitude),
+        args.radius,
+        args.omega,
+        args.climb_rate,
+        args.duration,
+    )
+    return _upload(args, [item])
+
+
+def _cmd_download(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        items = client.download(_progress("download"))
+    text = wpl_text(items)
+    if args.output:
+        with open(args.output, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        print(f"wrote {len(items)} items to {args.output}")
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
+def _cmd_clear(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        client.clear()
+    print("mission cleared")
+    return EXIT_OK
+
+
+def _simple_command(command: int, params: list[float], done: str) -> Any:
+    def run(args: argparse.Namespace) -> int:
+        with _client(args) as client:
+            client.command(command, params if command != CMD_MISSION_START else [args.first, 0])
+        print(done)
+        return EXIT_OK
+
+    return run
+
+
+def _cmd_status(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        status = client.status()
+    total = "none" if status.total == 65535 else str(status.total)
+    state = STATE_NAMES.get(status.mission_state, str(status.mission_state))
+    mode = {1: "in mission mode", 2: "suspended"}.get(status.mission_mode, "mode unknown")
+    print(f"current item {status.seq}, items {total}, {state}, {mode}")
+    return EXIT_OK
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from offboard.mission.endpoint import MissionServer
+    from offboard.mission.service import MissionService
+
+    config = load_config(args.config)
+    service = MissionService(config, time.monotonic(), args.store)
+    if service.restore_problem:
+        print(f"warning: {service.restore_problem}", file=sys.stderr)
+    server = MissionServer(service, args.listen, config.link.system_id, config.link.component_id)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    server.start()
+    print(
+        f"mission service on {args.listen} (port {server.port}),"
+        f" {service.mission.count} items restored",
+        flush=True,
+    )
+    stop.wait()
+    server.stop()
+    return EXIT_OK
+
+
+def _run(func: Any) -> Any:
+    def wrapped(args: argparse.Namespace) -> int:
+        try:
+            code: int = func(args)
+        except MissionFileError as err:
+            print(f"offboard mission: bad file: {err}", file=sys.stderr)
+            return EXIT_BAD_FILE
+        except (MissionRejectedError, CommandFailedError) as err:
+            print(f"\noffboard mission: refused: {err}", file=sys.stderr)
+            return EXIT_REJECTED
+        except TransferTimeoutError as err:
+            print(f"\noffboard mission: timeout: {err}", file=sys.stderr)
+            return EXIT_TIMEOUT
+        except OffboardError as err:
+            print(f"offboard mission: error: {err}", file=sys.stderr)
+            return EXIT_ERROR
+        return code
+
+    return wrapped
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _finite(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return value
+
+
+def register(subparsers: Any) -> None:
+    """Add ``offboard mission`` and its subcommands."""
+    parser = subparsers.add_parser(
+        "mission",
+        help="upload, download and fly missions (waypoints, helix)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="mission_command", required=True, metavar="ACTION")
+
+    def client_parser(name: str, help_text: str) -> argparse.ArgumentParser:
+        p: argparse.ArgumentParser = sub.add_parser(name, help=help_text)
+        p.add_argument("--connect", default=DEFAULT_URL, help=f"daemon URL ({DEFAULT_URL})")
+        p.add_argument("--target-system", type=int, default=1)
+        p.add_argument("--target-component", type=int, default=191)
+        p.add_argument("--timeout", type=_positive, default=1.5, help="per request, s")
+        p.add_argument("--retries", type=int, default=5)
+        return p
+
+    p = client_parser("upload", "upload a YAML or QGC WPL 110 mission file")
+    p.add_argument("file")
+    p.add_argument("--start", action="store_true", help="start the mission once accepted")
+    p.set_defaults(func=_run(_cmd_upload))
+
+    p = client_parser("helix", "upload a one-item helix mission (MAV_CMD_USER_1)")
+    p.add_argument("--radius", type=_positive, required=True, help="radius, m")
+    p.add_argument("--omega", type=_finite, required=True, help="angular rate, rad/s (>0 CCW)")
+    p.add_argument("--climb-rate", type=_finite, required=True, help="climb rate, m/s (up)")
+    p.add_argument("--duration", type=_positive, required=True, help="duration, s")
+    p.add_argument("--centre-north", type=_finite, default=-2.0, help="centre north, m")
+    p.add_argument("--centre-east", type=_finite, default=0.0, help="centre east, m")
+    p.add_argument("--altitude", type=_finite, default=10.0, help="start altitude, m (up)")
+    p.add_argument("--start", action="store_true", help="start the mission once accepted")
+    p.set_defaults(func=_run(_cmd_helix))
+
+    p = client_parser("download", "download the mission (QGC WPL 110 to stdout or --output)")
+    p.add_argument("--output", "-o", help="file to write")
+    p.set_defaults(func=_run(_cmd_download))
+
+    client_parser("clear", "clear the mission").set_defaults(func=_run(_cmd_clear))
+    p = client_parser("start", "start the mission (MAV_CMD_MISSION_START)")
+    p.add_argument("--first", type=int, default=0, help="first item")
+    p.set_defaults(func=_run(_simple_command(CMD_MISSION_START, [], "mission started")))
+    client_parser("pause", "hold (DO_PAUSE_CONTINUE 0)").set_defaults(
+        func=_run(_simple_command(CMD_DO_PAUSE_CONTINUE, [0.0], "mission paused"))
+    )
+    client_parser("resume", "continue (DO_PAUSE_CONTINUE 1)").set_defaults(
+        func=_run(_simple_command(CMD_DO_PAUSE_CONTINUE, [1.0], "mission resumed"))
+    )
+    client_parser("land", "land where the vehicle is (NAV_LAND)").set_defaults(
+        func=_run(_simple_command(CMD_NAV_LAND, [], "landing"))
+    )
+    client_parser("status", "print MISSION_CURRENT").set_defaults(func=_run(_cmd_status))
+
+    p = sub.add_parser("serve", help="the mission service alone (no vehicle), for clients")
+    p.add_argument("--config", help="config YAML (default: built-in)")
+    p.add_argument("--listen", default="udpin:127.0.0.1:14551")
+    p.add_argument("--store", help="mission file (default: config mission.storage_path)")
+    p.set_defaults(func=_run(_cmd_serve))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m offboard.mission.cli ...`` (same as ``offboard mission ...``)."""
+    parser = argparse.ArgumentParser(prog="offboard")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    code: int = args.func(args)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+__all__ = ["register"]

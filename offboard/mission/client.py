@@ -1,0 +1,359 @@
+"""The ground-station side of the mission protocol, for ``offboard mission`` and tests.
+
+:class:`MissionClient` speaks to the daemon (sysid 1, compid 191 by default) from the CLI's
+ids (255 / 190) over an ``offboard.link`` UDP endpoint. Every wait is bounded: a request not
+answered within ``timeout_s`` is re-sent up to ``retries`` times (the spec's GCS side), then
+:class:`TransferTimeoutError` is raised. A MISSION_ACK that is not ACCEPTED raises
+:class:`MissionRejectedError` naming the item being transferred, the MAV_MISSION_RESULT and the
+daemon's STATUSTEXT reason.
+"""
+
+from __future__ import annotations
+
+import select
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from offboard.errors import OffboardError
+from offboard.link import UdpEndpoint
+from offboard.mission.endpoint import raw_from_int_item
+from offboard.mission.items import (
+    MISSION_ACCEPTED,
+    MISSION_TYPE_MISSION,
+    RawItem,
+    result_name,
+)
+from offboard.protocol import CLI_COMPONENT_ID, CLI_SYSTEM_ID, DAEMON_COMPONENT_ID
+
+Progress = Callable[[int, int], None]
+"""Called with (items done, items total) during a transfer."""
+
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+MAV_STATE_ACTIVE = 4
+RESULT_NAMES = {
+    0: "ACCEPTED",
+    1: "TEMPORARILY_REJECTED",
+    2: "DENIED",
+    3: "UNSUPPORTED",
+    4: "FAILED",
+    5: "IN_PROGRESS",
+    6: "CANCELLED",
+}
+
+
+class TransferTimeoutError(OffboardError):
+    """The daemon did not answer within the retries."""
+
+
+class MissionRejectedError(OffboardError):
+    """The daemon answered a transfer with a MISSION_ACK error.
+
+    Attributes:
+        result: the MAV_MISSION_RESULT.
+        seq: the item being transferred when it was rejected (None: the whole transfer).
+        reason: the daemon's STATUSTEXT about it, if one came.
+    """
+
+    def __init__(self, result: int, seq: int | None, reason: str | None) -> None:
+        self.result = result
+        self.seq = seq
+        self.reason = reason
+        where = f"item {seq}: " if seq is not None else ""
+        because = f" ({reason})" if reason else ""
+        super().__init__(f"{where}rejected with {result_name(result)}{because}")
+
+
+class CommandFailedError(OffboardError):
+    """A COMMAND_LONG was answered with a MAV_RESULT other than ACCEPTED."""
+
+    def __init__(self, command: int, result: int, reason: str | None) -> None:
+        self.command = command
+        self.result = result
+        because = f" ({reason})" if reason else ""
+        name = RESULT_NAMES.get(result, str(result))
+        super().__init__(f"command {command} answered MAV_RESULT_{name}{because}")
+
+
+@dataclass(frozen=True)
+class UploadReport:
+    """A finished upload: items, time taken (s), re-sent messages, the mission id."""
+
+    count: int
+    duration_s: float
+    resent: int
+    opaque_id: int | None
+
+
+@dataclass(frozen=True)
+class MissionStatus:
+    """MISSION_CURRENT as received."""
+
+    seq: int
+    total: int
+    mission_state: int
+    mission_mode: int
+
+
+class MissionClient:
+    """GCS-side mission transfers and commands.
+
+    Args:
+        url: where the daemon listens, e.g. ``udpout:127.0.0.1:14551``.
+        target_system, target_component: the daemon's ids.
+        timeout_s: wait per request before re-sending, s.
+        retries: re-sends of one request before giving up.
+        clock: monotonic clock, s.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        target_system: int = 1,
+        target_component: int = DAEMON_COMPONENT_ID,
+        timeout_s: float = 1.5,
+        retries: int = 5,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._link = UdpEndpoint(url, CLI_SYSTEM_ID, CLI_COMPONENT_ID)
+        self._mav = self._link.mav
+        self.target_system = target_system
+        self.target_component = target_component
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self._clock = clock
+        self._inbox: deque[Any] = deque()
+        self.statustexts: list[str] = []
+        """Every STATUSTEXT the daemon sent while we listened."""
+        self.reached: list[int] = []
+        """Every MISSION_ITEM_REACHED seq seen while we listened."""
+
+    def close(self) -> None:
+        """Close the socket."""
+        self._link.close()
+
+    def __enter__(self) -> MissionClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ plumbing
+    def send(self, msg: Any) -> None:
+        """Send a message built with :attr:`mav`."""
+        self._link.send(msg)
+
+    @property
+    def mav(self) -> Any:
+        """The pymavlink encoder with our ids."""
+        return self._mav
+
+    def heartbeat(self) -> None:
+        """Announce ourselves (a GCS heartbeat), so a udpin peer learns our address."""
+        self.send(
+            self._mav.heartbeat_encode(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE)
+        )
+
+    def _from_target(self, msg: Any) -> bool:
+        return bool(
+            msg.get_srcSystem() == self.target_system
+            and msg.get_srcComponent() == self.target_component
+        )
+
+    def receive(self, types: Sequence[str], until_s: float) -> Any | None:
+        """The next message of one of ``types`` from the target before ``until_s``, or None.
+
+        STATUSTEXT and MISSION_ITEM_REACHED from the target are recorded on the way.
+        """
+        while True:
+            while self._inbox:
+                msg = self._inbox.popleft()
+                if not self._from_target(msg):
+                    continue
+                kind = msg.get_type()
+                if kind == "STATUSTEXT":
+                    text = msg.text if isinstance(msg.text, str) else msg.text.decode()
+                    self.statustexts.append(text.rstrip("\0"))
+                elif kind == "MISSION_ITEM_REACHED":
+                    self.reached.append(int(msg.seq))
+                if kind in types:
+                    return msg
+            remaining = until_s - self._clock()
+            if remaining <= 0:
+                return None
+            readable, _, _ = select.select([self._link], [], [], remaining)
+            if readable:
+                self._inbox.extend(msg for msg, _ in self._link.receive())
+
+    def _last_reason(self, since: int) -> str | None:
+        texts = self.statustexts[since:]
+        return texts[-1] if texts else None
+
+    # ------------------------------------------------------------------ transfers
+    def upload(self, items: Sequence[RawItem], progress: Progress | None = None) -> UploadReport:
+        """Upload ``items`` (seq 0..n-1) and wait for the final MISSION_ACK.
+
+        Raises:
+            MissionRejectedError: the daemon refused (with the item and reason).
+            TransferTimeoutError: no answer within the retries.
+        """
+        t0 = self._clock()
+        texts_before = len(self.statustexts)
+        self.heartbeat()
+        count_msg = self._mav.mission_count_encode(
+            self.target_system, self.target_component, len(items), MISSION_TYPE_MISSION
+        )
+        last_sent = count_msg
+        self.send(last_sent)
+        resent, attempts, current_seq = 0, 0, None
+        wanted = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
+        while True:
+            msg = self.receive(wanted, self._clock() + self.timeout_s)
+            if msg is None:
+                attempts += 1
+                if attempts > self.retries:
+                    where = f" at item {current_seq}" if current_seq is not None else ""
+                    raise TransferTimeoutError(f"upload: no answer from the daemon{where}")
+                resent += 1
+                self.send(last_sent)
+                continue
+            attempts = 0
+            if msg.get_type() == "MISSION_ACK":
+                if getattr(msg, "mission_type", 0) != MISSION_TYPE_MISSION:
+                    continue
+                # let a STATUSTEXT sent with the ACK arrive
+                self.receive(("STATUSTEXT",), self._clock() + 0.05)
+                if msg.type != MISSION_ACCEPTED:
+                    raise MissionRejectedError(
+                        msg.type, current_seq, self._last_reason(texts_before)
+                    )
+                if progress is not None:
+                    progress(len(items), len(items))
+                return UploadReport(
+                    len(items), self._clock() - t0, resent, getattr(msg, "opaque_id", None)
+                )
+            seq = int(msg.seq)
+            if not 0 <= seq < len(items):
+                continue
+            current_seq = seq
+            if progress is not None:
+                progress(seq, len(items))
+            last_sent = self._encode_item(items[seq], msg.get_type() == "MISSION_REQUEST_INT")
+            self.send(last_sent)
+
+    def _encode_item(self, r: RawItem, as_int: bool) -> Any:
+        t = (self.target_system, self.target_component)
+        if as_int:
+            return self._mav.mission_item_int_encode(
+                *t, r.seq, r.frame, r.command, r.current, r.autocontinue,
+                r.param1, r.param2, r.param3, r.param4, r.x, r.y, r.z, r.mission_type,
+            )  # fmt: skip
+        scale = 1.0e4 if r.frame in (1, 7) else 1.0e7
+        return self._mav.mission_item_encode(
+            *t, r.seq, r.frame, r.command, r.current, r.autocontinue,
+            r.param1, r.param2, r.param3, r.param4, r.x / scale, r.y / scale, r.z,
+            r.mission_type,
+        )  # fmt: skip
+
+    def _request(self, msg: Any, types: Sequence[str], what: str) -> Any:
+        for _ in range(self.retries + 1):
+            self.send(msg)
+            reply = self.receive(types, self._clock() + self.timeout_s)
+            if reply is not None:
+                return reply
+        raise TransferTimeoutError(f"{what}: no answer from the daemon")
+
+    def download(self, progress: Progress | None = None) -> list[RawItem]:
+        """Download the mission in force.
+
+        Raises:
+            MissionRejectedError: the daemon answered with a MISSION_ACK error.
+            TransferTimeoutError: no answer within the retries.
+        """
+        self.heartbeat()
+        t = (self.target_system, self.target_component)
+        request_list = self._mav.mission_request_list_encode(*t, MISSION_TYPE_MISSION)
+        reply = self._request(request_list, ("MISSION_COUNT", "MISSION_ACK"), "download")
+        if reply.get_type() == "MISSION_ACK":
+            raise MissionRejectedError(reply.type, None, None)
+        count = int(reply.count)
+        items: list[RawItem] = []
+        for seq in range(count):
+            if progress is not None:
+                progress(seq, count)
+            request = self._mav.mission_request_int_encode(*t, seq, MISSION_TYPE_MISSION)
+            while True:
+                answer = self._request(
+                    request, ("MISSION_ITEM_INT", "MISSION_ACK"), f"download item {seq}"
+                )
+                if answer.get_type() == "MISSION_ACK":
+                    raise MissionRejectedError(answer.type, seq, None)
+                if int(answer.seq) == seq:
+                    break
+            items.append(raw_from_int_item(answer))
+        self.send(self._mav.mission_ack_encode(*t, MISSION_ACCEPTED, MISSION_TYPE_MISSION))
+        if progress is not None:
+            progress(count, count)
+        return items
+
+    def clear(self) -> None:
+        """MISSION_CLEAR_ALL.
+
+        Raises:
+            MissionRejectedError, TransferTimeoutError: as for uploads.
+        """
+        self.heartbeat()
+        t = (self.target_system, self.target_component)
+        msg = self._mav.mission_clear_all_encode(*t, MISSION_TYPE_MISSION)
+        ack = self._request(msg, ("MISSION_ACK",), "clear")
+        if ack.type != MISSION_ACCEPTED:
+            raise MissionRejectedError(ack.type, None, None)
+
+    def command(self, command: int, params: Sequence[float] = ()) -> int:
+        """COMMAND_LONG, re-sent (confirmation counting up) until a COMMAND_ACK comes.
+
+        Raises:
+            CommandFailedError: answered with anything but MAV_RESULT_ACCEPTED.
+            TransferTimeoutError: no COMMAND_ACK within the retries.
+        """
+        self.heartbeat()
+        texts_before = len(self.statustexts)
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        for confirmation in range(self.retries + 1):
+            msg = self._mav.command_long_encode(
+                self.target_system, self.target_component, command, confirmation, *p[:7]
+            )
+            self.send(msg)
+            until = self._clock() + self.timeout_s
+            while True:
+                ack = self.receive(("COMMAND_ACK",), until)
+                if ack is None or int(ack.command) == command:
+                    break
+            if ack is not None:
+                self.receive(("STATUSTEXT",), self._clock() + 0.05)
+                if int(ack.result) != 0:
+                    raise CommandFailedError(
+                        command, int(ack.result), self._last_reason(texts_before)
+                    )
+                return 0
+        raise TransferTimeoutError(f"command {command}: no COMMAND_ACK from the daemon")
+
+    def status(self, wait_s: float = 2.5) -> MissionStatus:
+        """The next MISSION_CURRENT (streamed at 1 Hz).
+
+        Raises:
+            TransferTimeoutError: none within ``wait_s``.
+        """
+        self.heartbeat()
+        msg = self.receive(("MISSION_CURRENT",), self._clock() + wait_s)
+        if msg is None:
+            raise TransferTimeoutError("status: no MISSION_CURRENT from the daemon")
+        return MissionStatus(
+            int(msg.seq),
+            int(getattr(msg, "total", 0)),
+            int(getattr(msg, "mission_state", 0)),
+            int(getattr(msg, "mission_mode", 0)),
+        )
