@@ -21,11 +21,11 @@ DEFAULT_COMMAND = "serve"
 
 def build_parser() -> tuple[argparse.ArgumentParser, list[str]]:
     """The parser with every subcommand registered, and the subcommand names."""
-    from sim import bench, serve
+    from sim import bench, experiments, serve
 
     parser = argparse.ArgumentParser(prog="offboard-sim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module in (serve, bench):
+    for module in (serve, bench, experiments):
         module.register(sub)
     return parser, list(sub.choices)
 

@@ -11,3 +11,7 @@ paper's flights), :mod:`~sim.experiments.metrics`, :mod:`~sim.experiments.claims
 :mod:`~sim.experiments.plots`, :mod:`~sim.experiments.report` and
 :mod:`~sim.experiments.runner` (experiments by name).
 """
+
+from sim.experiments.cli import register
+
+__all__ = ["register"]
