@@ -34,3 +34,18 @@ Helix item, MAV_CMD_USER_1 (31010), local NED frame: param1 radius m, param2 ang
 rad/s (> 0 counter-clockwise seen from above), param3 climb rate m/s (up), param4 duration s,
 x/y centre north/east (m * 1e4), z altitude of the first turn (NED down, m). See ``items``.
 """
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from offboard.config import Config
+    from offboard.seams import DaemonPort, GcsHandler
+
+
+def make_gcs_handler(port: DaemonPort, config: Config) -> GcsHandler:
+    """The daemon's GCS handler with missions (the convention of ``offboard.run``)."""
+    from offboard.mission.gcs import MissionGcsHandler
+
+    return MissionGcsHandler(port, config)

@@ -19,12 +19,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config
 from offboard.mission.endpoint import MissionEndpoint
 from offboard.mission.service import RESULT_ACCEPTED, ArmRequest, MissionService
 from offboard.model import FloatArray
 from offboard.seams import DaemonPort, GcsHandler, ReferenceSource, TickView
+
+
+def _drop(msg: Any) -> bool:
+    """Send nowhere."""
+    return False
 
 
 class MissionReference:
@@ -64,12 +70,17 @@ class MissionGcsHandler:
     ) -> None:
         self._port = port
         self.service = MissionService(config, clock(), store_path)
-        gcs = port.gcs
         ids = [config.link.component_id]
         if present_as_autopilot:
             ids.append(config.link.vehicle_component_id)
+        gcs = port.gcs
+        if gcs is not None:
+            mav, send = gcs.mav, gcs.send
+        else:  # no GCS link: missions restored from disk still fly; nothing to answer
+            mav = mavlink2.MAVLink(None, config.link.system_id, config.link.component_id)
+            send = _drop
         self.endpoint = MissionEndpoint(
-            self.service, gcs.mav, gcs.send, config.link.system_id, ids, on_arm=self._arm
+            self.service, mav, send, config.link.system_id, ids, on_arm=self._arm
         )
         self._reference = MissionReference(self.service)
         if self.service.restore_problem:
