@@ -362,6 +362,7 @@ class Vehicle:
         elif isinstance(message, PeerHeartbeat) and message.source not in self._peers:
             self._peers.add(message.source)
             src = message.source
+            self._outbox.append(self.heartbeat())  # answer a new peer at once
             self._text(MAV_SEVERITY_INFO, f"peer {src.system_id}/{src.component_id} seen")
         return False
 

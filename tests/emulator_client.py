@@ -39,6 +39,8 @@ class Client:
             dialect="common",
         )
         self.mav: Any = self.conn.mav
+        self.texts: list[Any] = []
+        """Every STATUSTEXT received so far."""
 
     def hello(self) -> None:
         """A HEARTBEAT, so that the emulator knows where to send."""
@@ -53,14 +55,26 @@ class Client:
         where: Callable[[Any], bool] | None = None,
     ) -> Any:
         """The next message of ``kind`` satisfying ``where``; raises TimeoutError."""
+        kinds = {kind} if isinstance(kind, str) else set(kind)
         deadline = time.monotonic() + timeout_s
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
                 raise TimeoutError(f"no {kind} within {timeout_s} s")
-            msg = self.conn.recv_match(type=kind, blocking=True, timeout=left)
-            if msg is not None and (where is None or where(msg)):
+            msg = self.conn.recv_match(blocking=True, timeout=left)
+            if msg is None:
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                self.texts.append(msg)
+            if msg.get_type() in kinds and (where is None or where(msg)):
                 return msg
+
+    def text(self, needle: str, timeout_s: float = 2.0) -> Any:
+        """The first STATUSTEXT containing ``needle``, already received or coming."""
+        for msg in self.texts:
+            if needle in msg.text:
+                return msg
+        return self.recv("STATUSTEXT", timeout_s, lambda m: needle in m.text)
 
     def connect(self, timeout_s: float = 3.0) -> Any:
         """Say hello until a HEARTBEAT comes back; return it."""

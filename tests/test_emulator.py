@@ -1,0 +1,308 @@
+"""The emulator over real UDP loopback, driven by a plain pymavlink client (in-process thread).
+
+Every wait is bounded (timeouts) and event-driven (recv_match blocks in select).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import random
+import re
+import time
+from typing import Any
+
+import pytest
+
+from offboard.config import VehicleConfig
+from offboard.model import VehicleParams
+from sim.mavcodec import decode_esc_status
+from tests.emulator_client import Client, Lockstep, config_with, mavlink, running
+
+P = VehicleParams.from_config(VehicleConfig())
+HOVER = P.hover_speed_rad_s
+MAX = P.motor_max_rad_s[0]
+SET_INTERVAL = 511
+
+
+def test_heartbeat_and_telemetry_rates_and_message_interval() -> None:
+    with running(config_with()) as emu:
+        client = Client(emu.port)
+        hb = client.connect()
+        assert hb.type == mavlink.MAV_TYPE_QUADROTOR
+        assert hb.get_srcSystem() == 1
+        assert hb.get_srcComponent() == 1
+        assert hb.system_status == mavlink.MAV_STATE_STANDBY
+        assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        # ATTITUDE and LOCAL_POSITION_NED at 50 Hz: count over one second of wall time,
+        # and check the sim-time spacing of the stamps.
+        client.recv("ATTITUDE")
+        start = time.monotonic()
+        counts = {"ATTITUDE": 0, "LOCAL_POSITION_NED": 0}
+        stamps: list[int] = []
+        while time.monotonic() - start < 1.0:
+            msg = client.recv(["ATTITUDE", "LOCAL_POSITION_NED"])
+            counts[msg.get_type()] += 1
+            if msg.get_type() == "ATTITUDE":
+                stamps.append(msg.time_boot_ms)
+        assert 40 <= counts["ATTITUDE"] <= 60, counts
+        assert 40 <= counts["LOCAL_POSITION_NED"] <= 60, counts
+        spacing = {b - a for a, b in itertools.pairwise(stamps)}
+        assert spacing == {20}
+        # HEARTBEAT at 1 Hz.
+        first = client.recv("HEARTBEAT", timeout_s=1.5)
+        t_first = time.monotonic()
+        client.recv("HEARTBEAT", timeout_s=1.5)
+        assert first is not None
+        assert time.monotonic() - t_first == pytest.approx(1.0, abs=0.2)
+        # SYS_STATUS and ESC_STATUS (rpm) come too.
+        client.recv("SYS_STATUS", timeout_s=1.5)
+        esc = decode_esc_status(bytes(client.recv("UNKNOWN_291").get_msgbuf()))
+        assert esc is not None
+        assert esc.rpm == (0, 0, 0, 0)  # disarmed
+        # MAV_CMD_SET_MESSAGE_INTERVAL: ATTITUDE at 10 Hz.
+        ack = client.command(SET_INTERVAL, 30, 100_000)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        client.recv("ATTITUDE")
+        previous = client.recv("ATTITUDE")
+        later = client.recv("ATTITUDE")
+        assert later.time_boot_ms - previous.time_boot_ms == 100
+        assert client.command(SET_INTERVAL, 12345, 100_000).result == (
+            mavlink.MAV_RESULT_UNSUPPORTED
+        )
+        client.close()
+
+
+def test_hover_at_trim_holds_altitude_actuator_convention() -> None:
+    with running(config_with(clock="lockstep")) as emu:
+        client = Client(emu.port)
+        client.connect()
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
+        loop = Lockstep(client)
+        trim = [HOVER / MAX] * 4
+        for _ in range(100):  # 5 s of sim time
+            attitude, position = loop.step(None)
+            client.motors(trim, attitude.time_boot_ms * 1000, mode="actuator")
+        assert position.z == pytest.approx(-10.0, abs=1e-3)
+        assert abs(position.vz) < 1e-3
+        assert abs(attitude.roll) < 1e-6
+        assert abs(attitude.pitch) < 1e-6
+        esc = decode_esc_status(bytes(client.recv("UNKNOWN_291").get_msgbuf()))
+        assert esc is not None
+        assert all(abs(r - HOVER * 60 / (2 * math.pi)) <= 1 for r in esc.rpm)
+        assert emu.vehicle.counters.accepted >= 99  # the last one may still be in flight
+        client.close()
+
+
+def fly_differential(omega: list[float], steps: int = 20) -> tuple[list[Any], list[Any]]:
+    """Lockstep: arm, hold ``omega`` for ``steps`` steps; the states seen."""
+    with running(config_with(clock="lockstep")) as emu:
+        client = Client(emu.port)
+        client.connect()
+        client.arm()
+        loop = Lockstep(client)
+        attitudes, positions = [], []
+        for _ in range(steps):
+            attitude, position = loop.step(omega)
+            attitudes.append(attitude)
+            positions.append(position)
+        client.close()
+    return attitudes, positions
+
+
+def test_rear_motor_faster_pitches_nose_down_and_x_grows() -> None:
+    attitudes, positions = fly_differential([HOVER - 10, HOVER, HOVER + 10, HOVER], steps=30)
+    assert attitudes[-1].pitch < -math.radians(2)  # FRD: negative pitch is nose down
+    assert positions[-1].x > positions[10].x > positions[0].x
+    assert positions[-1].x > 0.05
+
+
+def test_left_motor_faster_rolls_right_and_y_grows() -> None:
+    attitudes, positions = fly_differential([HOVER, HOVER - 10, HOVER, HOVER + 10], steps=30)
+    assert attitudes[-1].roll > math.radians(2)  # FRD: positive roll is right wing down
+    assert positions[-1].y > positions[10].y > positions[0].y
+    assert positions[-1].y > 0.05
+
+
+def test_clockwise_pair_faster_yaws_left() -> None:
+    attitudes, _ = fly_differential([HOVER + 20, HOVER - 20, HOVER + 20, HOVER - 20])
+    assert attitudes[-1].yawspeed < -0.05  # FRD yaw rate: negative is counter-clockwise
+    assert attitudes[-1].yaw < attitudes[5].yaw < 0.0
+
+
+@pytest.mark.parametrize("initial", ["hover", "ground"])
+def test_motor_commands_while_disarmed_are_ignored(initial: str) -> None:
+    with running(config_with(clock="lockstep", initial=initial)) as emu:
+        client = Client(emu.port)
+        client.connect()
+        loop = Lockstep(client)
+        _, first_pos = loop.step([MAX] * 4)
+        for _ in range(20):
+            _, position = loop.step([MAX] * 4)
+        assert position.time_boot_ms > first_pos.time_boot_ms  # commands advanced time
+        assert (position.x, position.y, position.z) == (first_pos.x, first_pos.y, first_pos.z)
+        assert position.z == (-10.0 if initial == "hover" else 0.0)
+        assert position.vz == 0.0
+        text = client.text("disarmed")
+        assert text.severity == mavlink.MAV_SEVERITY_NOTICE
+        status = client.recv("SYS_STATUS", timeout_s=1.5)
+        assert status.errors_count2 >= 20
+        esc = decode_esc_status(bytes(client.recv("UNKNOWN_291").get_msgbuf()))
+        assert esc is not None
+        assert esc.rpm == (0, 0, 0, 0)
+        client.close()
+
+
+def test_invalid_commands_refused_counted_and_not_applied() -> None:
+    with running(config_with(clock="lockstep")) as emu:
+        client = Client(emu.port)
+        client.connect()
+        client.arm()
+        loop = Lockstep(client)
+        for _ in range(3):
+            loop.step([HOVER] * 4)
+        bad = [
+            ([math.nan, HOVER, HOVER, HOVER], "motor_speed"),
+            ([1.5, 0.4, 0.4, 0.4], "actuator"),
+            ([-1.0, HOVER, HOVER, HOVER], "motor_speed"),
+        ]
+        for controls, mode in bad:
+            attitude, _ = loop.step(None)
+            client.motors(controls, attitude.time_boot_ms * 1000, mode=mode)
+        attitude, _ = loop.step(None)
+        client.mav.set_actuator_control_target_send(
+            attitude.time_boot_ms * 1000, 7, 1, 1, [0.5] * 8
+        )  # unknown group
+        _, position = loop.step(None)
+        # The held trim command stayed in force: still hovering level at 10 m.
+        assert position.z == pytest.approx(-10.0, abs=1e-6)
+        assert emu.vehicle.counters.refused_invalid == 4
+        status = client.recv("SYS_STATUS", timeout_s=1.5)
+        assert status.errors_count1 == 4
+        client.text("refused")
+        client.close()
+
+
+def test_command_loss_failsafe_levels_and_lands_softly() -> None:
+    config = config_with(clock="lockstep", lockstep_timeout_s=0.002)
+    with running(config) as emu:
+        client = Client(emu.port)
+        client.connect()
+        client.command(SET_INTERVAL, 0, 50_000)  # heartbeats at 20 Hz to see the mode change
+        client.arm()
+        loop = Lockstep(client)
+        tilted = [HOVER - 5, HOVER, HOVER + 5, HOVER]  # a small pitch, then silence
+        for _ in range(10):
+            loop.step(tilted)
+        engaged = client.text("FAILSAFE", 5.0)
+        assert engaged.severity == mavlink.MAV_SEVERITY_CRITICAL
+        hb = client.recv("HEARTBEAT", 5.0, lambda m: m.custom_mode == 2)
+        assert hb.system_status == mavlink.MAV_STATE_CRITICAL
+        landed = client.text("failsafe landed", 10.0)
+        match = re.search(r"at ([0-9.]+) m/s", landed.text)
+        assert match is not None
+        touchdown_m_s = float(match.group(1))
+        assert 0.3 < touchdown_m_s <= config.emulator.max_touchdown_speed_m_s
+        hb = client.recv("HEARTBEAT", 5.0, lambda m: m.custom_mode == 1)
+        assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        assert hb.system_status == mavlink.MAV_STATE_STANDBY
+        _, position = client.state()
+        assert position.z == pytest.approx(0.0, abs=1e-9)
+        vehicle = emu.vehicle
+        assert vehicle.failsafe_touchdown_m_s == pytest.approx(touchdown_m_s, abs=0.01)
+        assert all(
+            s <= config.emulator.max_touchdown_speed_m_s for s in vehicle.touchdown_speeds_m_s
+        )
+        client.close()
+
+
+def test_command_loss_failsafe_in_real_time() -> None:
+    config = config_with(initial_altitude_m=1.0)
+    with running(config) as emu:
+        client = Client(emu.port)
+        client.connect()
+        client.arm()
+        stamp = 0
+        for _ in range(10):  # 20 Hz for half a second, stamped with the latest state
+            attitude = client.recv("ATTITUDE")
+            stamp = max(stamp, attitude.time_boot_ms * 1000)
+            client.motors([HOVER] * 4, stamp)
+            client.recv("ATTITUDE")
+        last_command = time.monotonic()
+        client.text("FAILSAFE", 3.0)
+        silence_s = time.monotonic() - last_command
+        assert 0.45 <= silence_s <= 1.0
+        landed = client.text("failsafe landed", 8.0)
+        assert emu.vehicle.failsafe_touchdown_m_s is not None
+        assert emu.vehicle.failsafe_touchdown_m_s <= 1.0
+        assert "landed" in landed.text
+        client.close()
+
+
+def _frame(client: Client, build: Any) -> bytes:
+    return bytes(build(client.mav).pack(client.mav))
+
+
+def test_garbage_truncated_and_foreign_traffic_change_nothing() -> None:
+    with running(config_with(clock="lockstep")) as emu:
+        client = Client(emu.port)
+        client.connect()
+        loop = Lockstep(client)
+        _, before = loop.step(None)
+        sock, address = client.conn.port, ("127.0.0.1", emu.port)
+        rng = random.Random(3)
+        arm = _frame(client, lambda m: m.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+        datagrams = [
+            bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300))) for _ in range(30)
+        ]
+        datagrams += [arm[:n] for n in (1, 5, 10, len(arm) - 1)]  # truncated
+        datagrams += [arm[:-1] + bytes([arm[-1] ^ 0xFF])]  # bad CRC
+        datagrams += [b"\xfd" + bytes(300), b"", b"\xfe\x00"]
+        for data in datagrams:
+            sock.sendto(data, address)
+        # Well-formed messages for others: another system, another component.
+        client.mav.command_long_send(2, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        client.mav.command_long_send(1, 7, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        client.mav.set_actuator_control_target_send(0, 2, 2, 1, [MAX] * 8)
+        # Still alive and unchanged: disarmed, same state, no ACK for the foreign arms.
+        hb = client.recv("HEARTBEAT", timeout_s=1.5)
+        assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        assert emu.vehicle.armed is False
+        _, after = client.state()
+        assert (after.x, after.y, after.z, after.vz) == (before.x, before.y, before.z, before.vz)
+        counters = emu.vehicle.counters
+        assert counters.bad_frames >= 30
+        assert counters.not_addressed == 3
+        # ... and it still answers a proper request.
+        ack = client.arm()
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        assert ack.target_system == 1
+        assert ack.target_component == 191
+        # Armed: a full-throttle command for another system at the right stamp is not used.
+        attitude, _ = loop.step(None)
+        stamp = attitude.time_boot_ms * 1000
+        client.mav.set_actuator_control_target_send(stamp, 2, 2, 1, [MAX] * 8)
+        client.motors([HOVER] * 4, stamp)
+        _, position = loop.step(None)
+        assert position.z == pytest.approx(-10.0, abs=1e-6)
+        client.close()
+
+
+def test_arm_and_disarm_acks() -> None:
+    with running(config_with(clock="lockstep", lockstep_timeout_s=0.01)) as emu:
+        client = Client(emu.port)
+        client.connect()
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED  # already armed
+        assert client.arm(False).result == mavlink.MAV_RESULT_DENIED  # in flight
+        client.text("disarm refused")
+        assert client.arm(False, force=True).result == mavlink.MAV_RESULT_ACCEPTED
+        hb = client.recv("HEARTBEAT", timeout_s=1.5)
+        assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        assert client.command(400, 3.0).result == mavlink.MAV_RESULT_DENIED
+        assert client.command(31010).result == mavlink.MAV_RESULT_UNSUPPORTED
+        # forced disarm in flight: it falls and the crash is reported
+        crash = client.text("CRASH", 10.0)
+        assert crash.severity == mavlink.MAV_SEVERITY_CRITICAL
+        assert emu.vehicle.plant.landed
+        client.close()
