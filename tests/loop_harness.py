@@ -7,6 +7,7 @@ block on that queue with a deadline; nothing sleeps blindly.
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import os
 import queue
@@ -86,7 +87,8 @@ class Proc:
             text=True,
             env=env,
         )
-        assert self.popen.stdout is not None and self.popen.stderr is not None
+        assert self.popen.stdout is not None
+        assert self.popen.stderr is not None
         self.stdout = LineStream(self.popen.stdout)
         self.stderr = LineStream(self.popen.stderr)
 
@@ -126,7 +128,7 @@ def start_emulator(
 def parse_port(summary: str) -> int:
     """The port out of the emulator's one-line summary (``... port PORT, ...``)."""
     tokens = summary.replace(",", " ").split()
-    for word, value in zip(tokens, tokens[1:], strict=False):
+    for word, value in itertools.pairwise(tokens):
         if word == "port" and value.isdigit():
             return int(value)
     raise ValueError(f"no port in emulator summary {summary!r}")
