@@ -43,6 +43,7 @@ Supported commands (params as in common.xml unless stated):
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 from offboard.errors import MissionError
@@ -116,6 +117,12 @@ _PARAM_RESULTS = (
 )
 
 
+def _float32(value: float) -> float:
+    """``value`` rounded to float32, as MAVLink carries it."""
+    packed: float = struct.unpack("<f", struct.pack("<f", value))[0]
+    return packed
+
+
 def result_name(result: int) -> str:
     """The MAV_MISSION_RESULT name of a code (``MAV_MISSION_RESULT_<n>`` if unknown)."""
     return RESULT_NAMES.get(result, f"MAV_MISSION_RESULT_{result}")
@@ -145,10 +152,12 @@ class RawItem:
         return (self.param1, self.param2, self.param3, self.param4)
 
     def same_content(self, other: RawItem) -> bool:
-        """Field-by-field equality that treats NaN params as equal to NaN."""
+        """Field-by-field equality as the wire carries it: params and z compared as float32
+        (MISSION_ITEM_INT's type), NaN equal to NaN; ``current`` ignored."""
 
         def same(a: float, b: float) -> bool:
-            return a == b or (math.isnan(a) and math.isnan(b))
+            fa, fb = _float32(a), _float32(b)
+            return fa == fb or (math.isnan(fa) and math.isnan(fb))
 
         return (
             (self.seq, self.frame, self.command, self.autocontinue, self.x, self.y)

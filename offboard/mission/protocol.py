@@ -69,6 +69,8 @@ from offboard.mission.validate import EMPTY_MISSION, Mission
 
 Validator = Callable[[Sequence[RawItem]], Mission]
 """Turns a complete list of raw items into a Mission or raises MissionError."""
+ItemChecker = Callable[[RawItem], None]
+"""Checks one item as it arrives (raises MissionError), so a bad item is refused at once."""
 Committer = Callable[[Mission], None]
 """Makes a mission the one in force (persists it); raises MissionError if it cannot."""
 
@@ -119,6 +121,7 @@ class MissionProtocol:
         validate: builds a Mission from complete raw items (raises MissionError).
         commit: makes an accepted mission the one in force (persists it first).
         mission: the mission in force at start (e.g. restored from disk).
+        check_item: checks each item on arrival (the whole mission is still validated).
     """
 
     def __init__(
@@ -127,10 +130,12 @@ class MissionProtocol:
         validate: Validator,
         commit: Committer,
         mission: Mission = EMPTY_MISSION,
+        check_item: ItemChecker | None = None,
     ) -> None:
         self._settings = settings
         self._validate = validate
         self._commit = commit
+        self._check_item = check_item
         self._mission = mission
         self._upload: _Upload | None = None
         self._finished: _Finished | None = None
@@ -231,6 +236,11 @@ class MissionProtocol:
                     seq=item.seq,
                 ),
             )
+        if self._check_item is not None:
+            try:
+                self._check_item(item)
+            except MissionError as err:
+                return self._reject(upload, err)
         received = (*upload.received, item)
         if len(received) < upload.count:
             self._upload = replace(upload, received=received, requested_at_s=now_s, retries=0)

@@ -24,7 +24,7 @@ from offboard.mission.executor import (
     MissionExecutor,
     MissionFinished,
 )
-from offboard.mission.items import RawItem, SpeedLimits
+from offboard.mission.items import RawItem, SpeedLimits, decode_item
 from offboard.mission.messages import (
     SEVERITY_ERROR,
     SEVERITY_INFO,
@@ -40,7 +40,7 @@ from offboard.mission.messages import (
 from offboard.mission.protocol import MissionProtocol, TransferSettings
 from offboard.mission.store import MissionStore
 from offboard.mission.trajectory import MotionLimits
-from offboard.mission.validate import Geofence, Mission, build_mission
+from offboard.mission.validate import Geofence, Mission, build_mission, check_geofence
 from offboard.model import FloatArray
 
 _log = logging.getLogger(__name__)
@@ -162,6 +162,7 @@ class MissionService:
             self.build,
             self._commit,
             restored.mission,
+            self.check_item,
         )
         self._next_current_s = now_s
 
@@ -179,6 +180,12 @@ class MissionService:
     def build(self, raw: Sequence[RawItem]) -> Mission:
         """Validate raw items into a Mission (raises MissionError)."""
         return build_mission(raw, self._fence, self._speed_limits, self._max_items)
+
+    def check_item(self, raw: RawItem) -> None:
+        """Decode one item and, if its position is absolute, check it against the geofence
+        (raises MissionError naming it)."""
+        item = decode_item(raw, self._speed_limits)
+        check_geofence((item,), self._fence, (0.0, 0.0, 0.0), absolute_only=True)
 
     def handle(self, message: Incoming, now_s: float) -> list[Outgoing]:
         """A decoded mission-protocol message from a GCS (``now_s`` monotonic, s)."""

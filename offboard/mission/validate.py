@@ -118,8 +118,21 @@ def _check_point(seq: int, north_m: float, east_m: float, down_m: float, fence: 
         )
 
 
+def _relative(item: Item) -> bool:
+    if isinstance(item, Waypoint):
+        return item.position.relative
+    if isinstance(item, HelixItem):
+        return item.centre.relative
+    if isinstance(item, Takeoff | Land):
+        return item.relative
+    return False
+
+
 def check_geofence(
-    items: Sequence[Item], fence: Geofence, start_ned_m: tuple[float, float, float]
+    items: Sequence[Item],
+    fence: Geofence,
+    start_ned_m: tuple[float, float, float],
+    absolute_only: bool = False,
 ) -> None:
     """Raise MissionError (naming the item) if any target leaves the fence.
 
@@ -127,9 +140,12 @@ def check_geofence(
         items: decoded items in order.
         fence: the geofence.
         start_ned_m: where the path starts (north, east, down), m.
+        absolute_only: skip items whose position is relative (one item checked alone).
     """
     cursor = _Cursor(*start_ned_m)
     for item in items:
+        if absolute_only and _relative(item):
+            continue
         if isinstance(item, Waypoint):
             p = item.position
             if p.relative:

@@ -1,0 +1,277 @@
+"""The mission protocol over real UDP loopback: MissionServer (the endpoint the daemon
+embeds) on an ephemeral port, driven by our client in-process and by the CLI as a process."""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from offboard.config import Config, MissionConfig
+from offboard.mission import items as it
+from offboard.mission.client import MissionClient, MissionRejectedError
+from offboard.mission.endpoint import MissionServer
+from offboard.mission.files import load_items
+from offboard.mission.service import MissionService
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSIONS = ROOT / "config" / "missions"
+
+
+def make_config(store: Path, **mission: object) -> Config:
+    fields = {"storage_path": str(store), "item_timeout_s": 0.25, "max_retries": 5, **mission}
+    return Config().replace(mission=replace(MissionConfig(), **fields))
+
+
+class Host:
+    """A MissionServer with a service over ``store``; the vehicle hovers at 10 m."""
+
+    def __init__(self, store: Path, **mission: object) -> None:
+        self.service = MissionService(make_config(store, **mission), time.monotonic())
+        t0 = time.monotonic()
+        state = np.zeros(12)
+        state[4] = 10.0
+        self.server = MissionServer(
+            self.service,
+            "udpin:127.0.0.1:0",
+            flight=lambda: (time.monotonic() - t0, state),
+        ).start()
+        self.url = f"udpout:127.0.0.1:{self.server.port}"
+
+    def stop(self) -> None:
+        self.server.stop()
+
+
+@pytest.fixture
+def host(tmp_path: Path) -> Iterator[Host]:
+    h = Host(tmp_path / "mission.json")
+    yield h
+    h.stop()
+
+
+def client(url: str) -> MissionClient:
+    return MissionClient(url, timeout_s=0.3, retries=5)
+
+
+def mixed_mission() -> list[it.RawItem]:
+    items = [
+        it.RawItem(0, it.FRAME_LOCAL_NED, it.CMD_NAV_TAKEOFF, 0, 1, 0, 0, 0, math.nan, 0, 0, -10),
+        it.raw_waypoint(1, 5.0, 0.0, -10.0, hold_s=1.0, acceptance_radius_m=0.3, yaw_deg=90),
+        it.RawItem(2, it.FRAME_MISSION, it.CMD_DO_CHANGE_SPEED, 0, 1, 1, 1.5, -1, 0, 0, 0, 0),
+        it.raw_waypoint(3, 1.25, -2.5, -2.0, frame=it.FRAME_LOCAL_OFFSET_NED),
+        it.raw_helix(4, (-2.0, 0.0, -10.0), 2.0, 0.2, 0.2, 31.4),
+        it.RawItem(5, it.FRAME_LOCAL_NED, it.CMD_NAV_LAND, 0, 1, 0, 0, 0, math.nan, 0, 0, 0.0),
+    ]
+    return items
+
+
+def same(a: list[it.RawItem], b: list[it.RawItem] | tuple[it.RawItem, ...]) -> bool:
+    return len(a) == len(b) and all(x.same_content(y) for x, y in zip(a, b, strict=True))
+
+
+def test_upload_then_download_returns_identical_items(host: Host) -> None:
+    raw = mixed_mission()
+    with client(host.url) as gcs:
+        report = gcs.upload(raw)
+        got = gcs.download()
+    assert report.count == len(raw)
+    assert report.resent == 0
+    assert same(raw, got)
+    with host.server.lock:
+        assert host.service.mission.count == len(raw)
+
+
+class DroppingRelay:
+    """UDP relay client <-> server that drops the first MISSION_ITEM_INT with ``seq``."""
+
+    def __init__(self, server_port: int, drop_seq: int) -> None:
+        self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.front.bind(("127.0.0.1", 0))
+        self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.back.connect(("127.0.0.1", server_port))
+        self.drop_seq = drop_seq
+        self.dropped = 0
+        self._client: tuple[str, int] | None = None
+        self._parser = mavlink2.MAVLink(None)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        return f"udpout:127.0.0.1:{self.front.getsockname()[1]}"
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            readable, _, _ = select.select([self.front, self.back], [], [], 0.05)
+            if self.front in readable:
+                data, self._client = self.front.recvfrom(65535)
+                msgs = self._parser.parse_buffer(data) or []
+                if not self.dropped and any(
+                    m.get_type() == "MISSION_ITEM_INT" and m.seq == self.drop_seq for m in msgs
+                ):
+                    self.dropped += 1
+                    continue
+                self.back.send(data)
+            if self.back in readable:
+                data = self.back.recv(65535)
+                if self._client is not None:
+                    self.front.sendto(data, self._client)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self.front.close()
+        self.back.close()
+
+
+def test_a_dropped_item_forces_a_retry_and_the_upload_completes(host: Host) -> None:
+    relay = DroppingRelay(host.server.port, drop_seq=2)
+    try:
+        raw = load_items(MISSIONS / "square.yaml")
+        with client(relay.url) as gcs:
+            report = gcs.upload(raw)
+            got = gcs.download()
+    finally:
+        relay.close()
+    assert relay.dropped == 1
+    with host.server.lock:
+        assert host.service.protocol.retries_sent >= 1
+    assert same(raw, got)
+    assert report.duration_s < 3.0
+
+
+@pytest.mark.parametrize(
+    ("seq", "change", "code"),
+    [
+        (1, {"param1": math.nan}, it.MISSION_INVALID_PARAM1),
+        (2, {"x": it.local_xy(300.0)}, it.MISSION_INVALID_PARAM5_X),
+        (0, {"command": mavlink2.MAV_CMD_NAV_LOITER_UNLIM}, it.MISSION_UNSUPPORTED),
+        (3, {"frame": mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT}, it.MISSION_UNSUPPORTED_FRAME),
+        (2, {"seq": 3}, it.MISSION_INVALID_SEQUENCE),
+    ],
+)
+def test_bad_missions_are_rejected_with_their_code_and_the_old_one_is_kept(
+    host: Host, seq: int, change: dict[str, object], code: int
+) -> None:
+    good = load_items(MISSIONS / "square.yaml")
+    bad = load_items(MISSIONS / "square.waypoints")
+    bad[seq] = replace(bad[seq], **change)  # type: ignore[arg-type]
+    with client(host.url) as gcs:
+        gcs.upload(good)
+        with pytest.raises(MissionRejectedError) as err:
+            gcs.upload(bad)
+        assert err.value.result == code
+        assert err.value.seq == seq
+        assert same(good, gcs.download())
+
+
+def test_too_many_items_are_no_space(tmp_path: Path) -> None:
+    h = Host(tmp_path / "m.json", max_items=3)
+    try:
+        with client(h.url) as gcs, pytest.raises(MissionRejectedError) as err:
+            gcs.upload(load_items(MISSIONS / "square.yaml"))
+        assert err.value.result == it.MISSION_NO_SPACE
+    finally:
+        h.stop()
+
+
+def test_a_restart_restores_the_mission_from_disk(tmp_path: Path) -> None:
+    store = tmp_path / "mission.json"
+    raw = mixed_mission()
+    first = Host(store)
+    try:
+        with client(first.url) as gcs:
+            gcs.upload(raw)
+    finally:
+        first.stop()
+    second = Host(store)
+    try:
+        assert second.service.restore_problem is None
+        with client(second.url) as gcs:
+            assert same(raw, gcs.download())
+            status = gcs.status()
+        assert status.total == len(raw)
+        assert status.mission_state == 2  # MISSION_STATE_NOT_STARTED
+    finally:
+        second.stop()
+
+
+def test_start_and_the_mission_current_stream(host: Host) -> None:
+    with client(host.url) as gcs:
+        gcs.upload(load_items(MISSIONS / "square.yaml"))
+        assert gcs.command(300, [0, 0]) == 0
+        status = gcs.status()
+    assert status.mission_state == 3  # ACTIVE
+    assert status.total == 4
+
+
+def run_cli(*args: str, timeout_s: float = 20.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "offboard.mission.cli", "mission", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        cwd=ROOT,
+        check=False,
+    )
+
+
+def test_cli_uploads_yaml_and_wpl_and_reports_refusals_with_exit_codes(
+    host: Host, tmp_path: Path
+) -> None:
+    ok = run_cli("upload", str(MISSIONS / "square.waypoints"), "--connect", host.url)
+    assert ok.returncode == 0, ok.stderr
+    assert "uploaded 4 items" in ok.stdout
+    assert "upload 4/4 items" in ok.stderr
+    helix = run_cli(
+        "helix", "--radius", "2", "--omega", "0.2", "--climb-rate", "0.2", "--duration", "31.4",
+        "--connect", host.url,
+    )  # fmt: skip
+    assert helix.returncode == 0, helix.stderr
+    out = tmp_path / "down.waypoints"
+    down = run_cli("download", "--connect", host.url, "--output", str(out))
+    assert down.returncode == 0, down.stderr
+    (helix_item,) = load_items(out)
+    assert helix_item.command == it.CMD_HELIX
+    assert helix_item.param1 == pytest.approx(2.0)
+    far = run_cli(
+        "helix", "--radius", "500", "--omega", "0.2", "--climb-rate", "0", "--duration", "5",
+        "--connect", host.url,
+    )  # fmt: skip
+    assert far.returncode == 3
+    assert "item 0" in far.stderr
+    assert "MAV_MISSION_INVALID_PARAM5_X" in far.stderr
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("items:\n  - waypoint: {north_m: 1, altitude_m: 10}\n", encoding="utf-8")
+    bad_file = run_cli("upload", str(broken), "--connect", host.url)
+    assert bad_file.returncode == 5
+    assert "item 0" in bad_file.stderr
+    assert "east_m" in bad_file.stderr
+
+
+def test_cli_times_out_with_its_own_exit_code() -> None:
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    try:  # a bound socket that never answers
+        silent = run_cli("status", "--connect", f"udpout:127.0.0.1:{port}", "--timeout", "0.2")
+        clear = run_cli(
+            "clear", "--connect", f"udpout:127.0.0.1:{port}", "--timeout", "0.2", "--retries", "1"
+        )
+    finally:
+        probe.close()
+    assert silent.returncode == 4
+    assert clear.returncode == 4
+    assert "timeout" in clear.stderr
