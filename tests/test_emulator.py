@@ -17,7 +17,7 @@ import pytest
 from offboard.config import VehicleConfig
 from offboard.model import VehicleParams
 from sim.mavcodec import decode_esc_status
-from tests.emulator_client import Client, Lockstep, config_with, mavlink, running
+from tests.emulator_client import Client, Lockstep, config_with, mavlink, mavutil, running
 
 P = VehicleParams.from_config(VehicleConfig())
 HOVER = P.hover_speed_rad_s
@@ -306,3 +306,35 @@ def test_arm_and_disarm_acks() -> None:
         assert crash.severity == mavlink.MAV_SEVERITY_CRITICAL
         assert emu.vehicle.plant.landed
         client.close()
+
+
+def test_lockstep_resends_state_then_advances_alone() -> None:
+    with running(config_with(clock="lockstep")) as emu:
+        client = Client(emu.port)
+        client.connect()
+        first = client.recv("ATTITUDE")
+        again = client.recv("ATTITUDE", timeout_s=0.6)
+        assert again.time_boot_ms == first.time_boot_ms  # re-sent while waiting
+        later = client.recv("ATTITUDE", 2.5, lambda m: m.time_boot_ms > first.time_boot_ms)
+        assert later.time_boot_ms == first.time_boot_ms + 50  # one step on its own
+        assert emu.vehicle.counters.lockstep_timeouts >= 1
+        client.close()
+
+
+def test_connect_mode_sends_to_a_listening_peer() -> None:
+    peer: Any = mavutil.mavlink_connection(
+        "udpin:127.0.0.1:0", source_system=1, source_component=191, dialect="common"
+    )
+    port = peer.port.getsockname()[1]
+    try:
+        with running(config_with(), url=f"udpout:127.0.0.1:{port}") as emu:
+            assert emu.url.startswith("udpout:127.0.0.1:")
+            hb = peer.recv_match(type="HEARTBEAT", blocking=True, timeout=3.0)
+            assert hb is not None
+            assert hb.get_srcSystem() == 1
+            peer.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+            ack = peer.recv_match(type="COMMAND_ACK", blocking=True, timeout=3.0)
+            assert ack is not None
+            assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    finally:
+        peer.close()
