@@ -171,3 +171,6 @@ def register(subparsers: Any) -> None:
         help="also run the slow backends on every (N, M), not only N=70, M=5",
     )
     mpc.set_defaults(func=run_mpc_bench)
+    from offboard import loopbench
+
+    loopbench.register(kinds)

@@ -19,6 +19,7 @@ while the loop is healthy even with no vehicle.
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import math
@@ -294,6 +295,10 @@ class Daemon:
             },
         )
         self.notifier.status("waiting for the vehicle")
+        # Everything built so far lives for the whole run: keep it out of the collector's
+        # way so that a full collection cannot stall a tick.
+        gc.collect()
+        gc.freeze()
         fds = [self.vehicle.fileno()]
         if self._gcs is not None:
             fds.append(self._gcs.fileno())
