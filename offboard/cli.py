@@ -22,11 +22,12 @@ EXIT_USAGE = 2
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     from offboard import bench, demo, run
+    from offboard.mission import cli as mission
 
     parser = argparse.ArgumentParser(prog="offboard", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"offboard {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (demo, bench, run):
+    for module in (demo, bench, run, mission):
         module.register(sub)
     return parser
 
