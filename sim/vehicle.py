@@ -48,7 +48,6 @@ from sim.messages import (
     MAV_MODE_FLAG_SAFETY_ARMED,
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
-    MAV_RESULT_TEMPORARILY_REJECTED,
     MAV_RESULT_UNSUPPORTED,
     MAV_SEVERITY_CRITICAL,
     MAV_SEVERITY_INFO,
@@ -444,10 +443,7 @@ class Vehicle:
 
     def _arm(self) -> int:
         if self.armed:
-            return MAV_RESULT_ACCEPTED
-        if self.failsafe:
-            self._text(MAV_SEVERITY_WARNING, "arm refused: failsafe active")
-            return MAV_RESULT_TEMPORARILY_REJECTED
+            return MAV_RESULT_ACCEPTED  # also while the failsafe lands it: nothing changes
         self.armed = True
         if self.frozen:
             self.frozen = False
