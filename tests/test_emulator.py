@@ -184,25 +184,39 @@ def test_invalid_commands_refused_counted_and_not_applied() -> None:
 
 
 def test_command_loss_failsafe_levels_and_lands_softly() -> None:
-    config = config_with(clock="lockstep", lockstep_timeout_s=0.002)
+    # A roll torque pulse at 1.5 s (after the failsafe engaged) tilts the vehicle; the
+    # failsafe must level it and land at its descent speed.
+    config = config_with(
+        clock="lockstep", lockstep_timeout_s=0.002, gusts=((1.5, 0.2, 0, 0, 0, 0.3, 0, 0),)
+    )
     with running(config) as emu:
         client = Client(emu.port)
         client.connect()
         client.command(SET_INTERVAL, 0, 50_000)  # heartbeats at 20 Hz to see the mode change
         client.arm()
         loop = Lockstep(client)
-        tilted = [HOVER - 5, HOVER, HOVER + 5, HOVER]  # a small pitch, then silence
-        for _ in range(10):
-            loop.step(tilted)
+        for _ in range(10):  # hover commands for 0.5 s, then silence
+            loop.step([HOVER] * 4)
         engaged = client.text("FAILSAFE", 5.0)
         assert engaged.severity == mavlink.MAV_SEVERITY_CRITICAL
         hb = client.recv("HEARTBEAT", 5.0, lambda m: m.custom_mode == 2)
         assert hb.system_status == mavlink.MAV_STATE_CRITICAL
-        landed = client.text("failsafe landed", 10.0)
+        rolls: list[tuple[float, float]] = []  # (sim time s, roll rad)
+        descent: list[tuple[float, float]] = []  # (altitude m, vz m/s down)
+        while not any("failsafe landed" in m.text for m in client.texts):
+            msg = client.recv(["ATTITUDE", "LOCAL_POSITION_NED", "STATUSTEXT"], 10.0)
+            if msg.get_type() == "ATTITUDE":
+                rolls.append((msg.time_boot_ms / 1000.0, msg.roll))
+            elif msg.get_type() == "LOCAL_POSITION_NED":
+                descent.append((-msg.z, msg.vz))
+        landed = client.text("failsafe landed")
         match = re.search(r"at ([0-9.]+) m/s", landed.text)
         assert match is not None
         touchdown_m_s = float(match.group(1))
-        assert 0.3 < touchdown_m_s <= config.emulator.max_touchdown_speed_m_s
+        assert 0.5 < touchdown_m_s <= 0.9  # about the 0.7 m/s failsafe descent
+        assert max(abs(r) for t, r in rolls if t > 1.5) > math.radians(3)  # the pulse hit
+        assert all(abs(r) < math.radians(1) for t, r in rolls if t > 4.0)  # levelled
+        assert all(0.6 < vz < 0.8 for z, vz in descent if 0.05 < z < 5.0)
         hb = client.recv("HEARTBEAT", 5.0, lambda m: m.custom_mode == 1)
         assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         assert hb.system_status == mavlink.MAV_STATE_STANDBY
@@ -210,8 +224,10 @@ def test_command_loss_failsafe_levels_and_lands_softly() -> None:
         assert position.z == pytest.approx(0.0, abs=1e-9)
         vehicle = emu.vehicle
         assert vehicle.failsafe_touchdown_m_s == pytest.approx(touchdown_m_s, abs=0.01)
-        assert all(
-            s <= config.emulator.max_touchdown_speed_m_s for s in vehicle.touchdown_speeds_m_s
+        limit = config.emulator.max_touchdown_speed_m_s
+        assert all(s <= limit for s in vehicle.touchdown_speeds_m_s)
+        print(
+            f"failsafe touchdown {touchdown_m_s:.2f} m/s at sim time {vehicle.time_us / 1e6:.2f} s"
         )
         client.close()
 
