@@ -601,6 +601,15 @@ class Daemon:
             if event.kind == "verdict":
                 self.notifier.status(f"{event.current}: {event.reason}")
 
+    def close(self) -> None:
+        """Close the flight log, the links and the notify socket."""
+        if self.flight_log is not None:
+            self.flight_log.close()
+        self.vehicle.endpoint.close()
+        if self._gcs is not None:
+            self._gcs.endpoint.close()
+        self.notifier.close()
+
     def _finish(self) -> RunSummary:
         self.notifier.stopping()
         summary = RunSummary(clock=self.config.daemon.clock)

@@ -429,8 +429,11 @@ class UdpEndpoint:
         return delivered
 
     def close(self) -> None:
-        """Close the socket."""
+        """Close the socket (and the tlog, which the endpoint owns)."""
         self._sock.close()
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None
 
 
 # ---------------------------------------------------------------------------------- encoders

@@ -27,7 +27,7 @@ from typing import Any
 
 from offboard.config import Config, load_config
 from offboard.control.base import Controller
-from offboard.daemon import Daemon, RunSummary
+from offboard.daemon import Daemon
 from offboard.errors import OffboardError
 from offboard.flightlog import FlightLog, run_stem
 from offboard.link import GcsLink, UdpEndpoint, VehicleLink
@@ -200,22 +200,13 @@ def command(args: argparse.Namespace) -> int:
         signal.set_wakeup_fd(previous)
         wake_r.close()
         wake_w.close()
-    _close(daemon, summary)
+    daemon.close()
     text = summary.to_json()
     print(text, flush=True)
     if args.summary_file:
         args.summary_file.write_text(text + "\n", encoding="utf-8")
     _LOG.info("stopped", extra={"fields": {"ticks": summary.ticks}})
     return 0
-
-
-def _close(daemon: Daemon, summary: RunSummary) -> None:
-    if daemon.flight_log is not None:
-        daemon.flight_log.close()
-    daemon.vehicle.endpoint.close()
-    if daemon.gcs is not None:
-        daemon.gcs.endpoint.close()
-    daemon.notifier.close()
 
 
 def register(subparsers: Any) -> None:

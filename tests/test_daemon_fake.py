@@ -1,0 +1,271 @@
+"""The daemon in-process against a scripted pymavlink vehicle (lockstep), message by message."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import socket
+import struct
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from offboard.config import Config, ReferenceConfig, StepConfig
+from offboard.daemon import Daemon, RunSummary, StateAssembler
+from offboard.frames import AttitudeFRD, LocalPositionNED
+from offboard.link import StampedAttitude, StampedPosition
+from offboard.run import build_daemon
+from offboard.seams import StaticReference, reference_from_config
+
+HOVER_RAD_S = 192.77
+
+
+class FakeVehicle:
+    """sysid 1 / compid 1 on a bound socket; scripted by the test."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(3.0)
+        self.port: int = self.sock.getsockname()[1]
+        self.mav = mavlink2.MAVLink(None, 1, 1)
+        self.parser = mavlink2.MAVLink(None, 1, 1)
+        self.daemon: tuple[str, int] | None = None
+        self.seen: list[Any] = []
+
+    def recv(self) -> Any:
+        data, self.daemon = self.sock.recvfrom(65535)
+        msgs = self.parser.parse_buffer(data) or []
+        self.seen.extend(msgs)
+        return msgs
+
+    def expect(self, kind: str, where: Any = None) -> Any:
+        """The next message of type ``kind`` (matching ``where``) from the daemon."""
+        for _ in range(500):
+            for msg in self.recv():
+                if msg.get_type() == kind and (where is None or where(msg)):
+                    return msg
+        raise AssertionError(f"no {kind}")
+
+    def send(self, msg: Any) -> None:
+        assert self.daemon is not None
+        self.sock.sendto(msg.pack(self.mav), self.daemon)
+
+    def heartbeat(self, armed: bool) -> None:
+        mode = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
+        self.send(
+            mavlink2.MAVLink_heartbeat_message(
+                mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC, mode, 0, 4, 3
+            )
+        )
+
+    def ack(self, command: int) -> None:
+        self.send(mavlink2.MAVLink_command_ack_message(command, 0, 0, 0, 1, 191))
+
+    def state(self, t_ms: int, roll_rad: float = 0.0, z_ned_m: float = -10.0) -> None:
+        self.send(mavlink2.MAVLink_attitude_message(t_ms, roll_rad, 0.0, 0.0, 0.0, 0.0, 0.0))
+        self.send(mavlink2.MAVLink_local_position_ned_message(t_ms, 0, 0, z_ned_m, 0, 0, 0))
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class Running:
+    """A daemon running in a thread."""
+
+    def __init__(self, daemon: Daemon) -> None:
+        self.daemon = daemon
+        self.stop = False
+        self.summary: RunSummary | None = None
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        self.summary = self.daemon.run(lambda: self.stop, max_wall_s=30.0)
+        self.daemon.close()
+
+    def finish(self) -> RunSummary:
+        self.stop = True
+        self.thread.join(5.0)
+        assert self.summary is not None
+        return self.summary
+
+
+def commands_within(vehicle: FakeVehicle, timeout_s: float) -> list[Any]:
+    """Motor commands the daemon sends within ``timeout_s`` (a bounded negative check)."""
+    got: list[Any] = []
+    vehicle.sock.settimeout(timeout_s)
+    try:
+        with contextlib.suppress(TimeoutError):
+            while True:
+                got += [m for m in vehicle.recv() if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
+    finally:
+        vehicle.sock.settimeout(3.0)
+    return got
+
+
+def make_config(tmp_path: Path, **daemon: Any) -> Config:
+    c = Config()
+    return c.replace(
+        daemon=dataclasses.replace(c.daemon, clock="lockstep", log_dir=str(tmp_path), **daemon),
+        link=dataclasses.replace(c.link, gcs_url="none"),
+    )
+
+
+@pytest.fixture
+def vehicle() -> Iterator[FakeVehicle]:
+    v = FakeVehicle()
+    yield v
+    v.close()
+
+
+def start(vehicle: FakeVehicle, config: Config) -> Running:
+    cfg = config.replace(
+        link=dataclasses.replace(config.link, vehicle_url=f"udpout:127.0.0.1:{vehicle.port}")
+    )
+    running = Running(build_daemon(cfg, environ={}))
+    hb = vehicle.expect("HEARTBEAT")  # the daemon talks first
+    assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 191)
+    assert hb.system_status == mavlink2.MAV_STATE_BOOT
+    vehicle.heartbeat(armed=False)
+    intervals = {
+        int(vehicle.expect("COMMAND_LONG", lambda m: m.command == 511).param1) for _ in range(2)
+    }
+    assert intervals == {30, 32}
+    arm = vehicle.expect("COMMAND_LONG", lambda m: m.command == 400)
+    assert (arm.target_system, arm.target_component, arm.param1) == (1, 1, 1.0)
+    vehicle.ack(400)
+    vehicle.heartbeat(armed=True)
+    return running
+
+
+def test_lockstep_commands_are_stamped_and_mapped(tmp_path: Path, vehicle: FakeVehicle) -> None:
+    config = make_config(tmp_path, motor_channels=(3, 2, 1, 0), tlog=True)
+    running = start(vehicle, config)
+    try:
+        for k in range(1, 6):
+            vehicle.state(1000 + 50 * k)
+            cmd = vehicle.expect("SET_ACTUATOR_CONTROL_TARGET")
+            assert cmd.time_usec == (1000 + 50 * k) * 1000
+            assert cmd.group_mlx == 0
+            assert (cmd.target_system, cmd.target_component) == (1, 1)
+            # Motors 1..4 on channels 3, 2, 1, 0, normalised to the 471 rad/s maximum.
+            for channel in (0, 1, 2, 3):
+                assert cmd.controls[channel] == pytest.approx(HOVER_RAD_S / 471.24, abs=0.02)
+            assert list(cmd.controls[4:]) == [0.0] * 4
+        # A re-sent state (same stamp) gets the same command again, no new tick.
+        vehicle.state(1250)
+        again = vehicle.expect("SET_ACTUATOR_CONTROL_TARGET")
+        assert again.time_usec == 1_250_000
+    finally:
+        summary = running.finish()
+    assert summary.commanded_ticks == 5
+    assert summary.resent_commands == 1
+    tlogs = list(tmp_path.glob("*.tlog"))
+    assert len(tlogs) == 1
+    data = tlogs[0].read_bytes()
+    assert data[8] == mavlink2.PROTOCOL_MARKER_V2
+    assert struct.unpack(">Q", data[:8])[0] > 1_600_000_000 * 10**6
+
+
+def test_motor_speed_mode(tmp_path: Path, vehicle: FakeVehicle) -> None:
+    running = start(vehicle, make_config(tmp_path, output_mode="motor_speed"))
+    try:
+        vehicle.state(2000)
+        cmd = vehicle.expect("SET_ACTUATOR_CONTROL_TARGET")
+        assert cmd.group_mlx == 2
+        assert list(cmd.controls[:4]) == pytest.approx([HOVER_RAD_S] * 4, abs=5.0)
+    finally:
+        running.finish()
+
+
+def test_out_of_envelope_and_bad_fields_are_never_commanded(
+    tmp_path: Path, vehicle: FakeVehicle
+) -> None:
+    running = start(vehicle, make_config(tmp_path))
+    try:
+        vehicle.state(3000)
+        vehicle.expect("SET_ACTUATOR_CONTROL_TARGET")
+        vehicle.state(3050, roll_rad=math.radians(50.0))  # beyond the 45 deg envelope
+        assert not commands_within(vehicle, 0.1)
+        vehicle.state(3100, roll_rad=math.nan)  # rejected at the boundary
+        assert not commands_within(vehicle, 0.1)
+        vehicle.state(3150)  # back in the envelope
+        cmd = vehicle.expect("SET_ACTUATOR_CONTROL_TARGET")
+        assert cmd.time_usec == 3_150_000  # 3050 and 3100 were never answered
+        stamps = [
+            m.time_usec for m in vehicle.seen if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"
+        ]
+        assert 3_050_000 not in stamps
+        assert 3_100_000 not in stamps
+    finally:
+        summary = running.finish()
+    assert summary.rx_rejected == 1
+    assert summary.counters["fault_tilt"] == 1
+    assert summary.counters["verdict_command"] == 2
+    assert running.daemon.events[1].reason == "tilt"
+
+
+def test_heartbeat_status_reflects_health(tmp_path: Path, vehicle: FakeVehicle) -> None:
+    running = start(vehicle, make_config(tmp_path))
+    try:
+        # Keep flying (20 Hz, as a real-time vehicle would) until our next heartbeat.
+        def beats() -> list[Any]:
+            return [m for m in vehicle.seen if m.get_type() == "HEARTBEAT"]
+
+        before = len(beats())
+        for k in range(60):
+            vehicle.state(4000 + 50 * k)
+            vehicle.expect("SET_ACTUATOR_CONTROL_TARGET")
+            if len(beats()) > before:
+                break
+            vehicle.sock.settimeout(0.05)
+            with contextlib.suppress(TimeoutError):
+                vehicle.recv()
+            vehicle.sock.settimeout(3.0)
+        hb = beats()[-1]
+        assert hb.system_status == mavlink2.MAV_STATE_ACTIVE
+        assert hb.type == mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
+        assert hb.autopilot == mavlink2.MAV_AUTOPILOT_INVALID
+        # Stop sending states: stale within 3 periods, then the heartbeat says critical.
+        hb = vehicle.expect("HEARTBEAT")
+        assert hb.system_status == mavlink2.MAV_STATE_CRITICAL
+    finally:
+        summary = running.finish()
+    assert summary.counters["fault_stale_state"] == 1
+
+
+def test_state_assembler_pairs_equal_stamps() -> None:
+    asm = StateAssembler()
+    att = StampedAttitude(100, AttitudeFRD(0.1, 0.0, 0.0, 0.0, 0.0, 0.0))
+    pos = StampedPosition(100, LocalPositionNED(1.0, 2.0, -10.0, 0.0, 0.0, 0.0))
+    old = StampedPosition(50, LocalPositionNED(0.0, 0.0, -10.0, 0.0, 0.0, 0.0))
+    assert asm.add(att, 1, 0.0) is None
+    assert asm.add(old, 2, 0.0) is None
+    state = asm.add(pos, 3, 0.5)
+    assert state is not None
+    assert state.time_boot_ms == 100
+    assert state.arrival_ns == 3
+    assert list(state.state[[0, 2, 4, 6]]) == pytest.approx([1.0, -2.0, 10.0, 0.1])
+    assert asm.add(pos, 4, 0.6) is None  # consumed: a pair is needed again
+
+
+def test_reference_from_config() -> None:
+    steps = ReferenceConfig(
+        kind="steps",
+        position_m=(0.0, 0.0, 10.0),
+        steps=(StepConfig(1.0, "x", 10.0), StepConfig(2.0, "yaw", 90.0)),
+    )
+    ref = StaticReference(reference_from_config(steps))
+    assert list(ref.reference_at(0.5)[[0, 2, 5]]) == [0.0, 10.0, 0.0]
+    assert ref.reference_at(1.5)[0] == 10.0
+    assert ref.reference_at(2.5)[5] == pytest.approx(math.pi / 2)
+    helix = StaticReference(reference_from_config(ReferenceConfig(kind="helix")))
+    assert list(helix.reference_at(0.0)[:3]) == pytest.approx([0.0, 0.0, 10.0])
+    assert helix.preview(0.0, 0.05, 70).shape == (70, 6)
+    assert helix.reference_at(10.0)[2] == pytest.approx(12.0)
