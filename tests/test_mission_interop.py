@@ -10,6 +10,7 @@ compid 1 as well as for its own 191. Skipped when ``mavsdk`` is not installed.
 from __future__ import annotations
 
 import socket
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,8 @@ from tests.loop_harness import Proc, start_daemon, start_emulator, write_config
 mavsdk = pytest.importorskip("mavsdk")
 mission_raw = pytest.importorskip("mavsdk.plugins.mission_raw")
 
+MISSION_STATE_ACTIVE = 3
+MISSION_STATE_PAUSED = 4
 MISSIONS = Path(__file__).resolve().parents[1] / "config" / "missions"
 
 
@@ -74,9 +77,22 @@ def test_mavsdk_uploads_and_downloads_through_the_daemon(daemon_gcs_port: int) -
         outside = [*square[:3], it.raw_waypoint(3, 0.0, 900.0, -10.0)]
         with pytest.raises(mission_raw.mission_raw.MissionRawError):
             plugin.upload_mission([to_mavsdk(r) for r in outside])
+        with MissionClient(f"udpout:127.0.0.1:{daemon_gcs_port}", timeout_s=0.5) as ours:
+            kept = ours.download()
+            assert len(kept) == 4
+            assert all(a.same_content(b) for a, b in zip(square, kept, strict=True))
+            # MAVSDK starts and pauses with DO_SET_MODE (PX4 AUTO.MISSION / AUTO.LOITER).
+            deadline = time.monotonic() + 10.0
+            while True:
+                try:
+                    plugin.start_mission()
+                    break
+                except mission_raw.mission_raw.MissionRawError:
+                    if time.monotonic() > deadline:  # not commanding yet: try again
+                        raise
+                    ours.receive(("HEARTBEAT",), time.monotonic() + 0.2)
+            assert ours.status().mission_state == MISSION_STATE_ACTIVE
+            plugin.pause_mission()
+            assert ours.status().mission_state == MISSION_STATE_PAUSED
     finally:
         sdk.destroy()
-    with MissionClient(f"udpout:127.0.0.1:{daemon_gcs_port}", timeout_s=0.5) as ours:
-        kept = ours.download()
-    assert len(kept) == 4
-    assert all(a.same_content(b) for a, b in zip(square, kept, strict=True))

@@ -188,6 +188,15 @@ class MissionClient:
             if readable:
                 self._inbox.extend(msg for msg, _ in self._link.receive())
 
+    def flush(self) -> None:
+        """Drop every message already received (STATUSTEXT / REACHED still recorded)."""
+        while True:
+            readable, _, _ = select.select([self._link], [], [], 0.0)
+            if not readable:
+                break
+            self._inbox.extend(msg for msg, _ in self._link.receive())
+        self.receive((), self._clock())
+
     def _last_reason(self, since: int) -> str | None:
         texts = self.statustexts[since:]
         return texts[-1] if texts else None
@@ -342,12 +351,13 @@ class MissionClient:
         raise TransferTimeoutError(f"command {command}: no COMMAND_ACK from the daemon")
 
     def status(self, wait_s: float = 2.5) -> MissionStatus:
-        """The next MISSION_CURRENT (streamed at 1 Hz).
+        """The next MISSION_CURRENT sent after this call (streamed at 1 Hz).
 
         Raises:
             TransferTimeoutError: none within ``wait_s``.
         """
         self.heartbeat()
+        self.flush()
         msg = self.receive(("MISSION_CURRENT",), self._clock() + wait_s)
         if msg is None:
             raise TransferTimeoutError("status: no MISSION_CURRENT from the daemon")

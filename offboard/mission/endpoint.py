@@ -52,7 +52,7 @@ from offboard.mission.messages import (
     RequestOut,
     SetCurrentIn,
 )
-from offboard.mission.service import ArmRequest, MissionService
+from offboard.mission.service import RESULT_UNSUPPORTED, ArmRequest, MissionService
 from offboard.model import FloatArray
 
 ArmHandler = Callable[[ArmRequest], "int | None"]
@@ -193,6 +193,8 @@ class MissionEndpoint:
         system_id: our system id (messages for other systems are ignored).
         component_ids: component ids we answer for (0, broadcast, is always accepted).
         on_arm: carries out ARM/DISARM (default: MAV_RESULT_DENIED, no vehicle here).
+        answer_unknown_commands: answer commands addressed to us that are not mission
+            commands with MAV_RESULT_UNSUPPORTED (so a GCS does not wait for a timeout).
     """
 
     def __init__(
@@ -203,8 +205,10 @@ class MissionEndpoint:
         system_id: int = 1,
         component_ids: Iterable[int] = (191,),
         on_arm: ArmHandler | None = None,
+        answer_unknown_commands: bool = False,
     ) -> None:
         self.service = service
+        self._answer_unknown = answer_unknown_commands
         self._mav = mav
         self._send_raw = send
         self._system_id = system_id
@@ -246,7 +250,7 @@ class MissionEndpoint:
             t_s: flight time, s, or None if not flying (for commands).
             state: latest vehicle state, model frame, or None (for commands).
         """
-        if msg.get_type() == "COMMAND_LONG":
+        if msg.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
             return self._command(msg, t_s, state)
         incoming = decode(msg)
         if incoming is None:
@@ -261,11 +265,19 @@ class MissionEndpoint:
         component = self._addressed(msg)
         if component is None:
             return False
-        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6)
+        if msg.get_type() == "COMMAND_INT":
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
+        else:
+            params = (
+                msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7
+            )  # fmt: skip
         requester = Peer(msg.get_srcSystem(), msg.get_srcComponent())
-        outcome = self.service.command(msg.command, (*params, msg.param7), t_s, state, requester)
+        outcome = self.service.command(msg.command, params, t_s, state, requester)
         if outcome is None:
-            return False
+            if not self._answer_unknown:
+                return False
+            self.send_command_ack(requester, msg.command, RESULT_UNSUPPORTED, component)
+            return True
         result = outcome.result
         if outcome.action is not None:
             result = self._on_arm(outcome.action) if self._on_arm is not None else 2

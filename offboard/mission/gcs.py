@@ -80,7 +80,13 @@ class MissionGcsHandler:
             mav = mavlink2.MAVLink(None, config.link.system_id, config.link.component_id)
             send = _drop
         self.endpoint = MissionEndpoint(
-            self.service, mav, send, config.link.system_id, ids, on_arm=self._arm
+            self.service,
+            mav,
+            send,
+            config.link.system_id,
+            ids,
+            on_arm=self._arm,
+            answer_unknown_commands=True,
         )
         self._reference = MissionReference(self.service)
         if self.service.restore_problem:

@@ -23,6 +23,7 @@ from offboard.mission.executor import (
     Landed,
     MissionExecutor,
     MissionFinished,
+    MissionState,
 )
 from offboard.mission.items import RawItem, SpeedLimits, decode_item
 from offboard.mission.messages import (
@@ -47,12 +48,14 @@ _log = logging.getLogger(__name__)
 
 # MAV_CMD handled here
 CMD_NAV_LAND = 21
+CMD_DO_SET_MODE = 176
 CMD_DO_PAUSE_CONTINUE = 193
 CMD_DO_SET_MISSION_CURRENT = 224
 CMD_MISSION_START = 300
 CMD_COMPONENT_ARM_DISARM = 400
 MISSION_COMMANDS = (
     CMD_NAV_LAND,
+    CMD_DO_SET_MODE,
     CMD_DO_PAUSE_CONTINUE,
     CMD_DO_SET_MISSION_CURRENT,
     CMD_MISSION_START,
@@ -67,6 +70,11 @@ RESULT_UNSUPPORTED = 3
 RESULT_FAILED = 4
 
 FORCE_ARM_MAGIC = 21196.0
+# PX4 custom modes (DO_SET_MODE param2 main / param3 sub), as MAVSDK's Mission plugin sends
+PX4_MAIN_AUTO = 4
+PX4_AUTO_LOITER = 3
+PX4_AUTO_MISSION = 4
+PX4_AUTO_LAND = 6
 NO_MISSION_TOTAL = 65535
 
 
@@ -243,7 +251,12 @@ class MissionService:
         """
         if t_s is None:
             state = None
-            if command_id in (CMD_MISSION_START, CMD_NAV_LAND, CMD_DO_PAUSE_CONTINUE):
+            if command_id in (
+                CMD_MISSION_START,
+                CMD_NAV_LAND,
+                CMD_DO_PAUSE_CONTINUE,
+                CMD_DO_SET_MODE,
+            ):
                 text = "Mission: not flying (not armed / no state)"
                 return CommandOutcome(
                     RESULT_TEMPORARILY_REJECTED, outgoing=(StatusTextOut(SEVERITY_ERROR, text),)
@@ -255,6 +268,8 @@ class MissionService:
             if p[0] not in (0.0, 1.0):
                 return CommandOutcome(RESULT_DENIED)
             return CommandOutcome(None, ArmRequest(p[0] == 1.0, p[1] == FORCE_ARM_MAGIC, requester))
+        if command_id == CMD_DO_SET_MODE:
+            return self._set_mode(p, now_s, state)
         if command_id == CMD_MISSION_START:
             return self._start(p, now_s, state)
         if command_id == CMD_DO_PAUSE_CONTINUE:
@@ -318,6 +333,25 @@ class MissionService:
             return CommandOutcome(RESULT_DENIED, outgoing=(StatusTextOut(SEVERITY_ERROR, text),))
         started = StatusTextOut(SEVERITY_INFO, "Mission started")
         return CommandOutcome(RESULT_ACCEPTED, outgoing=(started, *self._events(events)))
+
+    def _set_mode(
+        self, p: Sequence[float], now_s: float, state: FloatArray | None
+    ) -> CommandOutcome | None:
+        """DO_SET_MODE with PX4's AUTO sub-modes (what MAVSDK's Mission plugin sends):
+        MISSION starts (or resumes) the mission, LOITER pauses it, LAND lands; anything else
+        is not ours."""
+        custom = math.isfinite(p[0]) and int(p[0]) & 1
+        if not custom or p[1] != PX4_MAIN_AUTO:
+            return None
+        if p[2] == PX4_AUTO_MISSION:
+            if self.executor.state == MissionState.PAUSED:
+                return self._pause_continue(1.0, now_s)
+            return self._start([math.nan], now_s, state)
+        if p[2] == PX4_AUTO_LOITER:
+            return self._pause_continue(0.0, now_s)
+        if p[2] == PX4_AUTO_LAND:
+            return self.command(CMD_NAV_LAND, (), now_s, state, Peer(0, 0))
+        return None
 
     def _pause_continue(self, p1: float, now_s: float) -> CommandOutcome:
         if p1 == 0.0:
