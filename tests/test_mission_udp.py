@@ -145,6 +145,7 @@ def test_a_dropped_item_forces_a_retry_and_the_upload_completes(host: Host) -> N
             got = gcs.download()
     finally:
         relay.close()
+    print(f"\nupload with one dropped item: {report.duration_s * 1000:.0f} ms (item timeout 250 ms)")
     assert relay.dropped == 1
     with host.server.lock:
         assert host.service.protocol.retries_sent >= 1
@@ -275,3 +276,44 @@ def test_cli_times_out_with_its_own_exit_code() -> None:
     assert silent.returncode == 4
     assert clear.returncode == 4
     assert "timeout" in clear.stderr
+
+
+def test_deprecated_float_messages_are_answered_in_kind(host: Host) -> None:
+    """MISSION_ITEM (float x/y, local metres) uploads and MISSION_REQUEST downloads."""
+    with client(host.url) as gcs:
+        mav, t = gcs.mav, (1, 191)
+        gcs.heartbeat()
+        gcs.send(mav.mission_count_encode(*t, 2, 0))
+        for seq in range(2):
+            request = gcs.receive(("MISSION_REQUEST_INT",), time.monotonic() + 2.0)
+            assert request is not None
+            assert request.seq == seq
+            fields = (seq, it.FRAME_LOCAL_NED, it.CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0)
+            position = (math.nan, 2.5 * (seq + 1), -1.25, -10.0, 0)
+            gcs.send(mav.mission_item_encode(*t, *fields, *position))
+        ack = gcs.receive(("MISSION_ACK",), time.monotonic() + 2.0)
+        assert ack is not None
+        assert ack.type == it.MISSION_ACCEPTED
+        gcs.send(mav.mission_request_encode(*t, 1, 0))
+        item = gcs.receive(("MISSION_ITEM",), time.monotonic() + 2.0)
+        assert item is not None
+        assert (item.x, item.y, item.z) == pytest.approx((5.0, -1.25, -10.0))
+        as_int = gcs.download()[1]
+    assert (as_int.x, as_int.y) == (50000, -12500)
+
+
+def test_transfer_times_of_a_long_mission(host: Host) -> None:
+    """200 waypoints up and down over loopback (figures printed with ``-s``)."""
+    raw = [it.raw_waypoint(i, (i % 20) * 1.0, (i // 20) * 1.0, -10.0) for i in range(200)]
+    with client(host.url) as gcs:
+        t0 = time.monotonic()
+        report = gcs.upload(raw)
+        t1 = time.monotonic()
+        got = gcs.download()
+        t2 = time.monotonic()
+    print(
+        f"\n200-item mission: upload {(t1 - t0) * 1000:.0f} ms, download {(t2 - t1) * 1000:.0f} ms"
+    )
+    assert report.resent == 0
+    assert same(raw, got)
+    assert t2 - t0 < 10.0
