@@ -145,7 +145,7 @@ def test_a_dropped_item_forces_a_retry_and_the_upload_completes(host: Host) -> N
             got = gcs.download()
     finally:
         relay.close()
-    print(f"\nupload with one dropped item: {report.duration_s * 1000:.0f} ms (item timeout 250 ms)")
+    print(f"\nupload, one item dropped: {report.duration_s * 1000:.0f} ms (item timeout 250 ms)")
     assert relay.dropped == 1
     with host.server.lock:
         assert host.service.protocol.retries_sent >= 1
