@@ -362,6 +362,8 @@ class Vehicle:
             self._peers.add(message.source)
             src = message.source
             self._outbox.append(self.heartbeat())  # answer a new peer at once
+            if self.settings.lockstep:
+                self.publish_state()  # and show it the state that waits for a command
             self._text(MAV_SEVERITY_INFO, f"peer {src.system_id}/{src.component_id} seen")
         return False
 

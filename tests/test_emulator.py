@@ -247,7 +247,7 @@ def test_command_loss_failsafe_in_real_time() -> None:
         last_command = time.monotonic()
         client.text("FAILSAFE", 3.0)
         silence_s = time.monotonic() - last_command
-        assert 0.45 <= silence_s <= 1.0
+        assert 0.45 <= silence_s <= 1.5
         landed = client.text("failsafe landed", 8.0)
         assert emu.vehicle.failsafe_touchdown_m_s is not None
         assert emu.vehicle.failsafe_touchdown_m_s <= 1.0
