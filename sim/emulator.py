@@ -13,7 +13,8 @@ Clocks:
 * **Real time**: sim time follows ``time.monotonic``; the plant advances in
   ``emulator.physics_step_s`` steps; ATTITUDE and LOCAL_POSITION_NED stream at
   ``telemetry_rate_hz`` (MAV_CMD_SET_MESSAGE_INTERVAL changes it), ESC_STATUS at
-  ``esc_rate_hz``, HEARTBEAT and SYS_STATUS at 1 Hz, all stamped with sim time.
+  ``esc_rate_hz``, HEARTBEAT and SYS_STATUS at 1 Hz, all stamped with sim time. Messages
+  go out after physics steps, so rates above ``1 / physics_step_s`` (100 Hz) are capped.
 * **Lockstep**: at sim time t_k the emulator sends ATTITUDE then LOCAL_POSITION_NED, both
   with ``time_boot_ms = round(t_k * 1000)``, then ESC_STATUS (``time_usec`` = t_k in us);
   it then waits for a SET_ACTUATOR_CONTROL_TARGET addressed to it whose ``time_usec`` equals

@@ -403,10 +403,11 @@ def perturbed_options(
     noise: NoiseOptions | None = None,
     gusts: Sequence[GustEvent] = (),
     seed: int = 0,
+    ground: bool = True,
 ) -> PlantOptions:
     """Shorthand for the robustness cases: ``perturbed_options(wind_m_s=(3, 0, 0), ...)``.
 
-    ``wind_m_s`` is in the world model frame (NWU), m/s.
+    ``wind_m_s`` is in the world model frame (NWU), m/s; ``seed`` seeds the gusts.
     """
     wind = None
     if wind_m_s is not None or gust_std_m_s > 0.0:
@@ -418,6 +419,7 @@ def perturbed_options(
         wind=wind,
         gusts=tuple(gusts),
         noise=noise,
+        ground=ground,
     )
 
 
