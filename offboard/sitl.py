@@ -135,6 +135,7 @@ def fly_sitl(
     cfg = config.replace(
         daemon=dataclasses.replace(config.daemon, clock=clock, log_dir=str(work / "logs")),
         link=dataclasses.replace(config.link, gcs_url="none"),
+        mission=dataclasses.replace(config.mission, storage_path=str(work / "mission.json")),
     )
     config_path = work / "offboard.yaml"
     config_path.write_text(yaml.safe_dump(config_to_mapping(cfg)), encoding="utf-8")

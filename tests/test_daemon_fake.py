@@ -20,7 +20,7 @@ from offboard.daemon import Daemon, RunSummary, StateAssembler
 from offboard.frames import AttitudeFRD, LocalPositionNED
 from offboard.link import StampedAttitude, StampedPosition
 from offboard.run import build_daemon
-from offboard.seams import StaticReference, reference_from_config
+from offboard.seams import BasicGcsHandler, StaticReference, reference_from_config
 
 HOVER_RAD_S = 192.77
 
@@ -128,7 +128,7 @@ def start(vehicle: FakeVehicle, config: Config) -> Running:
     cfg = config.replace(
         link=dataclasses.replace(config.link, vehicle_url=f"udpout:127.0.0.1:{vehicle.port}")
     )
-    running = Running(build_daemon(cfg, environ={}))
+    running = Running(build_daemon(cfg, environ={}, handler_factory=BasicGcsHandler))
     hb = vehicle.expect("HEARTBEAT")  # the daemon talks first
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 191)
     assert hb.system_status == mavlink2.MAV_STATE_BOOT
@@ -269,3 +269,95 @@ def test_reference_from_config() -> None:
     assert list(helix.reference_at(0.0)[:3]) == pytest.approx([0.0, 0.0, 10.0])
     assert helix.preview(0.0, 0.05, 70).shape == (70, 6)
     assert helix.reference_at(10.0)[2] == pytest.approx(12.0)
+
+
+class Ground:
+    """A ground station (sysid 255 / compid 190) talking to the daemon's GCS port."""
+
+    def __init__(self, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(3.0)
+        self.to = ("127.0.0.1", port)
+        self.mav = mavlink2.MAVLink(None, 255, 190)
+        self.parser = mavlink2.MAVLink(None, 255, 190)
+        self.seen: list[Any] = []
+
+    def send(self, msg: Any) -> None:
+        self.sock.sendto(msg.pack(self.mav), self.to)
+
+    def expect(self, kind: str, where: Any = None) -> Any:
+        for _ in range(500):
+            data = self.sock.recv(65535)
+            for msg in self.parser.parse_buffer(data) or []:
+                self.seen.append(msg)
+                if msg.get_type() == kind and (where is None or where(msg)):
+                    return msg
+        raise AssertionError(f"no {kind}")
+
+
+def test_gcs_sees_vehicle_telemetry_transitions_and_solver(
+    tmp_path: Path, vehicle: FakeVehicle
+) -> None:
+    config = make_config(tmp_path)
+    config = config.replace(link=dataclasses.replace(config.link, gcs_url="udpin:127.0.0.1:0"))
+    cfg = config.replace(
+        link=dataclasses.replace(config.link, vehicle_url=f"udpout:127.0.0.1:{vehicle.port}")
+    )
+    daemon = build_daemon(cfg, environ={}, handler_factory=BasicGcsHandler)
+    assert daemon.gcs is not None
+    ground = Ground(daemon.gcs.endpoint.local_port)
+    ground.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+    running = Running(daemon)
+    try:
+        vehicle.expect("HEARTBEAT")
+        vehicle.heartbeat(armed=False)
+        relayed = ground.expect("HEARTBEAT", lambda m: m.get_srcComponent() == 1)
+        assert relayed.type == mavlink2.MAV_TYPE_QUADROTOR
+        ours = ground.expect("HEARTBEAT", lambda m: m.get_srcComponent() == 191)
+        assert ours.type == mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
+        # Arm through the GCS: the daemon acknowledges and asks the vehicle.
+        ground.send(mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+        ack = ground.expect("COMMAND_ACK")
+        assert (ack.command, ack.result) == (400, 0)
+        vehicle.expect("COMMAND_LONG", lambda m: m.command == 400)
+        vehicle.ack(400)
+        # Unsupported commands are refused, not ignored.
+        ground.send(mavlink2.MAVLink_command_long_message(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0))
+        ack = ground.expect("COMMAND_ACK", lambda m: m.command == 31000)
+        assert ack.result == mavlink2.MAV_RESULT_UNSUPPORTED
+        vehicle.state(5000)
+        vehicle.expect("SET_ACTUATOR_CONTROL_TARGET")
+        att = ground.expect("ATTITUDE")
+        assert att.time_boot_ms == 5000
+        pos = ground.expect("LOCAL_POSITION_NED")
+        assert pos.z == pytest.approx(-10.0)
+        text = ground.expect("STATUSTEXT")
+        assert "command" in text.text
+        debug = [m for m in ground.seen if m.get_type() == "DEBUG_VECT"]
+        dbg = debug[0] if debug else ground.expect("DEBUG_VECT")
+        assert dbg.name == "mpc"
+        assert 0.0 < dbg.x < 25.0  # solve time, ms
+        assert dbg.z == 0  # optimal
+    finally:
+        running.finish()
+        ground.sock.close()
+
+
+def test_vehicle_heartbeat_loss_hands_over(tmp_path: Path, vehicle: FakeVehicle) -> None:
+    config = make_config(tmp_path)
+    config = config.replace(link=dataclasses.replace(config.link, heartbeat_timeout_s=0.3))
+    running = start(vehicle, config)
+    try:
+        # States keep coming, heartbeats do not: after 0.3 s the vehicle counts as lost.
+        sent = 0
+        for k in range(40):
+            vehicle.state(6000 + 50 * k)
+            if not commands_within(vehicle, 0.05):
+                break
+            sent += 1
+        assert 4 <= sent < 40
+    finally:
+        summary = running.finish()
+    assert summary.counters["fault_heartbeat_lost"] == 1
+    assert running.daemon.events[-1].reason == "heartbeat_lost"

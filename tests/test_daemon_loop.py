@@ -43,7 +43,12 @@ def procs() -> Iterator[list[Proc]]:
 def lockstep_config(tmp_path: Path, reference: dict[str, Any]) -> Path:
     return write_config(
         tmp_path / "offboard.yaml",
-        {"daemon": {"clock": "lockstep"}, "link": {"gcs_url": "none"}, "reference": reference},
+        {
+            "daemon": {"clock": "lockstep"},
+            "link": {"gcs_url": "none"},
+            "reference": reference,
+            "mission": {"storage_path": str(tmp_path / "mission.json")},
+        },
     )
 
 
@@ -164,7 +169,11 @@ def test_realtime_hover_and_jitter(tmp_path: Path, procs: list[Proc]) -> None:
     procs.append(emulator)
     config = write_config(
         tmp_path / "offboard.yaml",
-        {"daemon": {"clock": "realtime"}, "link": {"gcs_url": "none"}},
+        {
+            "daemon": {"clock": "realtime"},
+            "link": {"gcs_url": "none"},
+            "mission": {"storage_path": str(tmp_path / "mission.json")},
+        },
     )
     log_dir = tmp_path / "logs"
     daemon = start_daemon(config, port, log_dir, extra=("--duration", "5", "--max-wall", "30"))
@@ -194,7 +203,11 @@ def test_emulator_killed_mid_flight_and_back(tmp_path: Path, procs: list[Proc]) 
     procs.append(emulator)
     config = write_config(
         tmp_path / "offboard.yaml",
-        {"daemon": {"clock": "realtime"}, "link": {"gcs_url": "none"}},
+        {
+            "daemon": {"clock": "realtime"},
+            "link": {"gcs_url": "none"},
+            "mission": {"storage_path": str(tmp_path / "mission.json")},
+        },
     )
     daemon = start_daemon(config, port, tmp_path / "logs", extra=("--max-wall", "40"))
     procs.append(daemon)
@@ -238,7 +251,11 @@ def test_notify_socket_sees_ready_watchdog_stopping(tmp_path: Path, procs: list[
         procs.append(emulator)
         config = write_config(
             tmp_path / "offboard.yaml",
-            {"daemon": {"clock": "realtime"}, "link": {"gcs_url": "none"}},
+            {
+                "daemon": {"clock": "realtime"},
+                "link": {"gcs_url": "none"},
+                "mission": {"storage_path": str(tmp_path / "mission.json")},
+            },
         )
         env = {"NOTIFY_SOCKET": str(sock_path), "WATCHDOG_USEC": "400000"}
         daemon = start_daemon(config, port, tmp_path / "logs", env=env)
