@@ -65,3 +65,42 @@ emulator:                                  # offboard-sim, the vehicle stand-in 
   noise_angle_deg: 0.0
   noise_rate_deg_s: 0.0
   seed: 0
+
+link:                                      # the daemon's MAVLink endpoints (offboard run)
+  vehicle_url: udpout:127.0.0.1:14560      # the vehicle / emulator; the daemon talks first
+  gcs_url: udpin:127.0.0.1:14551           # ground stations and `offboard mission`; none: off
+  system_id: 1                             # same system as the vehicle
+  component_id: 191                        # MAV_COMP_ID_ONBOARD_COMPUTER
+  vehicle_system_id: 1
+  vehicle_component_id: 1
+  heartbeat_timeout_s: 3.0                 # vehicle lost after this long without HEARTBEAT
+
+daemon:
+  clock: realtime                          # realtime (monotonic 20 Hz) | lockstep (per state)
+  output_mode: actuator                    # actuator (0..1 of max speed) | motor_speed (rad/s)
+  motor_channels: [0, 1, 2, 3]             # controls[] index of motors 1 front .. 4 left
+  arm_on_start: true
+  log_dir: /var/log/offboard               # per-run CSV flight log (and tlog)
+  stream_rate_hz: 50.0                     # ATTITUDE / LOCAL_POSITION_NED rate requested
+  telemetry_decimation: 1                  # solver DEBUG_VECT every this many ticks
+  tlog: false                              # also record the vehicle link traffic
+
+safety:                                    # rung 5: stop commanding, vehicle failsafe takes over
+  stale_state_periods: 3.0                 # no complete state for this many periods
+  max_tilt_deg: 45.0
+  min_altitude_m: -1.0                     # model frame z (up)
+  max_altitude_m: 120.0
+  geofence_radius_m: 200.0                 # horizontal, from the origin
+  max_fallback_ticks: 40                   # consecutive LQR-fallback ticks (latched)
+  max_consecutive_overruns: 10             # consecutive missed control periods (latched)
+
+reference:                                 # flown until a mission is started
+  kind: hold                               # hold | steps | helix
+  position_m: [0.0, 0.0, 10.0]             # hold point / start of the steps or the helix
+  yaw_deg: 0.0
+  steps: []                                # e.g. [{at_s: 1.0, output: x, value: 10.0}]
+  helix_radius_m: 2.0                      # the paper's helix (section 5.1)
+  helix_omega_rad_s: 0.2
+  helix_climb_rate_m_s: 0.2
+  helix_start_s: 0.0
+  helix_duration_s: null                   # null: forever
