@@ -241,6 +241,7 @@ class Daemon:
         self.events: list[SafetyEvent] = []
         self.resent_commands = 0
         self._first_command_s: float | None = None
+        self._next_rejection_log_s = 0.0
         self._to_relay: list[Any] = []
         self.handler: GcsHandler = (handler_factory or BasicGcsHandler)(self)
 
@@ -377,6 +378,7 @@ class Daemon:
 
     def _on_vehicle(self, now: float) -> CompleteState | None:
         fresh: CompleteState | None = None
+        rejected = self.vehicle.rejected
         for raw, value, arrival_ns in self.vehicle.receive():
             self._to_relay.append(raw)
             if isinstance(value, StampedAttitude | StampedPosition):
@@ -398,6 +400,17 @@ class Daemon:
                     "vehicle statustext",
                     extra={"fields": {"severity": value.severity, "text": value.text}},
                 )
+        if self.vehicle.rejected != rejected and now >= self._next_rejection_log_s:
+            self._next_rejection_log_s = now + 1.0  # at most one line a second
+            _LOG.warning(
+                "rejected vehicle message",
+                extra={
+                    "fields": {
+                        "reason": self.vehicle.last_rejection,
+                        "rejected_total": self.vehicle.rejected,
+                    }
+                },
+            )
         return fresh
 
     def _on_vehicle_restart(self, now: float, last_ms: int, new_ms: int) -> None:
