@@ -17,6 +17,7 @@ extension fields, so they are set only when the installed dialect has them.
 
 from __future__ import annotations
 
+import logging
 import math
 import select
 import threading
@@ -51,9 +52,12 @@ from offboard.mission.messages import (
     RequestListIn,
     RequestOut,
     SetCurrentIn,
+    StatusTextOut,
 )
 from offboard.mission.service import RESULT_UNSUPPORTED, ArmRequest, MissionService
 from offboard.model import FloatArray
+
+_log = logging.getLogger(__name__)
 
 ArmHandler = Callable[[ArmRequest], "int | None"]
 """Carries out an ARM/DISARM request; returns a MAV_RESULT now, or None to answer later with
@@ -231,6 +235,10 @@ class MissionEndpoint:
         self._mav.srcComponent = component_id
         try:
             for out in outgoing:
+                if isinstance(out, StatusTextOut):
+                    _log.info("mission: %s", out.text)
+                elif isinstance(out, ReachedOut):
+                    _log.info("mission: item %d reached", out.seq)
                 self._send_raw(encode(self._mav, out))
         finally:
             self._mav.srcComponent = saved
