@@ -12,6 +12,7 @@ import math
 import socket
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -126,3 +127,34 @@ def test_square_and_helix_missions_are_flown(tmp_path: Path, procs: list[Proc]) 
     assert max(corner_errors) < 0.3
     assert rms_settled < 0.03
     assert tilt < 5.5
+
+
+def test_a_daemon_restart_restores_the_mission(tmp_path: Path, procs: list[Proc]) -> None:
+    emulator, vehicle_port = start_emulator(lockstep=False)
+    procs.append(emulator)
+    gcs_port = free_udp_port()
+    config = write_config(
+        tmp_path / "offboard.yaml",
+        {
+            "link": {"gcs_url": f"udpin:127.0.0.1:{gcs_port}"},
+            "daemon": {"arm_on_start": False},
+            "mission": {"storage_path": str(tmp_path / "mission.json")},
+        },
+    )
+    url = f"udpout:127.0.0.1:{gcs_port}"
+    raw = [*load_items(MISSIONS / "square.yaml"), *load_items(MISSIONS / "helix.yaml")]
+    raw = [replace(r, seq=i) for i, r in enumerate(raw)]
+    first = start_daemon(config, vehicle_port, tmp_path / "logs1", extra=("--max-wall", "60"))
+    procs.append(first)
+    with MissionClient(url, timeout_s=0.5, retries=10) as gcs:
+        gcs.upload(raw)
+    assert first.stop(10.0) == 0
+    second = start_daemon(config, vehicle_port, tmp_path / "logs2", extra=("--max-wall", "60"))
+    procs.append(second)
+    with MissionClient(url, timeout_s=0.5, retries=10) as gcs:
+        got = gcs.download()
+        status = gcs.status()
+    assert len(got) == len(raw)
+    assert all(a.same_content(b) for a, b in zip(raw, got, strict=True))
+    assert status.total == len(raw)
+    assert status.mission_state == 2  # MISSION_STATE_NOT_STARTED
