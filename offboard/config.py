@@ -480,6 +480,10 @@ class MissionConfig:
         acceptance_radius_m: acceptance radius of items that give 0, m.
         land_descent_speed_m_s: vertical speed of NAV_LAND, m/s.
         current_interval_s: period of the MISSION_CURRENT stream, s.
+        home_latitude_deg, home_longitude_deg: WGS-84 position of the local origin; when set,
+            items in global frames are accepted and mapped to local NED (flat earth about
+            home); when None, global frames get MAV_MISSION_UNSUPPORTED_FRAME.
+        home_altitude_m: altitude AMSL of the local origin (for MAV_FRAME_GLOBAL), m.
     """
 
     max_items: int = 256
@@ -497,9 +501,27 @@ class MissionConfig:
     acceptance_radius_m: float = 0.5
     land_descent_speed_m_s: float = 0.5
     current_interval_s: float = 1.0
+    home_latitude_deg: float | None = None
+    home_longitude_deg: float | None = None
+    home_altitude_m: float = 0.0
 
     def __post_init__(self) -> None:
         _require(self.max_items >= 1, "max_items", "must be >= 1")
+        _require(
+            (self.home_latitude_deg is None) == (self.home_longitude_deg is None),
+            "home_latitude_deg",
+            "give both home_latitude_deg and home_longitude_deg, or neither",
+        )
+        if self.home_latitude_deg is not None and self.home_longitude_deg is not None:
+            _require(
+                -89.0 <= self.home_latitude_deg <= 89.0, "home_latitude_deg", "must be in +-89"
+            )
+            _require(
+                -180.0 <= self.home_longitude_deg <= 180.0,
+                "home_longitude_deg",
+                "must be in +-180",
+            )
+        _require(_finite(self.home_altitude_m), "home_altitude_m", "must be finite")
         _require(self.max_retries >= 0, "max_retries", "must be >= 0")
         for key in (
             "item_timeout_s",
