@@ -205,8 +205,37 @@ class Emulator:
         return (
             f"offboard-sim: MAV_TYPE_QUADROTOR sysid {s.system_id} compid {s.component_id} "
             f"on {self.url} port {self.port}, {clock}, start {start}, "
-            f"command timeout {emu.command_timeout_s:g} s"
+            f"command timeout {emu.command_timeout_s:g} s, true vehicle: {self._differences()}"
         )
+
+    def _differences(self) -> str:
+        """How the simulated vehicle differs from the config's ("as config" if not at all)."""
+        emu = self.config.emulator
+        out = [
+            f"{name} x{value:g}"
+            for name, value in (
+                ("mass", emu.mass_scale),
+                ("inertia", emu.inertia_scale),
+                ("b", emu.thrust_scale),
+                ("d", emu.drag_scale),
+            )
+            if value != 1.0
+        ]
+        if emu.motor_max_rpm is not None:
+            out.append("max rpm " + "/".join(f"{v:g}" for v in emu.motor_max_rpm))
+        if emu.motor_lag_s > 0:
+            out.append(f"motor lag {emu.motor_lag_s:g} s")
+        if emu.input_delay_s > 0:
+            out.append(f"delay {emu.input_delay_s:g} s")
+        if any(emu.wind_ned_m_s) or emu.gust_std_m_s > 0:
+            wind = ",".join(f"{v:g}" for v in emu.wind_ned_m_s)
+            out.append(f"wind NED {wind} m/s gust std {emu.gust_std_m_s:g}")
+        if emu.gusts:
+            out.append(f"{len(emu.gusts)} scheduled gusts")
+        noise = (emu.noise_position_m, emu.noise_velocity_m_s, emu.noise_angle_deg)
+        if any(v > 0 for v in (*noise, emu.noise_rate_deg_s)):
+            out.append("sensor noise")
+        return ", ".join(out) if out else "as config"
 
     def stop(self) -> None:
         """Ask :meth:`run` to return (thread- and signal-handler-safe)."""
