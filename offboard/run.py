@@ -126,8 +126,11 @@ def build_daemon(
     wakeup_fd: int | None = None,
     handler_factory: GcsHandlerFactory | None = None,
     log_path: Path | None = None,
+    controller: Controller | None = None,
 ) -> Daemon:
     """Open the links and the flight log and build the daemon (does not run it).
+
+    ``controller`` replaces the configured one (tests inject scripted controllers).
 
     Raises:
         LinkError: an endpoint cannot be opened.
@@ -150,7 +153,7 @@ def build_daemon(
         config,
         vehicle,
         gcs,
-        make_controller(config),
+        controller if controller is not None else make_controller(config),
         notifier,
         flight_log=flight_log,
         handler_factory=handler_factory or default_handler_factory(config),

@@ -8,14 +8,17 @@ import math
 import socket
 import struct
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config, ReferenceConfig, StepConfig
+from offboard.control.base import ControlInputError, ControlResult, ControlStatus
 from offboard.daemon import Daemon, RunSummary, StateAssembler
 from offboard.frames import AttitudeFRD, LocalPositionNED
 from offboard.link import StampedAttitude, StampedPosition
@@ -55,6 +58,10 @@ class FakeVehicle:
     def send(self, msg: Any) -> None:
         assert self.daemon is not None
         self.sock.sendto(msg.pack(self.mav), self.daemon)
+
+    def expect_all_within(self, timeout_s: float) -> list[Any]:
+        """Every motor command within ``timeout_s`` (bounded; for negative checks too)."""
+        return commands_within(self, timeout_s)
 
     def heartbeat(self, armed: bool) -> None:
         mode = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
@@ -361,3 +368,107 @@ def test_vehicle_heartbeat_loss_hands_over(tmp_path: Path, vehicle: FakeVehicle)
         summary = running.finish()
     assert summary.counters["fault_heartbeat_lost"] == 1
     assert running.daemon.events[-1].reason == "heartbeat_lost"
+
+
+class ScriptedController:
+    """Hover speeds, with the ladder rung (or an error) the test scripts per tick."""
+
+    horizon = 70
+
+    def __init__(self, script: list[str], stall_s: dict[int, float] | None = None) -> None:
+        self.script = script
+        self.stall_s = stall_s or {}
+        self.calls = 0
+
+    def reset(self, state: Any, u_prev: Any) -> None:
+        pass
+
+    def step(self, state: Any, preview: Any) -> ControlResult:
+        k = self.calls
+        self.calls += 1
+        if k in self.stall_s:
+            time.sleep(self.stall_s[k])  # a stuck control tick
+        what = self.script[min(k, len(self.script) - 1)]
+        if what == "error":
+            raise ControlInputError("preview must be finite")
+        return ControlResult(u=np.full(4, HOVER_RAD_S), status=ControlStatus(what))
+
+
+def start_scripted(
+    vehicle: FakeVehicle, config: Config, controller: ScriptedController, env: dict[str, str]
+) -> Running:
+    cfg = config.replace(
+        link=dataclasses.replace(config.link, vehicle_url=f"udpout:127.0.0.1:{vehicle.port}")
+    )
+    daemon = build_daemon(cfg, environ=env, handler_factory=BasicGcsHandler, controller=controller)
+    running = Running(daemon)
+    vehicle.expect("HEARTBEAT")
+    vehicle.heartbeat(armed=False)
+    vehicle.expect("COMMAND_LONG", lambda m: m.command == 400)
+    vehicle.ack(400)
+    return running
+
+
+def test_persistent_fallback_hands_over_and_stays_handed_over(
+    tmp_path: Path, vehicle: FakeVehicle
+) -> None:
+    config = make_config(tmp_path)
+    config = config.replace(safety=dataclasses.replace(config.safety, max_fallback_ticks=3))
+    script = ["optimal", "shifted", "fallback", "fallback", "fallback", "optimal"]
+    running = start_scripted(vehicle, config, ScriptedController(script), {})
+    try:
+        stamps = []
+        for k in range(5):
+            vehicle.state(7000 + 50 * k)
+            stamps += [m.time_usec for m in vehicle.expect_all_within(0.1)]
+        assert stamps == [7_000_000, 7_050_000, 7_100_000, 7_150_000, 7_200_000]
+        # Three fallback ticks in a row: latched, no more commands even for good states.
+        vehicle.state(7250)
+        vehicle.state(7300)
+        assert vehicle.expect_all_within(0.1) == []
+    finally:
+        summary = running.finish()
+    rungs = [(e.previous, e.current) for e in running.daemon.events if e.kind == "rung"]
+    assert rungs == [("optimal", "shifted"), ("shifted", "fallback")]
+    assert summary.counters["latched_controller_fallback"] == 1
+    assert summary.counters["ticks_fallback"] == 3
+    assert "controller_fallback" in running.daemon.events[-1].reason
+
+
+def test_controller_error_is_never_sent(tmp_path: Path, vehicle: FakeVehicle) -> None:
+    controller = ScriptedController(["optimal", "error", "optimal"])
+    running = start_scripted(vehicle, make_config(tmp_path), controller, {})
+    try:
+        vehicle.state(8000)
+        assert len(vehicle.expect_all_within(0.1)) == 1
+        vehicle.state(8050)
+        vehicle.state(8100)
+        assert vehicle.expect_all_within(0.1) == []
+    finally:
+        summary = running.finish()
+    assert summary.counters["controller_errors"] == 1
+
+
+def test_a_stuck_tick_stops_the_watchdog_pings(tmp_path: Path, vehicle: FakeVehicle) -> None:
+    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    notify.bind(str(tmp_path / "notify.sock"))
+    notify.settimeout(3.0)
+    env = {"NOTIFY_SOCKET": str(tmp_path / "notify.sock"), "WATCHDOG_USEC": "100000"}
+    controller = ScriptedController(["optimal"], stall_s={4: 0.6})
+    running = start_scripted(vehicle, make_config(tmp_path), controller, env)
+    pings: list[float] = []
+    try:
+        for k in range(30):
+            vehicle.state(9000 + 50 * k)
+            vehicle.expect_all_within(0.05)
+            notify.settimeout(0.0)
+            with contextlib.suppress(BlockingIOError):
+                while True:
+                    if b"WATCHDOG=1" in notify.recv(4096):
+                        pings.append(time.monotonic())
+    finally:
+        running.finish()
+        notify.close()
+    gaps = np.diff(pings)
+    assert gaps.max() >= 0.5  # no ping while the tick was stuck for 0.6 s
+    assert len(pings) >= 10  # before and after it, the tick pinged
