@@ -439,3 +439,56 @@ def test_set_current_jumps_and_reports(tmp_path: Path) -> None:
     assert CurrentChanged(2) in events
     assert svc.executor.current_seq == 2
     assert not any(isinstance(e, ItemReached) for e in events)
+
+
+# ---------------------------------------------------------------------------- global frames
+HOME = it.Home(47.397742, 8.545594, 488.0)
+
+
+def global_waypoint(seq: int, north_m: float, east_m: float, z: float, frame: int) -> it.RawItem:
+    lat = HOME.latitude_deg + math.degrees(north_m / it.EARTH_RADIUS_M)
+    lon = HOME.longitude_deg + math.degrees(
+        east_m / (it.EARTH_RADIUS_M * math.cos(math.radians(HOME.latitude_deg)))
+    )
+    return replace(
+        it.raw_waypoint(seq, 0, 0, 0), frame=frame, x=round(lat * 1e7), y=round(lon * 1e7), z=z
+    )
+
+
+def test_global_frames_map_to_local_ned_about_home() -> None:
+    relative = global_waypoint(0, 10.0, -5.0, 12.0, it.FRAME_GLOBAL_RELATIVE_ALT)
+    item = it.decode_item(relative, LIMITS, HOME)
+    assert isinstance(item, it.Waypoint)
+    assert item.position.north_m == pytest.approx(10.0, abs=0.02)
+    assert item.position.east_m == pytest.approx(-5.0, abs=0.02)
+    assert item.position.down_m == pytest.approx(-12.0)
+    amsl = global_waypoint(1, 0.0, 0.0, 498.0, it.FRAME_GLOBAL_INT)
+    item = it.decode_item(amsl, LIMITS, HOME)
+    assert isinstance(item, it.Waypoint)
+    assert item.position.down_m == pytest.approx(-10.0)
+    with pytest.raises(MissionError) as err:
+        it.decode_item(relative, LIMITS)  # no home configured
+    assert err.value.result == it.MISSION_UNSUPPORTED_FRAME
+
+
+def test_a_global_mission_is_flown_with_a_configured_home(tmp_path: Path) -> None:
+    mission = replace(
+        MissionConfig(),
+        storage_path=str(tmp_path / "m.json"),
+        home_latitude_deg=HOME.latitude_deg,
+        home_longitude_deg=HOME.longitude_deg,
+        home_altitude_m=HOME.altitude_m,
+    )
+    svc = MissionService(Config().replace(mission=mission), 0.0)
+    raw = [
+        global_waypoint(0, 5.0, 0.0, 10.0, it.FRAME_GLOBAL_RELATIVE_ALT_INT),
+        global_waypoint(1, 5.0, 5.0, HOME.altitude_m + 10.0, it.FRAME_GLOBAL),
+    ]
+    assert acks(upload(svc, raw))[-1].result == it.MISSION_ACCEPTED
+    svc.command(300, [0, 0], 0.0, hover_state(), GCS)
+    assert [seq for seq, _ in fly_perfectly(svc, 30.0)] == [0, 1]
+    rows = svc.preview(30.0, 1, 0.05)
+    assert rows is not None
+    assert rows[0, :3] == pytest.approx([5.0, -5.0, 10.0], abs=0.02)  # model frame NWU
+    far = [global_waypoint(0, 0.0, 400.0, 10.0, it.FRAME_GLOBAL_RELATIVE_ALT)]
+    assert acks(upload(svc, far, 40.0))[-1].result == it.MISSION_INVALID_PARAM6_Y

@@ -9,6 +9,11 @@ Supported frames: MAV_FRAME_LOCAL_NED (1) and MAV_FRAME_LOCAL_OFFSET_NED (7); DO
 may also use MAV_FRAME_MISSION (2). In local frames MISSION_ITEM_INT carries x and y as
 metres * 1e4 (int32) and z as metres (float, NED: positive down), per common.xml.
 
+With a configured :class:`Home` the global frames are accepted too: GLOBAL (0, z AMSL),
+GLOBAL_RELATIVE_ALT (3, z above home) and their ``_INT`` twins (5, 6), x/y latitude and
+longitude in degE7. They are mapped to local NED about home on a flat earth (an equirectangular
+projection, good to centimetres within the few hundred metres a geofence allows).
+
 LOCAL_OFFSET_NED positions are offsets from the previous item's target position (for the
 first item: from where the vehicle is when the mission starts).
 
@@ -49,10 +54,21 @@ from dataclasses import dataclass
 from offboard.errors import MissionError
 
 # MAV_FRAME
+FRAME_GLOBAL = 0
 FRAME_LOCAL_NED = 1
 FRAME_MISSION = 2
+FRAME_GLOBAL_RELATIVE_ALT = 3
+FRAME_GLOBAL_INT = 5
+FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 FRAME_LOCAL_OFFSET_NED = 7
-POSITION_FRAMES = (FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED)
+LOCAL_FRAMES = (FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED)
+GLOBAL_FRAMES = (
+    FRAME_GLOBAL,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_GLOBAL_INT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT,
+)
+POSITION_FRAMES = LOCAL_FRAMES
 
 # MAV_CMD
 CMD_NAV_WAYPOINT = 16
@@ -239,6 +255,26 @@ class HelixItem:
 Item = Waypoint | Takeoff | Land | ChangeSpeed | HelixItem
 
 
+EARTH_RADIUS_M = 6_378_137.0
+"""WGS-84 equatorial radius, m."""
+
+
+@dataclass(frozen=True)
+class Home:
+    """The local origin on the globe: latitude, longitude (deg) and altitude AMSL (m)."""
+
+    latitude_deg: float
+    longitude_deg: float
+    altitude_m: float = 0.0
+
+    def ned_from_global(self, latitude_deg: float, longitude_deg: float) -> tuple[float, float]:
+        """(north, east) m of a point, flat earth about home."""
+        north = math.radians(latitude_deg - self.latitude_deg) * EARTH_RADIUS_M
+        dlon = (longitude_deg - self.longitude_deg + 180.0) % 360.0 - 180.0
+        east = math.radians(dlon) * EARTH_RADIUS_M * math.cos(math.radians(self.latitude_deg))
+        return north, east
+
+
 @dataclass(frozen=True)
 class SpeedLimits:
     """Bounds DO_CHANGE_SPEED may set, m/s."""
@@ -262,11 +298,32 @@ def _finite_params(raw: RawItem, nan_ok: tuple[int, ...]) -> None:
         raise _fail(raw.seq, MISSION_INVALID_PARAM7, f"z is {raw.z}")
 
 
-def _position(raw: RawItem) -> PositionNED:
+def _down_m(raw: RawItem, home: Home | None) -> float:
+    """NED down of z in the item's frame."""
+    if raw.frame in (FRAME_GLOBAL, FRAME_GLOBAL_INT) and home is not None:
+        return -(float(raw.z) - home.altitude_m)
+    if raw.frame in GLOBAL_FRAMES:
+        return -float(raw.z)
+    return float(raw.z)
+
+
+def _north_east(raw: RawItem, home: Home | None) -> tuple[float, float]:
+    if raw.frame in GLOBAL_FRAMES and home is not None:
+        latitude, longitude = raw.x / 1.0e7, raw.y / 1.0e7
+        if not -90.0 <= latitude <= 90.0:
+            raise _fail(raw.seq, MISSION_INVALID_PARAM5_X, f"latitude {latitude} deg")
+        if not -180.0 <= longitude <= 180.0:
+            raise _fail(raw.seq, MISSION_INVALID_PARAM6_Y, f"longitude {longitude} deg")
+        return home.ned_from_global(latitude, longitude)
+    return raw.x / LOCAL_XY_SCALE, raw.y / LOCAL_XY_SCALE
+
+
+def _position(raw: RawItem, home: Home | None) -> PositionNED:
+    north, east = _north_east(raw, home)
     return PositionNED(
-        north_m=raw.x / LOCAL_XY_SCALE,
-        east_m=raw.y / LOCAL_XY_SCALE,
-        down_m=float(raw.z),
+        north_m=north,
+        east_m=east,
+        down_m=_down_m(raw, home),
         relative=raw.frame == FRAME_LOCAL_OFFSET_NED,
     )
 
@@ -282,8 +339,10 @@ def _nonnegative(raw: RawItem, index: int, what: str) -> float:
     return float(value)
 
 
-def decode_item(raw: RawItem, speed_limits: SpeedLimits) -> Item:
+def decode_item(raw: RawItem, speed_limits: SpeedLimits, home: Home | None = None) -> Item:
     """Validate one raw item and decode it (geofence checks are :mod:`.validate`'s).
+
+    Global frames are accepted only with a ``home``.
 
     Raises:
         MissionError: unsupported command (MAV_MISSION_UNSUPPORTED) or frame
@@ -292,7 +351,8 @@ def decode_item(raw: RawItem, speed_limits: SpeedLimits) -> Item:
     """
     if raw.command not in SUPPORTED_COMMANDS:
         raise _fail(raw.seq, MISSION_UNSUPPORTED, f"command {raw.command} is not supported")
-    frames = POSITION_FRAMES + ((FRAME_MISSION,) if raw.command == CMD_DO_CHANGE_SPEED else ())
+    frames = LOCAL_FRAMES + (GLOBAL_FRAMES if home is not None else ())
+    frames += (FRAME_MISSION,) if raw.command == CMD_DO_CHANGE_SPEED else ()
     if raw.frame not in frames:
         raise _fail(raw.seq, MISSION_UNSUPPORTED_FRAME, f"frame {raw.frame} is not supported")
     autocontinue = raw.autocontinue != 0
@@ -304,7 +364,7 @@ def decode_item(raw: RawItem, speed_limits: SpeedLimits) -> Item:
             acceptance = _nonnegative(raw, 2, "acceptance radius") or None
         return Waypoint(
             raw.seq,
-            _position(raw),
+            _position(raw, home),
             hold,
             acceptance,
             _yaw(raw.param4) if raw.command == CMD_NAV_WAYPOINT else None,
@@ -312,26 +372,30 @@ def decode_item(raw: RawItem, speed_limits: SpeedLimits) -> Item:
         )
     if raw.command == CMD_NAV_TAKEOFF:
         _finite_params(raw, nan_ok=(1, 2, 3, 4))
-        if raw.frame == FRAME_LOCAL_NED and raw.z > 0:
+        down = _down_m(raw, home)
+        if raw.frame != FRAME_LOCAL_OFFSET_NED and down > 0:
             raise _fail(raw.seq, MISSION_INVALID_PARAM7, f"takeoff z {raw.z} is below ground")
         return Takeoff(
-            raw.seq, -float(raw.z), _yaw(raw.param4), raw.frame != FRAME_LOCAL_NED, autocontinue
+            raw.seq, -down, _yaw(raw.param4), raw.frame == FRAME_LOCAL_OFFSET_NED, autocontinue
         )
     if raw.command == CMD_NAV_LAND:
         _finite_params(raw, nan_ok=(1, 2, 3, 4))
-        here = raw.x == INT32_MAX and raw.y == INT32_MAX
+        here = (raw.x == INT32_MAX and raw.y == INT32_MAX) or (
+            raw.frame in GLOBAL_FRAMES and raw.x == 0 and raw.y == 0
+        )
+        north, east = (0.0, 0.0) if here else _north_east(raw, home)
         return Land(
             raw.seq,
-            None if here else raw.x / LOCAL_XY_SCALE,
-            None if here else raw.y / LOCAL_XY_SCALE,
-            float(raw.z),
+            None if here else north,
+            None if here else east,
+            _down_m(raw, home),
             _yaw(raw.param4),
-            raw.frame != FRAME_LOCAL_NED,
+            raw.frame == FRAME_LOCAL_OFFSET_NED,
             autocontinue,
         )
     if raw.command == CMD_DO_CHANGE_SPEED:
         return _decode_change_speed(raw, speed_limits, autocontinue)
-    return _decode_helix(raw, autocontinue)
+    return _decode_helix(raw, autocontinue, home)
 
 
 def _decode_change_speed(raw: RawItem, limits: SpeedLimits, autocontinue: bool) -> ChangeSpeed:
@@ -349,7 +413,7 @@ def _decode_change_speed(raw: RawItem, limits: SpeedLimits, autocontinue: bool) 
     return ChangeSpeed(raw.seq, kind, speed, autocontinue)
 
 
-def _decode_helix(raw: RawItem, autocontinue: bool) -> HelixItem:
+def _decode_helix(raw: RawItem, autocontinue: bool, home: Home | None) -> HelixItem:
     _finite_params(raw, nan_ok=())
     if raw.param1 <= 0:
         raise _fail(raw.seq, MISSION_INVALID_PARAM1, f"helix radius {raw.param1} m <= 0")
@@ -359,7 +423,7 @@ def _decode_helix(raw: RawItem, autocontinue: bool) -> HelixItem:
         raise _fail(raw.seq, MISSION_INVALID_PARAM4, f"helix duration {raw.param4} s <= 0")
     return HelixItem(
         raw.seq,
-        _position(raw),
+        _position(raw, home),
         float(raw.param1),
         float(raw.param2),
         float(raw.param3),

@@ -25,7 +25,7 @@ from offboard.mission.executor import (
     MissionFinished,
     MissionState,
 )
-from offboard.mission.items import RawItem, SpeedLimits, decode_item
+from offboard.mission.items import Home, RawItem, SpeedLimits, decode_item
 from offboard.mission.messages import (
     SEVERITY_ERROR,
     SEVERITY_INFO,
@@ -146,6 +146,11 @@ class MissionService:
         self._fence = geofence(config)
         self._speed_limits = SpeedLimits(m.max_speed_m_s, m.max_vertical_speed_m_s)
         self._max_items = m.max_items
+        self._home = (
+            Home(m.home_latitude_deg, m.home_longitude_deg, m.home_altitude_m)
+            if m.home_latitude_deg is not None and m.home_longitude_deg is not None
+            else None
+        )
         self._current_interval_s = m.current_interval_s
         self._store = MissionStore(store_path if store_path is not None else m.storage_path)
         self.executor = MissionExecutor(
@@ -187,12 +192,12 @@ class MissionService:
 
     def build(self, raw: Sequence[RawItem]) -> Mission:
         """Validate raw items into a Mission (raises MissionError)."""
-        return build_mission(raw, self._fence, self._speed_limits, self._max_items)
+        return build_mission(raw, self._fence, self._speed_limits, self._max_items, self._home)
 
     def check_item(self, raw: RawItem) -> None:
         """Decode one item and, if its position is absolute, check it against the geofence
         (raises MissionError naming it)."""
-        item = decode_item(raw, self._speed_limits)
+        item = decode_item(raw, self._speed_limits, self._home)
         check_geofence((item,), self._fence, (0.0, 0.0, 0.0), absolute_only=True)
 
     def handle(self, message: Incoming, now_s: float) -> list[Outgoing]:

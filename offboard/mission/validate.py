@@ -24,6 +24,7 @@ from offboard.mission.items import (
     MISSION_NO_SPACE,
     ChangeSpeed,
     HelixItem,
+    Home,
     Item,
     Land,
     RawItem,
@@ -202,9 +203,14 @@ def check_count(count: int, max_items: int) -> None:
 
 
 def build_mission(
-    raw: Sequence[RawItem], fence: Geofence, speed_limits: SpeedLimits, max_items: int
+    raw: Sequence[RawItem],
+    fence: Geofence,
+    speed_limits: SpeedLimits,
+    max_items: int,
+    home: Home | None = None,
 ) -> Mission:
-    """Validate a complete list of raw items into a :class:`Mission`.
+    """Validate a complete list of raw items into a :class:`Mission` (global frames only
+    with a ``home``).
 
     Raises:
         MissionError: the first problem found, with its MAV_MISSION_RESULT and item.
@@ -217,7 +223,7 @@ def build_mission(
                 result=MISSION_INVALID_SEQUENCE,
                 seq=item.seq,
             )
-    items = tuple(decode_item(r, speed_limits) for r in raw)
+    items = tuple(decode_item(r, speed_limits, home) for r in raw)
     check_geofence(items, fence, (0.0, 0.0, 0.0))
     return Mission(raw=tuple(raw), items=items, opaque_id=mission_id(raw))
 
