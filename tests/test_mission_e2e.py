@@ -3,7 +3,7 @@ uploaded over the daemon's GCS link with our client, started, and flown.
 
 A 4-waypoint square must produce MISSION_ITEM_REACHED for every waypoint (the executor only
 sends it with the vehicle inside the acceptance radius), then the paper's helix as one
-MAV_CMD_USER_1 item must be tracked. Figures are printed (``-s``).
+MAV_CMD_USER_1 item must be tracked, then a NAV_LAND item lands. Figures are printed (``-s``).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from offboard.mission.client import CommandFailedError, MissionClient
-from offboard.mission.files import load_items
+from offboard.mission.files import items_from_yaml, load_items
 from tests.loop_harness import Proc, read_flight_log, start_daemon, start_emulator, write_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,6 +91,12 @@ def test_square_and_helix_missions_are_flown(tmp_path: Path, procs: list[Proc]) 
         gcs.command(300, [0, 0])
         fly_until_complete(gcs, 60.0)
         assert gcs.reached == [0, 1]
+        gcs.upload(items_from_yaml("items:\n  - land: {}\n"))
+        gcs.reached.clear()
+        gcs.command(300, [0, 0])
+        fly_until_complete(gcs, 60.0)
+        assert gcs.reached == [0]
+        assert "Landed" in gcs.statustexts
     daemon.stop(10.0)
     rows = [r for r in read_flight_log(log_dir) if r["verdict"] == "command"]
 
@@ -109,8 +115,10 @@ def test_square_and_helix_missions_are_flown(tmp_path: Path, procs: list[Proc]) 
         ]
         assert hold, f"the reference never held corner {(cx, cy)}"
         corner_errors.append(max(error_m(r) for r in hold[-5:]))
-    on_helix = [r for r in rows if 10.001 < float(r["ref_z_m"]) < 16.27]
-    assert on_helix
+    climbing = [i for i, r in enumerate(rows) if float(r["ref_z_m"]) > 10.001]
+    top = next(i for i in climbing if float(rows[i]["ref_z_m"]) >= 16.27)
+    on_helix = rows[climbing[0] : top]  # the helix climbs 10 -> 16.28 m; the land comes after
+    assert len(on_helix) > 600
     t0 = float(on_helix[0]["t_s"])
     settled = [r for r in on_helix if float(r["t_s"]) >= t0 + 10.0]
     rms_all = math.sqrt(sum(error_m(r) ** 2 for r in on_helix) / len(on_helix))
@@ -124,6 +132,9 @@ def test_square_and_helix_missions_are_flown(tmp_path: Path, procs: list[Proc]) 
         f" {', '.join(f'{e * 100:.1f}' for e in corner_errors)} cm; helix RMS"
         f" {rms_all * 100:.2f} cm (after 10 s {rms_settled * 100:.2f} cm); max tilt {tilt:.2f} deg"
     )
+    landed_z_m = float(rows[-1]["z_m"])
+    print(f"landed at z = {landed_z_m * 100:.1f} cm")
+    assert abs(landed_z_m) < 0.15
     assert max(corner_errors) < 0.3
     assert rms_settled < 0.03
     assert tilt < 5.5

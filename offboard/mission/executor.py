@@ -51,6 +51,8 @@ from offboard.model import PSI, FloatArray, X, Y, Z
 from offboard.reference import Helix
 
 MISSION_ERROR = 1
+LANDED_TOLERANCE_M = 0.15
+"""A land is complete within this distance of its ground point (tighter than acceptance)."""
 
 
 class MissionState(IntEnum):
@@ -85,7 +87,7 @@ class MissionFinished:
 @dataclass(frozen=True)
 class Landed:
     """A NAV_LAND item or command has touched down (reference at the ground, vehicle within
-    the acceptance radius); the daemon may disarm."""
+    :data:`LANDED_TOLERANCE_M` of it); the daemon may disarm."""
 
 
 Event = ItemReached | CurrentChanged | MissionFinished | Landed
@@ -284,7 +286,8 @@ class MissionExecutor:
         position = np.array([state[X], state[Y], state[Z]], dtype=float)
         if self._landing is not None:
             _plan, end_s, ground = self._landing
-            close = np.linalg.norm(position - ground.position_m) <= self._acceptance_m
+            tolerance = min(self._acceptance_m, LANDED_TOLERANCE_M)
+            close = np.linalg.norm(position - ground.position_m) <= tolerance
             if now_s >= end_s and close:
                 self._landing = None
                 self._hold = Plan((HoldSegment(now_s, ground),))
@@ -468,7 +471,8 @@ class MissionExecutor:
         over = Leg.between(start_s, pose, above, limits)
         down_limits = replace(limits, descent_speed_m_s=self._land_speed_m_s)
         down = Leg.between(over.end_s, over.end, ground, down_limits)
-        return _ItemPlan((over, down), down.end_s, down.end, 0.0, self._acceptance_m)
+        tolerance = min(self._acceptance_m, LANDED_TOLERANCE_M)
+        return _ItemPlan((over, down), down.end_s, down.end, 0.0, tolerance)
 
     def _plan_helix(
         self,
