@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -492,3 +493,24 @@ def test_a_global_mission_is_flown_with_a_configured_home(tmp_path: Path) -> Non
     assert rows[0, :3] == pytest.approx([5.0, -5.0, 10.0], abs=0.02)  # model frame NWU
     far = [global_waypoint(0, 0.0, 400.0, 10.0, it.FRAME_GLOBAL_RELATIVE_ALT)]
     assert acks(upload(svc, far, 40.0))[-1].result == it.MISSION_INVALID_PARAM6_Y
+
+
+def test_preview_of_a_long_mission_is_cheap_per_tick(tmp_path: Path) -> None:
+    """The following items are planned once per item, not every tick (p50 printed, -s)."""
+    svc = service(tmp_path)
+    raw = [it.raw_waypoint(i, (i % 20) * 1.0, (i // 20) * 1.0, -10.0) for i in range(200)]
+    upload(svc, raw)
+    state = hover_state()
+    svc.command(300, [0, 0], 0.0, state, GCS)
+    costs = []
+    for k in range(200):
+        t = 0.05 * k
+        start = time.perf_counter()
+        svc.update(t, state)
+        rows = svc.preview(t, 70, 0.05)
+        costs.append(time.perf_counter() - start)
+        assert rows is not None
+        state[0], state[2] = rows[0, 0], rows[0, 1]
+    p50_ms = float(np.median(costs)) * 1000
+    print(f"\nmission update + preview (200 items, N = 70): p50 {p50_ms:.3f} ms")
+    assert p50_ms < 1.0

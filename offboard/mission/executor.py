@@ -51,6 +51,9 @@ from offboard.model import PSI, FloatArray, X, Y, Z
 from offboard.reference import Helix
 
 MISSION_ERROR = 1
+PREVIEW_LOOKAHEAD_S = 30.0
+"""Following items are planned for the preview this far ahead of the current one, s (well
+beyond any MPC horizon: N Ts = 3.5 s for the paper's tuning)."""
 LANDED_TOLERANCE_M = 0.15
 """A land is complete within this distance of its ground point (tighter than acceptance)."""
 
@@ -128,6 +131,8 @@ class _Current:
     plan: _ItemPlan
     arrived_at_s: float | None
     limits: MotionLimits
+    rest: Plan | None = None
+    """Nominal plan of the following items (relative time), built on first use."""
 
 
 class MissionExecutor:
@@ -332,7 +337,10 @@ class MissionExecutor:
         done_s = self._expected_completion_s(now_s, current)
         later = times_s >= done_s
         if np.any(later) and current.index + 1 < self._mission.count:
-            rest = self._nominal_rest(current)
+            rest = current.rest
+            if rest is None:
+                rest = self._nominal_rest(current)
+                self._active = replace(current, rest=rest)
             rows[later] = rest.sample(times_s[later] - done_s)
         return rows
 
@@ -352,6 +360,8 @@ class MissionExecutor:
         pose, limits, t = current.plan.target, current.limits, 0.0
         segments: list[Segment] = []
         for item in self._mission.items[current.index + 1 :]:
+            if t > PREVIEW_LOOKAHEAD_S:
+                break
             if isinstance(item, ChangeSpeed):
                 limits = self._changed(limits, item)
                 continue
