@@ -98,9 +98,17 @@ class CompleteState:
 
 
 class StateAssembler:
-    """Pairs ATTITUDE and LOCAL_POSITION_NED carrying the same ``time_boot_ms``."""
+    """Pairs ATTITUDE and LOCAL_POSITION_NED into one state.
 
-    def __init__(self) -> None:
+    Args:
+        max_skew_ms: largest stamp difference between the two messages of a state. 0 (lockstep)
+            pairs equal stamps only and consumes the pair; a positive value (real time, where
+            an autopilot publishes the two messages on their own schedules) pairs the latest
+            of each whenever they are that close, and a state is made on every new message.
+    """
+
+    def __init__(self, max_skew_ms: int = 0) -> None:
+        self.max_skew_ms = max_skew_ms
         self._attitude: StampedAttitude | None = None
         self._position: StampedPosition | None = None
         self.last_stamp_ms: int | None = None
@@ -114,19 +122,23 @@ class StateAssembler:
     def add(
         self, value: StampedAttitude | StampedPosition, arrival_ns: int, now_s: float
     ) -> CompleteState | None:
-        """Take one message; returns the state when the pair of this stamp is complete."""
+        """Take one message; returns a state when it completes one (stamp: the newer one)."""
         if isinstance(value, StampedAttitude):
             self._attitude = value
         else:
             self._position = value
         att, pos = self._attitude, self._position
-        if att is None or pos is None or att.time_boot_ms != pos.time_boot_ms:
+        if att is None or pos is None:
             return None
-        self.last_stamp_ms = att.time_boot_ms
-        self._attitude = None
-        self._position = None
+        if abs(att.time_boot_ms - pos.time_boot_ms) > self.max_skew_ms:
+            return None
+        stamp_ms = max(att.time_boot_ms, pos.time_boot_ms)
+        self.last_stamp_ms = stamp_ms
+        if self.max_skew_ms == 0:
+            self._attitude = None
+            self._position = None
         xi = state_from_mavlink(att.attitude, pos.position)
-        return CompleteState(att.time_boot_ms, xi, arrival_ns, now_s)
+        return CompleteState(stamp_ms, xi, arrival_ns, now_s)
 
 
 @dataclass
@@ -214,7 +226,8 @@ class Daemon:
         self._channels = config.daemon.motor_channels
         self.latency = LatencyStats()
         self.limiter: RateLimiter | None = None
-        self.assembler = StateAssembler()
+        skew_ms = 0 if self.lockstep else round(self.period_s * 1000 / 2)
+        self.assembler = StateAssembler(skew_ms)
         self.latest: CompleteState | None = None
         self.heartbeat: Heartbeat | None = None
         self.heartbeat_s: float | None = None

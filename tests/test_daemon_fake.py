@@ -262,6 +262,22 @@ def test_state_assembler_pairs_equal_stamps() -> None:
     assert asm.add(pos, 4, 0.6) is None  # consumed: a pair is needed again
 
 
+def test_state_assembler_in_real_time_pairs_close_stamps() -> None:
+    asm = StateAssembler(max_skew_ms=25)
+    att = StampedAttitude(100, AttitudeFRD(0.1, 0.0, 0.0, 0.0, 0.0, 0.0))
+    pos = StampedPosition(110, LocalPositionNED(1.0, 2.0, -10.0, 0.0, 0.0, 0.0))
+    assert asm.add(att, 1, 0.0) is None
+    state = asm.add(pos, 2, 0.0)
+    assert state is not None
+    assert state.time_boot_ms == 110
+    # Every new message makes a state with the latest of the other ...
+    later = asm.add(StampedAttitude(120, att.attitude), 3, 0.0)
+    assert later is not None
+    assert later.time_boot_ms == 120
+    # ... unless they drifted apart.
+    assert asm.add(StampedAttitude(140, att.attitude), 4, 0.0) is None
+
+
 def test_reference_from_config() -> None:
     steps = ReferenceConfig(
         kind="steps",
