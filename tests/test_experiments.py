@@ -7,6 +7,7 @@ experiment.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import math
@@ -15,12 +16,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from offboard.config import Config, config_from_mapping
+from sim.experiments.backend import InProcessBackend, UnsupportedFlightError
 from sim.experiments.claims import DIFFERS, REPRODUCED
 from sim.experiments.cli import main
 from sim.experiments.flights import StepAxis
+from sim.experiments.mavlink_backend import MavlinkBackend, config_mapping, loop_config
 from sim.experiments.metrics import FlightMetrics, step_metrics
 from sim.experiments.runner import ExperimentResult, UnknownExperimentError, run_experiment
-from sim.experiments.scenarios import ROBUSTNESS_CASES
+from sim.experiments.scenarios import (
+    ROBUSTNESS_CASES,
+    horizon_flights,
+    pid_flights,
+    robustness_flights,
+)
 
 RPM_2700_RAD_S = 2700.0 * 2.0 * math.pi / 60.0
 
@@ -217,3 +226,32 @@ def test_cli_runs_helix_and_draws_its_figure(
         assert (tmp_path / "fig5_helix.png").stat().st_size > 10_000
     else:
         assert "matplotlib is not installed" in err
+
+
+# --- the --mavlink backend: emulator and daemon processes over UDP ----------------------------
+
+
+def test_loop_config_round_trips_through_the_yaml_loader(tmp_path: Path) -> None:
+    spec = next(s for s in robustness_flights(Config()) if s.key.endswith("wind 3 m/s + gusts"))
+    config, offset = loop_config(spec, tmp_path)
+    assert config_from_mapping(config_mapping(config)) == config
+    assert offset.tolist() == [-2.0, 0.0, 10.0]  # the helix start moved to the emulator's hover
+    assert config.emulator.wind_ned_m_s == (3.0, -0.0, -0.0)
+
+
+def test_mavlink_backend_flies_the_same_flight_as_in_process() -> None:
+    spec = dataclasses.replace(horizon_flights(Config())[3], duration_s=4.0)
+    local = InProcessBackend().fly(spec)
+    remote = MavlinkBackend(timeout_s=60.0).fly(spec)
+    assert remote.backend == "mavlink"
+    assert len(remote.time_s) == len(local.time_s) == 80
+    np.testing.assert_allclose(remote.time_s, local.time_s, atol=1e-9)
+    # MAVLink carries float32 states; the CSV logs round to 6 significant digits.
+    assert float(np.max(np.abs(remote.state - local.state))) < 1e-3
+    assert set(remote.status) == {"optimal"}
+
+
+def test_mavlink_backend_refuses_a_tilted_start() -> None:
+    spec = pid_flights(Config())[0]
+    with pytest.raises(UnsupportedFlightError, match="level and at rest"):
+        MavlinkBackend().fly(spec)

@@ -15,10 +15,15 @@ from typing import Protocol
 import numpy as np
 
 from offboard.control.factory import make_controller
+from offboard.errors import OffboardError
 from offboard.model import FloatArray, VehicleParams
 from offboard.reference import preview
 from sim.experiments.flights import FlightRecord, FlightSpec, is_lost
 from sim.plant import Plant, true_params
+
+
+class UnsupportedFlightError(OffboardError):
+    """A backend cannot fly this flight (the runner skips it and says so)."""
 
 
 class FlightBackend(Protocol):
@@ -27,7 +32,11 @@ class FlightBackend(Protocol):
     name: str
 
     def fly(self, spec: FlightSpec) -> FlightRecord:
-        """Fly ``spec`` to its end (or until the vehicle is lost)."""
+        """Fly ``spec`` to its end (or until the vehicle is lost).
+
+        Raises:
+            UnsupportedFlightError: this backend cannot fly the spec.
+        """
         ...
 
 
@@ -107,4 +116,4 @@ class InProcessBackend:
         )
 
 
-__all__ = ["FlightBackend", "InProcessBackend"]
+__all__ = ["FlightBackend", "InProcessBackend", "UnsupportedFlightError"]

@@ -170,6 +170,13 @@ def constraint_claims(metrics: Metrics, records: Records) -> list[Claim]:
     claims: list[Claim] = []
     if unc is not None:
         lost = unc.lost_at_s
+        recovered = all(unc.step(a, 40.0).settling_time_s is not None for a in ("x", "y", "z"))
+        ours = (
+            f"lost at {_fmt(lost, ' s', 1)}"
+            if lost is not None
+            else f"not lost (peak tilt {max(unc.peak_roll_deg, unc.peak_pitch_deg):.1f} deg), "
+            + ("recovered" if recovered else "never settles after 40 s")
+        )
         claims.append(
             Claim(
                 "5.3-unconstrained",
@@ -177,8 +184,11 @@ def constraint_claims(metrics: Metrics, records: Records) -> list[Claim]:
                 "Without output constraints the loop is stable for the first 40 s, then the "
                 "simultaneous change of all three references at t = 40 s makes it unstable.",
                 "unstable at about t = 40 s",
-                f"lost at {_fmt(lost, ' s', 1)}" if lost is not None else "not lost",
-                _verdict(lost is not None and 35.0 <= lost <= 50.0, partly=lost is not None),
+                ours,
+                _verdict(
+                    lost is not None and 35.0 <= lost <= 50.0,
+                    partly=lost is not None or not recovered,
+                ),
                 "The preview sees the 40 s change N Ts = 3.5 s early, so the manoeuvre (and "
                 "the loss) starts before 40 s.",
             )

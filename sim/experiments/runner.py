@@ -19,7 +19,7 @@ from pathlib import Path
 from offboard.config import Config
 from offboard.errors import OffboardError
 from sim.experiments import scenarios
-from sim.experiments.backend import FlightBackend, InProcessBackend
+from sim.experiments.backend import FlightBackend, InProcessBackend, UnsupportedFlightError
 from sim.experiments.claims import (
     Claim,
     ClaimFunction,
@@ -181,7 +181,11 @@ def fly_all(
         unique.setdefault(spec.key, spec)
     records: dict[str, FlightRecord] = {}
     for i, spec in enumerate(unique.values(), start=1):
-        records[spec.key] = backend.fly(spec)
+        try:
+            records[spec.key] = backend.fly(spec)
+        except UnsupportedFlightError as err:
+            progress(f"[{i:2d}/{len(unique)}] {spec.key:<40s} skipped: {err}")
+            continue
         progress(_progress_line(i, len(unique), records[spec.key]))
     return records
 
@@ -223,6 +227,7 @@ def run_experiment(
     specs = [spec for n in names for spec in per_experiment[n]]
     records = fly_all(specs, backend, progress)
     metrics = {key: flight_metrics(rec) for key, rec in records.items()}
+    flight_keys = {n: tuple(k for k in keys if k in metrics) for n, keys in flight_keys.items()}
     claims: list[Claim] = []
     for n in names:
         judge = EXPERIMENTS[n].claims
@@ -276,6 +281,7 @@ __all__ = [
     "Experiment",
     "ExperimentResult",
     "UnknownExperimentError",
+    "UnsupportedFlightError",
     "experiment_names",
     "fly_all",
     "run_experiment",
