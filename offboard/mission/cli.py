@@ -142,7 +142,13 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     service = MissionService(config, time.monotonic(), args.store)
     if service.restore_problem:
         print(f"warning: {service.restore_problem}", file=sys.stderr)
-    server = MissionServer(service, args.listen, config.link.system_id, config.link.component_id)
+    component = config.link.component_id
+    autopilot = 8  # MAV_AUTOPILOT_INVALID, as the daemon
+    if args.as_autopilot:  # present as the vehicle's autopilot, for QGC / MAVSDK without SITL
+        component, autopilot = config.link.vehicle_component_id, 0  # MAV_AUTOPILOT_GENERIC
+    server = MissionServer(
+        service, args.listen, config.link.system_id, component, heartbeat_autopilot=autopilot
+    )
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -250,6 +256,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--config", help="config YAML (default: built-in)")
     p.add_argument("--listen", default="udpin:127.0.0.1:14551")
     p.add_argument("--store", help="mission file (default: config mission.storage_path)")
+    p.add_argument(
+        "--as-autopilot",
+        action="store_true",
+        help="answer as compid 1 with an autopilot HEARTBEAT (for QGC / MAVSDK)",
+    )
     p.set_defaults(func=_run(_cmd_serve))
 
 
