@@ -437,6 +437,14 @@ class Daemon:
         self.status_text(Severity.NOTICE, f"vehicle restarted (t {last_ms}>{new_ms} ms)")
 
     def _on_heartbeat(self, now: float, beat: Heartbeat) -> None:
+        previous = self.heartbeat
+        if previous is not None and previous.system_status != beat.system_status:
+            # e.g. the vehicle's own failsafe engaged (it then refuses our commands)
+            self.safety.counters[f"vehicle_status_{beat.system_status}"] += 1
+            _LOG.warning(
+                "vehicle status",
+                extra={"fields": {"from": previous.system_status, "to": beat.system_status}},
+            )
         self.heartbeat = beat
         self.heartbeat_s = now
         if not self.link_up:
