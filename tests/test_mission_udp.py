@@ -93,17 +93,27 @@ def test_upload_then_download_returns_identical_items(host: Host) -> None:
 
 
 class DroppingRelay:
-    """UDP relay client <-> server that drops the first MISSION_ITEM_INT with ``seq``."""
+    """UDP relay client <-> server that drops the first datagram carrying a message of type
+    ``drop_type`` (with ``seq`` == ``drop_seq`` unless None), going ``up`` (to the server)
+    or ``down`` (to the client)."""
 
-    def __init__(self, server_port: int, drop_seq: int) -> None:
+    def __init__(
+        self,
+        server_port: int,
+        drop_seq: int | None,
+        drop_type: str = "MISSION_ITEM_INT",
+        direction: str = "up",
+    ) -> None:
         self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.front.bind(("127.0.0.1", 0))
         self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.back.connect(("127.0.0.1", server_port))
         self.drop_seq = drop_seq
+        self.drop_type = drop_type
+        self.direction = direction
         self.dropped = 0
         self._client: tuple[str, int] | None = None
-        self._parser = mavlink2.MAVLink(None)
+        self._parsers = {"up": mavlink2.MAVLink(None), "down": mavlink2.MAVLink(None)}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -117,17 +127,22 @@ class DroppingRelay:
             readable, _, _ = select.select([self.front, self.back], [], [], 0.05)
             if self.front in readable:
                 data, self._client = self.front.recvfrom(65535)
-                msgs = self._parser.parse_buffer(data) or []
-                if not self.dropped and any(
-                    m.get_type() == "MISSION_ITEM_INT" and m.seq == self.drop_seq for m in msgs
-                ):
-                    self.dropped += 1
-                    continue
-                self.back.send(data)
+                if not self._drop("up", data):
+                    self.back.send(data)
             if self.back in readable:
                 data = self.back.recv(65535)
-                if self._client is not None:
+                if self._client is not None and not self._drop("down", data):
                     self.front.sendto(data, self._client)
+
+    def _drop(self, direction: str, data: bytes) -> bool:
+        msgs = self._parsers[direction].parse_buffer(data) or []
+        if self.dropped or direction != self.direction:
+            return False
+        for m in msgs:
+            if m.get_type() == self.drop_type and self.drop_seq in (None, getattr(m, "seq", None)):
+                self.dropped += 1
+                return True
+        return False
 
     def close(self) -> None:
         self._stop.set()
@@ -136,8 +151,18 @@ class DroppingRelay:
         self.back.close()
 
 
-def test_a_dropped_item_forces_a_retry_and_the_upload_completes(host: Host) -> None:
-    relay = DroppingRelay(host.server.port, drop_seq=2)
+@pytest.mark.parametrize(
+    ("drop_type", "drop_seq", "direction"),
+    [
+        ("MISSION_ITEM_INT", 2, "up"),  # the daemon re-requests item 2 after its timeout
+        ("MISSION_REQUEST_INT", 2, "down"),  # the GCS re-sends item 1; item 2 re-requested
+        ("MISSION_ACK", None, "down"),  # the GCS re-sends the last item; the ACK is repeated
+    ],
+)
+def test_a_dropped_datagram_forces_a_retry_and_the_upload_completes(
+    host: Host, drop_type: str, drop_seq: int | None, direction: str
+) -> None:
+    relay = DroppingRelay(host.server.port, drop_seq, drop_type, direction)
     try:
         raw = load_items(MISSIONS / "square.yaml")
         with client(relay.url) as gcs:
@@ -145,10 +170,13 @@ def test_a_dropped_item_forces_a_retry_and_the_upload_completes(host: Host) -> N
             got = gcs.download()
     finally:
         relay.close()
-    print(f"\nupload, one item dropped: {report.duration_s * 1000:.0f} ms (item timeout 250 ms)")
+    print(f"\nupload, one {drop_type} dropped: {report.duration_s * 1000:.0f} ms")
     assert relay.dropped == 1
     with host.server.lock:
-        assert host.service.protocol.retries_sent >= 1
+        server_retries = host.service.protocol.retries_sent
+    assert report.resent + server_retries >= 1  # somebody re-sent, as the spec wants
+    if drop_type == "MISSION_ACK":
+        assert report.resent >= 1  # only the GCS can notice a lost final ACK
     assert same(raw, got)
     assert report.duration_s < 3.0
 
