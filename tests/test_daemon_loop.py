@@ -218,7 +218,10 @@ def test_emulator_killed_mid_flight_and_back(tmp_path: Path, procs: list[Proc]) 
     time.sleep(1.0)
     killed_s = time.monotonic()
     emulator.kill()
-    line = daemon.stderr.wait_for(is_transition("handover"), timeout_s=5.0)
+    line = daemon.stderr.wait_for(
+        lambda s: is_transition("handover")(s) and float(json_event(s)["monotonic_s"]) > killed_s,
+        timeout_s=5.0,
+    )
     event = json_event(line) or {}
     detect_after_kill_s = float(event["monotonic_s"]) - killed_s
     state_age_s = float(event["state_age_s"])
@@ -231,10 +234,13 @@ def test_emulator_killed_mid_flight_and_back(tmp_path: Path, procs: list[Proc]) 
     assert detect_after_kill_s <= 3 * 0.05 + 0.03
     assert daemon.popen.poll() is None  # keeps running
     # The vehicle comes back on the same port: the daemon re-arms and commands again.
+    restarted_s = time.monotonic()
     back, _ = start_emulator(port=port, lockstep=False)
     procs.append(back)
-    restarted_s = time.monotonic()
-    line = daemon.stderr.wait_for(is_transition("command"), timeout_s=10.0)
+    line = daemon.stderr.wait_for(
+        lambda s: is_transition("command")(s) and float(json_event(s)["monotonic_s"]) > restarted_s,
+        timeout_s=10.0,
+    )
     resumed_after_s = float((json_event(line) or {})["monotonic_s"]) - restarted_s
     print(f"resumed {resumed_after_s:.2f} s after the emulator came back")
     assert daemon.stop(10.0) == 0
