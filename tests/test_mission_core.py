@@ -514,3 +514,36 @@ def test_preview_of_a_long_mission_is_cheap_per_tick(tmp_path: Path) -> None:
     p50_ms = float(np.median(costs)) * 1000
     print(f"\nmission update + preview (200 items, N = 70): p50 {p50_ms:.3f} ms")
     assert p50_ms < 1.0
+
+
+def test_takeoff_change_speed_and_loiter_time_shape_the_timeline(tmp_path: Path) -> None:
+    svc = service(tmp_path)
+    nan = math.nan
+    raw = [
+        it.RawItem(0, it.FRAME_LOCAL_NED, it.CMD_NAV_TAKEOFF, 0, 1, 0, 0, 0, nan, 0, 0, -10.0),
+        it.RawItem(1, it.FRAME_MISSION, it.CMD_DO_CHANGE_SPEED, 0, 1, 1, 1.0, -1, 0, 0, 0, 0),
+        replace(it.raw_waypoint(2, 5.0, 0.0, -10.0), command=it.CMD_NAV_LOITER_TIME, param1=3.0),
+    ]
+    assert acks(upload(svc, raw))[-1].result == it.MISSION_ACCEPTED
+    ground = hover_state(z=0.0)
+    svc.command(300, [0, 0], 0.0, ground, GCS)
+    reached = fly_perfectly_from(svc, ground, 40.0)
+    climb = Profile.plan(10.0, 1.0, 0.5).duration_s  # climb_speed_m_s, vertical_accel_m_s2
+    leg = Profile.plan(5.0, 1.0, 0.5).duration_s  # DO_CHANGE_SPEED 1 m/s
+    assert [seq for seq, _ in reached] == [0, 2]  # no REACHED for the DO item
+    assert reached[0][1] == pytest.approx(climb, abs=0.11)
+    assert reached[1][1] - reached[0][1] == pytest.approx(leg + 3.0, abs=0.11)
+
+
+def fly_perfectly_from(
+    svc: MissionService, state: np.ndarray, until_s: float, period_s: float = 0.05
+) -> list[tuple[int, float]]:
+    reached: list[tuple[int, float]] = []
+    t = 0.0
+    while t < until_s:
+        row = svc.preview(t, 70, period_s)
+        assert row is not None
+        state[0], state[2], state[4] = row[0, 0], row[0, 1], row[0, 2]
+        t += period_s
+        reached += [(o.seq, t) for o in svc.update(t, state) if isinstance(o, ReachedOut)]
+    return reached
