@@ -339,7 +339,6 @@ class UdpEndpoint:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._sock.setblocking(False)
             if self.url.mode == "udpin":
-                self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
                 self._sock.bind((self.url.host, self.url.port))
             else:
                 self._peers = [(socket.gethostbyname(self.url.host), self.url.port)]

@@ -289,3 +289,19 @@ def test_bad_config_fails_clearly(tmp_path: Path) -> None:
     proc = start_daemon(config, 9, tmp_path / "logs")
     assert proc.wait(20.0) == 1
     proc.stderr.wait_for(lambda s: "daemon.clock" in s and "bad.yaml" in s, timeout_s=5.0)
+
+
+def test_bad_urls_fail_clearly(tmp_path: Path) -> None:
+    config = write_config(tmp_path / "ok.yaml", {"link": {"gcs_url": "none"}})
+    proc = start_daemon(config, 9, tmp_path / "logs", extra=("--vehicle-url", "tcp:1.2.3.4:5"))
+    assert proc.wait(20.0) == 1
+    proc.stderr.wait_for(lambda s: "unsupported MAVLink URL" in s, timeout_s=5.0)
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", 0))
+    try:
+        gcs = f"udpin:127.0.0.1:{busy.getsockname()[1]}"
+        proc = start_daemon(config, 9, tmp_path / "logs", extra=("--gcs-url", gcs))
+        assert proc.wait(20.0) == 1
+        proc.stderr.wait_for(lambda s: "cannot open" in s, timeout_s=5.0)
+    finally:
+        busy.close()
