@@ -557,7 +557,7 @@ class PIDConfig:
         roll_pitch_gains: (kp, ki, kd) on roll and on pitch.
         yaw_gains: (kp, ki, kd) on yaw.
         integral_limit: each integrator state (error x time) is clipped to +- this (m s or
-            rad s): anti-windup.
+            rad s): anti-windup (6 m s lets ki = 0.3 carry 1.8 m/s^2: a 20 % heavier vehicle).
         integral_zone_m, integral_zone_deg: an integrator accumulates only while its error
             is inside +- this zone (conditional integration: no windup during a 10 m step).
         max_vertical_accel_m_s2: the altitude PID's acceleration demand is clipped to +- this.
@@ -566,7 +566,7 @@ class PIDConfig:
     altitude_gains: tuple[float, float, float] = (2.25, 0.3, 3.0)
     roll_pitch_gains: tuple[float, float, float] = (100.0, 20.0, 14.0)
     yaw_gains: tuple[float, float, float] = (4.0, 0.5, 4.0)
-    integral_limit: float = 2.0
+    integral_limit: float = 6.0
     integral_zone_m: float = 1.0
     integral_zone_deg: float = 2.0
     max_vertical_accel_m_s2: float = 9.0
