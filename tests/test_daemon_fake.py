@@ -178,6 +178,16 @@ def test_lockstep_commands_are_stamped_and_mapped(tmp_path: Path, vehicle: FakeV
     data = tlogs[0].read_bytes()
     assert data[8] == mavlink2.PROTOCOL_MARKER_V2
     assert struct.unpack(">Q", data[:8])[0] > 1_600_000_000 * 10**6
+    # pymavlink's own tlog reader replays it: both directions, with their ids.
+    from pymavlink import mavutil
+
+    replay = mavutil.mavlink_connection(str(tlogs[0]), dialect="common")
+    kinds: set[tuple[str, int]] = set()
+    while (msg := replay.recv_match(blocking=False)) is not None:
+        kinds.add((msg.get_type(), msg.get_srcComponent()))
+    replay.close()
+    assert ("SET_ACTUATOR_CONTROL_TARGET", 191) in kinds
+    assert ("ATTITUDE", 1) in kinds
 
 
 def test_motor_speed_mode(tmp_path: Path, vehicle: FakeVehicle) -> None:
