@@ -15,8 +15,9 @@ Modules (pure unless marked *shell*):
 * ``gcs``        *shell*: :class:`MissionGcsHandler`, the daemon's ``seams.GcsHandler``.
 * ``client``, ``files``, ``cli``: the ground side, ``offboard mission ...``.
 
-The seam for the daemon (``offboard.seams``): ``mission_handler_factory(config)`` returns a
-``GcsHandlerFactory``; the daemon calls it with its ``DaemonPort`` and then
+The seam for the daemon (``offboard.seams``): ``offboard.run`` finds
+:func:`make_gcs_handler` here (``make_gcs_handler(port, config) -> GcsHandler``;
+``gcs.mission_handler_factory(config)`` is the same as a ``GcsHandlerFactory``) and then calls
 
 * ``on_gcs_message(msg, now_s)`` for every routed GCS message (``now_s`` monotonic),
 * ``on_tick(view) -> ReferenceSource | None`` every control tick (``view.t_s`` flight time,
@@ -28,7 +29,15 @@ Underneath, :class:`~offboard.mission.service.MissionService` is usable directly
 ``handle(message, now_s)``, ``poll(now_s)``, ``update(t_s, state)`` and
 ``command(command_id, params, t_s, state, requester) -> CommandOutcome | None`` return the
 typed messages to send; ``preview(t_s, horizon, period_s)`` is the reference while
-``flying``. COMPONENT_ARM_DISARM comes back as an ``ArmRequest`` action for the daemon.
+``flying``. COMPONENT_ARM_DISARM comes back as an ``ArmRequest`` action for the daemon
+(the handler calls ``port.request_arm``).
+
+On the GCS link the handler answers the mission protocol and the mission commands for the
+daemon's compid 191 and for the vehicle's compid 1 (the daemon relays the vehicle's autopilot
+HEARTBEAT, so QGC / MAVSDK address compid 1); other commands addressed there get
+MAV_RESULT_UNSUPPORTED. Mission commands: MISSION_START, DO_PAUSE_CONTINUE, NAV_LAND,
+DO_SET_MISSION_CURRENT, COMPONENT_ARM_DISARM, and DO_SET_MODE with PX4's AUTO.MISSION /
+AUTO.LOITER / AUTO.LAND (what MAVSDK sends to start / pause / land).
 
 Helix item, MAV_CMD_USER_1 (31010), local NED frame: param1 radius m, param2 angular rate
 rad/s (> 0 counter-clockwise seen from above), param3 climb rate m/s (up), param4 duration s,
