@@ -386,6 +386,11 @@ def backstepping_claims(metrics: Metrics, records: Records) -> list[Claim]:
     ]
 
 
+def motor_claims(metrics: Metrics, records: Records) -> list[Claim]:
+    """Fig. 8 alone: the motor-stress claim of :func:`backstepping_claims`."""
+    return [c for c in backstepping_claims(metrics, records) if c.key == "5.5-motor-stress"]
+
+
 def asymmetric_claims(metrics: Metrics, records: Records) -> list[Claim]:
     """Fig. 9: motor 3 limited to 2700 RPM."""
     mpc = metrics.get("mpc-xyz-step-m3-2700rpm")
@@ -438,5 +443,6 @@ __all__ = [
     "constraint_claims",
     "helix_claims",
     "horizon_claims",
+    "motor_claims",
     "pid_claims",
 ]

@@ -65,6 +65,7 @@ def metrics_document(result: ExperimentResult) -> dict[str, Any]:
         "flights": {key: m.to_json() for key, m in result.metrics.items()},
         "claims": [c.to_json() for c in result.claims],
         "robustness": robustness_rows(result.metrics),
+        "skipped": result.skipped,
     }
 
 
@@ -192,6 +193,9 @@ def markdown(result: ExperimentResult, figure_note: str) -> str:
                 "",
                 *robustness_table(result.metrics),
                 "",
+                *robustness_findings(result.metrics),
+                "",
+                *robustness_explanations(result.metrics),
             ]
         else:
             keys = result.flight_keys.get(name, ())
@@ -200,9 +204,65 @@ def markdown(result: ExperimentResult, figure_note: str) -> str:
             path = f"{figure}.png"
             if any(f.name == path for f in result.files):
                 lines += [f"![{FIGURE_CAPTIONS.get(figure, figure)}]({path})", ""]
+    if result.skipped:
+        lines += [
+            f"## Not flown by the {result.backend} backend",
+            "",
+            *(f"- `{key}`: {reason}" for key, reason in result.skipped.items()),
+            "",
+        ]
     if figure_note:
         lines += [f"_Figures: {figure_note}_", ""]
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["markdown", "metrics_document", "robustness_rows", "robustness_table"]
+def robustness_explanations(metrics: dict[str, FlightMetrics]) -> list[str]:
+    """Our reading of the robustness numbers, each said only when the numbers show it."""
+    lines = []
+    fragile = [
+        case
+        for case in ("1-tick delay", "motor lag 30 ms")
+        if (m := metrics.get(f"robust-mpc-{case}")) is not None and m.lost_at_s is not None
+    ]
+    if fragile:
+        lines += [
+            f"The MPC with the paper's tuning was lost under {' and '.join(fragile)}: with "
+            "rho = 0.01 and no weight on roll, pitch or their rates it acts almost dead-beat "
+            "on the attitude, and its prediction model has neither the delay nor the rotor "
+            "lag, so it has no margin for them.",
+            "",
+        ]
+    heavy = metrics.get("robust-backstepping-mass+20%")
+    if heavy is not None and heavy.z_rms_m > 0.1:
+        lines += [
+            f"Backstepping's altitude RMS with a 20 % heavier vehicle is {heavy.z_rms_m:.2f} m: "
+            "the law cancels the nominal mass and has no integral action.",
+            "",
+        ]
+    return lines
+
+
+def robustness_findings(metrics: dict[str, FlightMetrics]) -> list[str]:
+    """One sentence per controller naming the cases in which it lost the vehicle."""
+    lines = []
+    for kind in ROBUSTNESS_CONTROLLERS:
+        lost = [
+            f"{case} (at {m.lost_at_s:.2f} s)"
+            for case, _ in ROBUSTNESS_CASES
+            if (m := metrics.get(f"robust-{kind}-{case}")) is not None and m.lost_at_s is not None
+        ]
+        flown = any(f"robust-{kind}-{case}" in metrics for case, _ in ROBUSTNESS_CASES)
+        if flown:
+            verdict = "lost the vehicle under " + ", ".join(lost) if lost else "never lost it"
+            lines.append(f"- {CONTROLLER_LABELS[kind]} {verdict}.")
+    return lines
+
+
+__all__ = [
+    "markdown",
+    "metrics_document",
+    "robustness_explanations",
+    "robustness_findings",
+    "robustness_rows",
+    "robustness_table",
+]

@@ -28,6 +28,7 @@ from sim.experiments.claims import (
     constraint_claims,
     helix_claims,
     horizon_claims,
+    motor_claims,
     pid_claims,
 )
 from sim.experiments.flights import FlightRecord, FlightSpec
@@ -99,7 +100,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "motors",
             "5.5: rotor speeds of MPC and backstepping",
             scenarios.xyz_step_flights,
-            None,
+            motor_claims,
             ("fig8_motors",),
         ),
         Experiment(
@@ -143,7 +144,8 @@ class ExperimentResult:
         name: the experiment asked for.
         experiments: the experiments it ran.
         backend: name of the flight backend.
-        flight_keys: keys of each experiment's flights, by experiment name.
+        flight_keys: keys of each experiment's flights, by experiment name (flown ones).
+        skipped: why the backend could not fly a flight, by key.
         records: every flight flown, by key.
         metrics: metrics of every flight, by key.
         claims: the paper's claims with our numbers.
@@ -155,6 +157,7 @@ class ExperimentResult:
     experiments: tuple[str, ...]
     backend: str
     flight_keys: dict[str, tuple[str, ...]]
+    skipped: dict[str, str]
     records: dict[str, FlightRecord]
     metrics: dict[str, FlightMetrics]
     claims: tuple[Claim, ...]
@@ -174,20 +177,26 @@ def fly_all(
     specs: Sequence[FlightSpec],
     backend: FlightBackend,
     progress: Callable[[str], None],
-) -> dict[str, FlightRecord]:
-    """Fly each distinct spec once (by key), reporting progress per flight."""
+) -> tuple[dict[str, FlightRecord], dict[str, str]]:
+    """Fly each distinct spec once (by key), reporting progress per flight.
+
+    Returns:
+        (records by key, reasons by key of the flights the backend could not fly).
+    """
     unique: dict[str, FlightSpec] = {}
     for spec in specs:
         unique.setdefault(spec.key, spec)
     records: dict[str, FlightRecord] = {}
+    skipped: dict[str, str] = {}
     for i, spec in enumerate(unique.values(), start=1):
         try:
             records[spec.key] = backend.fly(spec)
         except UnsupportedFlightError as err:
+            skipped[spec.key] = str(err)
             progress(f"[{i:2d}/{len(unique)}] {spec.key:<40s} skipped: {err}")
             continue
         progress(_progress_line(i, len(unique), records[spec.key]))
-    return records
+    return records, skipped
 
 
 def run_experiment(
@@ -225,14 +234,15 @@ def run_experiment(
     per_experiment = {n: EXPERIMENTS[n].flights(base) for n in names}
     flight_keys = {n: tuple(s.key for s in specs) for n, specs in per_experiment.items()}
     specs = [spec for n in names for spec in per_experiment[n]]
-    records = fly_all(specs, backend, progress)
+    records, skipped = fly_all(specs, backend, progress)
     metrics = {key: flight_metrics(rec) for key, rec in records.items()}
     flight_keys = {n: tuple(k for k in keys if k in metrics) for n, keys in flight_keys.items()}
-    claims: list[Claim] = []
+    claims: dict[str, Claim] = {}
     for n in names:
         judge = EXPERIMENTS[n].claims
         if judge is not None:
-            claims.extend(judge(metrics, records))
+            for claim in judge(metrics, records):
+                claims.setdefault(claim.key, claim)
     files: list[Path] = []
     figure_note = ""
     if plots:
@@ -246,9 +256,10 @@ def run_experiment(
         experiments=names,
         backend=backend.name,
         flight_keys=flight_keys,
+        skipped=skipped,
         records=records,
         metrics=metrics,
-        claims=tuple(claims),
+        claims=tuple(claims.values()),
         files=tuple(files),
         wall_time_s=wall,
     )
@@ -267,9 +278,10 @@ def run_experiment(
         experiments=names,
         backend=backend.name,
         flight_keys=flight_keys,
+        skipped=skipped,
         records=records,
         metrics=metrics,
-        claims=tuple(claims),
+        claims=tuple(claims.values()),
         files=tuple(files),
         wall_time_s=wall,
     )
