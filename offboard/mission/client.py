@@ -186,7 +186,7 @@ class MissionClient:
                 return None
             readable, _, _ = select.select([self._link], [], [], remaining)
             if readable:
-                self._inbox.extend(msg for msg, _ in self._link.receive())
+                self._inbox.extend(entry[0] for entry in self._link.receive())
 
     def flush(self) -> None:
         """Drop every message already received (STATUSTEXT / REACHED still recorded)."""
@@ -194,7 +194,7 @@ class MissionClient:
             readable, _, _ = select.select([self._link], [], [], 0.0)
             if not readable:
                 break
-            self._inbox.extend(msg for msg, _ in self._link.receive())
+            self._inbox.extend(entry[0] for entry in self._link.receive())
         self.receive((), self._clock())
 
     def _last_reason(self, since: int) -> str | None:

@@ -380,12 +380,12 @@ class MissionServer:
         next_heartbeat = self._clock()
         while not self._stop.is_set():
             readable, _, _ = select.select([self._link], [], [], 0.05)
-            messages = self._link.receive() if readable else []
+            messages = [entry[0] for entry in self._link.receive()] if readable else []
             now = self._clock()
             with self._lock:
                 flight = self._flight() if self._flight is not None else None
                 t_s, state = flight if flight is not None else (None, None)
-                for msg, _ in messages:
+                for msg in messages:
                     self.endpoint.handle_message(msg, now, t_s, state)
                 if flight is not None:
                     self.endpoint.tick(flight[0], flight[1])
