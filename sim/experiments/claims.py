@@ -296,8 +296,9 @@ def pid_claims(metrics: Metrics, records: Records) -> list[Claim]:
             f"rise time MPC {_fmt(zm.rise_time_s, ' s')} vs PID {_fmt(zp.rise_time_s, ' s')}; "
             f"overshoot {zm.overshoot_pct:.1f} % vs {zp.overshoot_pct:.1f} %",
             _verdict(rise_ok and abs(zm.overshoot_pct - zp.overshoot_pct) < 5.0, rise_ok),
-            "PID tuned to about the same peak rotor speed as the MPC on this step "
-            "(offboard/control/pid.py); a stiffer PID would rise faster.",
+            f"Peak rotor speed on this step: PID {max(pid.motor_max_rad_s):.0f}, MPC "
+            f"{max(mpc.motor_max_rad_s):.0f} rad/s (the PID is tuned not to saturate, "
+            "offboard/control/pid.py); a stiffer PID would rise faster.",
         ),
         Claim(
             "5.4-sse",

@@ -54,19 +54,35 @@ def robustness_rows(metrics: dict[str, FlightMetrics]) -> list[dict[str, Any]]:
     return rows
 
 
+def _finite_or_none(value: Any) -> Any:
+    """The tree with every non-finite float replaced by None (strict JSON has no NaN)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_or_none(v) for v in value]
+    return value
+
+
 def metrics_document(result: ExperimentResult) -> dict[str, Any]:
-    """The JSON document: run info, per-flight metrics, claims, robustness table."""
-    return {
-        "experiment": result.name,
-        "experiments": list(result.experiments),
-        "backend": result.backend,
-        "wall_time_s": result.wall_time_s,
-        "python": platform.python_version(),
-        "flights": {key: m.to_json() for key, m in result.metrics.items()},
-        "claims": [c.to_json() for c in result.claims],
-        "robustness": robustness_rows(result.metrics),
-        "skipped": result.skipped,
-    }
+    """The JSON document: run info, per-flight metrics, claims, robustness table.
+
+    Non-finite numbers (a flight lost with a non-finite state) are written as null.
+    """
+    return _finite_or_none(
+        {
+            "experiment": result.name,
+            "experiments": list(result.experiments),
+            "backend": result.backend,
+            "wall_time_s": result.wall_time_s,
+            "python": platform.python_version(),
+            "flights": {key: m.to_json() for key, m in result.metrics.items()},
+            "claims": [c.to_json() for c in result.claims],
+            "robustness": robustness_rows(result.metrics),
+            "skipped": result.skipped,
+        }
+    )
 
 
 def _cell(value: float | None, digits: int = 2) -> str:

@@ -265,7 +265,7 @@ def run_experiment(
     )
     metrics_path = out_dir / "metrics.json"
     metrics_path.write_text(
-        json.dumps(report.metrics_document(result), indent=2, allow_nan=True) + "\n",
+        json.dumps(report.metrics_document(result), indent=2, allow_nan=False) + "\n",
         encoding="utf-8",
     )
     report_path = out_dir / "report.md"
