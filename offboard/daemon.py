@@ -87,13 +87,16 @@ class CompleteState:
     Attributes:
         time_boot_ms: the vehicle's stamp, ms.
         state: the 12-vector, model frame.
-        arrival_ns: ``perf_counter_ns`` when the completing datagram arrived.
+        arrival_ns: when the completing datagram arrived (``time.time_ns`` clock, the kernel's
+            receive timestamp where available).
+        read_ns: when the daemon read that datagram (same clock).
         received_s: monotonic time it was assembled, s.
     """
 
     time_boot_ms: int
     state: FloatArray
     arrival_ns: int
+    read_ns: int
     received_s: float
 
 
@@ -120,7 +123,11 @@ class StateAssembler:
         self.last_stamp_ms = None
 
     def add(
-        self, value: StampedAttitude | StampedPosition, arrival_ns: int, now_s: float
+        self,
+        value: StampedAttitude | StampedPosition,
+        arrival_ns: int,
+        now_s: float,
+        read_ns: int | None = None,
     ) -> CompleteState | None:
         """Take one message; returns a state when it completes one (stamp: the newer one)."""
         if isinstance(value, StampedAttitude):
@@ -138,7 +145,8 @@ class StateAssembler:
             self._attitude = None
             self._position = None
         xi = state_from_mavlink(att.attitude, pos.position)
-        return CompleteState(stamp_ms, xi, arrival_ns, now_s)
+        read = arrival_ns if read_ns is None else read_ns
+        return CompleteState(stamp_ms, xi, arrival_ns, read, now_s)
 
 
 @dataclass
@@ -159,6 +167,8 @@ class RunSummary:
     latency_p50_ms: float = math.nan
     latency_p99_ms: float = math.nan
     latency_max_ms: float = math.nan
+    processing_p50_ms: float = math.nan
+    processing_p99_ms: float = math.nan
     jitter_p50_ms: float = math.nan
     jitter_p99_ms: float = math.nan
     jitter_max_ms: float = math.nan
@@ -225,6 +235,7 @@ class Daemon:
         self._group = group_for_mode(self._mode)
         self._channels = config.daemon.motor_channels
         self.latency = LatencyStats()
+        self.processing = LatencyStats()
         self.limiter: RateLimiter | None = None
         skew_ms = 0 if self.lockstep else round(self.period_s * 1000 / 2)
         self.assembler = StateAssembler(skew_ms)
@@ -392,7 +403,7 @@ class Daemon:
     def _on_vehicle(self, now: float) -> CompleteState | None:
         fresh: CompleteState | None = None
         rejected = self.vehicle.rejected
-        for raw, value, arrival_ns in self.vehicle.receive():
+        for raw, value, arrival_ns, read_ns in self.vehicle.receive():
             self._to_relay.append(raw)
             if isinstance(value, StampedAttitude | StampedPosition):
                 last = self.assembler.last_stamp_ms
@@ -400,7 +411,7 @@ class Daemon:
                     self._on_vehicle_restart(now, last, value.time_boot_ms)
                 if last is not None and last - VEHICLE_RESTART_MS <= value.time_boot_ms < last:
                     continue  # old, reordered
-                state = self.assembler.add(value, arrival_ns, now)
+                state = self.assembler.add(value, arrival_ns, now, read_ns)
                 if state is not None:
                     fresh = state
                     self.latest = state
@@ -565,7 +576,8 @@ class Daemon:
                 )
                 stamp_us = current.time_boot_ms * 1000
                 self.vehicle.send_actuator_controls(stamp_us, self._group, controls)
-                latency_ns = time.perf_counter_ns() - current.arrival_ns
+                sent_ns = time.time_ns()
+                latency_ns = sent_ns - current.arrival_ns
                 self._answered_stamp_ms = current.time_boot_ms
                 self._last_command = (stamp_us, controls)
                 self._u_last = result.u
@@ -575,6 +587,7 @@ class Daemon:
                     self._first_command_s = now
                 if self.lockstep:
                     self.latency.add_ns(latency_ns)
+                    self.processing.add_ns(sent_ns - current.read_ns)
                 events.extend(
                     self.safety.record_control(now, result.status, overran, result.reason)
                 )
@@ -660,6 +673,8 @@ class Daemon:
         lat = self.latency.report()
         summary.latency_p50_ms, summary.latency_p99_ms = lat.p50_ms, lat.p99_ms
         summary.latency_max_ms = lat.max_ms
+        proc = self.processing.report()
+        summary.processing_p50_ms, summary.processing_p99_ms = proc.p50_ms, proc.p99_ms
         if self.limiter is not None:
             timing = self.limiter.report()
             summary.jitter_p50_ms, summary.jitter_p99_ms = (

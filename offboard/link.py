@@ -31,6 +31,9 @@ from offboard.errors import LinkError, MessageError
 from offboard.frames import AttitudeFRD, LocalPositionNED
 
 MAX_PEERS = 8
+SO_TIMESTAMPNS = 35
+"""Linux ``SO_TIMESTAMPNS`` (= ``SCM_TIMESTAMPNS``; the socket module does not export it)."""
+_TIMESPEC = struct.Struct("@ll")
 MAX_DATAGRAM_BYTES = 65535
 MAX_POSITION_M = 1.0e6
 MAX_VELOCITY_M_S = 1.0e3
@@ -345,6 +348,14 @@ class UdpEndpoint:
                 self._sock.bind(("0.0.0.0", 0))
         except OSError as err:
             raise LinkError(f"cannot open {url}: {err.strerror or err}") from err
+        self._cmsg_size = 0
+        try:
+            self._sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+            self._cmsg_size = socket.CMSG_SPACE(_TIMESPEC.size)
+        except OSError:
+            self.kernel_timestamps = False
+        else:
+            self.kernel_timestamps = True
 
     @property
     def local_port(self) -> int:
@@ -362,21 +373,32 @@ class UdpEndpoint:
         return self._sock.fileno()
 
     def receive(self) -> list[tuple[MavlinkMessage, int]]:
-        """Every message waiting on the socket, with its arrival time (``perf_counter_ns``).
+        """Every message waiting on the socket with its arrival time (see :meth:`receive_timed`)."""
+        return [(msg, arrival_ns) for msg, arrival_ns, _ in self.receive_timed()]
 
-        Garbage, bad CRCs and truncated frames are counted in ``counters.rx_bad`` and dropped.
+    def receive_timed(self) -> list[tuple[MavlinkMessage, int, int]]:
+        """Every message waiting on the socket: (message, arrival ns, read ns).
+
+        Both times are on the ``time.time_ns`` clock: the arrival is the kernel's receive
+        timestamp of the datagram where the system gives one (Linux ``SO_TIMESTAMPNS``), else
+        the time ``recvmsg`` returned, which is the read time. Garbage, bad CRCs and truncated
+        frames are counted in ``counters.rx_bad`` and dropped.
         """
-        out: list[tuple[MavlinkMessage, int]] = []
+        out: list[tuple[MavlinkMessage, int, int]] = []
         while True:
             try:
-                data, addr = self._sock.recvfrom(MAX_DATAGRAM_BYTES)
+                data, ancillary, _, addr = self._sock.recvmsg(MAX_DATAGRAM_BYTES, self._cmsg_size)
             except BlockingIOError:
                 return out
             except OSError as err:  # e.g. ECONNREFUSED from an ICMP error: nothing to read
                 if err.errno in (errno.ECONNREFUSED, errno.ECONNRESET):
                     continue
                 raise LinkError(f"{self.url.mode}:{self.url.port}: receive failed: {err}") from err
-            arrival_ns = time.perf_counter_ns()
+            read_ns = arrival_ns = time.time_ns()
+            for level, kind, payload in ancillary:
+                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+                    sec, nsec = _TIMESPEC.unpack_from(payload)
+                    arrival_ns = sec * 1_000_000_000 + nsec
             self.counters.rx_datagrams += 1
             if self.url.mode == "udpin":
                 self._learn_peer(addr)
@@ -393,7 +415,7 @@ class UdpEndpoint:
                     self.counters.rx_bad += 1
                     continue
                 self.counters.rx_messages += 1
-                out.append((msg, arrival_ns))
+                out.append((msg, arrival_ns, read_ns))
 
     def _learn_peer(self, addr: tuple[str, int]) -> None:
         if self._peers and self._peers[0] == addr:
@@ -459,14 +481,14 @@ class VehicleLink:
         """Descriptor for ``select``."""
         return self.endpoint.fileno()
 
-    def receive(self) -> list[tuple[MavlinkMessage, VehicleMessage | None, int]]:
-        """Messages from our vehicle: (raw, decoded or None if unused, arrival ns).
+    def receive(self) -> list[tuple[MavlinkMessage, VehicleMessage | None, int, int]]:
+        """Messages from our vehicle: (raw, decoded or None if unused, arrival ns, read ns).
 
         Messages from other systems or components are counted in ``foreign`` and dropped;
         messages with invalid fields are counted in ``rejected`` and dropped.
         """
-        out: list[tuple[MavlinkMessage, VehicleMessage | None, int]] = []
-        for msg, arrival_ns in self.endpoint.receive():
+        out: list[tuple[MavlinkMessage, VehicleMessage | None, int, int]] = []
+        for msg, arrival_ns, read_ns in self.endpoint.receive_timed():
             if (
                 msg.get_srcSystem() != self.vehicle_system_id
                 or msg.get_srcComponent() != self.vehicle_component_id
@@ -479,7 +501,7 @@ class VehicleLink:
                 self.rejected += 1
                 self.last_rejection = str(err)
                 continue
-            out.append((msg, value, arrival_ns))
+            out.append((msg, value, arrival_ns, read_ns))
         return out
 
     def send_heartbeat(self, system_status: int) -> bool:
@@ -546,7 +568,7 @@ class GcsLink:
     def receive(self) -> list[MavlinkMessage]:
         """GCS messages for our system that the GCS handler should see."""
         out = []
-        for msg, _ in self.endpoint.receive():
+        for msg, _, _ in self.endpoint.receive_timed():
             if msg.get_type() not in GCS_ROUTED_TYPES:
                 continue
             target = getattr(msg, "target_system", 0)

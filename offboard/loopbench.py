@@ -6,6 +6,8 @@ reports, from the daemon's own measurements:
 * latency from the arrival of the state datagram that completes a tick (the
   LOCAL_POSITION_NED of a stamp) to the departure of its SET_ACTUATOR_CONTROL_TARGET,
   p50 / p99 / max (target p99 <= 1 ms);
+* of which processing: from the daemon reading that datagram to the command leaving
+  (the rest is the kernel waking the daemon up), p50 / p99;
 * the real-time factor of the whole lockstep loop: flight time over the wall time from the
   first command to the end (target >= 50x); it includes the emulator's plant integration.
 
@@ -43,6 +45,8 @@ def run_loop_bench(args: argparse.Namespace) -> int:
         "latency_p50_ms": s["latency_p50_ms"],
         "latency_p99_ms": s["latency_p99_ms"],
         "latency_max_ms": s["latency_max_ms"],
+        "processing_p50_ms": s["processing_p50_ms"],
+        "processing_p99_ms": s["processing_p99_ms"],
         "real_time_factor": s["real_time_factor"],
         "jitter_p50_ms": s["jitter_p50_ms"],
         "jitter_p99_ms": s["jitter_p99_ms"],

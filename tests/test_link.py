@@ -115,7 +115,7 @@ def test_state_messages_are_decoded(vehicle: tuple[Peer, VehicleLink]) -> None:
     peer.send(hb)
     values: list[Any] = []
     while len(values) < 3:
-        values += [v for _, v, _ in receive_one(link)]
+        values += [v for _, v, _, _ in receive_one(link)]
     att, pos, beat = values
     assert isinstance(att, StampedAttitude)
     assert att.time_boot_ms == 1234
@@ -138,7 +138,7 @@ def test_bad_fields_are_rejected_never_applied(vehicle: tuple[Peer, VehicleLink]
     peer.send(attitude(peer.mav, 1050))
     got: list[Any] = []
     while not got:
-        got = [v for _, v, _ in receive_one(link)]
+        got = [v for _, v, _, _ in receive_one(link)]
     assert len(got) == 1
     assert got[0].time_boot_ms == 1050
     assert link.rejected == 3
@@ -168,7 +168,7 @@ def test_garbage_and_truncated_frames_are_dropped(vehicle: tuple[Peer, VehicleLi
     peer.send_raw(attitude(peer.mav, 2050).pack(peer.mav))
     got: list[Any] = []
     while not got:
-        got = [v for _, v, _ in receive_one(link)]
+        got = [v for _, v, _, _ in receive_one(link)]
     assert [v.time_boot_ms for v in got] == [2050]
     assert link.endpoint.counters.rx_bad >= 2
 
@@ -182,7 +182,7 @@ def test_messages_from_other_systems_are_ignored(vehicle: tuple[Peer, VehicleLin
     peer.send(attitude(peer.mav, 3050))
     got: list[Any] = []
     while not got:
-        got = [v for _, v, _ in receive_one(link)]
+        got = [v for _, v, _, _ in receive_one(link)]
     assert [v.time_boot_ms for v in got] == [3050]
     assert link.foreign == 1
 
