@@ -70,7 +70,7 @@ def metrics_document(result: ExperimentResult) -> dict[str, Any]:
 
     Non-finite numbers (a flight lost with a non-finite state) are written as null.
     """
-    return _finite_or_none(
+    document: dict[str, Any] = _finite_or_none(
         {
             "experiment": result.name,
             "experiments": list(result.experiments),
@@ -83,6 +83,7 @@ def metrics_document(result: ExperimentResult) -> dict[str, Any]:
             "skipped": result.skipped,
         }
     )
+    return document
 
 
 def _cell(value: float | None, digits: int = 2) -> str:
