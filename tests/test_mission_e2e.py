@@ -41,6 +41,16 @@ def free_udp_port() -> int:
         return port
 
 
+def wait_for_daemon(gcs: MissionClient, timeout_s: float) -> None:
+    """Announce ourselves until the daemon's HEARTBEAT (compid 191) comes back."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        gcs.heartbeat()
+        if gcs.receive(("HEARTBEAT",), time.monotonic() + 0.3) is not None:
+            return
+    raise TimeoutError("no HEARTBEAT from the daemon on its GCS link")
+
+
 def start_when_flying(gcs: MissionClient, deadline_s: float) -> None:
     """MISSION_START, repeated while the daemon is not commanding yet (TEMPORARILY_REJECTED)."""
     while True:
@@ -80,6 +90,7 @@ def test_square_and_helix_missions_are_flown(tmp_path: Path, procs: list[Proc]) 
     daemon = start_daemon(config, vehicle_port, log_dir, extra=("--max-wall", "120"))
     procs.append(daemon)
     with MissionClient(f"udpout:127.0.0.1:{gcs_port}", timeout_s=0.5, retries=10) as gcs:
+        wait_for_daemon(gcs, 30.0)
         square = load_items(MISSIONS / "square.yaml")
         up = gcs.upload(square)
         start_when_flying(gcs, time.monotonic() + 30.0)
