@@ -345,3 +345,33 @@ def test_transfer_times_of_a_long_mission(host: Host) -> None:
     assert report.resent == 0
     assert same(raw, got)
     assert t2 - t0 < 10.0
+
+
+def test_cli_watch_follows_a_mission_to_completion(tmp_path: Path) -> None:
+    """A service whose vehicle follows the reference exactly; ``watch`` prints the events."""
+    service = MissionService(make_config(tmp_path / "m.json"), time.monotonic())
+    t0 = time.monotonic()
+    state = np.zeros(12)
+    state[4] = 10.0
+
+    def flight() -> tuple[float, np.ndarray]:
+        t = time.monotonic() - t0
+        rows = service.preview(t - 0.05, 1, 0.05)
+        if rows is not None:
+            state[0], state[2], state[4] = rows[0, 0], rows[0, 1], rows[0, 2]
+        return t, state
+
+    server = MissionServer(service, "udpin:127.0.0.1:0", flight=flight).start()
+    url = f"udpout:127.0.0.1:{server.port}"
+    try:
+        short = [it.raw_waypoint(0, 0.0, 0.0, -10.0), it.raw_waypoint(1, 0.2, 0.0, -10.0)]
+        with client(url) as gcs:
+            gcs.upload(short)
+            gcs.command(300, [0, 0])
+        watch = run_cli("watch", "--connect", url, "--max-wait", "20")
+    finally:
+        server.stop()
+    assert watch.returncode == 0, watch.stderr
+    lines = watch.stdout.splitlines()
+    assert "item 1 reached" in lines
+    assert lines[-1] == "mission complete"

@@ -1,5 +1,5 @@
 """``offboard mission ...``: upload, helix, download, clear, start, pause, resume, land,
-status, and ``serve`` (the mission service alone, without a vehicle, for trying clients).
+status, watch, and ``serve`` (the mission service alone, without a vehicle, for trying clients).
 
 Exit codes: 0 done; 1 other error; 2 usage; 3 refused by the daemon (MISSION_ACK or
 COMMAND_ACK error, with the item and reason); 4 no answer (timeout); 5 bad mission file.
@@ -134,6 +134,36 @@ def _cmd_status(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_watch(args: argparse.Namespace) -> int:
+    """Print mission events (current item, items reached, STATUSTEXT) until it completes."""
+    deadline = time.monotonic() + args.max_wait
+    with _client(args) as client:
+        client.heartbeat()
+        last_current: int | None = None
+        texts_seen, reached_seen = 0, 0
+        next_heartbeat = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            msg = client.receive(("MISSION_CURRENT",), min(deadline, next_heartbeat))
+            for text in client.statustexts[texts_seen:]:
+                print(f"daemon: {text}", flush=True)
+            for seq in client.reached[reached_seen:]:
+                print(f"item {seq} reached", flush=True)
+            texts_seen, reached_seen = len(client.statustexts), len(client.reached)
+            if time.monotonic() >= next_heartbeat:
+                client.heartbeat()  # keep the daemon sending to us
+                next_heartbeat = time.monotonic() + 1.0
+            if msg is None:
+                continue
+            if msg.seq != last_current:
+                last_current = int(msg.seq)
+                print(f"current item {last_current}", flush=True)
+            if getattr(msg, "mission_state", 0) == 5:  # MISSION_STATE_COMPLETE
+                print("mission complete")
+                return EXIT_OK
+    print("offboard mission: timeout: mission not complete", file=sys.stderr)
+    return EXIT_TIMEOUT
+
+
 def _cmd_serve(args: argparse.Namespace) -> int:
     from offboard.mission.endpoint import MissionServer
     from offboard.mission.service import MissionService
@@ -251,6 +281,9 @@ def register(subparsers: Any) -> None:
         func=_run(_simple_command(CMD_NAV_LAND, [], "landing"))
     )
     client_parser("status", "print MISSION_CURRENT").set_defaults(func=_run(_cmd_status))
+    p = client_parser("watch", "print mission events until the mission completes")
+    p.add_argument("--max-wait", type=_positive, default=600.0, help="give up after, s")
+    p.set_defaults(func=_run(_cmd_watch))
 
     p = sub.add_parser("serve", help="the mission service alone (no vehicle), for clients")
     p.add_argument("--config", help="config YAML (default: built-in)")
