@@ -18,7 +18,7 @@ import pytest
 
 from offboard.config import Config, config_from_mapping
 from sim.experiments.backend import InProcessBackend, UnsupportedFlightError
-from sim.experiments.claims import DIFFERS, REPRODUCED
+from sim.experiments.claims import DIFFERS, PARTLY, REPRODUCED
 from sim.experiments.cli import main
 from sim.experiments.flights import StepAxis
 from sim.experiments.mavlink_backend import MavlinkBackend, config_mapping, loop_config
@@ -128,13 +128,22 @@ def test_backstepping_settles_faster_than_mpc(paper: ExperimentResult) -> None:
     assert max(bs.peak_roll_deg, bs.peak_pitch_deg) > max(mpc.peak_roll_deg, mpc.peak_pitch_deg)
 
 
-def test_motor_rate_peak_is_higher_for_the_mpc_here_unlike_fig8(paper: ExperimentResult) -> None:
-    """The paper: BC stresses the motors more. Ours: the MPC's first ticks are near bang-bang
-    (it rides the 5 deg band, relaxed QP ticks), so its rate peak and RMS are the larger."""
+def test_motor_rate_peak_is_the_mpcs_in_the_first_second_the_bcs_after(
+    paper: ExperimentResult,
+) -> None:
+    """The paper: BC stresses the motors more. Ours: the MPC's first second is near bang-bang
+    (it rides the 5 deg band, relaxed QP ticks), so over the whole flight its rate peak and
+    RMS are the larger; after that first second the BC's peak is the larger."""
     bs, mpc = _m(paper, "backstepping-xyz-step"), _m(paper, "mpc-xyz-step")
     assert mpc.motor_rate_peak_rad_s2 > bs.motor_rate_peak_rad_s2
     assert mpc.status_counts.get("relaxed", 0) > 0
-    assert _claim_verdict(paper, "5.5-motor-stress") == DIFFERS
+    late = {}
+    for key in ("backstepping-xyz-step", "mpc-xyz-step"):
+        rec = paper.records[key]
+        rate = np.abs(np.diff(rec.command_rad_s, axis=0)) / rec.spec.period_s
+        late[key] = float(np.max(rate[rec.time_s[1:] >= 1.0]))
+    assert late["backstepping-xyz-step"] > late["mpc-xyz-step"]
+    assert _claim_verdict(paper, "5.5-motor-stress") == PARTLY
 
 
 def test_motor_3_at_2700_rpm_mpc_converges_within_limit_backstepping_is_lost(

@@ -330,6 +330,17 @@ def pid_claims(metrics: Metrics, records: Records) -> list[Claim]:
     ]
 
 
+def _rate_after(record: FlightRecord | None, after_s: float) -> tuple[float, float] | None:
+    """(peak, RMS) of the motor-speed rate (rad/s^2) over ticks at or after ``after_s``."""
+    if record is None or len(record.time_s) < 2:
+        return None
+    rate = np.abs(np.diff(record.command_rad_s, axis=0)) / record.spec.period_s
+    late = rate[record.time_s[1:] >= after_s]
+    if len(late) == 0:
+        return None
+    return float(np.max(late)), float(np.sqrt(np.mean(late**2)))
+
+
 def backstepping_claims(metrics: Metrics, records: Records) -> list[Claim]:
     """Section 5.5, Figs. 7-8: MPC against backstepping on the x, y, z step."""
     mpc, bs = metrics.get("mpc-xyz-step"), metrics.get("backstepping-xyz-step")
@@ -347,6 +358,15 @@ def backstepping_claims(metrics: Metrics, records: Records) -> list[Claim]:
     )
     peak_more = bs.motor_rate_peak_rad_s2 > mpc.motor_rate_peak_rad_s2
     rms_more = bs.motor_rate_rms_rad_s2 > mpc.motor_rate_rms_rad_s2
+    late = {k: _rate_after(records.get(f"{k}-xyz-step"), 1.0) for k in ("backstepping", "mpc")}
+    late_bs, late_mpc = late["backstepping"], late["mpc"]
+    late_more = late_bs is not None and late_mpc is not None and late_bs[0] > late_mpc[0]
+    late_text = (
+        f"; after the first second: peak {late_bs[0]:.0f} vs {late_mpc[0]:.0f}, RMS "
+        f"{late_bs[1]:.0f} vs {late_mpc[1]:.0f} rad/s^2"
+        if late_bs is not None and late_mpc is not None
+        else ""
+    )
     tilt_bs = max(bs.peak_roll_deg, bs.peak_pitch_deg)
     tilt_mpc = max(mpc.peak_roll_deg, mpc.peak_pitch_deg)
     relaxed = mpc.status_counts.get("relaxed", 0)
@@ -368,8 +388,8 @@ def backstepping_claims(metrics: Metrics, records: Records) -> list[Claim]:
             "BC higher motor-rate",
             f"motor-speed rate peak BC {bs.motor_rate_peak_rad_s2:.0f} vs MPC "
             f"{mpc.motor_rate_peak_rad_s2:.0f} rad/s^2, RMS {bs.motor_rate_rms_rad_s2:.0f} vs "
-            f"{mpc.motor_rate_rms_rad_s2:.0f} rad/s^2",
-            _verdict(peak_more and rms_more, peak_more or rms_more),
+            f"{mpc.motor_rate_rms_rad_s2:.0f} rad/s^2{late_text}",
+            _verdict(peak_more and rms_more, peak_more or rms_more or late_more),
             ""
             if peak_more and rms_more
             else "Our MPC rides the 5 deg bands at the start of "
