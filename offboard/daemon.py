@@ -547,6 +547,7 @@ class Daemon:
 
     def _tick(self, now: float, current: CompleteState | None, overran: bool) -> None:
         """One control tick on ``current`` (the state to answer)."""
+        tick_ns = time.time_ns()
         self.ticks += 1
         assessment = self._assess(now, current)
         events = list(assessment.events)
@@ -588,6 +589,8 @@ class Daemon:
                 if self.lockstep:
                     self.latency.add_ns(latency_ns)
                     self.processing.add_ns(sent_ns - current.read_ns)
+                else:
+                    self.processing.add_ns(sent_ns - tick_ns)
                 events.extend(
                     self.safety.record_control(now, result.status, overran, result.reason)
                 )

@@ -7,7 +7,8 @@ reports, from the daemon's own measurements:
   LOCAL_POSITION_NED of a stamp) to the departure of its SET_ACTUATOR_CONTROL_TARGET,
   p50 / p99 / max (target p99 <= 1 ms);
 * of which processing: from the daemon reading that datagram to the command leaving
-  (the rest is the kernel waking the daemon up), p50 / p99;
+  (the rest is the kernel waking the daemon up), p50 / p99; in real time, from the tick's
+  start to the command leaving;
 * the real-time factor of the whole lockstep loop: flight time over the wall time from the
   first command to the end (target >= 50x); it includes the emulator's plant integration.
 
