@@ -183,6 +183,11 @@ def markdown(result: ExperimentResult, figure_note: str) -> str:
         f"Backend: {result.backend}. Experiments: {', '.join(result.experiments)}. "
         f"Flights: {len(result.metrics)}. Wall time: {result.wall_time_s:.1f} s.",
         "",
+        f"Reproduce with `offboard-sim experiment {result.name} --out DIR"
+        + (" --mavlink`" if result.backend == "mavlink" else "`")
+        + " (or `python -m sim.experiments ...`); verdicts are computed from the numbers "
+        "below (sim/experiments/claims.py).",
+        "",
         "Our plant is the RK4 model of design.md at Ts/10 with the paper's Fig. 1 parameters; "
         "the MPC predicts with the model linearised from those dynamics (its B differs from "
         "the paper's printed B, which no choice of the Fig. 1 parameters reproduces), so "
