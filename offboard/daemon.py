@@ -25,6 +25,7 @@ import logging
 import math
 import select
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -76,6 +77,8 @@ STREAM_REQUEST_TRIES = 3
 VEHICLE_RESTART_MS = 1000
 """A state stamp this far behind the last one means the vehicle restarted."""
 
+EVENTS_KEPT = 1000
+"""Latest transitions kept in memory (all of them are logged and counted)."""
 STATUS_CODES = {s: i for i, s in enumerate(ControlStatus)}
 """Ladder rung as a number for telemetry (DEBUG_VECT z): optimal 0 .. direct 4."""
 
@@ -262,7 +265,7 @@ class Daemon:
         self.commanded_ticks = 0
         self._start_s = clock()
         self._decimation = config.daemon.telemetry_decimation
-        self.events: list[SafetyEvent] = []
+        self.events: deque[SafetyEvent] = deque(maxlen=EVENTS_KEPT)
         self.resent_commands = 0
         self._first_command_s: float | None = None
         self._next_rejection_log_s = 0.0
