@@ -289,9 +289,15 @@ class Daemon:
         return None if self.latest is None else self.latest.state
 
     def request_arm(self, arm: bool) -> None:
-        """Arm or disarm; retried every second until the vehicle agrees."""
+        """Arm or disarm; retried every second until the vehicle agrees.
+
+        An arm request is the operator taking responsibility again: it clears the latched
+        faults (persistent fallback, overruns, controller errors).
+        """
         self.want_armed = arm
         self._next_arm_s = 0.0
+        if arm:
+            self._report(self.safety.clear_latched(self.clock()), self.clock())
         if not arm:
             self.armed = False
             self.vehicle.send_arm(False)

@@ -498,3 +498,20 @@ def test_a_stuck_tick_stops_the_watchdog_pings(tmp_path: Path, vehicle: FakeVehi
     gaps = np.diff(pings)
     assert gaps.max() >= 0.5  # no ping while the tick was stuck for 0.6 s
     assert len(pings) >= 10  # before and after it, the tick pinged
+
+
+def test_an_arm_request_clears_latched_faults(tmp_path: Path, vehicle: FakeVehicle) -> None:
+    cfg = make_config(tmp_path)
+    cfg = cfg.replace(
+        link=dataclasses.replace(cfg.link, vehicle_url=f"udpout:127.0.0.1:{vehicle.port}")
+    )
+    daemon = build_daemon(cfg, environ={}, handler_factory=BasicGcsHandler)
+    try:
+        daemon.safety.record_controller_error(0.0, "boom")
+        assert daemon.safety.latched
+        daemon.request_arm(True)
+        assert not daemon.safety.latched
+        assert daemon.events[-1].kind == "latch"
+        assert daemon.events[-1].current == "cleared"
+    finally:
+        daemon.close()
