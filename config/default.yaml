@@ -34,6 +34,24 @@ solver:
 
 controller: mpc                            # mpc | pid | backstepping
 
+pid:                                       # controller: pid (Castillo et al. 2004); holds z and attitude only
+  altitude_gains: [2.25, 0.3, 3.0]         # (kp, ki, kd) per unit mass on z
+  roll_pitch_gains: [100.0, 20.0, 14.0]    # (kp, ki, kd) per unit inertia on roll and pitch
+  yaw_gains: [4.0, 0.5, 4.0]
+  integral_limit: 6.0
+  integral_zone_m: 1.0                     # integrators run only this close to the setpoint
+  integral_zone_deg: 2.0
+
+backstepping:                              # controller: backstepping (Bouabdallah and Siegwart 2005)
+  roll_alphas: [10.0, 10.0]
+  pitch_alphas: [10.0, 10.0]
+  yaw_alphas: [2.0, 2.0]
+  z_alphas: [1.5, 1.5]
+  x_alphas: [0.7, 3.0]
+  y_alphas: [0.7, 3.0]
+  max_tilt_deg: 35.0                       # virtual roll/pitch commands clipped (not in the paper)
+  max_feedforward_speed_m_s: 3.0
+
 emulator:                                  # offboard-sim, the vehicle stand-in (NED world, FRD body)
   listen_url: udpin:127.0.0.1:14560        # udpin:HOST:PORT (0: any free port) | udpout:HOST:PORT
   system_id: 1
@@ -104,3 +122,21 @@ reference:                                 # flown until a mission is started
   helix_climb_rate_m_s: 0.2
   helix_start_s: 0.0
   helix_duration_s: null                   # null: forever
+
+mission:                                   # the mission microservice (offboard mission ...)
+  max_items: 256
+  storage_path: /var/lib/offboard/mission.json   # StateDirectory of the systemd unit
+  item_timeout_s: 1.5                      # per-item wait before a retry (mission protocol)
+  max_retries: 5
+  cruise_speed_m_s: 2.0
+  max_speed_m_s: 5.0
+  climb_speed_m_s: 1.0
+  descent_speed_m_s: 0.7
+  max_vertical_speed_m_s: 2.0
+  yaw_rate_deg_s: 30.0
+  acceptance_radius_m: 0.5                 # for items that give 0
+  land_descent_speed_m_s: 0.5
+  current_interval_s: 1.0                  # MISSION_CURRENT period
+  home_latitude_deg: null                  # set both to accept MAV_FRAME_GLOBAL* items
+  home_longitude_deg: null
+  home_altitude_m: 0.0

@@ -1,53 +1,86 @@
 """``offboard demo``: fly the paper's helix (section 5.1) and print tracking metrics.
 
-For now the flight is in-process (the MPC and the RK4 plant at Ts/10); it becomes the full
-MAVLink loop (emulator and daemon over UDP) once both exist.
+By default the full loop flies over UDP loopback: ``offboard-sim`` (the vehicle stand-in)
+and ``offboard run`` (the daemon) start as separate processes, in lockstep, and the daemon
+flies the helix from the emulator's hover at 10 m. ``--realtime`` flies the same on the
+wall clock; ``--in-process`` flies the MPC against the RK4 plant without sockets.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
-import math
+import sys
 import time
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from offboard.config import load_config
+from offboard.config import Config, load_config
 from offboard.control.mpc import MPC
 from offboard.model import VehicleParams, hover_trim
 from offboard.reference import Helix
 
+HELIX = "helix r = 2 m, w = 0.2 rad/s, climb 0.2 m/s (paper section 5.1)"
 
-def run_demo(args: argparse.Namespace) -> int:
-    """Fly the helix and print JSON metrics."""
+
+def _in_process(config: Config, duration_s: float) -> dict[str, Any]:
     from sim.closed_loop import fly, tracking_rms_m
     from sim.plant import Plant
 
-    config = load_config(args.config)
     params = VehicleParams.from_config(config.vehicle)
     helix = Helix()
     xi, u = hover_trim(params, 0.0)
     xi[0] = helix.radius_m
     start = time.perf_counter()
-    log = fly(MPC(config), Plant(params, xi), helix, args.duration, config.mpc.period_s, u)
+    log = fly(MPC(config), Plant(params, xi), helix, duration_s, config.mpc.period_s, u)
     wall_s = time.perf_counter() - start
     y = log.outputs()
-    metrics: dict[str, Any] = {
+    return {
         "mode": "in-process",
-        "reference": "helix r=2 m, w=0.2 rad/s, climb 0.2 m/s (paper 5.1)",
-        "duration_s": args.duration,
         "position_rms_after_10s_m": tracking_rms_m(log, after_s=10.0),
-        "peak_roll_deg": float(np.degrees(np.abs(y[:, 3]).max())),
-        "peak_pitch_deg": float(np.degrees(np.abs(y[:, 4]).max())),
-        "peak_yaw_deg": float(np.degrees(np.abs(y[:, 5]).max())),
+        "max_tilt_deg": float(np.degrees(np.abs(y[:, 3:5]).max())),
         "statuses": dict(Counter(log.status)),
         "solve_time_p99_ms": float(np.percentile(log.solve_time_s, 99) * 1e3),
-        "real_time_factor": args.duration / wall_s if wall_s > 0 else math.inf,
+        "real_time_factor": duration_s / wall_s,
     }
-    print(json.dumps(metrics, indent=1))
+
+
+def _over_mavlink(config: Config, duration_s: float, lockstep: bool) -> dict[str, Any]:
+    from offboard.sitl import fly_sitl
+
+    helix_config = config.replace(reference=dataclasses.replace(config.reference, kind="helix"))
+    print(
+        f"demo: starting offboard-sim and offboard run over UDP loopback "
+        f"({'lockstep' if lockstep else 'real time'}), flying {duration_s:g} s ...",
+        file=sys.stderr,
+    )
+    result = fly_sitl(helix_config, duration_s, lockstep=lockstep, timeout_s=duration_s * 3 + 60)
+    summary = result.summary
+    metrics = result.metrics
+    return {
+        "mode": "mavlink-lockstep" if lockstep else "mavlink-realtime",
+        "position_rms_after_10s_m": metrics.get("tracking_rms_m"),
+        "max_tilt_deg": metrics.get("max_tilt_deg"),
+        "statuses": {k[6:]: v for k, v in metrics.items() if k.startswith("ticks_")},
+        "final_position_m": metrics.get("final_position_m"),
+        "daemon": {k: summary[k] for k in sorted(summary) if not isinstance(summary[k], dict)},
+        "flight_log": str(result.flight_log),
+        "logs": str(Path(result.workdir)),
+    }
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """Fly the helix and print JSON metrics on stdout."""
+    config = load_config(args.config)
+    if args.in_process:
+        metrics = _in_process(config, args.duration)
+    else:
+        metrics = _over_mavlink(config, args.duration, lockstep=not args.realtime)
+    print(json.dumps({"reference": HELIX, "duration_s": args.duration, **metrics}, indent=1))
     return 0
 
 
@@ -56,4 +89,7 @@ def register(subparsers: Any) -> None:
     demo = subparsers.add_parser("demo", help="fly the paper's helix and print tracking metrics")
     demo.add_argument("--config", default=None, help="YAML config (default: built-in paper tuning)")
     demo.add_argument("--duration", type=float, default=60.0, help="flight time, s")
+    mode = demo.add_mutually_exclusive_group()
+    mode.add_argument("--realtime", action="store_true", help="over MAVLink on the wall clock")
+    mode.add_argument("--in-process", action="store_true", help="no sockets: MPC + RK4 plant")
     demo.set_defaults(func=run_demo)

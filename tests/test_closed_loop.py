@@ -66,7 +66,8 @@ def test_x_step_at_n70_settles_inside_the_band_and_the_motor_limits(
     assert settle < 20.0
     assert abs(y[-1, 0] - 10.0) < 0.01
     assert np.all(np.abs(y[:, 3:5]) <= FIVE_DEG + ANGLE_TOL)
-    assert np.all(commands >= PARAMS.u_min_rad_s) and np.all(commands <= PARAMS.u_max_rad_s)
+    assert np.all(commands >= PARAMS.u_min_rad_s)
+    assert np.all(commands <= PARAMS.u_max_rad_s)
     assert set(log.status) == {"optimal"}
 
 
@@ -134,4 +135,5 @@ def test_simultaneous_steps_run_relaxed_and_still_reach_the_target() -> None:
     assert log.time_s[-1] == pytest.approx(40.0 - TS)  # not lost
     np.testing.assert_allclose(y[-1, 0:3], [10.0, 10.0, 20.0], atol=0.05)
     commands = np.asarray(log.command_rad_s)
-    assert np.all(commands >= PARAMS.u_min_rad_s) and np.all(commands <= PARAMS.u_max_rad_s)
+    assert np.all(commands >= PARAMS.u_min_rad_s)
+    assert np.all(commands <= PARAMS.u_max_rad_s)

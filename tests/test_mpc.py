@@ -100,7 +100,8 @@ def test_returned_plan_satisfies_every_constraint(
     mpc.reset(xi, u)
     result = mpc.step(xi, hold_preview(*target))
     assert result.status is ControlStatus.OPTIMAL
-    assert result.planned_inputs is not None and result.predicted_outputs is not None
+    assert result.planned_inputs is not None
+    assert result.predicted_outputs is not None
     tol = 1e-5
     assert np.all(result.planned_inputs >= PARAMS.u_min_rad_s - tol)
     assert np.all(result.planned_inputs <= PARAMS.u_max_rad_s + tol)
@@ -121,7 +122,8 @@ def test_roll_outside_the_band_returns_relaxed_with_a_finite_command() -> None:
     assert result.status is ControlStatus.RELAXED
     assert result.slack > 0.0
     assert np.all(np.isfinite(result.u))
-    assert np.all(result.u >= PARAMS.u_min_rad_s) and np.all(result.u <= PARAMS.u_max_rad_s)
+    assert np.all(result.u >= PARAMS.u_min_rad_s)
+    assert np.all(result.u <= PARAMS.u_max_rad_s)
     assert result.u[3] < result.u[1]  # motor 4 (left) slower than 2 (right): roll back
 
 
@@ -154,7 +156,8 @@ def test_solver_failure_shifts_the_previous_plan_then_falls_back_to_lqr() -> Non
         if result.status is ControlStatus.SHIFTED:
             np.testing.assert_allclose(result.u, first.planned_inputs[min(k, 4)])
         assert "injected" in result.reason
-        assert np.all(result.u >= PARAMS.u_min_rad_s) and np.all(result.u <= PARAMS.u_max_rad_s)
+        assert np.all(result.u >= PARAMS.u_min_rad_s)
+        assert np.all(result.u <= PARAMS.u_max_rad_s)
     max_shifted = CONFIG.mpc.max_shifted_ticks
     assert statuses[:max_shifted] == [ControlStatus.SHIFTED] * max_shifted
     assert statuses[max_shifted:] == [ControlStatus.FALLBACK] * (7 - max_shifted)
