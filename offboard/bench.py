@@ -8,10 +8,14 @@ hover, then the helix) for each (N, M) and backend and reports the whole MPC ste
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+import os
 import sys
 import time
+import warnings
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -83,6 +87,7 @@ def bench_case(config: Config, backends: list[str], ticks: int) -> dict[str, Any
     inputs = _flight_inputs(config, ticks)
     params = VehicleParams.from_config(config.vehicle)
     results: dict[str, Any] = {}
+    reference_commands: list[FloatArray] | None = None  # the first backend's, for accuracy
     for backend in backends:
         tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
         recorder = RecordingSolver(make_solver(backend, tol, iters))
@@ -90,6 +95,7 @@ def bench_case(config: Config, backends: list[str], ticks: int) -> dict[str, Any
         _, u0 = hover_trim(params, 10.0)
         step_times: list[float] = []
         statuses: dict[str, int] = {}
+        commands: list[FloatArray] = []
         for i, (state, ref) in enumerate(inputs):
             if i == 0 or i == ticks // 2:
                 mpc.reset(state, u0)
@@ -97,6 +103,9 @@ def bench_case(config: Config, backends: list[str], ticks: int) -> dict[str, Any
             result = mpc.step(state, ref)
             step_times.append(time.perf_counter() - start)
             statuses[result.status.value] = statuses.get(result.status.value, 0) + 1
+            commands.append(result.u)
+        if reference_commands is None:
+            reference_commands = commands
         bare = make_solver(backend, tol, iters)
         bare.setup(mpc.hessian, mpc.constraint_matrix)
         solve_times: list[float] = []
@@ -109,6 +118,9 @@ def bench_case(config: Config, backends: list[str], ticks: int) -> dict[str, Any
             "bare_solve": _percentiles_us(solve_times),
             "statuses": statuses,
             "ticks": len(step_times),
+            "max_command_difference_vs_first_rad_s": round(
+                float(np.max(np.abs(np.asarray(commands) - np.asarray(reference_commands)))), 6
+            ),
         }
     return results
 
@@ -137,22 +149,44 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
         )
         print(f"bench N={n} M={m}: {', '.join(chosen)}", file=sys.stderr)
         ticks = args.ticks if (n, m) == (70, 5) else max(100, args.ticks // 2)
-        report["cases"].append({"N": n, "M": m, "backends": bench_case(config, chosen, ticks)})
+        with _stdout_to_stderr():
+            figures = bench_case(config, chosen, ticks)
+        report["cases"].append({"N": n, "M": m, "backends": figures})
     main = next(c for c in report["cases"] if (c["N"], c["M"]) == (70, 5))["backends"]
     fastest = min(main, key=lambda b: main[b]["bare_solve"]["p99_us"])
+    ours = main.get("daqp", main[fastest])
     report["summary_N70_M5"] = {
-        "step_p99_us": main["daqp"]["step"]["p99_us"] if "daqp" in main else None,
+        "step_p50_us": ours["step"]["p50_us"],
+        "step_p99_us": ours["step"]["p99_us"],
+        "fastest_bare_p50_us": main[fastest]["bare_solve"]["p50_us"],
         "fastest_bare_backend": fastest,
         "fastest_bare_p99_us": main[fastest]["bare_solve"]["p99_us"],
         "step_p99_over_fastest_bare_p99": round(
-            main.get("daqp", main[fastest])["step"]["p99_us"]
-            / main[fastest]["bare_solve"]["p99_us"],
-            2,
+            ours["step"]["p99_us"] / main[fastest]["bare_solve"]["p99_us"], 2
+        ),
+        "step_p50_over_fastest_bare_p50": round(
+            ours["step"]["p50_us"] / main[fastest]["bare_solve"]["p50_us"], 2
         ),
     }
     json.dump(report, sys.stdout, indent=1)
     print()
     return 0
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr() -> Iterator[None]:
+    """Send file descriptor 1 to stderr: some solvers print from C, the JSON owns stdout."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def register(subparsers: Any) -> None:

@@ -1,0 +1,23 @@
+"""`offboard bench mpc` prints JSON figures (no timing is asserted: the machine is noisy)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from offboard.cli import main
+
+
+def test_bench_mpc_prints_figures_for_every_case(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "mpc", "--ticks", "20", "--backends", "daqp,qpsolvers:daqp"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    cases = {(c["N"], c["M"]) for c in report["cases"]}
+    assert cases == {(n, m) for n in (20, 30, 50, 70, 90) for m in (3, 5, 10)}
+    main_case = next(c for c in report["cases"] if (c["N"], c["M"]) == (70, 5))["backends"]
+    for figures in main_case.values():
+        assert figures["step"]["p50_us"] > 0
+        assert figures["bare_solve"]["p99_us"] >= figures["bare_solve"]["p50_us"]
+    # The same QPs through qpsolvers' DAQP give the same commands as the persistent path.
+    assert main_case["qpsolvers:daqp"]["max_command_difference_vs_first_rad_s"] < 1e-3
+    assert report["summary_N70_M5"]["fastest_bare_backend"] in main_case
