@@ -298,9 +298,8 @@ class Daemon:
         self._next_arm_s = 0.0
         if arm:
             self._report(self.safety.clear_latched(self.clock()), self.clock())
-        if not arm:
-            self.armed = False
-            self.vehicle.send_arm(False)
+        # ``armed`` stays what the vehicle reports: a disarm the vehicle refuses (in flight)
+        # must not stop the commands, or its command-loss failsafe would take over.
 
     def status_text(self, severity: int, text: str) -> None:
         """STATUSTEXT to ground stations and a log line."""
@@ -489,7 +488,13 @@ class Daemon:
 
     def _on_ack(self, now: float, ack: CommandAck) -> None:
         _LOG.info("command ack", extra={"fields": {"command": ack.command, "result": ack.result}})
-        if ack.command == MAV_CMD_COMPONENT_ARM_DISARM and ack.result == MAV_RESULT_ACCEPTED:
+        refused = ack.result != MAV_RESULT_ACCEPTED
+        if ack.command == MAV_CMD_COMPONENT_ARM_DISARM and refused and not self.want_armed:
+            # A disarm the vehicle refuses (in flight): stay armed and keep flying it. A
+            # refused arm is retried every ARM_RETRY_S as before.
+            self.want_armed = self.armed
+            self.status_text(Severity.WARNING, "vehicle refused to disarm")
+        elif ack.command == MAV_CMD_COMPONENT_ARM_DISARM and not refused:
             self.armed = self.want_armed
             self._ack_armed_s = now if self.armed else None
             # Lockstep: the emulator re-sends the state it waits on (every 0.25 s); the
@@ -519,10 +524,10 @@ class Daemon:
             self.vehicle.request_message_interval(MSG_ID_LOCAL_POSITION_NED, rate)
             self._stream_tries += 1
             self._next_stream_s = now + ARM_RETRY_S
-        if self.want_armed and not self.armed and now >= self._next_arm_s:
-            self.vehicle.send_arm(True)
+        if self.want_armed != self.armed and now >= self._next_arm_s:
+            self.vehicle.send_arm(self.want_armed)
             self._next_arm_s = now + ARM_RETRY_S
-            _LOG.info("arming")
+            _LOG.info("arming" if self.want_armed else "disarming")
 
     def _system_status(self) -> int:
         if not self.link_up:

@@ -515,3 +515,44 @@ def test_an_arm_request_clears_latched_faults(tmp_path: Path, vehicle: FakeVehic
         assert daemon.events[-1].current == "cleared"
     finally:
         daemon.close()
+
+
+def test_a_disarm_the_vehicle_refuses_in_flight_keeps_the_commands_flowing(
+    tmp_path: Path, vehicle: FakeVehicle
+) -> None:
+    config = make_config(tmp_path)
+    config = config.replace(link=dataclasses.replace(config.link, gcs_url="udpin:127.0.0.1:0"))
+    daemon_config = config.replace(
+        link=dataclasses.replace(config.link, vehicle_url=f"udpout:127.0.0.1:{vehicle.port}")
+    )
+    daemon = build_daemon(daemon_config, environ={}, handler_factory=BasicGcsHandler)
+    assert daemon.gcs is not None
+    ground = Ground(daemon.gcs.endpoint.local_port)
+    ground.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+    running = Running(daemon)
+    try:
+        vehicle.expect("HEARTBEAT")
+        vehicle.heartbeat(armed=False)
+        vehicle.expect("COMMAND_LONG", lambda m: m.command == 400 and m.param1 == 1.0)
+        vehicle.ack(400)
+        vehicle.heartbeat(armed=True)
+        vehicle.state(7000)
+        vehicle.expect("SET_ACTUATOR_CONTROL_TARGET")
+        # The GCS asks for a disarm; the flying vehicle refuses it (MAV_RESULT_DENIED).
+        ground.send(mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0))
+        disarm = vehicle.expect("COMMAND_LONG", lambda m: m.command == 400 and m.param1 == 0.0)
+        assert (disarm.target_system, disarm.target_component) == (1, 1)
+        # Before the vehicle answers, the daemon still flies it (no command gap).
+        vehicle.state(7050)
+        assert vehicle.expect("SET_ACTUATOR_CONTROL_TARGET").time_usec == 7_050_000
+        vehicle.send(mavlink2.MAVLink_command_ack_message(400, 4, 0, 0, 1, 191))
+        text = ground.expect("STATUSTEXT", lambda m: "refused" in m.text)
+        assert "disarm" in text.text
+        for k in range(2, 5):
+            vehicle.state(7000 + 50 * k)
+            assert vehicle.expect("SET_ACTUATOR_CONTROL_TARGET").time_usec == (7000 + 50 * k) * 1000
+    finally:
+        running.finish()
+        ground.sock.close()
+    assert running.daemon.armed
+    assert running.daemon.want_armed
