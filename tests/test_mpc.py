@@ -214,3 +214,20 @@ def test_yaw_reference_is_tracked_the_short_way_round() -> None:
     # Yaw increases (psid row of B: +motors 1,3): 1 and 3 speed up a little, not a full turn.
     assert result.u[0] > result.u[1]
     assert abs(result.u[0] - result.u[1]) < 40.0
+
+
+def test_a_heading_crossing_180_degrees_is_a_small_increment() -> None:
+    mpc = MPC(CONFIG)
+    xi, u = hover_trim(PARAMS, 10.0)
+    xi[10] = math.pi - 0.001
+    xi[11] = 0.03  # turning slowly left
+    preview = hold_preview()
+    preview[:, 5] = math.pi - 0.001
+    mpc.reset(xi, u)
+    mpc.step(xi, preview)
+    crossed = xi.copy()
+    crossed[10] = -math.pi + 0.0005  # 1.5 mrad later, wrapped by MAVLink to -pi
+    result = mpc.step(crossed, preview)
+    assert result.status is ControlStatus.OPTIMAL
+    # A small yaw correction, not full bang-bang on the yaw pairs.
+    assert np.max(np.abs(result.u - u)) < 15.0

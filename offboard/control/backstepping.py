@@ -51,8 +51,9 @@ import numpy as np
 
 from offboard.config import Config
 from offboard.control.base import ControlResult, ControlStatus
-from offboard.control.checks import checked_preview, checked_state, wrap_to_pi
+from offboard.control.checks import checked_preview, checked_state
 from offboard.control.mixer import mix
+from offboard.frames import wrap_pi
 from offboard.model import (
     PHI,
     PHID,
@@ -171,7 +172,7 @@ class Backstepping:
         v_phi = backstep(xi[PHI], xi[PHID], phi_d, 0.0, 0.0, g.roll_alphas)
         v_theta = backstep(xi[THETA], xi[THETAD], theta_d, 0.0, 0.0, g.pitch_alphas)
         # Yaw: track the short way round by shifting the target by whole turns.
-        yaw_target = xi[PSI] + wrap_to_pi(yaw_d - xi[PSI])
+        yaw_target = xi[PSI] + wrap_pi(yaw_d - xi[PSI])
         v_psi = backstep(xi[PSI], xi[PSID], yaw_target, 0.0, 0.0, g.yaw_alphas)
 
         ixx, iyy, izz = p.ixx_kg_m2, p.iyy_kg_m2, p.izz_kg_m2

@@ -1,6 +1,8 @@
-"""Input checks and angle helpers shared by the direct control laws (PID, backstepping)."""
+"""Input checks shared by the controllers (MPC, PID, backstepping)."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -8,15 +10,13 @@ from offboard.control.base import ControlInputError
 from offboard.model import N_OUTPUTS, N_STATES, FloatArray
 
 
-def wrap_to_pi(angle_rad: float) -> float:
-    """The angle brought into (-pi, pi], rad."""
-    return float(np.arctan2(np.sin(angle_rad), np.cos(angle_rad)))
-
-
 def checked_state(state: FloatArray) -> FloatArray:
-    """``state`` as a finite 12-vector, or :class:`ControlInputError`."""
-    xi = np.asarray(state, dtype=float)
-    if xi.shape != (N_STATES,) or not np.all(np.isfinite(xi)):
+    """A private float copy of ``state`` as a finite 12-vector, or :class:`ControlInputError`.
+
+    (A sum is finite exactly when every element is, short of overflow near 1e308.)
+    """
+    xi = np.array(state, dtype=float)
+    if xi.shape != (N_STATES,) or not math.isfinite(xi.sum()):
         raise ControlInputError(f"state must be a finite {N_STATES}-vector")
     return xi
 
@@ -31,4 +31,4 @@ def checked_preview(preview: FloatArray, horizon: int) -> FloatArray:
     return r
 
 
-__all__ = ["checked_preview", "checked_state", "wrap_to_pi"]
+__all__ = ["checked_preview", "checked_state"]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
+from offboard.frames import wrap_pi
 from offboard.model import PSI, FloatArray, LinearModel, X, Y, Z
 
 DEFAULT_STATE_WEIGHTS = (1.0, 1.0, 1.0, 1.0, 4.0, 2.0, 20.0, 1.0, 20.0, 1.0, 4.0, 1.0)
@@ -53,8 +54,6 @@ class HoverLQR:
         clip = self.max_position_error_m
         for axis, idx in enumerate((X, Y, Z)):
             error[idx] = np.clip(state[idx] - target_xyz_yaw[axis], -clip, clip)
-        error[PSI] = np.arctan2(
-            np.sin(state[PSI] - target_xyz_yaw[3]), np.cos(state[PSI] - target_xyz_yaw[3])
-        )
+        error[PSI] = wrap_pi(float(state[PSI] - target_xyz_yaw[3]))
         u: FloatArray = np.clip(self.u_bar - self.gain @ error, self.u_min, self.u_max)
         return u

@@ -32,9 +32,11 @@ import numpy as np
 
 from offboard.config import Config
 from offboard.control.base import ControlInputError, ControlResult, ControlStatus
+from offboard.control.checks import checked_state
 from offboard.control.lqr import HoverLQR
 from offboard.control.qp import QPSolver, make_solver
 from offboard.errors import InfeasibleError, SolverError
+from offboard.frames import wrap_pi
 from offboard.model import (
     N_OUTPUTS,
     PSI,
@@ -101,10 +103,6 @@ class CondensedPrediction:
     def predict(self, du: FloatArray, dx: FloatArray, y: FloatArray) -> FloatArray:
         """Y_hat for stacked increments ``du`` (M p), state increment ``dx`` and output ``y``."""
         return self.g @ du + self.s_dx @ dx + self.gamma @ y
-
-
-def _wrap_to_pi(angle_rad: float) -> float:
-    return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
 
 
 class MPC:
@@ -227,7 +225,7 @@ class MPC:
         The previous state is reconstructed from the model, x(k-1) = A^-1 (x(k) - B du), so
         the first Delta x is consistent with a vehicle already in motion.
         """
-        state = self._checked_state(state)
+        state = checked_state(state)
         u_prev = np.clip(np.asarray(u_prev, dtype=float), self.u_min, self.u_max)
         m = self.model
         deviation = state - m.xi_bar - m.b @ (u_prev - m.u_bar)
@@ -237,20 +235,13 @@ class MPC:
         self._plan_valid = False
         self._ticks_since_plan = 0
 
-    def _checked_state(self, state: FloatArray) -> FloatArray:
-        """A private float copy of ``state`` (finite 12-vector) or ControlInputError."""
-        xi = np.array(state, dtype=float)
-        if xi.shape != self.model.xi_bar.shape or not math.isfinite(xi.sum()):
-            raise ControlInputError(f"state must be a finite {self.model.xi_bar.shape[0]}-vector")
-        return xi
-
     def _checked_preview(self, preview: FloatArray, psi_rad: float) -> FloatArray:
         """The preview, with yaw shifted by whole turns to be tracked the short way round."""
         r = np.asarray(preview, dtype=float)
         if r.shape != (self.horizon, N_OUTPUTS) or not math.isfinite(r.sum()):
             raise ControlInputError(f"preview must be a finite {self.horizon} x {N_OUTPUTS} array")
         offset = psi_rad - float(r[0, YAW_OUTPUT])
-        turns = offset - _wrap_to_pi(offset)
+        turns = offset - wrap_pi(offset)
         if turns != 0.0:
             r = r.copy()
             r[:, YAW_OUTPUT] += turns
@@ -269,11 +260,13 @@ class MPC:
         Raises:
             ControlInputError: ``state`` or ``preview`` is malformed or not finite.
         """
-        xi = self._checked_state(state)
+        xi = checked_state(state)
         r = self._checked_preview(preview, float(xi[PSI]))
         v, n_in, n_free = self._v, self.n_inputs, self._n_free
         v[:n_in] = self._u_prev
         np.subtract(xi, self._x_prev, out=v[n_in : n_in + n_free - N_OUTPUTS])
+        # psi comes wrapped to +-pi: a heading crossing 180 deg is a small increment, not 2 pi.
+        v[n_in + PSI] = wrap_pi(float(v[n_in + PSI]))
         v[n_in + n_free - N_OUTPUTS : n_in + n_free] = xi[self._output_slice]  # y = C xi
         v[n_in + n_free :] = r.ravel()
         free = v[n_in : n_in + n_free]  # [Delta x, y]

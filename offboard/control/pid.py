@@ -37,8 +37,9 @@ import numpy as np
 
 from offboard.config import Config
 from offboard.control.base import ControlResult, ControlStatus
-from offboard.control.checks import checked_preview, checked_state, wrap_to_pi
+from offboard.control.checks import checked_preview, checked_state
 from offboard.control.mixer import mix
+from offboard.frames import wrap_pi
 from offboard.model import (
     PHI,
     PHID,
@@ -90,9 +91,9 @@ class PIDStabiliser:
         errors = np.array(
             [
                 r[2] - xi[Z],
-                wrap_to_pi(r[3] - xi[PHI]),
-                wrap_to_pi(r[4] - xi[THETA]),
-                wrap_to_pi(r[5] - xi[PSI]),
+                wrap_pi(r[3] - xi[PHI]),
+                wrap_pi(r[4] - xi[THETA]),
+                wrap_pi(r[5] - xi[PSI]),
             ]
         )
         zone = np.array([g.integral_zone_m, *([math.radians(g.integral_zone_deg)] * 3)])

@@ -19,6 +19,7 @@ from typing import Protocol
 
 import numpy as np
 
+from offboard.frames import wrap_pi
 from offboard.model import N_OUTPUTS, FloatArray
 from offboard.reference import Helix
 
@@ -131,11 +132,6 @@ def _rows(positions: FloatArray, yaw: FloatArray) -> FloatArray:
     rows[:, 0:3] = positions
     rows[:, 5] = yaw
     return rows
-
-
-def wrap_pi(angle_rad: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
