@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
 import json
 import logging
 import os
@@ -27,12 +26,14 @@ from typing import Any
 
 from offboard.config import Config, load_config
 from offboard.control.base import Controller
+from offboard.control.factory import make_controller
 from offboard.daemon import Daemon
-from offboard.errors import OffboardError
+from offboard.errors import LinkError, OffboardError
 from offboard.flightlog import FlightLog, run_stem
 from offboard.link import GcsLink, UdpEndpoint, VehicleLink
+from offboard.mission import make_gcs_handler
 from offboard.notify import Notifier
-from offboard.seams import GcsHandlerFactory
+from offboard.seams import DaemonPort, GcsHandler, GcsHandlerFactory
 
 _LOG = logging.getLogger("offboard.run")
 
@@ -68,34 +69,11 @@ def setup_logging(level: str, fmt: str) -> None:
     root.setLevel(level.upper())
 
 
-def make_controller(config: Config) -> Controller:
-    """The configured controller (the factory of ``offboard.control`` if present, else MPC)."""
-    try:
-        factory = importlib.import_module("offboard.control.factory")
-    except ImportError:
-        from offboard.control.mpc import MPC
+def default_handler_factory(config: Config) -> GcsHandlerFactory:
+    """The GCS handler of the daemon: the mission microservice (``offboard.mission``)."""
 
-        return MPC(config)
-    controller: Controller = factory.make_controller(config)
-    return controller
-
-
-def default_handler_factory(config: Config) -> GcsHandlerFactory | None:
-    """The missions package's GCS handler, if it provides one.
-
-    Convention: ``offboard.mission`` exports ``make_gcs_handler(port, config) -> GcsHandler``.
-    Without it the daemon's :class:`~offboard.seams.BasicGcsHandler` is used.
-    """
-    try:
-        mission = importlib.import_module("offboard.mission")
-    except ImportError:
-        return None
-    make = getattr(mission, "make_gcs_handler", None)
-    if make is None:
-        return None
-
-    def factory(port: Any) -> Any:
-        return make(port, config)
+    def factory(port: DaemonPort) -> GcsHandler:
+        return make_gcs_handler(port, config)
 
     return factory
 
@@ -142,11 +120,21 @@ def build_daemon(
     if config.daemon.tlog:
         log_dir.mkdir(parents=True, exist_ok=True)
         tlog = (log_dir / f"{stem}.tlog").open("wb")
-    endpoint = UdpEndpoint(cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog)
+    try:
+        endpoint = UdpEndpoint(cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog)
+    except LinkError:
+        if tlog is not None:
+            tlog.close()
+        raise
     vehicle = VehicleLink(endpoint, cfg.vehicle_system_id, cfg.vehicle_component_id)
     gcs = None
     if cfg.gcs_url and cfg.gcs_url != "none":
-        gcs = GcsLink(UdpEndpoint(cfg.gcs_url, cfg.system_id, cfg.component_id), cfg.system_id)
+        try:
+            gcs_endpoint = UdpEndpoint(cfg.gcs_url, cfg.system_id, cfg.component_id)
+        except LinkError:
+            endpoint.close()
+            raise
+        gcs = GcsLink(gcs_endpoint, cfg.system_id)
     flight_log = FlightLog(log_path or log_dir / f"{stem}.csv")
     notifier = Notifier.from_environ(dict(os.environ) if environ is None else environ, os.getpid())
     return Daemon(
@@ -198,12 +186,14 @@ def command(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, on_signal)
     try:
         daemon = build_daemon(config, wakeup_fd=wake_r.fileno())
-        summary = daemon.run(lambda: stop_requested, args.duration, args.max_wall)
+        try:
+            summary = daemon.run(lambda: stop_requested, args.duration, args.max_wall)
+        finally:
+            daemon.close()  # flushes and closes the flight log and the tlog
     finally:
         signal.set_wakeup_fd(previous)
         wake_r.close()
         wake_w.close()
-    daemon.close()
     text = summary.to_json()
     print(text, flush=True)
     if args.summary_file:
