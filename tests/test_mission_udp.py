@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config, MissionConfig
 from offboard.mission import items as it
-from offboard.mission.client import MissionClient, MissionRejectedError
+from offboard.mission.client import MissionClient, MissionRejectedError, TransferTimeoutError
 from offboard.mission.endpoint import MissionServer
 from offboard.mission.files import load_items
 from offboard.mission.service import MissionService
@@ -375,3 +375,55 @@ def test_cli_watch_follows_a_mission_to_completion(tmp_path: Path) -> None:
     lines = watch.stdout.splitlines()
     assert "item 1 reached" in lines
     assert lines[-1] == "mission complete"
+
+
+class WrongSeqDaemon:
+    """A misbehaving daemon: answers every item request with item 5 of a 1-item mission."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.mav = mavlink2.MAVLink(None, 1, 191)
+        self.parser = mavlink2.MAVLink(None, 1, 191)
+        self.stop = False
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    @property
+    def url(self) -> str:
+        return f"udpout:127.0.0.1:{self.sock.getsockname()[1]}"
+
+    def _run(self) -> None:
+        while not self.stop:
+            try:
+                data, peer = self.sock.recvfrom(65535)
+            except TimeoutError:
+                continue
+            for msg in self.parser.parse_buffer(data) or []:
+                if msg.get_type() == "MISSION_REQUEST_LIST":
+                    reply = mavlink2.MAVLink_mission_count_message(255, 190, 1, 0)
+                elif msg.get_type() == "MISSION_REQUEST_INT":
+                    reply = mavlink2.MAVLink_mission_item_int_message(
+                        255, 190, 5, 1, 16, 0, 1, 0, 0, 0, 0, 0, 0, -100000, 0
+                    )
+                else:
+                    continue
+                self.sock.sendto(reply.pack(self.mav), peer)
+
+    def close(self) -> None:
+        self.stop = True
+        self.thread.join(2.0)
+        self.sock.close()
+
+
+def test_a_download_answered_with_the_wrong_items_gives_up() -> None:
+    daemon = WrongSeqDaemon()
+    try:
+        with client(daemon.url) as c:
+            started = time.monotonic()
+            with pytest.raises(TransferTimeoutError, match="other than 0"):
+                c.download()
+            assert time.monotonic() - started < 5.0
+    finally:
+        daemon.close()

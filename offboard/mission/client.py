@@ -229,10 +229,16 @@ class MissionClient:
                 resent += 1
                 self.send(last_sent)
                 continue
+            if msg.get_type() == "MISSION_ACK" and (
+                getattr(msg, "mission_type", 0) != MISSION_TYPE_MISSION
+            ):
+                # Another transfer's ACK: not an answer, and it must not keep us waiting.
+                attempts += 1
+                if attempts > self.retries:
+                    raise TransferTimeoutError("upload: only unrelated answers from the daemon")
+                continue
             attempts = 0
             if msg.get_type() == "MISSION_ACK":
-                if getattr(msg, "mission_type", 0) != MISSION_TYPE_MISSION:
-                    continue
                 # let a STATUSTEXT sent with the ACK arrive
                 self.receive(("STATUSTEXT",), self._clock() + 0.05)
                 if msg.type != MISSION_ACCEPTED:
@@ -294,7 +300,7 @@ class MissionClient:
             if progress is not None:
                 progress(seq, count)
             request = self._mav.mission_request_int_encode(*t, seq, MISSION_TYPE_MISSION)
-            while True:
+            for _ in range(self.retries + 1):
                 answer = self._request(
                     request, ("MISSION_ITEM_INT", "MISSION_ACK"), f"download item {seq}"
                 )
@@ -302,6 +308,10 @@ class MissionClient:
                     raise MissionRejectedError(answer.type, seq, None)
                 if int(answer.seq) == seq:
                     break
+            else:
+                raise TransferTimeoutError(
+                    f"download: the daemon kept sending items other than {seq}"
+                )
             items.append(raw_from_int_item(answer))
         self.send(self._mav.mission_ack_encode(*t, MISSION_ACCEPTED, MISSION_TYPE_MISSION))
         if progress is not None:
