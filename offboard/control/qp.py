@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import abc
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -164,11 +165,15 @@ class QpsolversSolver(QPSolver):
     """Any solver that qpsolvers knows, re-solved from scratch through its unified API.
 
     One-sided rows are passed as ``G x <= h`` with only the finite sides, so solvers that
-    dislike infinite bounds still work.
+    dislike infinite bounds still work. qpsolvers reports only *whether* a solution was
+    found, not why not; an unsolved hard QP is therefore treated as infeasible, so the MPC
+    tries the relaxed QP (always feasible) before it replays its plan.
     """
 
     def __init__(self, solver: str, tolerance: float = 1e-6, iteration_limit: int = 1000):
-        import qpsolvers
+        import qpsolvers  # imported only when a qpsolvers backend is chosen
+
+        self._qpsolvers = qpsolvers
 
         if solver not in qpsolvers.available_solvers:
             raise ConfigError(
@@ -187,6 +192,7 @@ class QpsolversSolver(QPSolver):
                 "eps_rel": self.tolerance,
                 "max_iter": 100000,
                 "polish": True,
+                "verbose": False,
             }
         if self._solver == "daqp":
             return {"primal_tol": self.tolerance, "iter_limit": self.iteration_limit}
@@ -195,10 +201,7 @@ class QpsolversSolver(QPSolver):
     def _solve(
         self, f: FloatArray, lower: FloatArray, upper: FloatArray
     ) -> tuple[FloatArray | None, int, float, bool]:
-        import time
-
-        import qpsolvers
-
+        qpsolvers = self._qpsolvers
         up = np.isfinite(upper)
         lo = np.isfinite(lower)
         g = np.vstack([self._a[up], -self._a[lo]])
