@@ -5,8 +5,8 @@ before the next tick is due, and records, when a tick starts, how late it starte
 and whether whole periods were missed (overruns). Time comes from the caller (monotonic
 seconds), so it can be tested without a clock.
 
-In lockstep the ticks come from the emulator (one per new state); :class:`TickStats`
-records the same figures against arrival times there.
+In lockstep the ticks come from the emulator (one per new state); :class:`LatencyStats`
+records how long each state took from datagram arrival to command departure.
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_
 import yaml
 
 from offboard.errors import ConfigError
+from offboard.protocol import DAEMON_COMPONENT_ID
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 OUTPUT_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -330,7 +331,7 @@ class LinkConfig:
     vehicle_url: str = "udpout:127.0.0.1:14560"
     gcs_url: str = "udpin:127.0.0.1:14551"
     system_id: int = 1
-    component_id: int = 191
+    component_id: int = DAEMON_COMPONENT_ID
     vehicle_system_id: int = 1
     vehicle_component_id: int = 1
     heartbeat_timeout_s: float = 3.0

@@ -708,9 +708,4 @@ class Daemon:
         return summary
 
 
-def summary_fields(summary: RunSummary) -> dict[str, Any]:
-    """The summary as a plain mapping."""
-    return asdict(summary)
-
-
-__all__ = ["CompleteState", "Daemon", "RunSummary", "StateAssembler", "summary_fields"]
+__all__ = ["CompleteState", "Daemon", "RunSummary", "StateAssembler"]

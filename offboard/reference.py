@@ -67,10 +67,14 @@ class Steps:
     steps: tuple[Step, ...]
     start_yaw_rad: float = 0.0
 
+    def __post_init__(self) -> None:
+        # Sorted once here: sample() runs every control tick.
+        object.__setattr__(self, "steps", tuple(sorted(self.steps, key=lambda s: s.at_s)))
+
     def sample(self, times_s: FloatArray) -> FloatArray:
         """Piecewise-constant rows."""
         rows = _pose_rows(times_s, self.start_m, self.start_yaw_rad)
-        for step in sorted(self.steps, key=lambda s: s.at_s):
+        for step in self.steps:
             rows[times_s >= step.at_s, step.output] = step.value
         return rows
 

@@ -21,6 +21,11 @@ from typing import Any, Protocol
 import numpy as np
 
 from offboard.config import ReferenceConfig
+from offboard.link import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_UNSUPPORTED,
+)
 from offboard.model import FloatArray
 from offboard.reference import Helix, Hold, Reference, Step, Steps, preview
 
@@ -153,11 +158,6 @@ class GcsHandler(Protocol):
 
 
 GcsHandlerFactory = Callable[[DaemonPort], GcsHandler]
-
-
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_UNSUPPORTED = 3
 
 
 class BasicGcsHandler:

@@ -25,6 +25,7 @@ from offboard.mission.client import (
 )
 from offboard.mission.files import MissionFileError, load_items, wpl_text
 from offboard.mission.items import RawItem, raw_helix
+from offboard.protocol import DAEMON_COMPONENT_ID
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -242,7 +243,7 @@ def register(subparsers: Any) -> None:
         p: argparse.ArgumentParser = sub.add_parser(name, help=help_text)
         p.add_argument("--connect", default=DEFAULT_URL, help=f"daemon URL ({DEFAULT_URL})")
         p.add_argument("--target-system", type=int, default=1)
-        p.add_argument("--target-component", type=int, default=191)
+        p.add_argument("--target-component", type=int, default=DAEMON_COMPONENT_ID)
         p.add_argument("--timeout", type=_positive, default=1.5, help="per request, s")
         p.add_argument("--retries", type=int, default=5)
         return p

@@ -56,6 +56,7 @@ from offboard.mission.messages import (
 )
 from offboard.mission.service import RESULT_UNSUPPORTED, ArmRequest, MissionService
 from offboard.model import FloatArray
+from offboard.protocol import DAEMON_COMPONENT_ID
 
 _log = logging.getLogger(__name__)
 
@@ -207,7 +208,7 @@ class MissionEndpoint:
         mav: Any,
         send: Callable[[Any], object],
         system_id: int = 1,
-        component_ids: Iterable[int] = (191,),
+        component_ids: Iterable[int] = (DAEMON_COMPONENT_ID,),
         on_arm: ArmHandler | None = None,
         answer_unknown_commands: bool = False,
     ) -> None:
@@ -339,7 +340,7 @@ class MissionServer:
         service: MissionService,
         url: str,
         system_id: int = 1,
-        component_id: int = 191,
+        component_id: int = DAEMON_COMPONENT_ID,
         flight: Callable[[], tuple[float, FloatArray] | None] | None = None,
         heartbeat_autopilot: int = mavlink2.MAV_AUTOPILOT_INVALID,
         clock: Callable[[], float] = time.monotonic,
