@@ -174,6 +174,20 @@ def read_flight_log(log_dir: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+def wait_for_commanded_ticks(log_dir: Path, ticks: int, timeout_s: float) -> None:
+    """Block until the daemon's flight log holds ``ticks`` commanded rows (it is flushed per
+    tick), checking every 20 ms; fail after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        paths = sorted(log_dir.glob("flight-*.csv"))
+        if paths:
+            with paths[-1].open(encoding="utf-8") as f:
+                if sum(r["verdict"] == "command" for r in csv.DictReader(f)) >= ticks:
+                    return
+        time.sleep(0.02)
+    raise AssertionError(f"fewer than {ticks} commanded ticks in {log_dir} after {timeout_s} s")
+
+
 def summary_of(proc: Proc, timeout_s: float) -> dict[str, Any]:
     """The daemon's JSON summary line (its last stdout line)."""
     line = proc.stdout.wait_for(lambda s: s.startswith("{") and '"ticks"' in s, timeout_s)

@@ -24,6 +24,7 @@ from tests.loop_harness import (
     start_daemon,
     start_emulator,
     summary_of,
+    wait_for_commanded_ticks,
     write_config,
 )
 
@@ -214,8 +215,8 @@ def test_emulator_killed_mid_flight_and_back(tmp_path: Path, procs: list[Proc]) 
     daemon = start_daemon(config, port, tmp_path / "logs", extra=("--max-wall", "40"))
     procs.append(daemon)
     daemon.stderr.wait_for(is_transition("command"), timeout_s=20.0)
-    # Fly a second, then kill the vehicle (the kill is the event under test).
-    time.sleep(1.0)
+    # Fly a second (20 commanded ticks in the flight log), then kill the vehicle.
+    wait_for_commanded_ticks(tmp_path / "logs", 20, timeout_s=10.0)
     killed_s = time.monotonic()
     emulator.kill()
     line = daemon.stderr.wait_for(
