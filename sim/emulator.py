@@ -1,6 +1,7 @@
 """The MAVLink vehicle emulator: a thin UDP shell around :class:`sim.vehicle.Vehicle`.
 
-Connection (pymavlink URL syntax):
+Connection (pymavlink URL syntax, parsed by the daemon's :func:`offboard.link.parse_url`,
+which also takes ``udp:`` for ``udpin:``):
 
 * ``udpin:HOST:PORT`` listens (port 0 picks a free port, see :attr:`Emulator.port`) and
   sends to every peer heard from in the last :data:`PEER_TIMEOUT_S` seconds (a daemon
@@ -37,64 +38,44 @@ import socket
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Literal
 
 from offboard.config import Config
 from offboard.errors import LinkError
+from offboard.link import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
 from sim.mavcodec import Encoder, decode_datagram
 from sim.scenario import plant_setup
 from sim.vehicle import StepRecord, Vehicle, VehicleSettings
 
 PEER_TIMEOUT_S = 10.0
 """udpin: a peer not heard from for this long no longer receives telemetry, s."""
-MAX_DATAGRAM = 65535
 MAX_CATCH_UP_S = 0.5
 """Real time: a stall longer than this is skipped rather than integrated in a burst, s."""
 
 
-@dataclass(frozen=True)
-class Endpoint:
-    """A parsed ``udpin:`` / ``udpout:`` URL."""
-
-    mode: Literal["udpin", "udpout"]
-    host: str
-    port: int
-
-    def url(self, port: int | None = None) -> str:
-        """The URL, with ``port`` in place of the configured one if given."""
-        return f"{self.mode}:{self.host}:{self.port if port is None else port}"
-
-
-def parse_endpoint(url: str) -> Endpoint:
-    """Parse ``udpin:HOST:PORT`` or ``udpout:HOST:PORT``.
-
-    Raises:
-        LinkError: another scheme, or a malformed host or port.
-    """
-    scheme, _, rest = url.partition(":")
-    host, _, port_text = rest.rpartition(":")
-    if scheme not in ("udpin", "udpout") or not host or not port_text.isdigit():
-        raise LinkError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {url!r}")
-    port = int(port_text)
-    if port > 65535 or (scheme == "udpout" and port == 0):
-        raise LinkError(f"bad port in {url!r}")
-    mode: Literal["udpin", "udpout"] = "udpin" if scheme == "udpin" else "udpout"
-    return Endpoint(mode=mode, host=host, port=port)
+def url_text(endpoint: UdpUrl, port: int | None = None) -> str:
+    """``endpoint`` as a URL again, with ``port`` in place of its own if given."""
+    return f"{endpoint.mode}:{endpoint.host}:{endpoint.port if port is None else port}"
 
 
 class UdpLink:
     """The emulator's UDP socket and its peers.
 
+    Not :class:`offboard.link.UdpEndpoint`, on purpose: that one parses datagrams into
+    pymavlink messages (the emulator needs the raw bytes, so that :mod:`sim.mavcodec` can
+    report bad and truncated frames), keeps the 8 most recent peers for ever, and with
+    ``udpout`` talks to the fixed address only. This one hands back raw datagrams, forgets a
+    peer after :data:`PEER_TIMEOUT_S`, and with ``udpout`` also answers whoever sends to it.
+
     Args:
-        endpoint: where to listen (udpin) or send (udpout).
+        endpoint: where to listen (udpin) or send (udpout), as parsed by
+            :func:`offboard.link.parse_url`.
         clock: wall clock for peer expiry, s.
 
     Raises:
         LinkError: the socket cannot be opened or bound.
     """
 
-    def __init__(self, endpoint: Endpoint, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, endpoint: UdpUrl, clock: Callable[[], float] = time.monotonic):
         self.endpoint = endpoint
         self._clock = clock
         self._peers: dict[tuple[str, int], float] = {}
@@ -109,7 +90,8 @@ class UdpLink:
                 self._fixed = (socket.gethostbyname(endpoint.host), endpoint.port)
             self.sock.setblocking(False)
         except OSError as err:
-            raise LinkError(f"cannot open {endpoint.url()}: {err.strerror or err}") from err
+            url = url_text(endpoint)
+            raise LinkError(f"cannot open {url}: {err.strerror or err}") from err
 
     @property
     def port(self) -> int:
@@ -125,7 +107,7 @@ class UdpLink:
         out: list[bytes] = []
         while True:
             try:
-                data, address = self.sock.recvfrom(MAX_DATAGRAM)
+                data, address = self.sock.recvfrom(MAX_DATAGRAM_BYTES)
             except (BlockingIOError, InterruptedError):
                 return out
             except ConnectionRefusedError:
@@ -176,7 +158,7 @@ class Emulator:
         self.vehicle = Vehicle(
             self.settings, plant_setup(config, config.emulator.physics_step_s), recorder
         )
-        self.endpoint = parse_endpoint(url or config.emulator.listen_url)
+        self.endpoint = parse_url(url or config.emulator.listen_url)
         self.link = UdpLink(self.endpoint)
         self.encoder = Encoder(self.settings.system_id, self.settings.component_id)
         self._stop = threading.Event()
@@ -194,8 +176,7 @@ class Emulator:
     @property
     def url(self) -> str:
         """The URL served, with the actual port for ``udpin``."""
-        port = self.port if self.endpoint.mode == "udpin" else None
-        return self.endpoint.url(port)
+        return url_text(self.endpoint, self.port if self.endpoint.mode == "udpin" else None)
 
     def summary(self) -> str:
         """One line saying what is served."""
@@ -344,4 +325,4 @@ class Emulator:
                 vehicle.step(self.settings.period_us)
 
 
-__all__ = ["Emulator", "Endpoint", "UdpLink", "parse_endpoint"]
+__all__ = ["Emulator", "UdpLink", "url_text"]

@@ -19,18 +19,18 @@ from pymavlink.dialects.v20 import common as mavlink2
 from sim.messages import (
     MSG_ESC_STATUS,
     ActuatorTarget,
-    Attitude,
     BadFrame,
     CommandAck,
     CommandLong,
     EscStatus,
     Heartbeat,
     Inbound,
-    LocalPosition,
     OtherMessage,
     Outbound,
     PeerHeartbeat,
     Source,
+    StampedAttitude,
+    StampedPosition,
     StatusText,
     SysStatus,
 )
@@ -127,7 +127,7 @@ class Encoder:
                 message.custom_mode,
                 message.system_status,
             )
-        if isinstance(message, Attitude):
+        if isinstance(message, StampedAttitude):
             a = message.attitude
             return mav.attitude_encode(
                 message.time_boot_ms,
@@ -138,7 +138,7 @@ class Encoder:
                 a.pitchspeed_rad_s,
                 a.yawspeed_rad_s,
             )
-        if isinstance(message, LocalPosition):
+        if isinstance(message, StampedPosition):
             p = message.position
             return mav.local_position_ned_encode(
                 message.time_boot_ms, p.x_m, p.y_m, p.z_m, p.vx_m_s, p.vy_m_s, p.vz_m_s

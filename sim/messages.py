@@ -2,14 +2,25 @@
 
 The socket shell decodes datagrams into the ``Inbound`` values once, at the boundary
 (:mod:`sim.mavcodec`), and encodes the ``Outbound`` values on the way out; the vehicle core
-(:mod:`sim.vehicle`) never sees pymavlink.
+(:mod:`sim.vehicle`) never calls pymavlink (it is imported, with :mod:`offboard.link`, for the
+shared value types below).
+
+The telemetry the vehicle sends and the daemon decodes is one value on both ends:
+:class:`~offboard.link.StampedAttitude`, :class:`~offboard.link.StampedPosition` and
+:class:`~offboard.link.StatusText` come from :mod:`offboard.link` (``Attitude`` and
+``LocalPosition`` are the emulator's older names for the first two). The emulator's
+:class:`Heartbeat` and :class:`CommandAck` stay its own: they carry what the vehicle decides
+(the sender's ids, type and autopilot are the encoder's; an ACK names its requester), while
+the daemon's record what a decoded message said (sender, type, autopilot; no requester).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from offboard.frames import AttitudeFRD, LocalPositionNED
+from offboard.link import StampedAttitude as StampedAttitude
+from offboard.link import StampedPosition as StampedPosition
+from offboard.link import StatusText as StatusText
 
 # Message ids (common dialect) the emulator knows.
 MSG_HEARTBEAT = 0
@@ -86,22 +97,6 @@ class Heartbeat:
 
 
 @dataclass(frozen=True)
-class Attitude:
-    """ATTITUDE (#30) at ``time_boot_ms`` (sim time, ms)."""
-
-    time_boot_ms: int
-    attitude: AttitudeFRD
-
-
-@dataclass(frozen=True)
-class LocalPosition:
-    """LOCAL_POSITION_NED (#32) at ``time_boot_ms`` (sim time, ms)."""
-
-    time_boot_ms: int
-    position: LocalPositionNED
-
-
-@dataclass(frozen=True)
 class EscStatus:
     """ESC_STATUS (#291): rotor speeds of motors 1..4 in RPM at ``time_usec`` (sim time)."""
 
@@ -138,15 +133,14 @@ class CommandAck:
     target_component: int
 
 
-@dataclass(frozen=True)
-class StatusText:
-    """STATUSTEXT (#253): MAV_SEVERITY and up to 50 characters."""
+Attitude = StampedAttitude
+"""ATTITUDE (#30) at ``time_boot_ms`` (sim time, ms): the daemon's type, the older name."""
+LocalPosition = StampedPosition
+"""LOCAL_POSITION_NED (#32) at ``time_boot_ms`` (sim time, ms): the daemon's type, older name."""
 
-    severity: int
-    text: str
-
-
-Outbound = Heartbeat | Attitude | LocalPosition | EscStatus | SysStatus | CommandAck | StatusText
+Outbound = (
+    Heartbeat | StampedAttitude | StampedPosition | EscStatus | SysStatus | CommandAck | StatusText
+)
 
 
 # MAVLink enum values used by the emulator (fixed by the common dialect).

@@ -62,17 +62,17 @@ from sim.messages import (
     MSG_LOCAL_POSITION_NED,
     MSG_SYS_STATUS,
     ActuatorTarget,
-    Attitude,
     BadFrame,
     CommandAck,
     CommandLong,
     EscStatus,
     Heartbeat,
     Inbound,
-    LocalPosition,
     Outbound,
     PeerHeartbeat,
     Source,
+    StampedAttitude,
+    StampedPosition,
     StatusText,
     SysStatus,
 )
@@ -333,8 +333,8 @@ class Vehicle:
             return EscStatus(time_usec=self.time_us, rpm=(rpm[0], rpm[1], rpm[2], rpm[3]))
         attitude, position = mavlink_from_state(self.measured_state())
         if msg_id == MSG_ATTITUDE:
-            return Attitude(self.time_boot_ms, attitude)
-        return LocalPosition(self.time_boot_ms, position)
+            return StampedAttitude(self.time_boot_ms, attitude)
+        return StampedPosition(self.time_boot_ms, position)
 
     def heartbeat(self) -> Heartbeat:
         """The current HEARTBEAT."""
