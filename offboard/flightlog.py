@@ -15,6 +15,8 @@ from typing import TextIO
 from offboard.model import FloatArray
 
 STATE_COLUMNS = (
+    # The 12 model-frame states, in N_STATES order (world NWU m, m/s; body FLU rad, rad/s).
+    # The emulator's CSV log (sim.csvlog) uses the same names for the true state.
     "x_m",
     "xd_m_s",
     "y_m",
@@ -100,4 +102,4 @@ class FlightLog:
         self._file.close()
 
 
-__all__ = ["COLUMNS", "FlightLog", "run_stem"]
+__all__ = ["COLUMNS", "STATE_COLUMNS", "FlightLog", "run_stem"]

@@ -5,10 +5,15 @@ emulator on an ephemeral UDP port, points a daemon at it (lockstep or real time)
 daemon fly ``duration_s`` of flight time and exit, stops the emulator and returns the
 daemon's run summary and the figures of its flight log (tracking RMS, tilt, ladder rungs).
 Both processes log into ``workdir``. Everything is bounded by ``timeout_s``.
+
+:func:`sitl_processes` is the one way the pair is started (``fly_sitl`` and the experiments'
+``--mavlink`` backend use it): a context manager that starts the emulator, reads its port
+from the summary line it prints, starts the daemon against it, and stops both on exit.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import itertools
@@ -19,7 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -106,6 +111,145 @@ def flight_metrics(log_path: Path, after_s: float) -> dict[str, Any]:
     }
 
 
+def write_config(config: Config, path: Path) -> Path:
+    """Write ``config`` as the YAML file both processes read; returns ``path``."""
+    path.write_text(yaml.safe_dump(config_to_mapping(config)), encoding="utf-8")
+    return path
+
+
+def _tail(path: Path, chars: int = 800) -> str:
+    """The last ``chars`` characters of a process's stderr file ('' if there is none)."""
+    try:
+        return path.read_text(encoding="utf-8", errors="replace")[-chars:]
+    except OSError:
+        return ""
+
+
+def _stop(proc: subprocess.Popen[str]) -> None:
+    """Terminate ``proc`` if it still runs (SIGTERM, then SIGKILL after 10 s)."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(10.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(10.0)
+
+
+@dataclass(frozen=True)
+class SitlProcesses:
+    """A running emulator / daemon pair (see :func:`sitl_processes`).
+
+    Attributes:
+        port: the emulator's UDP port on 127.0.0.1, read from its stdout summary line.
+        emulator: the ``offboard-sim serve`` process.
+        daemon: the ``offboard run`` process (stdout piped if asked for, else discarded).
+        workdir: where ``emulator.err`` and ``daemon.err`` are written.
+    """
+
+    port: int
+    emulator: subprocess.Popen[str]
+    daemon: subprocess.Popen[str]
+    workdir: Path
+
+    @property
+    def daemon_err(self) -> Path:
+        """The daemon's stderr file."""
+        return self.workdir / "daemon.err"
+
+    @property
+    def emulator_err(self) -> Path:
+        """The emulator's stderr file."""
+        return self.workdir / "emulator.err"
+
+
+@contextlib.contextmanager
+def sitl_processes(
+    config_path: Path,
+    workdir: Path,
+    duration_s: float,
+    max_wall_s: float,
+    lockstep: bool = True,
+    emulator_args: Sequence[str] = (),
+    daemon_args: Sequence[str] = (),
+    capture_daemon_stdout: bool = True,
+    start_timeout_s: float = 30.0,
+    python: str = sys.executable,
+) -> Iterator[SitlProcesses]:
+    """Start the emulator, then a daemon flying against it; stop both on leaving the block.
+
+    The emulator listens on an ephemeral UDP port of 127.0.0.1; its port is read from the
+    summary line it prints on stdout (select, no polling). The daemon is started with
+    ``--vehicle-url udpout:127.0.0.1:PORT``. Waiting for the daemon is the caller's business;
+    on exit whatever still runs is terminated (daemon first).
+
+    Args:
+        config_path: the YAML config both processes read (see :func:`write_config`).
+        workdir: where the processes' stderr files go.
+        duration_s: the daemon's ``--duration``, flight time, s.
+        max_wall_s: the daemon's ``--max-wall``, wall time from its start, s.
+        lockstep: ``--lockstep`` (else ``--realtime``) for the emulator.
+        emulator_args: extra ``offboard-sim serve`` options (``--log``, gusts ...).
+        daemon_args: extra ``offboard run`` options (``--log-level`` ...).
+        capture_daemon_stdout: pipe the daemon's stdout (its JSON run summary) for the caller.
+        start_timeout_s: how long the emulator may take to print its port, s (wall).
+        python: interpreter of both processes.
+
+    Raises:
+        SitlError: the emulator did not report its port in time.
+    """
+    emu_argv = [
+        python,
+        "-m",
+        "sim.cli",
+        "serve",
+        "--config",
+        str(config_path),
+        "--listen",
+        "udpin:127.0.0.1:0",
+        "--lockstep" if lockstep else "--realtime",
+        *emulator_args,
+    ]
+    daemon_out = subprocess.PIPE if capture_daemon_stdout else subprocess.DEVNULL
+    with (
+        (workdir / "emulator.err").open("w", encoding="utf-8") as emu_err,
+        (workdir / "daemon.err").open("w", encoding="utf-8") as d_err,
+    ):
+        emulator = subprocess.Popen(emu_argv, stdout=subprocess.PIPE, stderr=emu_err, text=True)
+        daemon: subprocess.Popen[str] | None = None
+        try:
+            line = _read_line(emulator, start_timeout_s)
+            if not line:
+                emulator.wait(10.0)
+                raise SitlError(
+                    f"the emulator exited {emulator.returncode}: {_tail(workdir / 'emulator.err')}"
+                )
+            port = _port_of(line)
+            daemon_argv = [
+                python,
+                "-m",
+                "offboard.run",
+                "--config",
+                str(config_path),
+                "--vehicle-url",
+                f"udpout:127.0.0.1:{port}",
+                "--duration",
+                str(duration_s),
+                "--max-wall",
+                str(max_wall_s),
+                *daemon_args,
+            ]
+            daemon = subprocess.Popen(daemon_argv, stdout=daemon_out, stderr=d_err, text=True)
+            yield SitlProcesses(port, emulator, daemon, workdir)
+        finally:
+            for proc in (daemon, emulator):
+                if proc is not None:
+                    _stop(proc)
+            for stream in (emulator.stdout, daemon.stdout if daemon is not None else None):
+                if stream is not None:
+                    stream.close()
+
+
 def fly_sitl(
     config: Config,
     duration_s: float,
@@ -137,57 +281,23 @@ def fly_sitl(
         link=dataclasses.replace(config.link, gcs_url="none"),
         mission=dataclasses.replace(config.mission, storage_path=str(work / "mission.json")),
     )
-    config_path = work / "offboard.yaml"
-    config_path.write_text(yaml.safe_dump(config_to_mapping(cfg)), encoding="utf-8")
+    config_path = write_config(cfg, work / "offboard.yaml")
     deadline = time.monotonic() + timeout_s
-    emu_argv = [
-        sys.executable,
-        "-m",
-        "sim.cli",
-        "serve",
-        "--config",
-        str(config_path),
-        "--listen",
-        "udpin:127.0.0.1:0",
-        "--lockstep" if lockstep else "--realtime",
-        *emulator_args,
-    ]
-    with (work / "emulator.err").open("w") as emu_err, (work / "daemon.err").open("w") as d_err:
-        emulator = subprocess.Popen(emu_argv, stdout=subprocess.PIPE, stderr=emu_err, text=True)
-        daemon: subprocess.Popen[str] | None = None
+    with sitl_processes(
+        config_path,
+        work,
+        duration_s,
+        max_wall_s=timeout_s,
+        lockstep=lockstep,
+        emulator_args=emulator_args,
+        start_timeout_s=min(30.0, timeout_s),
+    ) as sitl:
         try:
-            port = _port_of(_read_line(emulator, min(30.0, timeout_s)))
-            daemon_argv = [
-                sys.executable,
-                "-m",
-                "offboard.run",
-                "--config",
-                str(config_path),
-                "--vehicle-url",
-                f"udpout:127.0.0.1:{port}",
-                "--duration",
-                str(duration_s),
-                "--max-wall",
-                str(max(1.0, deadline - time.monotonic())),
-            ]
-            daemon = subprocess.Popen(daemon_argv, stdout=subprocess.PIPE, stderr=d_err, text=True)
-            try:
-                out, _ = daemon.communicate(timeout=max(1.0, deadline - time.monotonic() + 5.0))
-            except subprocess.TimeoutExpired as err:
-                raise SitlError(f"the daemon did not finish in {timeout_s:g} s") from err
-            if daemon.returncode != 0:
-                raise SitlError(f"the daemon exited {daemon.returncode}; see {work / 'daemon.err'}")
-        finally:
-            for proc in (daemon, emulator):
-                if proc is not None and proc.poll() is None:
-                    proc.terminate()
-                    try:
-                        proc.wait(10.0)
-                    except subprocess.TimeoutExpired:
-                        proc.kill()
-                        proc.wait(10.0)
-            if emulator.stdout is not None:
-                emulator.stdout.close()
+            out, _ = sitl.daemon.communicate(timeout=max(1.0, deadline - time.monotonic() + 5.0))
+        except subprocess.TimeoutExpired as err:
+            raise SitlError(f"the daemon did not finish in {timeout_s:g} s") from err
+        if sitl.daemon.returncode != 0:
+            raise SitlError(f"the daemon exited {sitl.daemon.returncode}; see {sitl.daemon_err}")
     lines = [line for line in out.splitlines() if line.startswith("{")]
     if not lines:
         raise SitlError("the daemon printed no summary")
@@ -196,4 +306,13 @@ def fly_sitl(
     return SitlResult(summary, flight_metrics(log_path, after_s), log_path, work)
 
 
-__all__ = ["SitlError", "SitlResult", "config_to_mapping", "flight_metrics", "fly_sitl"]
+__all__ = [
+    "SitlError",
+    "SitlProcesses",
+    "SitlResult",
+    "config_to_mapping",
+    "flight_metrics",
+    "fly_sitl",
+    "sitl_processes",
+    "write_config",
+]

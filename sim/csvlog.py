@@ -13,22 +13,9 @@ from pathlib import Path
 from types import TracebackType
 
 from offboard.errors import OffboardError
+from offboard.flightlog import STATE_COLUMNS
 from sim.vehicle import StepRecord
 
-STATE_COLUMNS = (
-    "x_m",
-    "xd_m_s",
-    "y_m",
-    "yd_m_s",
-    "z_m",
-    "zd_m_s",
-    "phi_rad",
-    "phid_rad_s",
-    "theta_rad",
-    "thetad_rad_s",
-    "psi_rad",
-    "psid_rad_s",
-)
 COLUMNS = (
     "time_s",
     "armed",

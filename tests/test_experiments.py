@@ -17,10 +17,11 @@ import numpy as np
 import pytest
 
 from offboard.config import Config, config_from_mapping
+from offboard.sitl import SitlError, sitl_processes
 from sim.experiments.backend import InProcessBackend, UnsupportedFlightError
 from sim.experiments.claims import DIFFERS, PARTLY, REPRODUCED
 from sim.experiments.cli import main
-from sim.experiments.flights import StepAxis
+from sim.experiments.flights import RecordBuilder, StepAxis
 from sim.experiments.mavlink_backend import MavlinkBackend, config_mapping, loop_config
 from sim.experiments.metrics import FlightMetrics, step_metrics
 from sim.experiments.runner import ExperimentResult, UnknownExperimentError, run_experiment
@@ -264,3 +265,29 @@ def test_mavlink_backend_refuses_a_tilted_start() -> None:
     spec = pid_flights(Config())[0]
     with pytest.raises(UnsupportedFlightError, match="level and at rest"):
         MavlinkBackend().fly(spec)
+
+
+def test_sitl_processes_reports_an_emulator_that_does_not_start(tmp_path: Path) -> None:
+    missing = tmp_path / "missing.yaml"
+    with (
+        pytest.raises(SitlError, match="the emulator exited"),
+        sitl_processes(missing, tmp_path, duration_s=1.0, max_wall_s=5.0),
+    ):
+        pass
+    assert (tmp_path / "emulator.err").read_text(encoding="utf-8")  # its complaint is kept
+
+
+def test_record_builder_keeps_one_row_per_tick() -> None:
+    spec = horizon_flights(Config())[0]
+    builder = RecordBuilder(spec, "test")
+    for k in range(3):
+        builder.add(
+            0.05 * k, np.zeros(12), np.zeros(6), np.ones(4), np.ones(4), "optimal", 0.0, 0.0
+        )
+    record = builder.record(None, np.full(4, 900.0), wall_time_s=1.5)
+    assert record.state.shape == (3, 12)
+    assert record.command_rad_s.shape == (3, 4)
+    assert record.status == ("optimal",) * 3
+    assert record.backend == "test"
+    assert record.wall_time_s == 1.5
+    assert record.lost_at_s is None

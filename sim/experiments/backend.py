@@ -16,9 +16,9 @@ import numpy as np
 
 from offboard.control.factory import make_controller
 from offboard.errors import OffboardError
-from offboard.model import FloatArray, VehicleParams
+from offboard.model import VehicleParams
 from offboard.reference import preview
-from sim.experiments.flights import FlightRecord, FlightSpec, is_lost
+from sim.experiments.flights import FlightRecord, FlightSpec, RecordBuilder, is_lost
 from sim.plant import Plant, true_params
 
 
@@ -70,50 +70,33 @@ class InProcessBackend:
         controller = make_controller(config)
         controller.reset(plant.measure(), hover)
         ticks = round(spec.duration_s / period)
-        times: list[float] = []
-        states: list[FloatArray] = []
-        refs: list[FloatArray] = []
-        commands: list[FloatArray] = []
-        rotors: list[FloatArray] = []
-        status: list[str] = []
-        solve: list[float] = []
-        step: list[float] = []
+        recorder = RecordBuilder(spec, self.name)
         lost_at: float | None = None
         for k in range(ticks):
             t = k * period
             true_state = plant.state.copy()
             ref_now = spec.reference.sample(np.array([t]))[0]
-            rotors.append(plant.omega_rad_s.copy())
+            rotor = plant.omega_rad_s.copy()
             measured = plant.measure()
             r = preview(spec.reference, t, period, controller.horizon)
             t0 = self._clock()
             result = controller.step(measured, r)
-            step.append(self._clock() - t0)
-            times.append(t)
-            states.append(true_state)
-            refs.append(ref_now)
-            commands.append(np.asarray(result.u, dtype=float))
-            status.append(result.status.value)
-            solve.append(result.solve_time_s)
+            step_s = self._clock() - t0
+            recorder.add(
+                t,
+                true_state,
+                ref_now,
+                np.asarray(result.u, dtype=float),
+                rotor,
+                result.status.value,
+                result.solve_time_s,
+                step_s,
+            )
             if is_lost(true_state, ref_now):
                 lost_at = t
                 break
             plant.advance(result.u, period)
-        return FlightRecord(
-            spec=spec,
-            backend=self.name,
-            time_s=np.asarray(times),
-            state=np.asarray(states),
-            reference=np.asarray(refs),
-            command_rad_s=np.asarray(commands),
-            rotor_rad_s=np.asarray(rotors),
-            status=tuple(status),
-            solve_time_s=np.asarray(solve),
-            step_time_s=np.asarray(step),
-            lost_at_s=lost_at,
-            u_max_rad_s=true.u_max_rad_s,
-            wall_time_s=self._clock() - started,
-        )
+        return recorder.record(lost_at, true.u_max_rad_s, self._clock() - started)
 
 
 __all__ = ["FlightBackend", "InProcessBackend", "UnsupportedFlightError"]

@@ -119,6 +119,73 @@ class FlightRecord:
         return self.state[:, list(OUTPUT_STATE_INDEX)]
 
 
+class RecordBuilder:
+    """Collects a flight tick by tick, then freezes it into a :class:`FlightRecord`.
+
+    What both backends share: each tick adds one row to every per-tick array, so the arrays
+    always have the same length K.
+
+    Args:
+        spec: the flight being flown.
+        backend: name of the backend flying it.
+    """
+
+    def __init__(self, spec: FlightSpec, backend: str):
+        self.spec = spec
+        self.backend = backend
+        self._time_s: list[float] = []
+        self._state: list[FloatArray] = []
+        self._reference: list[FloatArray] = []
+        self._command: list[FloatArray] = []
+        self._rotor: list[FloatArray] = []
+        self._status: list[str] = []
+        self._solve_s: list[float] = []
+        self._step_s: list[float] = []
+
+    def add(
+        self,
+        time_s: float,
+        state: FloatArray,
+        reference: FloatArray,
+        command_rad_s: FloatArray,
+        rotor_rad_s: FloatArray,
+        status: str,
+        solve_time_s: float,
+        step_time_s: float,
+    ) -> None:
+        """Append tick t_k (s): true state (12), reference (6), commanded and actual rotor
+        speeds (4, rad/s), controller status, QP solve and controller step wall times (s)."""
+        self._time_s.append(time_s)
+        self._state.append(state)
+        self._reference.append(reference)
+        self._command.append(command_rad_s)
+        self._rotor.append(rotor_rad_s)
+        self._status.append(status)
+        self._solve_s.append(solve_time_s)
+        self._step_s.append(step_time_s)
+
+    def record(
+        self, lost_at_s: float | None, u_max_rad_s: FloatArray, wall_time_s: float
+    ) -> FlightRecord:
+        """The ticks so far as a record; ``lost_at_s`` (s) or None, the true per-motor upper
+        limits (rad/s) and the flight's wall time (s)."""
+        return FlightRecord(
+            spec=self.spec,
+            backend=self.backend,
+            time_s=np.asarray(self._time_s),
+            state=np.asarray(self._state),
+            reference=np.asarray(self._reference),
+            command_rad_s=np.asarray(self._command),
+            rotor_rad_s=np.asarray(self._rotor),
+            status=tuple(self._status),
+            solve_time_s=np.asarray(self._solve_s),
+            step_time_s=np.asarray(self._step_s),
+            lost_at_s=lost_at_s,
+            u_max_rad_s=u_max_rad_s,
+            wall_time_s=wall_time_s,
+        )
+
+
 def is_lost(state: FloatArray, reference_row: FloatArray) -> bool:
     """Whether the vehicle is lost: non-finite, tilted past 85 deg, or 50 m off in altitude."""
     if not np.all(np.isfinite(state)):
@@ -127,4 +194,4 @@ def is_lost(state: FloatArray, reference_row: FloatArray) -> bool:
     return tilt > LOST_TILT_DEG or abs(float(state[Z] - reference_row[2])) > LOST_ALTITUDE_ERROR_M
 
 
-__all__ = ["FlightRecord", "FlightSpec", "StepAxis", "is_lost"]
+__all__ = ["FlightRecord", "FlightSpec", "RecordBuilder", "StepAxis", "is_lost"]

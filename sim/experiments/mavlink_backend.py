@@ -3,7 +3,8 @@
 Each flight writes a YAML config, starts ``offboard-sim serve --lockstep`` (the MAVLink
 vehicle emulator) on an ephemeral UDP port, runs ``offboard run --clock lockstep`` (the
 daemon, with the controller the config selects) against it for the flight's duration, stops
-the emulator, and rebuilds a :class:`FlightRecord` from the daemon's flight log (per tick:
+the emulator (both through :func:`offboard.sitl.sitl_processes`, like ``offboard demo``),
+and rebuilds a :class:`FlightRecord` from the daemon's flight log (per tick:
 status, reference, command, solve time, latency) and the emulator's CSV log (true state and
 actual rotor speeds). Metrics, claims and figures are then the same as in-process.
 
@@ -28,20 +29,30 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
-import yaml
 
 from offboard.config import Config, ReferenceConfig, StepConfig
 from offboard.errors import OffboardError
+from offboard.flightlog import STATE_COLUMNS
 from offboard.model import N_STATES, FloatArray, VehicleParams, X, Y, Z
 from offboard.reference import Helix, Reference, Step, Steps
+from offboard.sitl import SitlError, config_to_mapping, sitl_processes, write_config
 from sim.experiments.backend import UnsupportedFlightError
-from sim.experiments.flights import LOST_TILT_DEG, FlightRecord, FlightSpec, is_lost
+from sim.experiments.flights import (
+    LOST_TILT_DEG,
+    FlightRecord,
+    FlightSpec,
+    RecordBuilder,
+    is_lost,
+)
 from sim.plant import true_params
 
 OUTPUT_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 DEFAULT_ALTITUDE_M = 10.0
 """Hover altitude of the emulator's start for flights that start at z <= 0, m."""
 PORT_WAIT_S = 20.0
+"""How long the emulator may take to print its port, s (wall)."""
+DAEMON_ARGS = ("--gcs-url", "none", "--clock", "lockstep", "--log-level", "warning")
+"""Daemon options on top of the config file's (no ground station, lockstep, quiet)."""
 WATCH_PERIOD_S = 0.05
 """How often the loss watcher reads the emulator's log, s (wall)."""
 LOCKSTEP_TIMEOUT_S = 3.0
@@ -57,18 +68,9 @@ class LoopError(OffboardError):
     """The emulator or the daemon failed; the message carries the tail of its stderr."""
 
 
-def _plain(value: Any) -> Any:
-    """A dataclass / tuple tree as YAML-ready dicts and lists."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, tuple | list):
-        return [_plain(v) for v in value]
-    return value
-
-
 def config_mapping(config: Config) -> dict[str, Any]:
     """``config`` as the mapping a YAML config file would hold (loads back equal)."""
-    mapping: dict[str, Any] = _plain(config)
+    mapping: dict[str, Any] = config_to_mapping(config)
     return mapping
 
 
@@ -196,22 +198,6 @@ def _read_csv(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-STATE_NAMES = (
-    "x_m",
-    "xd_m_s",
-    "y_m",
-    "yd_m_s",
-    "z_m",
-    "zd_m_s",
-    "phi_rad",
-    "phid_rad_s",
-    "theta_rad",
-    "thetad_rad_s",
-    "psi_rad",
-    "psid_rad_s",
-)
-
-
 class LossWatcher:
     """Follows the emulator's CSV log as it grows and tells when the vehicle is lost.
 
@@ -283,106 +269,50 @@ class MavlinkBackend:
         with tempfile.TemporaryDirectory(prefix="offboard-exp-") as tmp:
             work = Path(tmp)
             config, offset = loop_config(spec, work / "logs")
-            config_path = work / "config.yaml"
-            config_path.write_text(yaml.safe_dump(config_mapping(config)), encoding="utf-8")
+            config_path = write_config(config, work / "config.yaml")
             emu_csv = work / "emulator.csv"
-            port_file = work / "port"
-            emu_err = (work / "emulator.err").open("w", encoding="utf-8")
-            emulator = subprocess.Popen(
-                [
-                    self.python,
-                    "-m",
-                    "sim.cli",
-                    "serve",
-                    "--config",
-                    str(config_path),
-                    "--listen",
-                    "udpin:127.0.0.1:0",
-                    "--lockstep",
-                    "--port-file",
-                    str(port_file),
-                    "--log",
-                    str(emu_csv),
-                ],
-                stdout=subprocess.DEVNULL,
-                stderr=emu_err,
-            )
             try:
-                port = self._wait_for_port(port_file, emulator, work / "emulator.err")
-                self._run_daemon(spec, config_path, port, work)
-            finally:
-                emulator.terminate()
-                try:
-                    emulator.wait(10.0)
-                except subprocess.TimeoutExpired:
-                    emulator.kill()
-                    emulator.wait(10.0)
-                emu_err.close()
+                with sitl_processes(
+                    config_path,
+                    work,
+                    # Half a period short of the end: the last tick is t = duration - Ts.
+                    duration_s=round(spec.duration_s - 0.5 * spec.period_s, 6),
+                    max_wall_s=round(self.timeout_s, 1),
+                    emulator_args=("--log", str(emu_csv)),
+                    daemon_args=(*DAEMON_ARGS, "--log-dir", str(work / "logs")),
+                    capture_daemon_stdout=False,
+                    start_timeout_s=PORT_WAIT_S,
+                    python=self.python,
+                ) as sitl:
+                    code = self._watch(sitl.daemon, emu_csv)
+            except SitlError as err:
+                raise LoopError(f"{spec.key}: {err}") from err
+            if code != 0:
+                tail = (work / "daemon.err").read_text(encoding="utf-8")[-800:]
+                raise LoopError(f"{spec.key}: daemon exit {code}: {tail}")
             logs = sorted((work / "logs").glob("flight-*.csv"))
             if not logs:
                 raise LoopError(f"{spec.key}: the daemon wrote no flight log")
             record = self._record(spec, _read_csv(logs[-1]), _read_csv(emu_csv), offset)
         return dataclasses.replace(record, wall_time_s=self._clock() - started)
 
-    def _wait_for_port(self, port_file: Path, emulator: subprocess.Popen[bytes], err: Path) -> int:
-        deadline = time.monotonic() + PORT_WAIT_S
-        while time.monotonic() < deadline:
-            if emulator.poll() is not None:
-                raise LoopError(f"emulator exited: {err.read_text(encoding='utf-8')[-800:]}")
-            text = port_file.read_text(encoding="utf-8").strip() if port_file.exists() else ""
-            if text.isdigit():
-                return int(text)
-            time.sleep(0.02)
-        raise LoopError("emulator did not report its port in time")
-
-    def _run_daemon(self, spec: FlightSpec, config_path: Path, port: int, work: Path) -> None:
-        """Run the daemon for the flight's duration; stop it early once the vehicle is lost
-        (watching the emulator's true-state log), so a lost flight does not fly on."""
-        argv = [
-            self.python,
-            "-m",
-            "offboard.run",
-            "--config",
-            str(config_path),
-            "--vehicle-url",
-            f"udpout:127.0.0.1:{port}",
-            "--gcs-url",
-            "none",
-            "--log-dir",
-            str(work / "logs"),
-            "--clock",
-            "lockstep",
-            "--duration",
-            f"{spec.duration_s - 0.5 * spec.period_s:.6f}",
-            "--max-wall",
-            f"{self.timeout_s:.1f}",
-            "--log-level",
-            "warning",
-        ]
-        err_path = work / "daemon.err"
-        with err_path.open("w", encoding="utf-8") as err:
-            daemon = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err)
-            watcher = LossWatcher(work / "emulator.csv")
-            deadline = time.monotonic() + self.timeout_s + 30.0
-            try:
-                while True:
-                    try:
-                        code = daemon.wait(WATCH_PERIOD_S)
-                        break
-                    except subprocess.TimeoutExpired:
-                        pass
-                    if watcher.lost() or time.monotonic() > deadline:
-                        daemon.terminate()
-                        code = daemon.wait(30.0)
-                        break
-            finally:
-                watcher.close()
-                if daemon.poll() is None:
-                    daemon.kill()
-                    daemon.wait(10.0)
-        if code != 0:
-            tail = err_path.read_text(encoding="utf-8")[-800:]
-            raise LoopError(f"{spec.key}: daemon exit {code}: {tail}")
+    def _watch(self, daemon: subprocess.Popen[str], emulator_log: Path) -> int:
+        """Wait for the daemon to end its flight; stop it early once the vehicle is lost
+        (watching the emulator's true-state log, every WATCH_PERIOD_S), so a lost flight
+        does not fly on. Returns the daemon's exit code."""
+        watcher = LossWatcher(emulator_log)
+        deadline = time.monotonic() + self.timeout_s + 30.0
+        try:
+            while True:
+                try:
+                    return daemon.wait(WATCH_PERIOD_S)
+                except subprocess.TimeoutExpired:
+                    pass
+                if watcher.lost() or time.monotonic() > deadline:
+                    daemon.terminate()
+                    return daemon.wait(30.0)
+        finally:
+            watcher.close()
 
     def _record(
         self,
@@ -398,12 +328,11 @@ class MavlinkBackend:
         for row in emulator_rows:
             ms = round(float(row["time_s"]) * 1000.0)
             omega = _floats(row, tuple(f"omega{i}_rad_s" for i in range(1, 5)))
-            true_by_ms[ms] = (_floats(row, STATE_NAMES) - shift, omega)
+            true_by_ms[ms] = (_floats(row, STATE_COLUMNS) - shift, omega)
         nominal = VehicleParams.from_config(spec.config.vehicle)
         hover = np.full(4, nominal.hover_speed_rad_s)
         initial = (np.asarray(spec.initial_state, dtype=float), hover)
-        times, states, refs, commands, rotors, status = [], [], [], [], [], []
-        solve, step = [], []
+        recorder = RecordBuilder(spec, self.name)
         lost_at: float | None = None
         last_command = hover
         for row in _one_row_per_stamp(daemon_rows):
@@ -413,7 +342,7 @@ class MavlinkBackend:
             found = true_by_ms.get(round(t * 1000.0))
             if found is None:
                 # t = 0 is not in the emulator's log (it logs after each physics step).
-                found = initial if t == 0 else (_floats(row, STATE_NAMES) - shift, last_command)
+                found = initial if t == 0 else (_floats(row, STATE_COLUMNS) - shift, last_command)
             state, omega = found
             ref = np.zeros(6)
             ref[0:3] = _floats(row, ("ref_x_m", "ref_y_m", "ref_z_m")) - offset
@@ -422,33 +351,21 @@ class MavlinkBackend:
             if np.any(np.isnan(command)):
                 command = last_command
             last_command = command
-            times.append(t)
-            states.append(state)
-            refs.append(ref)
-            commands.append(command)
-            rotors.append(omega)
-            status.append(row["status"] if row["verdict"] == "command" else row["verdict"])
-            solve.append(float(row["solve_ms"] or 0.0) / 1000.0)
-            step.append(float(row["latency_us"] or 0.0) / 1e6)
+            recorder.add(
+                t,
+                state,
+                ref,
+                command,
+                omega,
+                row["status"] if row["verdict"] == "command" else row["verdict"],
+                float(row["solve_ms"] or 0.0) / 1000.0,
+                float(row["latency_us"] or 0.0) / 1e6,
+            )
             if is_lost(state, ref):
                 lost_at = t
                 break
         true = true_params(nominal, spec.scales)
-        return FlightRecord(
-            spec=spec,
-            backend=self.name,
-            time_s=np.asarray(times),
-            state=np.asarray(states),
-            reference=np.asarray(refs),
-            command_rad_s=np.asarray(commands),
-            rotor_rad_s=np.asarray(rotors),
-            status=tuple(status),
-            solve_time_s=np.asarray(solve),
-            step_time_s=np.asarray(step),
-            lost_at_s=lost_at,
-            u_max_rad_s=true.u_max_rad_s,
-            wall_time_s=0.0,
-        )
+        return recorder.record(lost_at, true.u_max_rad_s, wall_time_s=0.0)
 
 
 __all__ = [
