@@ -329,19 +329,27 @@ class Ground:
         raise AssertionError(f"no {kind}")
 
 
-def test_gcs_sees_vehicle_telemetry_transitions_and_solver(
-    tmp_path: Path, vehicle: FakeVehicle
-) -> None:
+def start_with_ground(tmp_path: Path, vehicle: FakeVehicle) -> tuple[Running, Ground]:
+    """A running daemon with its GCS link on an ephemeral port and a ground station on it."""
     config = make_config(tmp_path)
-    config = config.replace(link=dataclasses.replace(config.link, gcs_url="udpin:127.0.0.1:0"))
-    cfg = config.replace(
-        link=dataclasses.replace(config.link, vehicle_url=f"udpout:127.0.0.1:{vehicle.port}")
+    config = config.replace(
+        link=dataclasses.replace(
+            config.link,
+            gcs_url="udpin:127.0.0.1:0",
+            vehicle_url=f"udpout:127.0.0.1:{vehicle.port}",
+        )
     )
-    daemon = build_daemon(cfg, environ={}, handler_factory=BasicGcsHandler)
+    daemon = build_daemon(config, environ={}, handler_factory=BasicGcsHandler)
     assert daemon.gcs is not None
     ground = Ground(daemon.gcs.endpoint.local_port)
     ground.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
-    running = Running(daemon)
+    return Running(daemon), ground
+
+
+def test_gcs_sees_vehicle_telemetry_transitions_and_solver(
+    tmp_path: Path, vehicle: FakeVehicle
+) -> None:
+    running, ground = start_with_ground(tmp_path, vehicle)
     try:
         vehicle.expect("HEARTBEAT")
         vehicle.heartbeat(armed=False)
@@ -520,16 +528,7 @@ def test_an_arm_request_clears_latched_faults(tmp_path: Path, vehicle: FakeVehic
 def test_a_disarm_the_vehicle_refuses_in_flight_keeps_the_commands_flowing(
     tmp_path: Path, vehicle: FakeVehicle
 ) -> None:
-    config = make_config(tmp_path)
-    config = config.replace(link=dataclasses.replace(config.link, gcs_url="udpin:127.0.0.1:0"))
-    daemon_config = config.replace(
-        link=dataclasses.replace(config.link, vehicle_url=f"udpout:127.0.0.1:{vehicle.port}")
-    )
-    daemon = build_daemon(daemon_config, environ={}, handler_factory=BasicGcsHandler)
-    assert daemon.gcs is not None
-    ground = Ground(daemon.gcs.endpoint.local_port)
-    ground.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
-    running = Running(daemon)
+    running, ground = start_with_ground(tmp_path, vehicle)
     try:
         vehicle.expect("HEARTBEAT")
         vehicle.heartbeat(armed=False)

@@ -79,25 +79,16 @@ def raw_from_float_item(msg: Any) -> RawItem:
             return INT32_MAX
         return max(-(2**31), min(INT32_MAX, round(value * scale)))
 
-    return RawItem(
-        seq=msg.seq,
-        frame=msg.frame,
-        command=msg.command,
-        current=msg.current,
-        autocontinue=msg.autocontinue,
-        param1=msg.param1,
-        param2=msg.param2,
-        param3=msg.param3,
-        param4=msg.param4,
-        x=to_int(msg.x),
-        y=to_int(msg.y),
-        z=msg.z,
-        mission_type=getattr(msg, "mission_type", 0),
-    )
+    return _raw_item(msg, to_int(msg.x), to_int(msg.y))
 
 
 def raw_from_int_item(msg: Any) -> RawItem:
     """A raw item from a MISSION_ITEM_INT."""
+    return _raw_item(msg, msg.x, msg.y)
+
+
+def _raw_item(msg: Any, x: int, y: int) -> RawItem:
+    """The fields both item messages share, with x and y as MISSION_ITEM_INT carries them."""
     return RawItem(
         seq=msg.seq,
         frame=msg.frame,
@@ -108,8 +99,8 @@ def raw_from_int_item(msg: Any) -> RawItem:
         param2=msg.param2,
         param3=msg.param3,
         param4=msg.param4,
-        x=msg.x,
-        y=msg.y,
+        x=x,
+        y=y,
         z=msg.z,
         mission_type=getattr(msg, "mission_type", 0),
     )
