@@ -64,6 +64,7 @@ emulator:                                  # offboard-sim, the vehicle stand-in 
   lockstep_resend_s: 0.25                  # lockstep: re-send the waiting state every (wall), s
   initial: hover                           # hover (the paper's 10 m, frozen until armed) | ground
   initial_altitude_m: 10.0
+  initial_attitude_deg: [0.0, 0.0, 0.0]     # roll, pitch, yaw (FRD in NED) of the start
   physics_step_s: 0.01                     # real time: plant / failsafe stabiliser step
   failsafe_descent_m_s: 0.7
   max_touchdown_speed_m_s: 1.0             # faster touchdowns are reported as crashes

@@ -219,6 +219,8 @@ class EmulatorConfig:
         lockstep_resend_s: lockstep: re-send the current state this often while waiting, s.
         initial: ``hover`` (level at ``initial_altitude_m``, the paper's start) or ``ground``.
         initial_altitude_m: altitude of the ``hover`` start, m.
+        initial_attitude_deg: roll, pitch, yaw of the start (FRD in NED, as ATTITUDE reports
+            them), deg; the paper's sections 5.4-5.5 start at roll -4, pitch 4, yaw -10.
         physics_step_s: real time: plant step (the failsafe stabiliser's period), s.
         failsafe_descent_m_s: descent speed of the failsafe landing, m/s.
         max_touchdown_speed_m_s: a touchdown faster than this is reported as a crash, m/s.
@@ -248,6 +250,7 @@ class EmulatorConfig:
     lockstep_resend_s: float = 0.25
     initial: Literal["hover", "ground"] = "hover"
     initial_altitude_m: float = 10.0
+    initial_attitude_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     physics_step_s: float = 0.01
     failsafe_descent_m_s: float = 0.7
     max_touchdown_speed_m_s: float = 1.0
@@ -292,6 +295,11 @@ class EmulatorConfig:
         ):
             _require(getattr(self, key) > 0, key, "must be positive")
         _require(self.initial_altitude_m > 0, "initial_altitude_m", "must be positive")
+        _require(
+            all(abs(a) < 90.0 for a in self.initial_attitude_deg[:2]),
+            "initial_attitude_deg",
+            "roll and pitch must be within +-90 deg",
+        )
         for key in (
             "motor_lag_s",
             "input_delay_s",

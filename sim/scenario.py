@@ -12,8 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from offboard.config import Config, EmulatorConfig
-from offboard.frames import model_from_ned_position
-from offboard.model import N_STATES, FloatArray, VehicleParams, Z
+from offboard.frames import (
+    AttitudeFRD,
+    LocalPositionNED,
+    model_from_ned_position,
+    state_from_mavlink,
+)
+from offboard.model import FloatArray, VehicleParams
 from sim.plant import GustEvent, NoiseOptions, ParamScales, PlantOptions, WindOptions, true_params
 
 
@@ -104,9 +109,12 @@ def plant_setup(config: Config, physics_step_s: float) -> PlantSetup:
         drag_coefficient=emu.drag_scale,
         motor_max_rpm=emu.motor_max_rpm,
     )
-    state = np.zeros(N_STATES)
-    if emu.initial == "hover":
-        state[Z] = emu.initial_altitude_m
+    roll, pitch, yaw = (math.radians(a) for a in emu.initial_attitude_deg)
+    altitude_m = emu.initial_altitude_m if emu.initial == "hover" else 0.0
+    state = state_from_mavlink(
+        AttitudeFRD(roll, pitch, yaw, 0.0, 0.0, 0.0),
+        LocalPositionNED(0.0, 0.0, -altitude_m, 0.0, 0.0, 0.0),
+    )
     return PlantSetup(
         nominal=nominal,
         true=true_params(nominal, scales),

@@ -66,6 +66,12 @@ def register(subparsers: Any) -> None:
     clock.add_argument("--realtime", action="store_true", help="wall-clock time (default)")
     p.add_argument("--initial", choices=("hover", "ground"), help="start state")
     p.add_argument("--altitude-m", type=float, help="altitude of the hover start, m")
+    p.add_argument(
+        "--attitude-deg",
+        type=_floats(3),
+        metavar="ROLL,PITCH,YAW",
+        help="attitude of the start (FRD in NED, as ATTITUDE reports it), deg",
+    )
     p.add_argument("--motor-max-rpm", type=_floats(4), metavar="R1,R2,R3,R4")
     p.add_argument("--mass-scale", type=float, help="true mass / config mass")
     p.add_argument("--inertia-scale", type=float, help="true inertia / config inertia")
@@ -107,6 +113,7 @@ def emulator_config(args: argparse.Namespace) -> Config:
     simple = {
         "initial": "initial",
         "altitude_m": "initial_altitude_m",
+        "attitude_deg": "initial_attitude_deg",
         "motor_max_rpm": "motor_max_rpm",
         "mass_scale": "mass_scale",
         "inertia_scale": "inertia_scale",

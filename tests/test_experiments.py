@@ -261,9 +261,23 @@ def test_mavlink_backend_flies_the_same_flight_as_in_process() -> None:
     assert set(remote.status) == {"optimal"}
 
 
-def test_mavlink_backend_refuses_a_tilted_start() -> None:
+def test_mavlink_backend_flies_a_tilted_start_like_in_process() -> None:
+    # The paper's -4/-4/10 deg start (section 5.4) reaches the emulator as its initial
+    # attitude; the first state the daemon sees is that attitude.
+    spec = dataclasses.replace(pid_flights(Config())[0], duration_s=2.0)
+    assert abs(spec.initial_state[6]) > 0.05  # really tilted
+    local = InProcessBackend().fly(spec)
+    remote = MavlinkBackend(timeout_s=60.0).fly(spec)
+    np.testing.assert_allclose(remote.state[0], local.state[0], atol=1e-5)
+    assert float(np.max(np.abs(remote.state - local.state))) < 1e-3
+
+
+def test_mavlink_backend_refuses_a_moving_start() -> None:
     spec = pid_flights(Config())[0]
-    with pytest.raises(UnsupportedFlightError, match="level and at rest"):
+    moving = np.array(spec.initial_state, dtype=float)
+    moving[1] = 1.0  # 1 m/s forward
+    spec = dataclasses.replace(spec, initial_state=tuple(moving))
+    with pytest.raises(UnsupportedFlightError, match="at rest"):
         MavlinkBackend().fly(spec)
 
 

@@ -8,11 +8,12 @@ and rebuilds a :class:`FlightRecord` from the daemon's flight log (per tick:
 status, reference, command, solve time, latency) and the emulator's CSV log (true state and
 actual rotor speeds). Metrics, claims and figures are then the same as in-process.
 
-Limits (what the emulator can be asked to do): it starts level and at rest, hovering at
-x = y = 0 and some altitude. A flight starting elsewhere is translated (the dynamics do not
-depend on position; the record is translated back); a flight starting tilted or moving (the
-paper's -4/-4/10 deg start of sections 5.4-5.5) raises :class:`UnsupportedFlightError`,
-and the runner skips it.
+Limits (what the emulator can be asked to do): it starts at rest, hovering at x = y = 0 and
+some altitude, with any attitude (the paper's -4/-4/10 deg start of sections 5.4-5.5 goes
+through ``emulator.initial_attitude_deg``). A flight starting elsewhere is translated (the
+dynamics do not depend on position; the record is translated back); a flight starting
+with a velocity or an angular rate raises :class:`UnsupportedFlightError`, and the runner
+skips it.
 """
 
 from __future__ import annotations
@@ -33,7 +34,21 @@ import numpy as np
 from offboard.config import Config, ReferenceConfig, StepConfig
 from offboard.errors import OffboardError
 from offboard.flightlog import STATE_COLUMNS
-from offboard.model import N_STATES, FloatArray, VehicleParams, X, Y, Z
+from offboard.frames import mavlink_from_state
+from offboard.model import (
+    N_STATES,
+    PHID,
+    PSID,
+    THETAD,
+    XD,
+    YD,
+    ZD,
+    FloatArray,
+    VehicleParams,
+    X,
+    Y,
+    Z,
+)
 from offboard.reference import Helix, Reference, Step, Steps
 from offboard.sitl import SitlError, config_to_mapping, sitl_processes, write_config
 from sim.experiments.backend import UnsupportedFlightError
@@ -75,16 +90,26 @@ def config_mapping(config: Config) -> dict[str, Any]:
 
 
 def _offset(spec: FlightSpec) -> FloatArray:
-    """Translation that puts the start at (0, 0, h), h > 0; refuses tilted or moving starts."""
+    """Translation that puts the start at (0, 0, h), h > 0; refuses moving starts."""
     xi = np.asarray(spec.initial_state, dtype=float)
-    moving = np.delete(xi, [X, Y, Z])
+    moving = xi[[XD, YD, ZD, PHID, THETAD, PSID]]
     if np.any(np.abs(moving) > 1e-12):
         raise UnsupportedFlightError(
-            f"{spec.key}: the emulator starts level and at rest; this flight starts with "
-            "a non-zero attitude or velocity"
+            f"{spec.key}: the emulator starts at rest; this flight starts with a non-zero "
+            "velocity or angular rate"
         )
     altitude = xi[Z] if xi[Z] > 0 else DEFAULT_ALTITUDE_M
     return np.array([-xi[X], -xi[Y], altitude - xi[Z]])
+
+
+def _attitude_deg(state: FloatArray | tuple[float, ...]) -> tuple[float, float, float]:
+    """Roll, pitch, yaw (FRD in NED, deg) of a model-frame state, as the emulator takes them."""
+    attitude, _ = mavlink_from_state(np.asarray(state, dtype=float))
+    return (
+        math.degrees(attitude.roll_rad),
+        math.degrees(attitude.pitch_rad),
+        math.degrees(attitude.yaw_rad),
+    )
 
 
 def reference_config(reference: Reference, offset: FloatArray) -> ReferenceConfig:
@@ -143,6 +168,7 @@ def loop_config(spec: FlightSpec, log_dir: Path) -> tuple[Config, FloatArray]:
         lockstep_timeout_s=LOCKSTEP_TIMEOUT_S,
         initial="hover",
         initial_altitude_m=start_z,
+        initial_attitude_deg=_attitude_deg(spec.initial_state),
         mass_scale=spec.scales.mass,
         inertia_scale=spec.scales.inertia,
         thrust_scale=spec.scales.thrust_coefficient,
