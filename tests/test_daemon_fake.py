@@ -19,11 +19,12 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config, ReferenceConfig, StepConfig
 from offboard.control.base import ControlInputError, ControlResult, ControlStatus
-from offboard.daemon import Daemon, RunSummary, StateAssembler
+from offboard.daemon import Daemon, RunSummary
 from offboard.frames import AttitudeFRD, LocalPositionNED
 from offboard.link import StampedAttitude, StampedPosition
 from offboard.run import build_daemon
 from offboard.seams import BasicGcsHandler, StaticReference, reference_from_config
+from offboard.state import StateAssembler
 
 HOVER_RAD_S = 192.77
 
