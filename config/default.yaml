@@ -93,6 +93,7 @@ link:                                      # the daemon's MAVLink endpoints (off
   vehicle_system_id: 1
   vehicle_component_id: 1
   heartbeat_timeout_s: 3.0                 # vehicle lost after this long without HEARTBEAT
+  motor_command_autopilots: [0]            # MAV_AUTOPILOT of vehicles that take per-motor commands
 
 daemon:
   clock: realtime                          # realtime (monotonic 20 Hz) | lockstep (per state)

@@ -334,6 +334,11 @@ class LinkConfig:
         system_id, component_id: the daemon's own ids (same sysid as the vehicle, compid 191).
         vehicle_system_id, vehicle_component_id: the vehicle it commands.
         heartbeat_timeout_s: a peer is lost after this long without a HEARTBEAT.
+        motor_command_autopilots: HEARTBEAT ``autopilot`` values (MAV_AUTOPILOT) of vehicles
+            that take the per-motor SET_ACTUATOR_CONTROL_TARGET convention of
+            offboard/protocol.py; 0 (GENERIC) is what offboard-sim reports. The daemon never
+            arms or commands any other vehicle: PX4 (12) and ArduPilot (3) would read the
+            controls as attitude and thrust.
     """
 
     vehicle_url: str = "udpout:127.0.0.1:14560"
@@ -343,6 +348,7 @@ class LinkConfig:
     vehicle_system_id: int = 1
     vehicle_component_id: int = 1
     heartbeat_timeout_s: float = 3.0
+    motor_command_autopilots: tuple[int, ...] = (0,)
 
     def __post_init__(self) -> None:
         for key in ("system_id", "vehicle_system_id"):

@@ -181,6 +181,7 @@ class Daemon:
         self.armed = False
         self._ack_armed_s: float | None = None
         self._next_arm_s = 0.0
+        self._refused_autopilots: set[int] = set()
         self._next_heartbeat_s = 0.0
         self._stream_tries = 0
         self._next_stream_s = 0.0
@@ -387,6 +388,22 @@ class Daemon:
         self.status_text(Severity.NOTICE, f"vehicle restarted (t {last_ms}>{new_ms} ms)")
 
     def _on_heartbeat(self, now: float, beat: Heartbeat) -> None:
+        if beat.autopilot not in self.config.link.motor_command_autopilots:
+            # PX4 or ArduPilot would read our per-motor controls as something else
+            # (SET_ACTUATOR_CONTROL_TARGET group 0 is their attitude/thrust group): never
+            # arm or command such a vehicle.
+            if beat.autopilot not in self._refused_autopilots:
+                self._refused_autopilots.add(beat.autopilot)
+                self.safety.counters["vehicle_autopilot_refused"] += 1
+                _LOG.error(
+                    "vehicle autopilot does not take per-motor commands; not commanding it",
+                    extra={"fields": {"autopilot": beat.autopilot}},
+                )
+                self.status_text(
+                    Severity.CRITICAL,
+                    f"autopilot {beat.autopilot} takes no motor commands: not flying it",
+                )
+            return
         previous = self.heartbeat
         if previous is not None and previous.system_status != beat.system_status:
             # e.g. the vehicle's own failsafe engaged (it then refuses our commands)

@@ -556,3 +556,34 @@ def test_a_disarm_the_vehicle_refuses_in_flight_keeps_the_commands_flowing(
         ground.sock.close()
     assert running.daemon.armed
     assert running.daemon.want_armed
+
+
+def test_a_px4_or_ardupilot_vehicle_is_never_armed_or_commanded(
+    tmp_path: Path, vehicle: FakeVehicle
+) -> None:
+    running, ground = start_with_ground(tmp_path, vehicle)
+    try:
+        vehicle.expect("HEARTBEAT")
+        for _ in range(3):  # PX4 says hello, disarmed, and streams its state
+            vehicle.send(
+                mavlink2.MAVLink_heartbeat_message(
+                    mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, 0, 0, 3, 3
+                )
+            )
+            vehicle.state(8000)
+            vehicle.sock.settimeout(0.4)
+            with contextlib.suppress(TimeoutError):
+                while True:
+                    vehicle.recv()
+            vehicle.sock.settimeout(3.0)
+        text = ground.expect("STATUSTEXT", lambda m: "takes no motor commands" in m.text)
+        assert text.severity == mavlink2.MAV_SEVERITY_CRITICAL
+        kinds = {m.get_type() for m in vehicle.seen}
+        commands = [m for m in vehicle.seen if m.get_type() == "COMMAND_LONG"]
+        assert "SET_ACTUATOR_CONTROL_TARGET" not in kinds
+        assert not [m for m in commands if m.command == 400]  # never asked to arm
+    finally:
+        summary = running.finish()
+        ground.sock.close()
+    assert summary.counters["vehicle_autopilot_refused"] == 1
+    assert summary.commanded_ticks == 0
