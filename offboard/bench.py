@@ -137,7 +137,7 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
     )
     slow = {"qpsolvers:osqp", "qpsolvers:clarabel", "qpsolvers:piqp", "qpsolvers:proxqp"}
     grid = [(n, m) for n in (20, 30, 50, 70, 90) for m in (3, 5, 10)]
-    report: dict[str, Any] = {"ticks_per_case": args.ticks, "cases": []}
+    report: dict[str, Any] = {"cases": []}
     for n, m in grid:
         config = base.replace(
             mpc=dataclasses.replace(base.mpc, prediction_horizon=n, control_horizon=m)
@@ -149,9 +149,9 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
         )
         print(f"bench N={n} M={m}: {', '.join(chosen)}", file=sys.stderr)
         ticks = args.ticks if (n, m) == (70, 5) else max(100, args.ticks // 2)
-        with _stdout_to_stderr():
+        with _quiet_solvers():
             figures = bench_case(config, chosen, ticks)
-        report["cases"].append({"N": n, "M": m, "backends": figures})
+        report["cases"].append({"N": n, "M": m, "ticks": ticks, "backends": figures})
     main = next(c for c in report["cases"] if (c["N"], c["M"]) == (70, 5))["backends"]
     fastest = min(main, key=lambda b: main[b]["bare_solve"]["p99_us"])
     ours = main.get("daqp", main[fastest])
@@ -174,11 +174,14 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
 
 
 @contextlib.contextmanager
-def _stdout_to_stderr() -> Iterator[None]:
-    """Send file descriptor 1 to stderr: some solvers print from C, the JSON owns stdout."""
+def _quiet_solvers() -> Iterator[None]:
+    """Silence file descriptor 1 and Python warnings while solvers run: some (OSQP) print
+    from C on every solve, and the JSON owns stdout. Our progress goes to stderr."""
     sys.stdout.flush()
     saved = os.dup(1)
-    os.dup2(2, 1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.close(devnull)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

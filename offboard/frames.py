@@ -1,6 +1,6 @@
 """MAVLink NED/FRD <-> model NWU/FLU: the one place where frames are converted.
 
-With D = diag(1, -1, -1) (design.md)::
+With D = diag(1, -1, -1) (README, 'Conventions')::
 
     x = x_ned,  y = -y_ned,  z = -z_ned          (velocities alike)
     phi = roll, theta = -pitch, psi = -yaw        (ZYX Euler angles)

@@ -17,7 +17,7 @@ from offboard.model import FloatArray
 class ControlStatus(str, enum.Enum):
     """How the command of a tick was obtained.
 
-    ``optimal`` .. ``fallback`` are the rungs 1-4 of the fallback ladder (design.md);
+    ``optimal`` .. ``fallback`` are the rungs 1-4 of the fallback ladder (README, 'The controller');
     ``direct`` is a controller that solves no optimisation (PID, backstepping).
     """
 

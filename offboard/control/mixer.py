@@ -1,7 +1,7 @@
 """The mixer of the model's motor layout: body thrust and torques to rotor speeds.
 
 Motors are 1 front, 2 right, 3 rear, 4 left; 1 and 3 spin clockwise seen from above
-(design.md). From :func:`offboard.model.dynamics`::
+(README, 'Conventions'). From :func:`offboard.model.dynamics`::
 
     T       = b (W1^2 + W2^2 + W3^2 + W4^2)      total thrust, N
     tau_phi = L b (W4^2 - W2^2)                  roll torque, N m

@@ -14,7 +14,7 @@ and f = 2 G' Wy (F - R). Constraints (eq. 12) are kept two-sided::
 G, S_dx, H and the constraint matrix are built once per configuration; a tick computes only
 the linear term and the bounds (a few small matrix-vector products) and solves.
 
-The MPC also owns rungs 2-4 of the fallback ladder (design.md): an infeasible QP is
+The MPC also owns rungs 2-4 of the fallback ladder (README, 'The controller'): an infeasible QP is
 re-solved with one slack on the output constraints (``relaxed``); a solver failure, a
 rejected solution or a deadline overrun replays the next move of the last plan
 (``shifted``) for a bounded number of ticks; after that a saturated hover LQR

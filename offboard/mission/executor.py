@@ -14,7 +14,7 @@ expected to complete, the nominal plan of the following items, so the MPC sees t
 coming; if the vehicle is late the following items are pushed back accordingly.
 
 Frames: items are MAVLink local NED, the reference is the model frame (NWU); positions go
-through :mod:`offboard.frames`, yaw psi = -yaw_ned as design.md fixes it.
+through :mod:`offboard.frames`, yaw psi = -yaw_ned (README, 'Conventions').
 """
 
 from __future__ import annotations

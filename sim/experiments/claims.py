@@ -97,7 +97,7 @@ def horizon_claims(metrics: Metrics, records: Records) -> list[Claim]:
                 ""
                 if unstable
                 else "With the model derived from the dynamics (B differs from "
-                "the printed one, design.md) N = 20 is poorly damped but stable.",
+                "the printed one; README, 'Configuration') N = 20 is poorly damped but stable.",
             )
         )
     if n30 is not None and n70 is not None:
