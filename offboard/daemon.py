@@ -594,7 +594,10 @@ class Daemon:
         for event in events:
             self.events.append(event)
             state_age = None if self.latest is None else now - self.latest.received_s
-            _LOG.warning(
+            # As loud in the log as on the GCS: a healthy start (waiting -> command) is info.
+            level = logging.WARNING if event.severity <= Severity.WARNING else logging.INFO
+            _LOG.log(
+                level,
                 "transition",
                 extra={
                     "fields": {

@@ -1,9 +1,9 @@
 """Quadrotor dynamics (the paper's classical model), hover trim and the linear prediction model.
 
-Frames and conventions (README, 'Conventions'): world NWU (x forward, y left, z up), body FLU, ZYX Euler
-angles. State ``xi = [x, xd, y, yd, z, zd, phi, phid, theta, thetad, psi, psid]`` (m, m/s,
-rad, rad/s); input ``u = [W1, W2, W3, W4]`` rotor speeds in rad/s, motors 1 front, 2 right,
-3 rear, 4 left; outputs ``y = [x, y, z, phi, theta, psi]``.
+Frames and conventions (README, 'Conventions'): world NWU (x forward, y left, z up), body
+FLU, ZYX Euler angles. State ``xi = [x, xd, y, yd, z, zd, phi, phid, theta, thetad, psi,
+psid]`` (m, m/s, rad, rad/s); input ``u = [W1, W2, W3, W4]`` rotor speeds in rad/s, motors
+1 front, 2 right, 3 rear, 4 left; outputs ``y = [x, y, z, phi, theta, psi]``.
 """
 
 from __future__ import annotations

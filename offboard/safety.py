@@ -1,4 +1,4 @@
-"""Watchdogs and rung 5 of the fallback ladder (README, 'The controller'), pure: time is an argument.
+"""Watchdogs and rung 5 of the fallback ladder (README, 'The controller'); pure: time is given.
 
 Rungs 1-4 (optimal, relaxed, shifted, LQR fallback) live in the MPC; this module watches what
 the MPC cannot see and decides, every tick, whether the daemon keeps commanding the vehicle

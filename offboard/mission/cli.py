@@ -50,8 +50,11 @@ STATE_NAMES = {
 
 def _progress(verb: str) -> Any:
     def report(done: int, total: int) -> None:
-        end = "\n" if done >= total else ""
-        print(f"\r{verb} {done}/{total} items", end=end, file=sys.stderr, flush=True)
+        if sys.stderr.isatty():  # one line, rewritten in place
+            end = "\n" if done >= total else ""
+            print(f"\r{verb} {done}/{total} items", end=end, file=sys.stderr, flush=True)
+        elif done >= total or done % max(1, total // 10) == 0:  # logs and pipes: whole lines
+            print(f"{verb} {done}/{total} items", file=sys.stderr, flush=True)
 
     return report
 
@@ -70,7 +73,8 @@ def _upload(args: argparse.Namespace, items: list[RawItem]) -> int:
     with _client(args) as client:
         report = client.upload(items, _progress("upload"))
         print(
-            f"uploaded {report.count} items in {report.duration_s * 1000:.0f} ms"
+            f"uploaded {report.count} item{'s' if report.count != 1 else ''}"
+            f" in {report.duration_s * 1000:.0f} ms"
             f" ({report.resent} re-sent)"
         )
         if args.start:
@@ -258,7 +262,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--omega", type=_finite, required=True, help="angular rate, rad/s (>0 CCW)")
     p.add_argument("--climb-rate", type=_finite, required=True, help="climb rate, m/s (up)")
     p.add_argument("--duration", type=_positive, required=True, help="duration, s")
-    p.add_argument("--centre-north", type=_finite, default=-2.0, help="centre north, m")
+    p.add_argument(
+        "--centre-north",
+        type=_finite,
+        default=-2.0,
+        help="centre north, m (default -2: the first point, R north of it, is the origin)",
+    )
     p.add_argument("--centre-east", type=_finite, default=0.0, help="centre east, m")
     p.add_argument("--altitude", type=_finite, default=10.0, help="start altitude, m (up)")
     p.add_argument("--start", action="store_true", help="start the mission once accepted")

@@ -354,7 +354,12 @@ def decode_item(raw: RawItem, speed_limits: SpeedLimits, home: Home | None = Non
     frames = LOCAL_FRAMES + (GLOBAL_FRAMES if home is not None else ())
     frames += (FRAME_MISSION,) if raw.command == CMD_DO_CHANGE_SPEED else ()
     if raw.frame not in frames:
-        raise _fail(raw.seq, MISSION_UNSUPPORTED_FRAME, f"frame {raw.frame} is not supported")
+        hint = (
+            " (global frames need mission.home_latitude_deg and home_longitude_deg)"
+            if raw.frame in GLOBAL_FRAMES and home is None
+            else ""
+        )
+        raise _fail(raw.seq, MISSION_UNSUPPORTED_FRAME, f"frame {raw.frame} is not supported{hint}")
     autocontinue = raw.autocontinue != 0
     if raw.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME):
         _finite_params(raw, nan_ok=(2, 3, 4))

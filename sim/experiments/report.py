@@ -188,7 +188,8 @@ def markdown(result: ExperimentResult, figure_note: str) -> str:
         + " (or `python -m sim.experiments ...`); verdicts are computed from the numbers "
         "below (sim/experiments/claims.py).",
         "",
-        "Our plant is the RK4 model of offboard/model.py at Ts/10 with the paper's Fig. 1 parameters; "
+        "Our plant is the RK4 model of offboard/model.py at Ts/10 with the paper's Fig. 1 "
+        "parameters; "
         "the MPC predicts with the model linearised from those dynamics (its B differs from "
         "the paper's printed B, which no choice of the Fig. 1 parameters reproduces), so "
         "numbers are expected to differ from the paper's figures in detail.",
