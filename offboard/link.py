@@ -476,6 +476,8 @@ class VehicleLink:
         self.rejected = 0
         self.foreign = 0
         self.last_rejection = ""
+        self._unacknowledged: dict[tuple[int, tuple[float, ...]], int] = {}
+        """Sends of each (command, params) since the command's last COMMAND_ACK."""
 
     def fileno(self) -> int:
         """Descriptor for ``select``."""
@@ -501,6 +503,9 @@ class VehicleLink:
                 self.rejected += 1
                 self.last_rejection = str(err)
                 continue
+            if isinstance(value, CommandAck):
+                for key in [k for k in self._unacknowledged if k[0] == value.command]:
+                    del self._unacknowledged[key]
             out.append((msg, value, arrival_ns, read_ns))
         return out
 
@@ -509,10 +514,18 @@ class VehicleLink:
         return self.endpoint.send(heartbeat_message(self._mav, system_status))
 
     def send_command_long(self, command: int, params: Sequence[float]) -> bool:
-        """COMMAND_LONG to the vehicle with up to 7 params (zeros after)."""
+        """COMMAND_LONG to the vehicle with up to 7 params (zeros after).
+
+        ``confirmation`` counts the re-sends of the same command and params since the
+        command's last COMMAND_ACK (0 the first time), as the command protocol asks of a
+        retransmission.
+        """
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        key = (command, tuple(p[:7]))
+        confirmation = self._unacknowledged.get(key, 0)
+        self._unacknowledged[key] = min(confirmation + 1, 255)
         msg = self._mav.command_long_encode(
-            self.vehicle_system_id, self.vehicle_component_id, command, 0, *p[:7]
+            self.vehicle_system_id, self.vehicle_component_id, command, confirmation, *p[:7]
         )
         return self.endpoint.send(msg)
 

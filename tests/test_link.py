@@ -240,3 +240,23 @@ def test_gcs_link_relays_and_routes() -> None:
     finally:
         gcs.endpoint.close()
         ground.sock.close()
+
+
+def test_a_resent_command_counts_its_confirmations_until_acknowledged(
+    vehicle: tuple[Peer, VehicleLink],
+) -> None:
+    peer, link = vehicle
+    confirmations = []
+    for _ in range(3):
+        link.send_arm(True)
+        msg, _ = peer.recv()
+        confirmations.append(msg.confirmation)
+    link.request_message_interval(32, 50.0)  # another command (and params): its own count
+    msg, _ = peer.recv()
+    assert msg.confirmation == 0
+    assert confirmations == [0, 1, 2]
+    peer.send(mavlink2.MAVLink_command_ack_message(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0))
+    receive_one(link)
+    link.send_arm(True)  # a new request after the ACK starts again at 0
+    msg, _ = peer.recv()
+    assert msg.confirmation == 0
