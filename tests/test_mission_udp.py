@@ -427,3 +427,38 @@ def test_a_download_answered_with_the_wrong_items_gives_up() -> None:
             assert time.monotonic() - started < 5.0
     finally:
         daemon.close()
+
+
+def test_plan_ids_travel_as_mavlink2_extensions_old_parsers_still_read(host: Host) -> None:
+    raw = mixed_mission()
+    with client(host.url) as gcs:
+        first = gcs.upload(raw)
+        again = gcs.upload(raw[:3])
+    with host.server.lock:
+        stored_id = host.service.mission.opaque_id
+    assert first.opaque_id is not None
+    assert first.opaque_id != 0
+    assert again.opaque_id == stored_id  # the ACK names the plan now in force
+    assert again.opaque_id != first.opaque_id  # and it changes with the plan
+    # On the wire: a raw MISSION_REQUEST_LIST, then the daemon's MISSION_COUNT, parsed by a
+    # plain pymavlink that knows no opaque_id: the frame still decodes, the id rides behind.
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.settimeout(2.0)
+    mav = mavlink2.MAVLink(None, 255, 190)
+    try:
+        request = mavlink2.MAVLink_mission_request_list_message(1, 191, 0)
+        sock.sendto(request.pack(mav), ("127.0.0.1", host.server.port))
+        for _ in range(20):
+            msgs = mav.parse_buffer(sock.recv(65535)) or []
+            count = next((m for m in msgs if m.get_type() == "MISSION_COUNT"), None)
+            if count is not None:
+                break
+        assert count is not None
+        assert count.count == 3
+        frame = bytes(count.get_msgbuf())
+        payload = frame[10 : 10 + frame[1]]
+        assert len(payload) > count.unpacker.size  # the extension bytes are there
+        tail = payload[count.unpacker.size :].ljust(4, b"\0")
+        assert int.from_bytes(tail[:4], "little") == stored_id
+    finally:
+        sock.close()

@@ -19,6 +19,7 @@ from typing import Any
 
 from offboard.errors import OffboardError
 from offboard.link import UdpEndpoint
+from offboard.mavext import read_extensions
 from offboard.mission.endpoint import raw_from_int_item
 from offboard.mission.items import (
     MISSION_ACCEPTED,
@@ -248,7 +249,7 @@ class MissionClient:
                 if progress is not None:
                     progress(len(items), len(items))
                 return UploadReport(
-                    len(items), self._clock() - t0, resent, getattr(msg, "opaque_id", None)
+                    len(items), self._clock() - t0, resent, read_extensions(msg)["opaque_id"]
                 )
             seq = int(msg.seq)
             if not 0 <= seq < len(items):

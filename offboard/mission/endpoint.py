@@ -12,7 +12,7 @@ thread, with a 1 Hz HEARTBEAT: the standalone ``offboard mission serve`` and the
 it. The daemon embeds the endpoint through :mod:`.gcs` instead.
 
 opaque_id: pymavlink 2.4.50's common dialect predates the ``opaque_id`` / ``mission_id``
-extension fields, so they are set only when the installed dialect has them.
+extension fields; :mod:`offboard.mavext` appends them on the wire (older parsers ignore them).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.link import UdpEndpoint
+from offboard.mavext import with_extensions
 from offboard.mission.items import (
     FRAME_LOCAL_NED,
     FRAME_LOCAL_OFFSET_NED,
@@ -132,20 +133,13 @@ def decode(msg: Any) -> Incoming | None:
     return None
 
 
-def _with_extensions(msg: Any, **fields: int) -> Any:
-    for name, value in fields.items():
-        if name in msg.fieldnames:
-            setattr(msg, name, value)
-    return msg
-
-
 def encode(mav: Any, out: Outgoing) -> Any:
     """The pymavlink message for an outgoing value (``mav``: a pymavlink MAVLink object)."""
     if isinstance(out, CountOut):
         msg = mav.mission_count_encode(
             out.target.system_id, out.target.component_id, out.count, out.mission_type
         )
-        return _with_extensions(msg, opaque_id=out.opaque_id)
+        return with_extensions(msg, opaque_id=out.opaque_id)
     if isinstance(out, RequestOut):
         return mav.mission_request_int_encode(
             out.target.system_id, out.target.component_id, out.seq, out.mission_type
@@ -169,10 +163,10 @@ def encode(mav: Any, out: Outgoing) -> Any:
         msg = mav.mission_ack_encode(
             out.target.system_id, out.target.component_id, out.result, out.mission_type
         )
-        return _with_extensions(msg, opaque_id=out.opaque_id)
+        return with_extensions(msg, opaque_id=out.opaque_id)
     if isinstance(out, CurrentOut):
         msg = mav.mission_current_encode(out.seq, out.total, out.mission_state, out.mission_mode)
-        return _with_extensions(msg, mission_id=out.mission_id)
+        return with_extensions(msg, mission_id=out.mission_id)
     if isinstance(out, ReachedOut):
         return mav.mission_item_reached_encode(out.seq)
     return mav.statustext_encode(out.severity, out.text.encode("ascii", "replace")[:50])
