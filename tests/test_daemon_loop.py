@@ -165,10 +165,9 @@ def test_lockstep_gust_relaxed_qp_takes_over(tmp_path: Path, procs: list[Proc]) 
     assert statuses[-1] == "optimal"
 
 
-def test_realtime_hover_and_jitter(tmp_path: Path, procs: list[Proc]) -> None:
-    emulator, port = start_emulator(lockstep=False)
-    procs.append(emulator)
-    config = write_config(
+def realtime_config(tmp_path: Path) -> Path:
+    """A real-time daemon config with no GCS link and its mission store in ``tmp_path``."""
+    return write_config(
         tmp_path / "offboard.yaml",
         {
             "daemon": {"clock": "realtime"},
@@ -176,6 +175,12 @@ def test_realtime_hover_and_jitter(tmp_path: Path, procs: list[Proc]) -> None:
             "mission": {"storage_path": str(tmp_path / "mission.json")},
         },
     )
+
+
+def test_realtime_hover_and_jitter(tmp_path: Path, procs: list[Proc]) -> None:
+    emulator, port = start_emulator(lockstep=False)
+    procs.append(emulator)
+    config = realtime_config(tmp_path)
     log_dir = tmp_path / "logs"
     daemon = start_daemon(config, port, log_dir, extra=("--duration", "5", "--max-wall", "30"))
     procs.append(daemon)
@@ -204,14 +209,7 @@ def test_realtime_hover_and_jitter(tmp_path: Path, procs: list[Proc]) -> None:
 def test_emulator_killed_mid_flight_and_back(tmp_path: Path, procs: list[Proc]) -> None:
     emulator, port = start_emulator(lockstep=False)
     procs.append(emulator)
-    config = write_config(
-        tmp_path / "offboard.yaml",
-        {
-            "daemon": {"clock": "realtime"},
-            "link": {"gcs_url": "none"},
-            "mission": {"storage_path": str(tmp_path / "mission.json")},
-        },
-    )
+    config = realtime_config(tmp_path)
     daemon = start_daemon(config, port, tmp_path / "logs", extra=("--max-wall", "40"))
     procs.append(daemon)
     daemon.stderr.wait_for(is_transition("command"), timeout_s=20.0)

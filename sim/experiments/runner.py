@@ -10,6 +10,7 @@ of ``backstepping`` and ``motors``) are flown once. Outputs in ``out_dir``:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -273,18 +274,7 @@ def run_experiment(
     files = [metrics_path, report_path, *files]
     wall = clock() - started
     progress(f"wrote {len(files)} files to {out_dir} in {wall:.1f} s")
-    return ExperimentResult(
-        name=name,
-        experiments=names,
-        backend=backend.name,
-        flight_keys=flight_keys,
-        skipped=skipped,
-        records=records,
-        metrics=metrics,
-        claims=tuple(claims.values()),
-        files=tuple(files),
-        wall_time_s=wall,
-    )
+    return dataclasses.replace(result, files=tuple(files), wall_time_s=wall)
 
 
 __all__ = [
