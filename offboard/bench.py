@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from offboard.config import Config, load_config
+from offboard.control.base import ControlResult
 from offboard.control.mpc import MPC
 from offboard.control.qp import QPSolution, QPSolver, make_solver
 from offboard.model import FloatArray, VehicleParams, hover_trim
@@ -82,42 +83,68 @@ def _flight_inputs(config: Config, ticks: int) -> list[tuple[FloatArray, FloatAr
     return out
 
 
-def bench_case(config: Config, backends: list[str], ticks: int) -> dict[str, Any]:
-    """Step and bare-solve timings of one (N, M) for every backend."""
+def bench_case(config: Config, backends: list[str], ticks: int, passes: int = 1) -> dict[str, Any]:
+    """Step and bare-solve timings of one (N, M) for every backend.
+
+    A first, untimed pass records the QPs the MPC poses along the flight. Then ``passes``
+    rounds each replay the flight through a fresh MPC (timing every step) and the recorded
+    QPs through a fresh bare solver (timing every solve), alternating, so that both see the
+    same machine conditions and the percentiles rest on ``passes`` x ticks samples.
+    """
     inputs = _flight_inputs(config, ticks)
     params = VehicleParams.from_config(config.vehicle)
+    _, u0 = hover_trim(params, 10.0)
+    tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
     results: dict[str, Any] = {}
     reference_commands: list[FloatArray] | None = None  # the first backend's, for accuracy
-    for backend in backends:
-        tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
-        recorder = RecordingSolver(make_solver(backend, tol, iters))
-        mpc = MPC(config, solver=recorder, relaxed_solver=make_solver(backend, tol, iters))
-        _, u0 = hover_trim(params, 10.0)
-        step_times: list[float] = []
-        statuses: dict[str, int] = {}
-        commands: list[FloatArray] = []
+
+    def fly(mpc: MPC, keep: list[ControlResult] | None, step_times: list[float]) -> None:
+        """Fly the recorded inputs; results are kept only when asked (not in timed passes,
+        where a growing list would bring the cyclic garbage collector into the steps)."""
         for i, (state, ref) in enumerate(inputs):
-            if i == 0 or i == ticks // 2:
+            if i in (0, ticks // 2):
                 mpc.reset(state, u0)
             start = time.perf_counter()
             result = mpc.step(state, ref)
             step_times.append(time.perf_counter() - start)
+            if keep is not None:
+                keep.append(result)
+
+    for backend in backends:
+        recorder = RecordingSolver(make_solver(backend, tol, iters))
+        recorded: list[ControlResult] = []
+        fly(
+            MPC(config, solver=recorder, relaxed_solver=make_solver(backend, tol, iters)),
+            recorded,
+            [],
+        )
+        commands = [result.u for result in recorded]
+        statuses: dict[str, int] = {}
+        for result in recorded:
             statuses[result.status.value] = statuses.get(result.status.value, 0) + 1
-            commands.append(result.u)
         if reference_commands is None:
             reference_commands = commands
-        bare = make_solver(backend, tol, iters)
-        bare.setup(mpc.hessian, mpc.constraint_matrix)
+        step_times: list[float] = []
         solve_times: list[float] = []
-        for f, lower, upper in recorder.problems:
-            start = time.perf_counter()
-            bare._solve(f, lower, upper)
-            solve_times.append(time.perf_counter() - start)
+        for _ in range(passes):
+            mpc = MPC(
+                config,
+                solver=make_solver(backend, tol, iters),
+                relaxed_solver=make_solver(backend, tol, iters),
+            )
+            fly(mpc, None, step_times)
+            bare = make_solver(backend, tol, iters)
+            bare.setup(mpc.hessian, mpc.constraint_matrix)
+            for f, lower, upper in recorder.problems:
+                start = time.perf_counter()
+                bare._solve(f, lower, upper)
+                solve_times.append(time.perf_counter() - start)
         results[backend] = {
             "step": _percentiles_us(step_times),
             "bare_solve": _percentiles_us(solve_times),
             "statuses": statuses,
-            "ticks": len(step_times),
+            "ticks": len(inputs),
+            "samples": len(step_times),
             "max_command_difference_vs_first_rad_s": round(
                 float(np.max(np.abs(np.asarray(commands) - np.asarray(reference_commands)))), 6
             ),
@@ -150,7 +177,7 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
         print(f"bench N={n} M={m}: {', '.join(chosen)}", file=sys.stderr)
         ticks = args.ticks if (n, m) == (70, 5) else max(100, args.ticks // 2)
         with _quiet_solvers():
-            figures = bench_case(config, chosen, ticks)
+            figures = bench_case(config, chosen, ticks, args.passes if (n, m) == (70, 5) else 1)
         report["cases"].append({"N": n, "M": m, "ticks": ticks, "backends": figures})
     main = next(c for c in report["cases"] if (c["N"], c["M"]) == (70, 5))["backends"]
     fastest = min(main, key=lambda b: main[b]["bare_solve"]["p99_us"])
@@ -199,6 +226,12 @@ def register(subparsers: Any) -> None:
     mpc = kinds.add_parser("mpc", help="MPC step and bare QP solve times over (N, M) and backends")
     mpc.add_argument("--config", default=None, help="YAML config (default: built-in paper tuning)")
     mpc.add_argument("--ticks", type=int, default=400, help="ticks replayed at N=70, M=5")
+    mpc.add_argument(
+        "--passes",
+        type=int,
+        default=5,
+        help="timed replays of the flight at N=70, M=5 (samples = passes x ticks)",
+    )
     mpc.add_argument(
         "--backends", default="", help="comma list (default: daqp + every qpsolvers one)"
     )

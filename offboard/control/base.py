@@ -32,6 +32,20 @@ class ControlInputError(OffboardError):
     """The state or preview handed to a controller has the wrong shape or is not finite."""
 
 
+class Prediction(Protocol):
+    """What a predictive controller expects behind a command, worked out when first asked."""
+
+    @property
+    def outputs(self) -> FloatArray:
+        """N x 6 predicted outputs y(k+1..k+N) = [x, y, z, phi, theta, psi] (m, rad)."""
+        ...
+
+    @property
+    def inputs_rad_s(self) -> FloatArray | None:
+        """M x 4 planned rotor speeds u(k..k+M-1), rad/s; None where no plan was solved."""
+        ...
+
+
 @dataclass(frozen=True)
 class ControlResult:
     """The outcome of one controller tick.
@@ -42,9 +56,8 @@ class ControlResult:
         solve_time_s: wall time spent in QP solves this tick, s (0 for direct laws).
         iterations: QP iterations this tick (nominal plus relaxed).
         slack: output-constraint slack of a relaxed solve (rad or m), else 0.
-        predicted_outputs: N x 6 predicted y(k+1..k+N) behind ``u`` (None if not predicted).
-        planned_inputs: M x 4 planned rotor speeds u(k..k+M-1), rad/s (None if no plan).
         reason: why the tick left the optimal rung (empty otherwise).
+        prediction: the plan and predicted outputs behind ``u`` (None for direct laws).
     """
 
     u: FloatArray
@@ -52,9 +65,18 @@ class ControlResult:
     solve_time_s: float = 0.0
     iterations: int = 0
     slack: float = 0.0
-    predicted_outputs: FloatArray | None = None
-    planned_inputs: FloatArray | None = None
     reason: str = ""
+    prediction: Prediction | None = None
+
+    @property
+    def predicted_outputs(self) -> FloatArray | None:
+        """N x 6 predicted y(k+1..k+N) behind ``u`` (None if not predicted)."""
+        return None if self.prediction is None else self.prediction.outputs
+
+    @property
+    def planned_inputs(self) -> FloatArray | None:
+        """M x 4 planned rotor speeds u(k..k+M-1), rad/s (None if no plan)."""
+        return None if self.prediction is None else self.prediction.inputs_rad_s
 
 
 class Controller(Protocol):

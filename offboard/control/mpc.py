@@ -23,7 +23,6 @@ rejected solution or a deadline overrun replays the next move of the last plan
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -31,14 +30,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from offboard.config import Config
+from offboard.control import _tick
 from offboard.control.base import ControlInputError, ControlResult, ControlStatus
 from offboard.control.checks import checked_state
 from offboard.control.lqr import HoverLQR
 from offboard.control.qp import QPSolver, make_solver
 from offboard.errors import InfeasibleError, SolverError
-from offboard.frames import wrap_pi
 from offboard.model import (
     N_OUTPUTS,
+    OUTPUT_STATE_INDEX,
     PSI,
     FloatArray,
     LinearModel,
@@ -48,6 +48,13 @@ from offboard.model import (
 )
 
 YAW_OUTPUT = 5
+
+_INPUT_ERRORS = {
+    _tick.BAD_STATE: "state must be a finite 12-vector",
+    _tick.NOT_FINITE_STATE: "state must be a finite 12-vector",
+    _tick.BAD_PREVIEW: "preview must be a finite {horizon} x 6 array",
+    _tick.NOT_FINITE_PREVIEW: "preview must be a finite {horizon} x 6 array",
+}
 
 
 MPCStatus = ControlStatus
@@ -105,6 +112,67 @@ class CondensedPrediction:
         return self.g @ du + self.s_dx @ dx + self.gamma @ y
 
 
+class MPCPrediction:
+    """The moves behind one tick's command and what they predict, worked out when asked.
+
+    A tick keeps only its increments and its free response; the M x 4 plan and the N x 6
+    predicted outputs cost more than the rest of the tick and are rarely read, so they are
+    computed on first access and then kept. Treat instances as immutable (slots, no
+    setters; the arrays are never written after construction).
+
+    Args:
+        increments_rad_s: stacked input increments dU (M x 4 flattened), rad/s.
+        u_prev_rad_s: the command applied before this tick, u(k-1), rad/s.
+        free: [Delta x(k), y(k)] of this tick, the free-response input of the prediction.
+        solved: whether ``increments_rad_s`` is a solved plan (optimal, relaxed) or only the
+            applied command followed by no moves (shifted, fallback).
+        condensed: the prediction matrices.
+    """
+
+    __slots__ = (
+        "_inputs",
+        "_outputs",
+        "condensed",
+        "free",
+        "increments_rad_s",
+        "solved",
+        "u_prev_rad_s",
+    )
+
+    def __init__(
+        self,
+        increments_rad_s: FloatArray,
+        u_prev_rad_s: FloatArray,
+        free: FloatArray,
+        solved: bool,
+        condensed: CondensedPrediction,
+    ):
+        self.increments_rad_s = increments_rad_s
+        self.u_prev_rad_s = u_prev_rad_s
+        self.free = free
+        self.solved = solved
+        self.condensed = condensed
+        self._outputs: FloatArray | None = None
+        self._inputs: FloatArray | None = None
+
+    @property
+    def outputs(self) -> FloatArray:
+        """N x 6 predicted outputs y(k+1..k+N) (m, rad)."""
+        if self._outputs is None:
+            n = self.condensed.s_dx.shape[1]
+            y_hat = self.condensed.predict(self.increments_rad_s, self.free[:n], self.free[n:])
+            self._outputs = y_hat.reshape(-1, N_OUTPUTS)
+        return self._outputs
+
+    @property
+    def inputs_rad_s(self) -> FloatArray | None:
+        """M x 4 planned rotor speeds u(k..k+M-1), rad/s; None when not ``solved``."""
+        if self.solved and self._inputs is None:
+            moves = self.increments_rad_s.reshape(-1, self.u_prev_rad_s.size)
+            self._inputs = self.u_prev_rad_s + np.cumsum(moves, axis=0)
+        return self._inputs
+
+
 class MPC:
     """The paper's MPC, matrices built once.
 
@@ -154,12 +222,14 @@ class MPC:
         n_x, n_y = self.model.a.shape[0], N_OUTPUTS
         self._n_free = n_x + n_y
         # v = [u(k-1), Delta x, y, R]: every per-tick quantity is a product with a slice of v.
+        # The compiled tick (_tick.Tick) holds v, x(k-1), f and the bounds: they are only
+        # ever written in place.
         self._v = np.zeros(n_in + n_x + n_y + self.horizon * n_y)
-        # y = C xi picks every other state: OUTPUT_STATE_INDEX = (0, 2, 4, 6, 8, 10).
-        self._output_slice = slice(0, n_x, 2)
-        # Y_hat = [G, S_dx, Gamma] [dU; Delta x; y].
-        self._predict_all = np.hstack([g, self.prediction.s_dx, self.prediction.gamma])
-        self._stacked = np.zeros(self._predict_all.shape[1])
+        self._u_prev = self._v[:n_in]
+        self._free = self._v[n_in : n_in + self._n_free]  # [Delta x, y]
+        self._ref = self._v[n_in + self._n_free :].reshape(self.horizon, n_y)
+        self._x_prev = np.zeros(n_x)
+        self._f = np.zeros(nu)
 
         # Constrained output rows of G and of the free response.
         rows = [
@@ -183,8 +253,24 @@ class MPC:
         self._bound_map[nu:, n_in:] = self._free_c
         self._lower0 = np.concatenate([np.tile(self.u_min, self.control_horizon), self._y_min_c])
         self._upper0 = np.concatenate([np.tile(self.u_max, self.control_horizon), self._y_max_c])
-        self._lower = np.empty(nu + n_out_rows)
-        self._upper = np.empty(nu + n_out_rows)
+        self._lower = np.zeros(nu + n_out_rows)
+        self._upper = np.zeros(nu + n_out_rows)
+        self._tick = _tick.Tick(
+            k=self._k_all,
+            bound_map=self._bound_map,
+            lower0=self._lower0,
+            upper0=self._upper0,
+            output_state=OUTPUT_STATE_INDEX,
+            yaw_state=PSI,
+            yaw_output=YAW_OUTPUT,
+            u_min=self.u_min,
+            u_max=self.u_max,
+            v=self._v,
+            x_prev=self._x_prev,
+            f=self._f,
+            lower=self._lower,
+            upper=self._upper,
+        )
 
         tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
         self._solver = solver or make_solver(config.solver.backend, tol, iters)
@@ -208,10 +294,9 @@ class MPC:
             self._slack_linear = mpc.slack_linear_weight
             self._inf_rows = np.full(n_out_rows, np.inf)
         self.lqr = HoverLQR(self.model, self.u_min, self.u_max)
-        self._x_prev = self.model.xi_bar.copy()
-        self._u_prev = self.model.u_bar.copy()
-        self._plan = np.tile(self._u_prev, (self.control_horizon, 1))
-        self._plan_valid = False
+        self._x_prev[:] = self.model.xi_bar
+        self._u_prev[:] = self.model.u_bar
+        self._last_plan: MPCPrediction | None = None
         self._ticks_since_plan = 0
 
     @property
@@ -229,23 +314,10 @@ class MPC:
         u_prev = np.clip(np.asarray(u_prev, dtype=float), self.u_min, self.u_max)
         m = self.model
         deviation = state - m.xi_bar - m.b @ (u_prev - m.u_bar)
-        self._x_prev = m.xi_bar + np.linalg.solve(m.a, deviation)
-        self._u_prev = u_prev
-        self._plan = np.tile(u_prev, (self.control_horizon, 1))
-        self._plan_valid = False
+        self._x_prev[:] = m.xi_bar + np.linalg.solve(m.a, deviation)
+        self._u_prev[:] = u_prev
+        self._last_plan = None
         self._ticks_since_plan = 0
-
-    def _checked_preview(self, preview: FloatArray, psi_rad: float) -> FloatArray:
-        """The preview, with yaw shifted by whole turns to be tracked the short way round."""
-        r = np.asarray(preview, dtype=float)
-        if r.shape != (self.horizon, N_OUTPUTS) or not math.isfinite(r.sum()):
-            raise ControlInputError(f"preview must be a finite {self.horizon} x {N_OUTPUTS} array")
-        offset = psi_rad - float(r[0, YAW_OUTPUT])
-        turns = offset - wrap_pi(offset)
-        if turns != 0.0:
-            r = r.copy()
-            r[:, YAW_OUTPUT] += turns
-        return r
 
     def step(self, state: FloatArray, preview: FloatArray) -> MPCResult:
         """One receding-horizon tick.
@@ -260,20 +332,13 @@ class MPC:
         Raises:
             ControlInputError: ``state`` or ``preview`` is malformed or not finite.
         """
-        xi = checked_state(state)
-        r = self._checked_preview(preview, float(xi[PSI]))
-        v, n_in, n_free = self._v, self.n_inputs, self._n_free
-        v[:n_in] = self._u_prev
-        np.subtract(xi, self._x_prev, out=v[n_in : n_in + n_free - N_OUTPUTS])
-        # psi comes wrapped to +-pi: a heading crossing 180 deg is a small increment, not 2 pi.
-        v[n_in + PSI] = wrap_pi(float(v[n_in + PSI]))
-        v[n_in + n_free - N_OUTPUTS : n_in + n_free] = xi[self._output_slice]  # y = C xi
-        v[n_in + n_free :] = r.ravel()
-        free = v[n_in : n_in + n_free]  # [Delta x, y]
-        f = self._k_all @ v[n_in:]
-        shift = self._bound_map @ v[: n_in + n_free]
-        lower = np.subtract(self._lower0, shift, out=self._lower)
-        upper = np.subtract(self._upper0, shift, out=self._upper)
+        xi = np.ascontiguousarray(state, dtype=float)
+        code = self._tick.prepare(xi, np.ascontiguousarray(preview, dtype=float))
+        if code != _tick.PREPARE_OK:
+            raise ControlInputError(_INPUT_ERRORS[code].format(horizon=self.horizon))
+        f, lower, upper = self._f, self._lower, self._upper
+        u_prev = self._u_prev.copy()
+        free = self._free.copy()
 
         status = MPCStatus.OPTIMAL
         reason = ""
@@ -296,46 +361,43 @@ class MPC:
             reason = f"deadline overrun: solve took {solve_time_s * 1e3:.2f} ms"
             du = None
 
+        plan = self._last_plan
         if du is not None:
-            moves = du.reshape(self.control_horizon, self.n_inputs)
-            self._plan = self._u_prev + np.cumsum(moves, axis=0)
-            self._plan_valid = True
+            prediction = MPCPrediction(du, u_prev, free, True, self.prediction)
+            self._last_plan = prediction
             self._ticks_since_plan = 0
-            u = np.minimum(np.maximum(self._plan[0], self.u_min), self.u_max)
-        elif self._plan_valid and self._ticks_since_plan < self._max_shifted:
-            self._ticks_since_plan += 1
-            status = MPCStatus.SHIFTED
-            u = np.clip(
-                self._plan[min(self._ticks_since_plan, self.control_horizon - 1)],
-                self.u_min,
-                self.u_max,
-            )
+            self._tick.commit(du)  # u(k) = clip(u(k-1) + du[:4]) over v[:4]
+            u = self._u_prev.copy()
         else:
-            self._plan_valid = False
-            status = MPCStatus.FALLBACK
-            target = r[0, [0, 1, 2, YAW_OUTPUT]]
-            u = self.lqr.command(xi, target)
-        if du is None:
-            du = np.zeros(self.control_horizon * self.n_inputs)
-            du[: self.n_inputs] = u - self._u_prev
-        stacked = self._stacked
-        stacked[: self._nu] = du
-        stacked[self._nu :] = free
-        predicted = (self._predict_all @ stacked).reshape(self.horizon, N_OUTPUTS)
-        self._x_prev = xi
-        self._u_prev = u
+            if plan is not None and self._ticks_since_plan < self._max_shifted:
+                self._ticks_since_plan += 1
+                status = MPCStatus.SHIFTED
+                u = np.clip(self._shifted_move(plan), self.u_min, self.u_max)
+            else:
+                self._last_plan = None
+                status = MPCStatus.FALLBACK
+                u = self.lqr.command(xi, self._ref[0, [0, 1, 2, YAW_OUTPUT]])
+            applied = np.zeros(self.control_horizon * self.n_inputs)
+            applied[: self.n_inputs] = u - u_prev
+            prediction = MPCPrediction(applied, u_prev, free, False, self.prediction)
+            self._u_prev[:] = u
         return MPCResult(
             u=u,
             status=status,
             solve_time_s=solve_time_s,
             iterations=iterations,
             slack=slack,
-            predicted_outputs=predicted,
-            planned_inputs=self._plan  # a new array per solve, never mutated
-            if status in (MPCStatus.OPTIMAL, MPCStatus.RELAXED)
-            else None,
             reason=reason,
+            prediction=prediction,
         )
+
+    def _shifted_move(self, plan: MPCPrediction) -> FloatArray:
+        """The move of the last solved ``plan`` that falls on this tick (held after M)."""
+        inputs = plan.inputs_rad_s
+        if inputs is None:  # never: only solved plans are kept
+            raise SolverError("no_plan", "the kept plan was not a solved one")
+        move: FloatArray = inputs[min(self._ticks_since_plan, self.control_horizon - 1)]
+        return move
 
     def _solve_relaxed(
         self, f: FloatArray, hard_lower: FloatArray, hard_upper: FloatArray

@@ -16,19 +16,19 @@ import abc
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from offboard.control._tick import Residual
 from offboard.errors import ConfigError, InfeasibleError, SolverError
 from offboard.model import FloatArray
 
 DAQP_INFEASIBLE = -1
 
 
-@dataclass(frozen=True)
-class QPSolution:
-    """A checked solution.
+class QPSolution(NamedTuple):
+    """A checked solution (an immutable record; a tuple because it is made every tick).
 
     Attributes:
         x: the primal solution.
@@ -56,22 +56,24 @@ class QPData:
 
 def check_solution(
     x: FloatArray,
-    a: FloatArray,
+    residual: Residual,
     lower: FloatArray,
     upper: FloatArray,
     tolerance: float,
 ) -> float:
     """Check a backend's answer; return its primal residual or raise :class:`SolverError`.
 
-    Checks that ``x`` is a finite vector of the right size and that its primal residual
-    (the largest amount by which ``A x`` leaves [lower, upper]) is at most ``tolerance``,
-    in the rows' own units (rad/s for motor rows, rad or m for output rows).
+    Checks that ``x`` is a finite float vector of the right size and that its primal
+    residual (the largest amount by which ``A x`` leaves [lower, upper], computed by
+    ``residual`` for the problem's A) is at most ``tolerance``, in the rows' own units
+    (rad/s for motor rows, rad or m for output rows).
     """
-    if x.shape != (a.shape[1],) or not math.isfinite(float(x @ x)):
-        raise SolverError("not_finite", "solution is not a finite vector of the right size")
-    ax = a @ x
-    violation = max(0.0, float(np.maximum(lower - ax, ax - upper).max()))
-    if violation > tolerance:
+    if x.shape != (residual.columns,) or x.dtype != np.float64:
+        raise SolverError("not_finite", "solution is not a float vector of the right size")
+    violation = residual.max_violation(x, lower, upper)
+    if violation == math.inf:
+        raise SolverError("not_finite", "solution is not finite")
+    if not violation <= tolerance:
         raise SolverError("residual", f"primal residual {violation:.3g} exceeds tolerance")
     return violation
 
@@ -91,11 +93,13 @@ class QPSolver(abc.ABC):
         self.iteration_limit = iteration_limit
         self._h = np.zeros((0, 0))
         self._a = np.zeros((0, 0))
+        self._residual = Residual(self._a)
 
     def setup(self, h: FloatArray, a: FloatArray) -> None:
         """Fix the Hessian (n x n, positive definite) and the constraint matrix (m x n)."""
         self._h = np.ascontiguousarray(h, dtype=float)
         self._a = np.ascontiguousarray(a, dtype=float)
+        self._residual = Residual(self._a)
         self._setup()
 
     def _setup(self) -> None:  # noqa: B027 - optional hook
@@ -114,7 +118,7 @@ class QPSolver(abc.ABC):
                 raise InfeasibleError(f"{self.name}: constraints are infeasible")
             if x is None:
                 raise SolverError("failed", f"{self.name}: no solution")
-            violation = check_solution(x, self._a, lower, upper, self.tolerance * 10.0)
+            violation = check_solution(x, self._residual, lower, upper, self.tolerance * 10.0)
         except SolverError as err:
             err.problem = QPData(self._h, f.copy(), self._a, lower.copy(), upper.copy())
             raise
@@ -158,7 +162,7 @@ class DaqpSolver(QPSolver):
         if flag < 0:
             self._model.update(sense=np.zeros(self._a.shape[0], dtype=np.int32))
             return None, iterations, solve_time_s, False
-        return np.asarray(x, dtype=float), iterations, solve_time_s, False
+        return np.ascontiguousarray(x, dtype=float), iterations, solve_time_s, False
 
 
 class QpsolversSolver(QPSolver):
@@ -217,7 +221,7 @@ class QpsolversSolver(QPSolver):
         elapsed = time.perf_counter() - start
         if not solution.found or solution.x is None:
             return None, 0, elapsed, True
-        return np.asarray(solution.x, dtype=float), 0, elapsed, False
+        return np.ascontiguousarray(solution.x, dtype=float), 0, elapsed, False
 
 
 def make_solver(backend: str, tolerance: float = 1e-6, iteration_limit: int = 1000) -> QPSolver:
