@@ -86,10 +86,12 @@ def _flight_inputs(config: Config, ticks: int) -> list[tuple[FloatArray, FloatAr
 def bench_case(config: Config, backends: list[str], ticks: int, passes: int = 1) -> dict[str, Any]:
     """Step and bare-solve timings of one (N, M) for every backend.
 
-    A first, untimed pass records the QPs the MPC poses along the flight. Then ``passes``
-    rounds each replay the flight through a fresh MPC (timing every step) and the recorded
-    QPs through a fresh bare solver (timing every solve), alternating, so that both see the
-    same machine conditions and the percentiles rest on ``passes`` x ticks samples.
+    A first, untimed flight records the QP the MPC poses at every tick. Then ``passes``
+    timed replays each fly the same inputs through a fresh MPC and, right after each step,
+    solve that tick's recorded QP on a fresh bare solver: the step and the bare solve of the
+    same problem are timed back to back, under the same machine conditions, and the
+    percentiles rest on ``passes`` x ticks samples. Timed replays keep no results (a growing
+    list would bring the cyclic garbage collector into the steps).
     """
     inputs = _flight_inputs(config, ticks)
     params = VehicleParams.from_config(config.vehicle)
@@ -97,27 +99,16 @@ def bench_case(config: Config, backends: list[str], ticks: int, passes: int = 1)
     tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
     results: dict[str, Any] = {}
     reference_commands: list[FloatArray] | None = None  # the first backend's, for accuracy
-
-    def fly(mpc: MPC, keep: list[ControlResult] | None, step_times: list[float]) -> None:
-        """Fly the recorded inputs; results are kept only when asked (not in timed passes,
-        where a growing list would bring the cyclic garbage collector into the steps)."""
-        for i, (state, ref) in enumerate(inputs):
-            if i in (0, ticks // 2):
-                mpc.reset(state, u0)
-            start = time.perf_counter()
-            result = mpc.step(state, ref)
-            step_times.append(time.perf_counter() - start)
-            if keep is not None:
-                keep.append(result)
+    resets = (0, ticks // 2)  # the x step, then the helix
 
     for backend in backends:
         recorder = RecordingSolver(make_solver(backend, tol, iters))
+        mpc = MPC(config, solver=recorder, relaxed_solver=make_solver(backend, tol, iters))
         recorded: list[ControlResult] = []
-        fly(
-            MPC(config, solver=recorder, relaxed_solver=make_solver(backend, tol, iters)),
-            recorded,
-            [],
-        )
+        for i, (state, ref) in enumerate(inputs):
+            if i in resets:
+                mpc.reset(state, u0)
+            recorded.append(mpc.step(state, ref))
         commands = [result.u for result in recorded]
         statuses: dict[str, int] = {}
         for result in recorded:
@@ -132,13 +123,20 @@ def bench_case(config: Config, backends: list[str], ticks: int, passes: int = 1)
                 solver=make_solver(backend, tol, iters),
                 relaxed_solver=make_solver(backend, tol, iters),
             )
-            fly(mpc, None, step_times)
             bare = make_solver(backend, tol, iters)
             bare.setup(mpc.hessian, mpc.constraint_matrix)
-            for f, lower, upper in recorder.problems:
+            for i, ((state, ref), (f, lower, upper)) in enumerate(
+                zip(inputs, recorder.problems, strict=True)
+            ):
+                if i in resets:
+                    mpc.reset(state, u0)
                 start = time.perf_counter()
+                mpc.step(state, ref)
+                middle = time.perf_counter()
                 bare._solve(f, lower, upper)
-                solve_times.append(time.perf_counter() - start)
+                end = time.perf_counter()
+                step_times.append(middle - start)
+                solve_times.append(end - middle)
         results[backend] = {
             "step": _percentiles_us(step_times),
             "bare_solve": _percentiles_us(solve_times),

@@ -19,6 +19,7 @@ import dataclasses
 import itertools
 import json
 import math
+import os
 import select
 import subprocess
 import sys
@@ -33,6 +34,7 @@ import yaml
 
 from offboard.config import Config
 from offboard.errors import OffboardError
+from offboard.threads import single_threaded_environment
 
 
 class SitlError(OffboardError):
@@ -215,7 +217,10 @@ def sitl_processes(
         (workdir / "emulator.err").open("w", encoding="utf-8") as emu_err,
         (workdir / "daemon.err").open("w", encoding="utf-8") as d_err,
     ):
-        emulator = subprocess.Popen(emu_argv, stdout=subprocess.PIPE, stderr=emu_err, text=True)
+        env = single_threaded_environment(os.environ)
+        emulator = subprocess.Popen(
+            emu_argv, stdout=subprocess.PIPE, stderr=emu_err, text=True, env=env
+        )
         daemon: subprocess.Popen[str] | None = None
         try:
             line = _read_line(emulator, start_timeout_s)
@@ -239,7 +244,9 @@ def sitl_processes(
                 str(max_wall_s),
                 *daemon_args,
             ]
-            daemon = subprocess.Popen(daemon_argv, stdout=daemon_out, stderr=d_err, text=True)
+            daemon = subprocess.Popen(
+                daemon_argv, stdout=daemon_out, stderr=d_err, text=True, env=env
+            )
             yield SitlProcesses(port, emulator, daemon, workdir)
         finally:
             for proc in (daemon, emulator):

@@ -98,23 +98,6 @@ static void *alloc_doubles(Py_ssize_t count)
     return out;
 }
 
-/* Transposed copy (cols x rows, row-major) of a rows x cols row-major matrix. */
-static double *transposed_copy(const Py_buffer *m)
-{
-    Py_ssize_t rows = m->shape[0], cols = m->shape[1];
-    double *out = alloc_doubles(rows * cols);
-    if (out == NULL) {
-        return NULL;
-    }
-    const double *src = m->buf;
-    for (Py_ssize_t i = 0; i < rows; i++) {
-        for (Py_ssize_t j = 0; j < cols; j++) {
-            out[j * rows + i] = src[i * cols + j];
-        }
-    }
-    return out;
-}
-
 /*
  * Matrix-vector products go to the BLAS that SciPy ships (OpenBLAS, with kernels chosen for
  * the CPU at load time), through the function pointers scipy.linalg.cython_blas publishes
@@ -171,6 +154,71 @@ static void matvec_t(const double *a_t, Py_ssize_t rows, Py_ssize_t cols, const 
     blas_dgemv(&trans, &m, &n, &one, (double *)a_t, &lda, (double *)x, &inc, &zero, y, &inc);
 }
 
+/*
+ * A fixed matrix A times a vector, with A's all-zero columns dropped once at construction
+ * (the MPC's maps have many: outputs with zero weight, states a bound does not depend on).
+ * Exact for finite x: a dropped column adds 0 * x_j = 0.
+ */
+typedef struct {
+    double *a_t;       /* kept columns of A, transposed: n_kept x rows */
+    Py_ssize_t *kept;  /* A's column of each kept column */
+    double *gathered;  /* x at the kept columns, scratch */
+    Py_ssize_t rows, cols, n_kept;
+} Product;
+
+static void product_free(Product *prod)
+{
+    PyMem_Free(prod->a_t);
+    PyMem_Free(prod->kept);
+    PyMem_Free(prod->gathered);
+    prod->a_t = prod->gathered = NULL;
+    prod->kept = NULL;
+}
+
+/* Build from a rows x cols row-major buffer; -1 with MemoryError set on failure. */
+static int product_init(Product *prod, const Py_buffer *m)
+{
+    const Py_ssize_t rows = m->shape[0], cols = m->shape[1];
+    const double *src = m->buf;
+    product_free(prod);
+    prod->rows = rows;
+    prod->cols = cols;
+    prod->kept = PyMem_Malloc(sizeof(Py_ssize_t) * (size_t)(cols > 0 ? cols : 1));
+    prod->a_t = alloc_doubles(rows * cols);
+    prod->gathered = alloc_doubles(cols);
+    if (prod->kept == NULL || prod->a_t == NULL || prod->gathered == NULL) {
+        product_free(prod);
+        if (!PyErr_Occurred()) {
+            PyErr_NoMemory();
+        }
+        return -1;
+    }
+    Py_ssize_t n_kept = 0;
+    for (Py_ssize_t j = 0; j < cols; j++) {
+        int nonzero = 0;
+        for (Py_ssize_t i = 0; i < rows && !nonzero; i++) {
+            nonzero = src[i * cols + j] != 0.0;
+        }
+        if (nonzero) {
+            for (Py_ssize_t i = 0; i < rows; i++) {
+                prod->a_t[n_kept * rows + i] = src[i * cols + j];
+            }
+            prod->kept[n_kept++] = j;
+        }
+    }
+    prod->n_kept = n_kept;
+    return 0;
+}
+
+/* y = A x (y has `rows` elements, x has `cols`). */
+static void product_apply(const Product *prod, const double *x, double *y)
+{
+    for (Py_ssize_t j = 0; j < prod->n_kept; j++) {
+        prod->gathered[j] = x[prod->kept[j]];
+    }
+    matvec_t(prod->a_t, prod->rows, prod->n_kept, prod->gathered, y);
+}
+
 /* 1 when every element is finite: no element has the all-ones exponent of inf and NaN. */
 static int all_finite(const double *x, Py_ssize_t count)
 {
@@ -188,8 +236,8 @@ static int all_finite(const double *x, Py_ssize_t count)
 
 typedef struct {
     PyObject_HEAD
-    double *k_t;              /* (n + q + N q) x nu: K transposed */
-    double *bound_map_t;      /* (p + n + q) x nb: L transposed */
+    Product k;                /* nu x (n + q + N q) */
+    Product bound_map;        /* nb x (p + n + q) */
     double *lower0;           /* nb */
     double *upper0;           /* nb */
     double *shift;            /* nb, scratch */
@@ -209,15 +257,15 @@ static void Tick_release(Tick *self)
     PyBuffer_Release(&self->f);
     PyBuffer_Release(&self->lower);
     PyBuffer_Release(&self->upper);
-    PyMem_Free(self->k_t);
-    PyMem_Free(self->bound_map_t);
+    product_free(&self->k);
+    product_free(&self->bound_map);
     PyMem_Free(self->lower0);
     PyMem_Free(self->upper0);
     PyMem_Free(self->shift);
     PyMem_Free(self->u_min);
     PyMem_Free(self->u_max);
     PyMem_Free(self->output_state);
-    self->k_t = self->bound_map_t = self->lower0 = self->upper0 = self->shift = NULL;
+    self->lower0 = self->upper0 = self->shift = NULL;
     self->u_min = self->u_max = NULL;
     self->output_state = NULL;
     self->ready = 0;
@@ -310,15 +358,15 @@ static int Tick_init(Tick *self, PyObject *args, PyObject *kwds)
         get_f64(u_obj, &self->upper, 1, 1, nb, ANY, "upper") < 0) {
         goto done;
     }
-    self->k_t = transposed_copy(&k);
-    self->bound_map_t = transposed_copy(&map);
+    if (product_init(&self->k, &k) < 0 || product_init(&self->bound_map, &map) < 0) {
+        goto done;
+    }
     self->lower0 = alloc_doubles(nb);
     self->upper0 = alloc_doubles(nb);
     self->shift = alloc_doubles(nb);
     self->u_min = alloc_doubles(p);
     self->u_max = alloc_doubles(p);
-    if (!self->k_t || !self->bound_map_t || !self->lower0 || !self->upper0 || !self->shift ||
-        !self->u_min || !self->u_max) {
+    if (!self->lower0 || !self->upper0 || !self->shift || !self->u_min || !self->u_max) {
         goto done;
     }
     memcpy(self->u_min, umin.buf, sizeof(double) * (size_t)p);
@@ -415,9 +463,9 @@ static PyObject *Tick_prepare(Tick *self, PyObject *const *args, Py_ssize_t narg
     PyBuffer_Release(&rs);
     PyBuffer_Release(&xs);
 
-    matvec_t(self->k_t, self->nu, n + q + nr, dx, self->f.buf);
+    product_apply(&self->k, dx, self->f.buf);
     double *lower = self->lower.buf, *upper = self->upper.buf, *shift = self->shift;
-    matvec_t(self->bound_map_t, self->nb, p + n + q, v, shift);
+    product_apply(&self->bound_map, v, shift);
     for (Py_ssize_t i = 0; i < self->nb; i++) {
         lower[i] = self->lower0[i] - shift[i];
         upper[i] = self->upper0[i] - shift[i];
@@ -481,14 +529,14 @@ static PyTypeObject TickType = {
 
 typedef struct {
     PyObject_HEAD
-    double *a_t;  /* n x m: A transposed */
-    double *ax;   /* m, scratch */
-    Py_ssize_t m, n;
+    Product a;   /* m x n */
+    double *ax;  /* m, scratch */
+    int ready;
 } Residual;
 
 static void Residual_dealloc(Residual *self)
 {
-    PyMem_Free(self->a_t);
+    product_free(&self->a);
     PyMem_Free(self->ax);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
@@ -504,14 +552,13 @@ static int Residual_init(Residual *self, PyObject *args, PyObject *kwds)
     if (get_f64(a_obj, &a, 0, 2, ANY, ANY, "a") < 0) {
         return -1;
     }
-    PyMem_Free(self->a_t);
+    self->ready = 0;
     PyMem_Free(self->ax);
-    self->m = a.shape[0];
-    self->n = a.shape[1];
-    self->a_t = transposed_copy(&a);
-    self->ax = alloc_doubles(self->m);
+    self->ax = alloc_doubles(a.shape[0]);
+    int rc = self->ax == NULL ? -1 : product_init(&self->a, &a);
     PyBuffer_Release(&a);
-    return self->a_t != NULL && self->ax != NULL ? 0 : -1;
+    self->ready = rc == 0;
+    return rc;
 }
 
 static PyObject *Residual_max_violation(Residual *self, PyObject *const *args, Py_ssize_t nargs)
@@ -520,26 +567,26 @@ static PyObject *Residual_max_violation(Residual *self, PyObject *const *args, P
         PyErr_SetString(PyExc_TypeError, "max_violation(x, lower, upper) takes 3 arguments");
         return NULL;
     }
-    if (self->a_t == NULL) {
+    if (!self->ready) {
         PyErr_SetString(PyExc_RuntimeError, "Residual is not initialised");
         return NULL;
     }
     PyObject *x_obj = args[0], *l_obj = args[1], *u_obj = args[2];
     Py_buffer xb = {0}, lb = {0}, ub = {0};
     PyObject *result = NULL;
-    if (get_f64(x_obj, &xb, 0, 1, self->n, ANY, "x") < 0 ||
-        get_f64(l_obj, &lb, 0, 1, self->m, ANY, "lower") < 0 ||
-        get_f64(u_obj, &ub, 0, 1, self->m, ANY, "upper") < 0) {
+    if (get_f64(x_obj, &xb, 0, 1, self->a.cols, ANY, "x") < 0 ||
+        get_f64(l_obj, &lb, 0, 1, self->a.rows, ANY, "lower") < 0 ||
+        get_f64(u_obj, &ub, 0, 1, self->a.rows, ANY, "upper") < 0) {
         goto done;
     }
     const double *x = xb.buf, *lower = lb.buf, *upper = ub.buf;
-    if (!all_finite(x, self->n)) {
+    if (!all_finite(x, self->a.cols)) {
         result = PyFloat_FromDouble(INFINITY);
         goto done;
     }
-    matvec_t(self->a_t, self->m, self->n, x, self->ax);
+    product_apply(&self->a, x, self->ax);
     double worst = 0.0;
-    for (Py_ssize_t i = 0; i < self->m; i++) {
+    for (Py_ssize_t i = 0; i < self->a.rows; i++) {
         double below = lower[i] - self->ax[i], above = self->ax[i] - upper[i];
         if (isnan(below) || isnan(above)) {
             worst = NAN; /* a NaN bound: nothing can be said to satisfy it */
@@ -559,13 +606,13 @@ done:
 static PyObject *Residual_get_rows(Residual *self, void *closure)
 {
     (void)closure;
-    return PyLong_FromSsize_t(self->m);
+    return PyLong_FromSsize_t(self->a.rows);
 }
 
 static PyObject *Residual_get_columns(Residual *self, void *closure)
 {
     (void)closure;
-    return PyLong_FromSsize_t(self->n);
+    return PyLong_FromSsize_t(self->a.cols);
 }
 
 static PyGetSetDef Residual_getset[] = {

@@ -7,8 +7,7 @@ and the in-process closed loop only see this interface.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from offboard.errors import OffboardError
 from offboard.model import FloatArray
@@ -46,9 +45,9 @@ class Prediction(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class ControlResult:
-    """The outcome of one controller tick.
+class ControlResult(NamedTuple):
+    """The outcome of one controller tick (an immutable record; a named tuple rather than a
+    frozen dataclass because one is made every tick and costs half as much to build).
 
     Attributes:
         u: rotor speeds to apply, rad/s (inside the motor limits).

@@ -63,14 +63,17 @@ def check_solution(
 ) -> float:
     """Check a backend's answer; return its primal residual or raise :class:`SolverError`.
 
-    Checks that ``x`` is a finite float vector of the right size and that its primal
+    Checks that ``x`` is a finite float64 vector of the right size and that its primal
     residual (the largest amount by which ``A x`` leaves [lower, upper], computed by
     ``residual`` for the problem's A) is at most ``tolerance``, in the rows' own units
     (rad/s for motor rows, rad or m for output rows).
     """
-    if x.shape != (residual.columns,) or x.dtype != np.float64:
-        raise SolverError("not_finite", "solution is not a float vector of the right size")
-    violation = residual.max_violation(x, lower, upper)
+    try:
+        violation = residual.max_violation(x, lower, upper)
+    except (ValueError, BufferError) as err:
+        raise SolverError(
+            "not_finite", f"solution is not a float vector of the right size: {err}"
+        ) from err
     if violation == math.inf:
         raise SolverError("not_finite", "solution is not finite")
     if not violation <= tolerance:
