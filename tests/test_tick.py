@@ -238,16 +238,21 @@ def test_residual_flags_non_finite_solutions_and_nan_bounds() -> None:
         residual.max_violation(np.zeros(4), *bounds)
 
 
-def test_a_refused_step_leaves_the_mpc_as_it_was() -> None:
+def two_mpcs_at_hover() -> tuple[MPC, MPC, FloatArray, FloatArray]:
+    """Two identical MPCs reset at hover at 10 m, the state, and a 1 m x step preview."""
     config = Config()
-    params = VehicleParams.from_config(config.vehicle)
-    xi, u = hover_trim(params, 10.0)
+    xi, u = hover_trim(VehicleParams.from_config(config.vehicle), 10.0)
     preview = np.zeros((70, 6))
     preview[:, 2] = 10.0
     preview[:, 0] = 1.0
-    flown, fresh = MPC(config), MPC(config)
-    for mpc in (flown, fresh):
+    pair = MPC(config), MPC(config)
+    for mpc in pair:
         mpc.reset(xi, u)
+    return pair[0], pair[1], xi, preview
+
+
+def test_a_refused_step_leaves_the_mpc_as_it_was() -> None:
+    flown, fresh, xi, preview = two_mpcs_at_hover()
     bad = preview.copy()
     bad[30, 1] = math.nan
     with pytest.raises(ControlInputError, match="70 x 6"):
@@ -260,14 +265,7 @@ def test_a_refused_step_leaves_the_mpc_as_it_was() -> None:
 
 
 def test_a_list_state_and_preview_are_accepted() -> None:
-    config = Config()
-    params = VehicleParams.from_config(config.vehicle)
-    xi, u = hover_trim(params, 10.0)
-    preview = np.zeros((70, 6))
-    preview[:, 2] = 10.0
-    as_arrays, as_lists = MPC(config), MPC(config)
-    for mpc in (as_arrays, as_lists):
-        mpc.reset(xi, u)
+    as_arrays, as_lists, xi, preview = two_mpcs_at_hover()
     a = as_arrays.step(xi, preview)
     b = as_lists.step(xi.tolist(), preview.tolist())  # type: ignore[arg-type]
     np.testing.assert_array_equal(a.u, b.u)
