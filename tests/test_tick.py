@@ -53,22 +53,23 @@ class Kernel:
         self.f = np.zeros(nu)
         self.lower = np.zeros(nb)
         self.upper = np.zeros(nb)
-        self.tick = _tick.Tick(
-            k=self.k,
-            bound_map=self.bound_map,
-            lower0=self.lower0,
-            upper0=self.upper0,
-            output_state=OUTPUT_STATE_INDEX,
-            yaw_state=PSI,
-            yaw_output=YAW_OUT,
-            u_min=self.u_min,
-            u_max=self.u_max,
-            v=self.v,
-            x_prev=self.x_prev,
-            f=self.f,
-            lower=self.lower,
-            upper=self.upper,
-        )
+        self.args: dict[str, object] = {
+            "k": self.k,
+            "bound_map": self.bound_map,
+            "lower0": self.lower0,
+            "upper0": self.upper0,
+            "output_state": OUTPUT_STATE_INDEX,
+            "yaw_state": PSI,
+            "yaw_output": YAW_OUT,
+            "u_min": self.u_min,
+            "u_max": self.u_max,
+            "v": self.v,
+            "x_prev": self.x_prev,
+            "f": self.f,
+            "lower": self.lower,
+            "upper": self.upper,
+        }
+        self.tick = _tick.Tick(**self.args)  # type: ignore[arg-type]
 
     def expected(
         self, state: FloatArray, preview: FloatArray
@@ -163,6 +164,15 @@ def test_refused_inputs_return_their_code_and_change_nothing(case: int) -> None:
         np.testing.assert_array_equal(was, now)
 
 
+def test_output_state_takes_any_integers_and_only_integers() -> None:
+    kernel = Kernel(11)
+    as_numpy = np.asarray(OUTPUT_STATE_INDEX, dtype=np.int32)
+    tick = _tick.Tick(**{**kernel.args, "output_state": as_numpy})  # type: ignore[arg-type]
+    assert tick.horizon == kernel.horizon
+    with pytest.raises(TypeError):
+        _tick.Tick(**{**kernel.args, "output_state": (0, 2, 4.5, 6, 8, 10)})  # type: ignore[arg-type]
+
+
 def test_commit_adds_the_first_move_and_clips_to_the_motor_limits() -> None:
     kernel = Kernel(7)
     kernel.v[:N_IN] = [150.0, 390.0, 110.0, 250.0]
@@ -177,22 +187,7 @@ def test_commit_adds_the_first_move_and_clips_to_the_motor_limits() -> None:
 
 def test_inconsistent_construction_is_refused() -> None:
     kernel = Kernel(9)
-    args = {
-        "k": kernel.k,
-        "bound_map": kernel.bound_map,
-        "lower0": kernel.lower0,
-        "upper0": kernel.upper0,
-        "output_state": OUTPUT_STATE_INDEX,
-        "yaw_state": PSI,
-        "yaw_output": YAW_OUT,
-        "u_min": kernel.u_min,
-        "u_max": kernel.u_max,
-        "v": kernel.v,
-        "x_prev": kernel.x_prev,
-        "f": kernel.f,
-        "lower": kernel.lower,
-        "upper": kernel.upper,
-    }
+    args = kernel.args
     read_only = kernel.v.copy()
     read_only.flags.writeable = False
     for key, value, message in [
@@ -203,6 +198,8 @@ def test_inconsistent_construction_is_refused() -> None:
         ("output_state", (0, 2, 4, 6, 8, 12), "output_state"),
         ("yaw_output", N_OUT, "yaw"),
         ("u_min", np.zeros(N_IN + 1), "u_min"),
+        ("k", kernel.k[:, : N_STATES + N_OUT].copy(), "inconsistent"),  # horizon 0
+        ("k", kernel.k[: N_IN - 1].copy(), "at least p rows"),
     ]:
         with pytest.raises(ValueError, match=message):
             _tick.Tick(**{**args, key: value})  # type: ignore[arg-type]

@@ -22,16 +22,19 @@
  *   construction; K, L, lower0 and upper0 are copied.
  *
  *   commit(du)
- *     u(k) = clip(u(k-1) + du[:p], u_min, u_max), written over v[:p]
+ *     u(k) = clip(u(k-1) + du[:p], u_min, u_max), written over v[:p]; du must be finite
+ *     (qp.py's residual check refuses any other solution before it gets here)
  *
  * Residual(a).max_violation(x, lower, upper) -> float
- *   max(0, max_i max(lower_i - (a x)_i, (a x)_i - upper_i)); +inf when x is not finite.
+ *   max(0, max_i max(lower_i - (a x)_i, (a x)_i - upper_i)); +inf when x is not finite,
+ *   NaN when a bound is NaN.
  *
  * Matrices are stored transposed, so every product is a run of axpy updates over one
  * contiguous column, which compilers vectorise without reassociating a reduction.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <limits.h>
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -181,6 +184,10 @@ static int product_init(Product *prod, const Py_buffer *m)
     const Py_ssize_t rows = m->shape[0], cols = m->shape[1];
     const double *src = m->buf;
     product_free(prod);
+    if (rows > INT_MAX || cols > INT_MAX) {
+        PyErr_SetString(PyExc_ValueError, "matrix too large for BLAS (int dimensions)");
+        return -1;
+    }
     prod->rows = rows;
     prod->cols = cols;
     prod->kept = PyMem_Malloc(sizeof(Py_ssize_t) * (size_t)(cols > 0 ? cols : 1));
@@ -280,11 +287,11 @@ static void Tick_dealloc(Tick *self)
 /* The q output-state indices, each in [0, n). */
 static Py_ssize_t *index_copy(PyObject *obj, Py_ssize_t *count)
 {
-    PyObject *seq = PySequence_Fast(obj, "output_state must be a sequence of ints");
+    PyObject *seq = PySequence_Tuple(obj); /* a tuple: it cannot change while we read it */
     if (seq == NULL) {
         return NULL;
     }
-    Py_ssize_t q = PySequence_Fast_GET_SIZE(seq);
+    Py_ssize_t q = PyTuple_GET_SIZE(seq);
     Py_ssize_t *out = PyMem_Malloc(sizeof(Py_ssize_t) * (size_t)(q > 0 ? q : 1));
     if (out == NULL) {
         PyErr_NoMemory();
@@ -292,13 +299,14 @@ static Py_ssize_t *index_copy(PyObject *obj, Py_ssize_t *count)
         return NULL;
     }
     for (Py_ssize_t i = 0; i < q; i++) {
-        out[i] = PyLong_AsSsize_t(PySequence_Fast_GET_ITEM(seq, i));
+        out[i] = PyNumber_AsSsize_t(PyTuple_GET_ITEM(seq, i), PyExc_OverflowError);
+        if (out[i] == -1 && PyErr_Occurred()) {
+            Py_DECREF(seq);
+            PyMem_Free(out);
+            return NULL;
+        }
     }
     Py_DECREF(seq);
-    if (PyErr_Occurred()) {
-        PyMem_Free(out);
-        return NULL;
-    }
     *count = q;
     return out;
 }
@@ -317,11 +325,17 @@ static int Tick_init(Tick *self, PyObject *args, PyObject *kwds)
                                      &u_obj)) {
         return -1;
     }
+    /* Converting output_state may run Python code: do it before touching self. */
+    Py_ssize_t q = 0;
+    Py_ssize_t *output_state = index_copy(idx_obj, &q);
+    if (output_state == NULL) {
+        return -1;
+    }
     Tick_release(self);
+    self->output_state = output_state;
 
     Py_buffer k = {0}, map = {0}, lo = {0}, up = {0}, umin = {0}, umax = {0};
     int rc = -1;
-    Py_ssize_t q = 0;
     if (get_f64(k_obj, &k, 0, 2, ANY, ANY, "k") < 0 ||
         get_f64(map_obj, &map, 0, 2, ANY, ANY, "bound_map") < 0 ||
         get_f64(lo_obj, &lo, 0, 1, map.shape[0], ANY, "lower0") < 0 ||
@@ -329,15 +343,15 @@ static int Tick_init(Tick *self, PyObject *args, PyObject *kwds)
         get_f64(xp_obj, &self->x_prev, 1, 1, ANY, ANY, "x_prev") < 0) {
         goto done;
     }
-    self->output_state = index_copy(idx_obj, &q);
-    if (self->output_state == NULL) {
-        goto done;
-    }
     /* Columns: K acts on [Delta x | y | R] (n + q + N q), L on [u(k-1) | Delta x | y]. */
     Py_ssize_t nu = k.shape[0], nb = map.shape[0], n = self->x_prev.shape[0];
     Py_ssize_t p = map.shape[1] - n - q, rest = k.shape[1] - n - q;
-    if (q <= 0 || p < 0 || rest < 0 || rest % q != 0) {
+    if (q <= 0 || p < 0 || rest <= 0 || rest % q != 0) {
         PyErr_SetString(PyExc_ValueError, "k, bound_map and x_prev have inconsistent sizes");
+        goto done;
+    }
+    if (nu < p) {
+        PyErr_SetString(PyExc_ValueError, "k must have at least p rows (commit reads du[:p])");
         goto done;
     }
     for (Py_ssize_t i = 0; i < q; i++) {
@@ -450,7 +464,7 @@ static PyObject *Tick_prepare(Tick *self, PyObject *const *args, Py_ssize_t narg
     for (Py_ssize_t i = 0; i < q; i++) {
         y[i] = xi[self->output_state[i]];
     }
-    memcpy(ref, r, sizeof(double) * (size_t)nr);
+    memmove(ref, r, sizeof(double) * (size_t)nr); /* memmove: the caller may alias v */
     /* Track the yaw reference the short way round: shift it by whole turns towards psi. */
     const double offset = xi[self->yaw_state] - r[self->yaw_output];
     const double turns = offset - wrap_pi(offset);
@@ -459,7 +473,7 @@ static PyObject *Tick_prepare(Tick *self, PyObject *const *args, Py_ssize_t narg
             ref[t * q + self->yaw_output] += turns;
         }
     }
-    memcpy(x_prev, xi, sizeof(double) * (size_t)n);
+    memmove(x_prev, xi, sizeof(double) * (size_t)n);
     PyBuffer_Release(&rs);
     PyBuffer_Release(&xs);
 
