@@ -145,13 +145,13 @@ def _attitude_axes() -> tuple[StepAxis, ...]:
     return (StepAxis(3, 0.0, roll, 0.0), StepAxis(4, 0.0, pitch, 0.0), StepAxis(5, 0.0, yaw, 0.0))
 
 
-def pid_flights(base: Config) -> list[FlightSpec]:
-    """Section 5.4: the 10 m z step from a tilted, yawed start, MPC and PID."""
-    ref = Steps((0.0, 0.0, 0.0), (Step(0.0, 2, 10.0),))
-    axes = (StepAxis(2, 0.0, 0.0, 10.0), *_attitude_axes())
+def _tilted_start_flights(
+    base: Config, baseline: str, key: str, ref: Steps, axes: tuple[StepAxis, ...]
+) -> list[FlightSpec]:
+    """The MPC and ``baseline`` flying ``ref`` for 30 s from the tilted, yawed start."""
     return [
         FlightSpec(
-            key=f"{kind}-z-step",
+            key=f"{kind}-{key}",
             label=CONTROLLER_LABELS[kind],
             config=mpc_config(base) if kind == "mpc" else with_controller(base, kind),
             initial_state=initial_state((0.0, 0.0, 0.0), INITIAL_ATTITUDE_DEG),
@@ -159,8 +159,15 @@ def pid_flights(base: Config) -> list[FlightSpec]:
             duration_s=30.0,
             step_axes=axes,
         )
-        for kind in ("mpc", "pid")
+        for kind in ("mpc", baseline)
     ]
+
+
+def pid_flights(base: Config) -> list[FlightSpec]:
+    """Section 5.4: the 10 m z step from a tilted, yawed start, MPC and PID."""
+    ref = Steps((0.0, 0.0, 0.0), (Step(0.0, 2, 10.0),))
+    axes = (StepAxis(2, 0.0, 0.0, 10.0), *_attitude_axes())
+    return _tilted_start_flights(base, "pid", "z-step", ref, axes)
 
 
 def xyz_step_flights(base: Config, suffix: str = "") -> list[FlightSpec]:
@@ -173,18 +180,7 @@ def xyz_step_flights(base: Config, suffix: str = "") -> list[FlightSpec]:
         *_attitude_axes(),
     )
     tag = f"-{suffix}" if suffix else ""
-    return [
-        FlightSpec(
-            key=f"{kind}-xyz-step{tag}",
-            label=CONTROLLER_LABELS[kind],
-            config=mpc_config(base) if kind == "mpc" else with_controller(base, kind),
-            initial_state=initial_state((0.0, 0.0, 0.0), INITIAL_ATTITUDE_DEG),
-            reference=ref,
-            duration_s=30.0,
-            step_axes=axes,
-        )
-        for kind in ("mpc", "backstepping")
-    ]
+    return _tilted_start_flights(base, "backstepping", f"xyz-step{tag}", ref, axes)
 
 
 def asymmetric_flights(base: Config) -> list[FlightSpec]:
