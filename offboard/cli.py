@@ -2,14 +2,19 @@
 
 Each subcommand lives in the module that owns its idea and registers itself here through a
 ``register(subparsers)`` function that sets ``func`` on its parser; ``func(args) -> int`` is
-the exit code.
+the exit code. The flight software's own commands (``run``, ``mission``) are imported here;
+the development tools (``demo``, ``bench``, in ``offboard_tools``) join through the
+``offboard.commands`` entry-point group, so the flight package never imports them and an
+install without them simply lacks those subcommands.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from importlib.metadata import entry_points
+from typing import Any
 
 from offboard import __version__
 from offboard.errors import OffboardError
@@ -17,19 +22,27 @@ from offboard.errors import OffboardError
 EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_USAGE = 2
+COMMAND_PLUGINS = "offboard.commands"
+"""Entry-point group of the subcommands that live outside the flight package."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
-    from offboard import bench, demo, run
+    from offboard.daemon import run
     from offboard.mission import cli as mission
 
     parser = argparse.ArgumentParser(prog="offboard", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"offboard {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (demo, bench, run, mission):
-        module.register(sub)
+    for register in (*plugin_registrars(), run.register, mission.register):
+        register(sub)
     return parser
+
+
+def plugin_registrars() -> list[Callable[[Any], None]]:
+    """The ``register(subparsers)`` functions of the installed ``offboard.commands`` plugins."""
+    found = sorted(entry_points(group=COMMAND_PLUGINS), key=lambda point: point.name)
+    return [point.load() for point in found]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -20,7 +20,7 @@ from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_
 import yaml
 
 from offboard.errors import ConfigError
-from offboard.protocol import DAEMON_COMPONENT_ID
+from offboard.mavlink.motors import DAEMON_COMPONENT_ID
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 OUTPUT_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -336,7 +336,7 @@ class LinkConfig:
         heartbeat_timeout_s: a peer is lost after this long without a HEARTBEAT.
         motor_command_autopilots: HEARTBEAT ``autopilot`` values (MAV_AUTOPILOT) of vehicles
             that take the per-motor SET_ACTUATOR_CONTROL_TARGET convention of
-            offboard/protocol.py; 0 (GENERIC) is what offboard-sim reports. The daemon never
+            offboard/mavlink/motors.py; 0 (GENERIC) is what offboard-sim reports. The daemon never
             arms or commands any other vehicle: PX4 (12) and ArduPilot (3) would read the
             controls as attitude and thrust.
     """

@@ -25,9 +25,9 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config
+from offboard.core.model import VehicleParams, hover_trim
 from offboard.errors import OffboardError
-from offboard.model import VehicleParams, hover_trim
-from offboard.protocol import GROUP_MOTOR_SPEED
+from offboard.mavlink.motors import GROUP_MOTOR_SPEED
 from sim.messages import ActuatorTarget, CommandLong, Source
 from sim.plant import Plant
 from sim.scenario import plant_setup

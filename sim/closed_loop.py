@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from offboard.control.base import Controller
-from offboard.model import OUTPUT_STATE_INDEX, FloatArray
-from offboard.reference import Reference, preview
+from offboard.core.control.base import Controller
+from offboard.core.model import OUTPUT_STATE_INDEX, FloatArray
+from offboard.core.reference import Reference, preview
 from sim.plant import Plant
 
 

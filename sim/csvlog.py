@@ -13,7 +13,7 @@ from pathlib import Path
 from types import TracebackType
 
 from offboard.errors import OffboardError
-from offboard.flightlog import STATE_COLUMNS
+from offboard.io.flightlog import STATE_COLUMNS
 from sim.vehicle import StepRecord
 
 COLUMNS = (

@@ -1,6 +1,6 @@
 """The MAVLink vehicle emulator: a thin UDP shell around :class:`sim.vehicle.Vehicle`.
 
-Connection (pymavlink URL syntax, parsed by the daemon's :func:`offboard.link.parse_url`,
+Connection (pymavlink URL syntax, parsed by the daemon's :func:`offboard.mavlink.link.parse_url`,
 which also takes ``udp:`` for ``udpin:``):
 
 * ``udpin:HOST:PORT`` listens (port 0 picks a free port, see :attr:`Emulator.port`) and
@@ -41,7 +41,7 @@ from collections.abc import Callable
 
 from offboard.config import Config
 from offboard.errors import LinkError
-from offboard.link import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
+from offboard.mavlink.link import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
 from sim.mavcodec import Encoder, decode_datagram
 from sim.scenario import plant_setup
 from sim.vehicle import StepRecord, Vehicle, VehicleSettings
@@ -60,7 +60,7 @@ def url_text(endpoint: UdpUrl, port: int | None = None) -> str:
 class UdpLink:
     """The emulator's UDP socket and its peers.
 
-    Not :class:`offboard.link.UdpEndpoint`, on purpose: that one parses datagrams into
+    Not :class:`offboard.mavlink.link.UdpEndpoint`, on purpose: that one parses datagrams into
     pymavlink messages (the emulator needs the raw bytes, so that :mod:`sim.mavcodec` can
     report bad and truncated frames), keeps the 8 most recent peers for ever, and with
     ``udpout`` talks to the fixed address only. This one hands back raw datagrams, forgets a
@@ -68,7 +68,7 @@ class UdpLink:
 
     Args:
         endpoint: where to listen (udpin) or send (udpout), as parsed by
-            :func:`offboard.link.parse_url`.
+            :func:`offboard.mavlink.link.parse_url`.
         clock: wall clock for peer expiry, s.
 
     Raises:

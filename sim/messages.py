@@ -2,12 +2,12 @@
 
 The socket shell decodes datagrams into the ``Inbound`` values once, at the boundary
 (:mod:`sim.mavcodec`), and encodes the ``Outbound`` values on the way out; the vehicle core
-(:mod:`sim.vehicle`) never calls pymavlink (it is imported, with :mod:`offboard.link`, for the
-shared value types below).
+(:mod:`sim.vehicle`) never calls pymavlink (it is imported, with
+:mod:`offboard.mavlink.link`, for the shared value types below).
 
 The telemetry the vehicle sends and the daemon decodes is one value on both ends:
-:class:`~offboard.link.StampedAttitude`, :class:`~offboard.link.StampedPosition` and
-:class:`~offboard.link.StatusText` come from :mod:`offboard.link` (``Attitude`` and
+:class:`~offboard.mavlink.link.StampedAttitude`, :class:`~offboard.mavlink.link.StampedPosition` and
+:class:`~offboard.mavlink.link.StatusText` come from :mod:`offboard.mavlink.link` (``Attitude`` and
 ``LocalPosition`` are the emulator's older names for the first two). The emulator's
 :class:`Heartbeat` and :class:`CommandAck` stay its own: they carry what the vehicle decides
 (the sender's ids, type and autopilot are the encoder's; an ACK names its requester), while
@@ -18,9 +18,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from offboard.link import StampedAttitude as StampedAttitude
-from offboard.link import StampedPosition as StampedPosition
-from offboard.link import StatusText as StatusText
+from offboard.mavlink.link import StampedAttitude as StampedAttitude
+from offboard.mavlink.link import StampedPosition as StampedPosition
+from offboard.mavlink.link import StatusText as StatusText
 
 # Message ids (common dialect) the emulator knows.
 MSG_HEARTBEAT = 0

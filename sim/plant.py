@@ -1,4 +1,4 @@
-"""The "true" vehicle: RK4 integration of :func:`offboard.model.dynamics` at Ts/10.
+"""The "true" vehicle: RK4 integration of :func:`offboard.core.model.dynamics` at Ts/10.
 
 The plant is pure: it holds a state and its own simulated time and advances them by a given
 duration with a given command; it never reads a clock. Everything that makes the true vehicle
@@ -17,7 +17,7 @@ differ from the controller's model is a :class:`PlantOptions` field:
 * ground contact at z = 0: nothing falls through, a touchdown records its vertical speed and
   a landed vehicle sits level until its thrust exceeds its weight.
 
-All vectors here are in the model frame (world NWU, body FLU); :mod:`offboard.frames` converts
+All vectors here are in the model frame (world NWU, body FLU); :mod:`offboard.core.frames` converts
 from NED/FRD at the boundaries (CLI, config).
 """
 
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from offboard.config import RPM_TO_RAD_S
-from offboard.model import (
+from offboard.core.model import (
     N_INPUTS,
     N_STATES,
     PHI,

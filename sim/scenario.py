@@ -1,7 +1,7 @@
 """From configuration to a plant: true parameters, options and the initial state.
 
 The ``emulator`` config section speaks the wire's frames (NED world, FRD body); the plant
-speaks the model's (NWU, FLU). The conversion goes through :mod:`offboard.frames`.
+speaks the model's (NWU, FLU). The conversion goes through :mod:`offboard.core.frames`.
 """
 
 from __future__ import annotations
@@ -12,13 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from offboard.config import Config, EmulatorConfig
-from offboard.frames import (
+from offboard.core.frames import (
     AttitudeFRD,
     LocalPositionNED,
     model_from_ned_position,
     state_from_mavlink,
 )
-from offboard.model import FloatArray, VehicleParams
+from offboard.core.model import FloatArray, VehicleParams
 from sim.plant import GustEvent, NoiseOptions, ParamScales, PlantOptions, WindOptions, true_params
 
 

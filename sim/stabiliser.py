@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offboard.model import PHI, PHID, PSI, PSID, THETA, THETAD, XD, YD, ZD, FloatArray
-from offboard.model import VehicleParams as _Params
+from offboard.core.model import PHI, PHID, PSI, PSID, THETA, THETAD, XD, YD, ZD, FloatArray
+from offboard.core.model import VehicleParams as _Params
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ Rules (see also the README):
 
 * Motor commands (SET_ACTUATOR_CONTROL_TARGET) count only when addressed exactly to the
   vehicle (target system and component); they are decoded with
-  :func:`offboard.protocol.decode_controls` (actuator 0..1 of the config's motor maximum, or
+  :func:`offboard.mavlink.motors.decode_controls` (actuator 0..1 of the config's motor maximum, or
   rad/s); an invalid one is refused and counted, never applied; a valid one is applied only
   while armed and not in failsafe, and then held (zero-order) until the next one.
 * In lockstep, a command counts for the current step only when ``time_usec`` equals
@@ -35,10 +35,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from offboard.config import Config
+from offboard.core.frames import mavlink_from_state
+from offboard.core.model import N_INPUTS, FloatArray, hover_trim
 from offboard.errors import MessageError
-from offboard.frames import mavlink_from_state
-from offboard.model import N_INPUTS, FloatArray, hover_trim
-from offboard.protocol import decode_controls
+from offboard.mavlink.motors import decode_controls
 from sim.messages import (
     ARM_FORCE_MAGIC,
     MAV_CMD_COMPONENT_ARM_DISARM,

@@ -18,7 +18,7 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink.mavutil picks its dialect
 from pymavlink import mavutil
 
 from offboard.config import Config, EmulatorConfig
-from offboard.protocol import GROUP_MOTOR_SPEED, encode_controls
+from offboard.mavlink.motors import GROUP_MOTOR_SPEED, encode_controls
 from sim.emulator import Emulator
 
 mavutil.set_dialect("common")

@@ -151,7 +151,7 @@ def start_daemon(
     argv = [
         PYTHON,
         "-m",
-        "offboard.run",
+        "offboard.daemon.run",
         "--config",
         str(config),
         "--vehicle-url",

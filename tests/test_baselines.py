@@ -10,14 +10,13 @@ import numpy as np
 import pytest
 
 from offboard.config import BacksteppingConfig, Config, PIDConfig, config_from_mapping
-from offboard.control.backstepping import Backstepping, backstep
-from offboard.control.base import ControlInputError, ControlStatus
-from offboard.control.factory import make_controller
-from offboard.control.mixer import mix, squared_speeds
-from offboard.control.mpc import MPC
-from offboard.control.pid import PIDStabiliser
-from offboard.errors import ConfigError
-from offboard.model import (
+from offboard.core.control.backstepping import Backstepping, backstep
+from offboard.core.control.base import ControlInputError, ControlStatus
+from offboard.core.control.factory import make_controller
+from offboard.core.control.mixer import mix, squared_speeds
+from offboard.core.control.mpc import MPC
+from offboard.core.control.pid import PIDStabiliser
+from offboard.core.model import (
     PHI,
     PHID,
     PSI,
@@ -31,7 +30,8 @@ from offboard.model import (
     dynamics,
     hover_trim,
 )
-from offboard.reference import Hold, preview
+from offboard.core.reference import Hold, preview
+from offboard.errors import ConfigError
 
 PARAMS = VehicleParams.from_config(Config().vehicle)
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from offboard.config import Config
-from offboard.control.mpc import MPC
-from offboard.model import VehicleParams, hover_trim
-from offboard.reference import Helix, Step, Steps
+from offboard.core.control.mpc import MPC
+from offboard.core.model import VehicleParams, hover_trim
+from offboard.core.reference import Helix, Step, Steps
 from sim.closed_loop import FlightLog, fly, tracking_rms_m
 from sim.plant import Plant
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offboard.clock import LatencyStats, RateLimiter, RingBuffer
-from offboard.flightlog import COLUMNS, FlightLog
+from offboard.daemon.timing import LatencyStats, RateLimiter, RingBuffer
+from offboard.io.flightlog import COLUMNS, FlightLog
 
 
 def test_rate_limiter_schedules_on_the_period() -> None:

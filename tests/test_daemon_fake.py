@@ -18,13 +18,13 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config, ReferenceConfig, StepConfig
-from offboard.control.base import ControlInputError, ControlResult, ControlStatus
-from offboard.daemon import Daemon, RunSummary
-from offboard.frames import AttitudeFRD, LocalPositionNED
-from offboard.link import StampedAttitude, StampedPosition
-from offboard.run import build_daemon
-from offboard.seams import BasicGcsHandler, StaticReference, reference_from_config
-from offboard.state import StateAssembler
+from offboard.core.control.base import ControlInputError, ControlResult, ControlStatus
+from offboard.core.frames import AttitudeFRD, LocalPositionNED
+from offboard.core.state import StateAssembler
+from offboard.daemon.loop import Daemon, RunSummary
+from offboard.daemon.run import build_daemon
+from offboard.daemon.seams import BasicGcsHandler, StaticReference, reference_from_config
+from offboard.mavlink.link import StampedAttitude, StampedPosition
 
 HOVER_RAD_S = 192.77
 

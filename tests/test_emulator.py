@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from offboard.config import VehicleConfig
-from offboard.model import VehicleParams
+from offboard.core.model import VehicleParams
 from sim.mavcodec import decode_esc_status
 from tests.emulator_client import Client, Lockstep, config_with, mavlink, mavutil, running
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from offboard.config import VehicleConfig
-from offboard.model import VehicleParams
+from offboard.core.model import VehicleParams
 from sim.cli import main
 from tests.emulator_client import Client, Lockstep, mavlink
 

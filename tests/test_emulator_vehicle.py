@@ -7,8 +7,8 @@ import math
 import pytest
 
 from offboard.config import Config, EmulatorConfig, VehicleConfig
-from offboard.model import VehicleParams
-from offboard.protocol import GROUP_ACTUATOR, GROUP_MOTOR_SPEED
+from offboard.core.model import VehicleParams
+from offboard.mavlink.motors import GROUP_ACTUATOR, GROUP_MOTOR_SPEED
 from sim.messages import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,

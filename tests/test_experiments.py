@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from offboard.config import Config, config_from_mapping
-from offboard.sitl import SitlError, sitl_processes
+from offboard_tools.sitl import SitlError, sitl_processes
 from sim.experiments.backend import InProcessBackend, UnsupportedFlightError
 from sim.experiments.claims import DIFFERS, PARTLY, REPRODUCED
 from sim.experiments.cli import main

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from offboard.frames import (
+from offboard.core.frames import (
     AttitudeFRD,
     LocalPositionNED,
     body_rates_from_euler_rates,

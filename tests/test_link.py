@@ -12,7 +12,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.errors import LinkError, MessageError
-from offboard.link import (
+from offboard.mavlink.link import (
     GcsLink,
     Heartbeat,
     StampedAttitude,

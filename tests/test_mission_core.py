@@ -12,10 +12,9 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config, MissionConfig
-from offboard.errors import MissionError
-from offboard.mission import items as it
-from offboard.mission.executor import CurrentChanged, ItemReached, MissionState
-from offboard.mission.messages import (
+from offboard.core.mission import items as it
+from offboard.core.mission.executor import CurrentChanged, ItemReached, MissionState
+from offboard.core.mission.messages import (
     AckIn,
     AckOut,
     ClearAllIn,
@@ -29,10 +28,11 @@ from offboard.mission.messages import (
     RequestListIn,
     RequestOut,
 )
-from offboard.mission.service import MissionService
-from offboard.mission.store import MissionStore
-from offboard.mission.trajectory import Leg, MotionLimits, Pose, Profile
-from offboard.reference import Helix
+from offboard.core.mission.service import MissionService
+from offboard.core.mission.trajectory import Leg, MotionLimits, Pose, Profile
+from offboard.core.reference import Helix
+from offboard.errors import MissionError
+from offboard.io.mission_store import MissionStore
 
 GCS = Peer(255, 190)
 OTHER = Peer(250, 190)

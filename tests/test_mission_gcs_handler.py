@@ -10,9 +10,9 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config, MissionConfig
-from offboard.mission import make_gcs_handler
+from offboard.daemon.gcs import MissionGcsHandler
+from offboard.daemon.seams import TickView
 from offboard.mission.files import load_items
-from offboard.seams import TickView
 
 MISSIONS = Path(__file__).resolve().parents[1] / "config" / "missions"
 
@@ -61,7 +61,7 @@ def handler(tmp_path: Path) -> tuple[Any, FakePort]:
         mission=replace(MissionConfig(), storage_path=str(tmp_path / "m.json"))
     )
     port = FakePort()
-    return make_gcs_handler(port, config), port
+    return MissionGcsHandler(port, config), port
 
 
 def test_arm_is_forwarded_and_acknowledged(tmp_path: Path) -> None:

@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from offboard.mission import items as it
+from offboard.core.mission import items as it
 from offboard.mission.client import MissionClient
 from offboard.mission.files import load_items
 from tests.loop_harness import Proc, start_daemon, start_emulator, write_config

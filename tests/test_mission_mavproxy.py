@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 
 from offboard.config import Config, MissionConfig
-from offboard.mission import items as it
+from offboard.core.mission import items as it
+from offboard.core.mission.service import MissionService
+from offboard.daemon.mission_endpoint import MissionServer
 from offboard.mission.client import MissionClient
-from offboard.mission.endpoint import MissionServer
-from offboard.mission.service import MissionService
 from tests.loop_harness import Proc
 
 _BESIDE = Path(sys.executable).parent / "mavproxy.py"

@@ -19,11 +19,11 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config, MissionConfig
-from offboard.mission import items as it
+from offboard.core.mission import items as it
+from offboard.core.mission.service import MissionService
+from offboard.daemon.mission_endpoint import MissionServer
 from offboard.mission.client import MissionClient, MissionRejectedError, TransferTimeoutError
-from offboard.mission.endpoint import MissionServer
 from offboard.mission.files import load_items
-from offboard.mission.service import MissionService
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = ROOT / "config" / "missions"

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from offboard.config import Config
-from offboard.control.mpc import MPC, prediction_model
-from offboard.model import (
+from offboard.core.control.mpc import MPC, prediction_model
+from offboard.core.model import (
     OUTPUT_STATE_INDEX,
     PAPER_A_PRINTED,
     PAPER_A_ROWS,

@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from offboard.config import Config
-from offboard.control.base import ControlInputError, ControlStatus
-from offboard.control.mpc import MPC, CondensedPrediction, prediction_model
-from offboard.control.qp import DaqpSolver, QPSolution
+from offboard.core.control.base import ControlInputError, ControlStatus
+from offboard.core.control.mpc import MPC, CondensedPrediction, prediction_model
+from offboard.core.control.qp import DaqpSolver, QPSolution
+from offboard.core.model import PHI, THETA, FloatArray, VehicleParams, hover_trim
 from offboard.errors import SolverError
-from offboard.model import PHI, THETA, FloatArray, VehicleParams, hover_trim
 
 CONFIG = Config()
 PARAMS = VehicleParams.from_config(CONFIG.vehicle)

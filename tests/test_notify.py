@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from offboard.notify import Notifier, socket_address
+from offboard.io.notify import Notifier, socket_address
 
 UNIT = Path(__file__).resolve().parents[1] / "config" / "offboard.service"
 

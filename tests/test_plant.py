@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from offboard.config import VehicleConfig
-from offboard.model import PHI, THETA, XD, ZD, VehicleParams, X, Z, hover_trim
+from offboard.core.model import PHI, THETA, XD, ZD, VehicleParams, X, Z, hover_trim
 from sim.plant import (
     GustEvent,
     NoiseOptions,

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from offboard.config import SafetyConfig
-from offboard.control.base import ControlStatus
-from offboard.model import N_STATES, PHI, THETA, FloatArray, X, Y, Z
-from offboard.safety import Fault, SafetyMonitor, Severity, Verdict
+from offboard.core.control.base import ControlStatus
+from offboard.core.model import N_STATES, PHI, THETA, FloatArray, X, Y, Z
+from offboard.core.safety import Fault, SafetyMonitor, Severity, Verdict
 
 TS = 0.05
 

@@ -1,7 +1,7 @@
-"""The compiled per-tick arithmetic (offboard.control._tick) against numpy formulas.
+"""The compiled per-tick arithmetic (offboard.core.control._tick) against numpy formulas.
 
 Random matrices with all-zero columns exercise the column dropping; the yaw handling is
-checked against offboard.frames.wrap_pi bit for bit; every refused input leaves every
+checked against offboard.core.frames.wrap_pi bit for bit; every refused input leaves every
 buffer as it was.
 """
 
@@ -15,11 +15,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from offboard.config import Config
-from offboard.control import _tick
-from offboard.control.base import ControlInputError, ControlStatus
-from offboard.control.mpc import MPC
-from offboard.frames import wrap_pi
-from offboard.model import OUTPUT_STATE_INDEX, PSI, FloatArray, VehicleParams, hover_trim
+from offboard.core.control import _tick
+from offboard.core.control.base import ControlInputError, ControlStatus
+from offboard.core.control.mpc import MPC
+from offboard.core.frames import wrap_pi
+from offboard.core.model import OUTPUT_STATE_INDEX, PSI, FloatArray, VehicleParams, hover_trim
 
 N_STATES, N_IN, N_OUT, YAW_OUT = 12, 4, 6, 5
 

@@ -1,60 +1,9 @@
-"""Missions: the MAVLink mission microservice, mission items, trajectories and execution.
+"""``offboard mission``: the ground side of missions.
 
-Modules (pure unless marked *shell*):
+* ``files``   mission files (our YAML, QGC WPL 110) -> raw items, and back.
+* ``client``  the mission protocol from the GCS side over UDP (upload, download, clear, watch).
+* ``cli``     the ``offboard mission ...`` subcommands.
 
-* ``items``      MISSION_ITEM_INT fields (:class:`RawItem`) and typed items, decode + checks.
-* ``validate``   whole-mission checks (count, sequence, geofence) -> :class:`Mission` + id.
-* ``trajectory`` smooth rest-to-rest legs, holds, the analytic helix; a ``Plan`` Reference.
-* ``executor``   current item, MISSION_ITEM_REACHED, pause/resume/land, the N-step preview.
-* ``protocol``   the transfer state machine (upload/download/clear, timeouts and retries).
-* ``store``      atomic persistence (tmp, fsync, rename, fsync dir); restore at start.
-* ``service``    :class:`MissionService`: protocol + store + executor + mission commands.
-* ``messages``   the typed messages the pure core consumes and produces.
-* ``endpoint``   *shell*: pymavlink <-> messages (:class:`MissionEndpoint`), and
-  :class:`MissionServer` (an endpoint on its own UDP socket in a thread).
-* ``gcs``        *shell*: :class:`MissionGcsHandler`, the daemon's ``seams.GcsHandler``.
-* ``client``, ``files``, ``cli``: the ground side, ``offboard mission ...``.
-
-The seam for the daemon (``offboard.seams``): ``offboard.run`` finds
-:func:`make_gcs_handler` here (``make_gcs_handler(port, config) -> GcsHandler``;
-``gcs.mission_handler_factory(config)`` is the same as a ``GcsHandlerFactory``) and then calls
-
-* ``on_gcs_message(msg, now_s)`` for every routed GCS message (``now_s`` monotonic),
-* ``on_tick(view) -> ReferenceSource | None`` every control tick (``view.t_s`` flight time,
-  ``view.state`` the model-frame state); a non-None source is the mission's reference,
-  ``preview(t_s, period_s, N) -> N x 6`` in the model frame (NWU),
-* ``on_idle(now_s)`` at least once a second (timeouts, retries, MISSION_CURRENT at 1 Hz).
-
-Underneath, :class:`~offboard.mission.service.MissionService` is usable directly:
-``handle(message, now_s)``, ``poll(now_s)``, ``update(t_s, state)`` and
-``command(command_id, params, t_s, state, requester) -> CommandOutcome | None`` return the
-typed messages to send; ``preview(t_s, horizon, period_s)`` is the reference while
-``flying``. COMPONENT_ARM_DISARM comes back as an ``ArmRequest`` action for the daemon
-(the handler calls ``port.request_arm``).
-
-On the GCS link the handler answers the mission protocol and the mission commands for the
-daemon's compid 191 and for the vehicle's compid 1 (the daemon relays the vehicle's autopilot
-HEARTBEAT, so QGC / MAVSDK address compid 1); other commands addressed there get
-MAV_RESULT_UNSUPPORTED. Mission commands: MISSION_START, DO_PAUSE_CONTINUE, NAV_LAND,
-DO_SET_MISSION_CURRENT, COMPONENT_ARM_DISARM, and DO_SET_MODE with PX4's AUTO.MISSION /
-AUTO.LOITER / AUTO.LAND (what MAVSDK sends to start / pause / land).
-
-Helix item, MAV_CMD_USER_1 (31010), local NED frame: param1 radius m, param2 angular rate
-rad/s (> 0 counter-clockwise seen from above), param3 climb rate m/s (up), param4 duration s,
-x/y centre north/east (m * 1e4), z altitude of the first turn (NED down, m). See ``items``.
+The mission logic itself (items, validation, transfer state machine, trajectory, executor)
+is pure and lives in ``offboard.core.mission``.
 """
-
-from __future__ import annotations
-
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from offboard.config import Config
-    from offboard.seams import DaemonPort, GcsHandler
-
-
-def make_gcs_handler(port: DaemonPort, config: Config) -> GcsHandler:
-    """The daemon's GCS handler with missions (the convention of ``offboard.run``)."""
-    from offboard.mission.gcs import MissionGcsHandler
-
-    return MissionGcsHandler(port, config)

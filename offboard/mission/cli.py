@@ -16,7 +16,9 @@ import time
 from typing import Any
 
 from offboard.config import load_config
+from offboard.core.mission.items import RawItem, raw_helix
 from offboard.errors import OffboardError
+from offboard.mavlink.motors import DAEMON_COMPONENT_ID
 from offboard.mission.client import (
     CommandFailedError,
     MissionClient,
@@ -24,8 +26,6 @@ from offboard.mission.client import (
     TransferTimeoutError,
 )
 from offboard.mission.files import MissionFileError, load_items, wpl_text
-from offboard.mission.items import RawItem, raw_helix
-from offboard.protocol import DAEMON_COMPONENT_ID
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -170,8 +170,8 @@ def _cmd_watch(args: argparse.Namespace) -> int:
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
-    from offboard.mission.endpoint import MissionServer
-    from offboard.mission.service import MissionService
+    from offboard.core.mission.service import MissionService
+    from offboard.daemon.mission_endpoint import MissionServer
 
     config = load_config(args.config)
     service = MissionService(config, time.monotonic(), args.store)

@@ -1,7 +1,7 @@
 """The ground-station side of the mission protocol, for ``offboard mission`` and tests.
 
 :class:`MissionClient` speaks to the daemon (sysid 1, compid 191 by default) from the CLI's
-ids (255 / 190) over an ``offboard.link`` UDP endpoint. Every wait is bounded: a request not
+ids (255 / 190) over an ``offboard.mavlink.link`` UDP endpoint. Every wait is bounded: a request not
 answered within ``timeout_s`` is re-sent up to ``retries`` times (the spec's GCS side), then
 :class:`TransferTimeoutError` is raised. A MISSION_ACK that is not ACCEPTED raises
 :class:`MissionRejectedError` naming the item being transferred, the MAV_MISSION_RESULT and the
@@ -17,17 +17,17 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from offboard.errors import OffboardError
-from offboard.link import UdpEndpoint
-from offboard.mavext import read_extensions
-from offboard.mission.endpoint import raw_from_int_item
-from offboard.mission.items import (
+from offboard.core.mission.items import (
     MISSION_ACCEPTED,
     MISSION_TYPE_MISSION,
     RawItem,
     result_name,
 )
-from offboard.protocol import CLI_COMPONENT_ID, CLI_SYSTEM_ID, DAEMON_COMPONENT_ID
+from offboard.daemon.mission_endpoint import raw_from_int_item
+from offboard.errors import OffboardError
+from offboard.mavlink.extensions import read_extensions
+from offboard.mavlink.link import UdpEndpoint
+from offboard.mavlink.motors import CLI_COMPONENT_ID, CLI_SYSTEM_ID, DAEMON_COMPONENT_ID
 
 Progress = Callable[[int, int], None]
 """Called with (items done, items total) during a transfer."""

@@ -29,9 +29,7 @@ from typing import Any
 import yaml
 from pymavlink import mavwp
 
-from offboard.errors import MissionError, OffboardError
-from offboard.mission.endpoint import raw_from_float_item
-from offboard.mission.items import (
+from offboard.core.mission.items import (
     CMD_DO_CHANGE_SPEED,
     CMD_HELIX,
     CMD_NAV_LAND,
@@ -46,6 +44,8 @@ from offboard.mission.items import (
     RawItem,
     local_xy,
 )
+from offboard.daemon.mission_endpoint import raw_from_float_item
+from offboard.errors import MissionError, OffboardError
 
 
 class MissionFileError(OffboardError):

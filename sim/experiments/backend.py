@@ -14,10 +14,10 @@ from typing import Protocol
 
 import numpy as np
 
-from offboard.control.factory import make_controller
+from offboard.core.control.factory import make_controller
+from offboard.core.model import VehicleParams
+from offboard.core.reference import preview
 from offboard.errors import OffboardError
-from offboard.model import VehicleParams
-from offboard.reference import preview
 from sim.experiments.flights import FlightRecord, FlightSpec, RecordBuilder, is_lost
 from sim.plant import Plant, true_params
 

@@ -298,7 +298,7 @@ def pid_claims(metrics: Metrics, records: Records) -> list[Claim]:
             _verdict(rise_ok and abs(zm.overshoot_pct - zp.overshoot_pct) < 5.0, rise_ok),
             f"Peak rotor speed on this step: PID {max(pid.motor_max_rad_s):.0f}, MPC "
             f"{max(mpc.motor_max_rad_s):.0f} rad/s (the PID is tuned not to saturate, "
-            "offboard/control/pid.py); a stiffer PID would rise faster.",
+            "offboard/core/control/pid.py); a stiffer PID would rise faster.",
         ),
         Claim(
             "5.4-sse",

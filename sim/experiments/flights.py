@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from offboard.config import Config
-from offboard.model import OUTPUT_STATE_INDEX, PHI, THETA, FloatArray, Z
-from offboard.reference import Reference
+from offboard.core.model import OUTPUT_STATE_INDEX, PHI, THETA, FloatArray, Z
+from offboard.core.reference import Reference
 from sim.plant import ParamScales, PlantOptions
 
 LOST_TILT_DEG = 85.0

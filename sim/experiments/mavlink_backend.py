@@ -3,7 +3,7 @@
 Each flight writes a YAML config, starts ``offboard-sim serve --lockstep`` (the MAVLink
 vehicle emulator) on an ephemeral UDP port, runs ``offboard run --clock lockstep`` (the
 daemon, with the controller the config selects) against it for the flight's duration, stops
-the emulator (both through :func:`offboard.sitl.sitl_processes`, like ``offboard demo``),
+the emulator (both through :func:`offboard_tools.sitl.sitl_processes`, like ``offboard demo``),
 and rebuilds a :class:`FlightRecord` from the daemon's flight log (per tick:
 status, reference, command, solve time, latency) and the emulator's CSV log (true state and
 actual rotor speeds). Metrics, claims and figures are then the same as in-process.
@@ -32,10 +32,8 @@ from typing import Any, TextIO
 import numpy as np
 
 from offboard.config import Config, ReferenceConfig, StepConfig
-from offboard.errors import OffboardError
-from offboard.flightlog import STATE_COLUMNS
-from offboard.frames import mavlink_from_state
-from offboard.model import (
+from offboard.core.frames import mavlink_from_state
+from offboard.core.model import (
     N_STATES,
     PHID,
     PSID,
@@ -49,8 +47,10 @@ from offboard.model import (
     Y,
     Z,
 )
-from offboard.reference import Helix, Reference, Step, Steps
-from offboard.sitl import SitlError, config_to_mapping, sitl_processes, write_config
+from offboard.core.reference import Helix, Reference, Step, Steps
+from offboard.errors import OffboardError
+from offboard.io.flightlog import STATE_COLUMNS
+from offboard_tools.sitl import SitlError, config_to_mapping, sitl_processes, write_config
 from sim.experiments.backend import UnsupportedFlightError
 from sim.experiments.flights import (
     LOST_TILT_DEG,

@@ -188,7 +188,7 @@ def markdown(result: ExperimentResult, figure_note: str) -> str:
         + " (or `python -m sim.experiments ...`); verdicts are computed from the numbers "
         "below (sim/experiments/claims.py).",
         "",
-        "Our plant is the RK4 model of offboard/model.py at Ts/10 with the paper's Fig. 1 "
+        "Our plant is the RK4 model of offboard/core/model.py at Ts/10 with the paper's Fig. 1 "
         "parameters; "
         "the MPC predicts with the model linearised from those dynamics (its B differs from "
         "the paper's printed B, which no choice of the Fig. 1 parameters reproduces), so "

@@ -24,8 +24,8 @@ import dataclasses
 import math
 
 from offboard.config import Config
-from offboard.model import N_STATES, PHI, PSI, THETA, X, Y, Z
-from offboard.reference import Helix, Step, Steps
+from offboard.core.model import N_STATES, PHI, PSI, THETA, X, Y, Z
+from offboard.core.reference import Helix, Step, Steps
 from sim.experiments.flights import FlightSpec, StepAxis
 from sim.plant import ParamScales, PlantOptions, default_noise, perturbed_options
 

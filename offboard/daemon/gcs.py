@@ -1,0 +1,123 @@
+"""The daemon seam: :class:`MissionGcsHandler` implements ``offboard.daemon.seams.GcsHandler``.
+
+Wiring in the daemon is one factory::
+
+    from offboard.daemon.gcs import mission_handler_factory
+    gcs_handler = mission_handler_factory(config)(port)   # port: offboard.daemon.seams.DaemonPort
+
+It answers the mission protocol and the mission commands on the GCS link (for compid 191
+and, with ``present_as_autopilot``, for the vehicle's compid 1 as ground stations expect),
+forwards ARM/DISARM to the daemon (``port.request_arm``), advances the mission every control
+tick and, while a mission flies, returns the reference source the tick must use.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from offboard.config import Config
+from offboard.core.mission.service import RESULT_ACCEPTED, ArmRequest, MissionService
+from offboard.core.model import FloatArray
+from offboard.daemon.mission_endpoint import MissionEndpoint
+from offboard.daemon.seams import DaemonPort, GcsHandler, ReferenceSource, TickView
+
+
+def _drop(msg: Any) -> bool:
+    """Send nowhere."""
+    return False
+
+
+class MissionReference:
+    """A ``ReferenceSource`` over the mission executor (model frame rows)."""
+
+    def __init__(self, service: MissionService) -> None:
+        self._service = service
+
+    def preview(self, t_s: float, period_s: float, horizon: int) -> FloatArray:
+        """r(t + i Ts), i = 1..N (N x 6)."""
+        return self._service.executor.preview(t_s, horizon, period_s)
+
+    def reference_at(self, t_s: float) -> FloatArray:
+        """r(t) (6)."""
+        row: FloatArray = self._service.executor.sample(np.array([t_s]), t_s)[0]
+        return row
+
+
+class MissionGcsHandler:
+    """Missions on the daemon's GCS link (see the module docstring).
+
+    Args:
+        port: what the daemon lends (GCS link, flight time, latest state, arming).
+        config: the whole config.
+        store_path: mission file (default ``config.mission.storage_path``).
+        present_as_autopilot: also answer requests addressed to the vehicle's component.
+        clock: monotonic clock, s.
+    """
+
+    def __init__(
+        self,
+        port: DaemonPort,
+        config: Config,
+        store_path: str | Path | None = None,
+        present_as_autopilot: bool = True,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._port = port
+        self.service = MissionService(config, clock(), store_path)
+        ids = [config.link.component_id]
+        if present_as_autopilot:
+            ids.append(config.link.vehicle_component_id)
+        gcs = port.gcs
+        if gcs is not None:
+            mav, send = gcs.mav, gcs.send
+        else:  # no GCS link: missions restored from disk still fly; nothing to answer
+            mav = mavlink2.MAVLink(None, config.link.system_id, config.link.component_id)
+            send = _drop
+        self.endpoint = MissionEndpoint(
+            self.service,
+            mav,
+            send,
+            config.link.system_id,
+            ids,
+            on_arm=self._arm,
+            answer_unknown_commands=True,
+        )
+        self._reference = MissionReference(self.service)
+        if self.service.restore_problem:
+            port.status_text(3, "Stored mission unusable")
+
+    def _arm(self, request: ArmRequest) -> int:
+        self._port.request_arm(request.arm)
+        return RESULT_ACCEPTED
+
+    def on_gcs_message(self, msg: Any, now_s: float) -> None:
+        """One routed GCS message."""
+        self.endpoint.handle_message(msg, now_s, self._port.flight_time_s, self._port.latest_state)
+        self.endpoint.poll(now_s)
+
+    def on_tick(self, view: TickView) -> ReferenceSource | None:
+        """Advance the mission; its reference while it flies."""
+        self.endpoint.tick(view.t_s, view.state)
+        self.endpoint.poll(view.now_s)
+        return self._reference if self.service.flying else None
+
+    def on_idle(self, now_s: float) -> None:
+        """Timeouts, retries, MISSION_CURRENT."""
+        self.endpoint.poll(now_s)
+
+
+def mission_handler_factory(
+    config: Config, store_path: str | Path | None = None
+) -> Callable[[DaemonPort], GcsHandler]:
+    """A ``GcsHandlerFactory`` for the daemon."""
+
+    def build(port: DaemonPort) -> GcsHandler:
+        return MissionGcsHandler(port, config, store_path)
+
+    return build

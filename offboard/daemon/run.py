@@ -1,0 +1,227 @@
+"""``offboard run``: the daemon as a service runs it (and as the tests and the demo start it).
+
+Options override the config file for the vehicle URL, the clock and the log directory, so a
+test can point a daemon at an emulator on an ephemeral port. Logs are structured (one JSON
+object per line on stderr by default); the flight log is a CSV per run in ``--log-dir``. At
+exit the run summary (ticks, latency, jitter, counters) is printed as one JSON line on
+stdout and, with ``--summary-file``, written there.
+
+Signals: SIGTERM and SIGINT stop the loop (STOPPING=1 is sent); the exit code is 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import os
+import signal
+import socket
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from offboard.config import Config, load_config
+from offboard.core.control.base import Controller
+from offboard.core.control.factory import make_controller
+from offboard.daemon.gcs import MissionGcsHandler
+from offboard.daemon.loop import Daemon
+from offboard.daemon.seams import DaemonPort, GcsHandler, GcsHandlerFactory
+from offboard.errors import LinkError, OffboardError
+from offboard.io.flightlog import FlightLog, run_stem
+from offboard.io.notify import Notifier
+from offboard.mavlink.link import GcsLink, UdpEndpoint, VehicleLink
+
+_LOG = logging.getLogger("offboard.daemon.run")
+
+
+class JsonFormatter(logging.Formatter):
+    """One JSON object per record: time, level, logger, message and the ``fields`` extra."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        """The record as a JSON line."""
+        data: dict[str, Any] = {
+            "time": round(record.created, 6),
+            "level": record.levelname.lower(),
+            "logger": record.name,
+            "msg": record.getMessage(),
+        }
+        fields = getattr(record, "fields", None)
+        if isinstance(fields, dict):
+            data.update(fields)
+        if record.exc_info:
+            data["exc"] = self.formatException(record.exc_info)
+        return json.dumps(data, default=str)
+
+
+def setup_logging(level: str, fmt: str) -> None:
+    """Configure the root logger: JSON lines (``json``) or plain text (``text``) on stderr."""
+    handler = logging.StreamHandler(sys.stderr)
+    if fmt == "json":
+        handler.setFormatter(JsonFormatter())
+    else:
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s %(message)s"))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(level.upper())
+
+
+def default_handler_factory(config: Config) -> GcsHandlerFactory:
+    """The GCS handler of the daemon: the mission microservice (``offboard.daemon.gcs``)."""
+
+    def factory(port: DaemonPort) -> GcsHandler:
+        return MissionGcsHandler(port, config)
+
+    return factory
+
+
+def apply_overrides(config: Config, args: argparse.Namespace) -> Config:
+    """The config with the command-line overrides applied (validated like the file)."""
+    link = config.link
+    if args.vehicle_url:
+        link = dataclasses.replace(link, vehicle_url=args.vehicle_url)
+    if args.gcs_url:
+        link = dataclasses.replace(link, gcs_url=args.gcs_url)
+    daemon = config.daemon
+    if args.clock:
+        daemon = dataclasses.replace(daemon, clock=args.clock)
+    if args.log_dir:
+        daemon = dataclasses.replace(daemon, log_dir=args.log_dir)
+    if args.no_arm:
+        daemon = dataclasses.replace(daemon, arm_on_start=False)
+    reference = config.reference
+    if args.reference:
+        reference = dataclasses.replace(reference, kind=args.reference)
+    return config.replace(link=link, daemon=daemon, reference=reference)
+
+
+def build_daemon(
+    config: Config,
+    environ: dict[str, str] | None = None,
+    wakeup_fd: int | None = None,
+    handler_factory: GcsHandlerFactory | None = None,
+    log_path: Path | None = None,
+    controller: Controller | None = None,
+) -> Daemon:
+    """Open the links and the flight log and build the daemon (does not run it).
+
+    ``controller`` replaces the configured one (tests inject scripted controllers).
+
+    Raises:
+        LinkError: an endpoint cannot be opened.
+    """
+    cfg = config.link
+    tlog = None
+    log_dir = Path(config.daemon.log_dir)
+    stem = run_stem()
+    if config.daemon.tlog:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        tlog = (log_dir / f"{stem}.tlog").open("wb")
+    try:
+        endpoint = UdpEndpoint(cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog)
+    except LinkError:
+        if tlog is not None:
+            tlog.close()
+        raise
+    vehicle = VehicleLink(endpoint, cfg.vehicle_system_id, cfg.vehicle_component_id)
+    gcs = None
+    if cfg.gcs_url and cfg.gcs_url != "none":
+        try:
+            gcs_endpoint = UdpEndpoint(cfg.gcs_url, cfg.system_id, cfg.component_id)
+        except LinkError:
+            endpoint.close()
+            raise
+        gcs = GcsLink(gcs_endpoint, cfg.system_id)
+    flight_log = FlightLog(log_path or log_dir / f"{stem}.csv")
+    notifier = Notifier.from_environ(dict(os.environ) if environ is None else environ, os.getpid())
+    return Daemon(
+        config,
+        vehicle,
+        gcs,
+        controller if controller is not None else make_controller(config),
+        notifier,
+        flight_log=flight_log,
+        handler_factory=handler_factory or default_handler_factory(config),
+        wakeup_fd=wakeup_fd,
+    )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``offboard run``."""
+    parser.add_argument("--config", type=Path, help="YAML config (default: built-in defaults)")
+    parser.add_argument("--vehicle-url", help="override link.vehicle_url (udpout:HOST:PORT)")
+    parser.add_argument("--gcs-url", help="override link.gcs_url (udpin:HOST:PORT, or 'none')")
+    parser.add_argument("--clock", choices=("realtime", "lockstep"), help="override daemon.clock")
+    parser.add_argument("--log-dir", help="override daemon.log_dir")
+    parser.add_argument(
+        "--reference", choices=("hold", "steps", "helix"), help="override reference.kind"
+    )
+    parser.add_argument("--no-arm", action="store_true", help="do not arm on start")
+    parser.add_argument("--duration", type=float, help="stop after this much flight time, s")
+    parser.add_argument("--max-wall", type=float, help="stop after this much wall time, s")
+    parser.add_argument("--summary-file", type=Path, help="write the run summary JSON here")
+    parser.add_argument("--log-level", default="info", help="logging level (default info)")
+    parser.add_argument("--log-format", choices=("json", "text"), default="json")
+
+
+def command(args: argparse.Namespace) -> int:
+    """Run the daemon until a signal or the time limits."""
+    setup_logging(args.log_level, args.log_format)
+    config = apply_overrides(load_config(args.config), args)
+    stop_requested = False
+
+    wake_r, wake_w = socket.socketpair()
+    wake_r.setblocking(False)
+    wake_w.setblocking(False)
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        nonlocal stop_requested
+        stop_requested = True
+
+    previous = signal.set_wakeup_fd(wake_w.fileno())
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        daemon = build_daemon(config, wakeup_fd=wake_r.fileno())
+        try:
+            summary = daemon.run(lambda: stop_requested, args.duration, args.max_wall)
+        finally:
+            daemon.close()  # flushes and closes the flight log and the tlog
+    finally:
+        signal.set_wakeup_fd(previous)
+        wake_r.close()
+        wake_w.close()
+    text = summary.to_json()
+    print(text, flush=True)
+    if args.summary_file:
+        args.summary_file.write_text(text + "\n", encoding="utf-8")
+    _LOG.info("stopped", extra={"fields": {"ticks": summary.ticks}})
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``run`` to the ``offboard`` command line."""
+    parser = subparsers.add_parser(
+        "run", help="run the offboard daemon", description=__doc__.splitlines()[0]
+    )
+    add_arguments(parser)
+    parser.set_defaults(func=command)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m offboard.daemon.run``: the same as ``offboard run``."""
+    parser = argparse.ArgumentParser(prog="offboard run", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return command(args)
+    except OffboardError as err:
+        print(f"offboard run: error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,133 @@
+"""Atomic persistence of the accepted mission (JSON): write a temporary file, fsync it,
+rename it over the old one, fsync the directory. A crash at any point leaves either the old
+or the new file, never a torn one.
+
+The file holds the raw items exactly as uploaded, so a restored mission downloads
+bit-identically and gets the same ``opaque_id``. Floats are stored with ``repr`` precision
+(NaN as the string ``"nan"``), which round-trips float32 values exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from offboard.core.mission.items import MISSION_ERROR, RawItem
+from offboard.core.mission.validate import EMPTY_MISSION, Mission
+from offboard.errors import MissionError
+
+FORMAT_VERSION = 1
+_FLOAT_FIELDS = ("param1", "param2", "param3", "param4", "z")
+_INT_FIELDS = tuple(f.name for f in fields(RawItem) if f.name not in _FLOAT_FIELDS)
+
+
+@dataclass(frozen=True)
+class Restored:
+    """What :meth:`MissionStore.load` found.
+
+    Attributes:
+        mission: the restored mission (empty if there was none or it was unusable).
+        problem: why the file could not be used, or None.
+    """
+
+    mission: Mission
+    problem: str | None = None
+
+
+def _encode_float(value: float) -> float | str:
+    return "nan" if math.isnan(value) else value
+
+
+def _item_to_json(item: RawItem) -> dict[str, Any]:
+    data = asdict(item)
+    for name in _FLOAT_FIELDS:
+        data[name] = _encode_float(data[name])
+    return data
+
+
+def _item_from_json(data: Any, index: int) -> RawItem:
+    if not isinstance(data, dict) or set(data) != set(_INT_FIELDS + _FLOAT_FIELDS):
+        raise ValueError(f"item {index}: wrong fields")
+    values: dict[str, Any] = {}
+    for name in _INT_FIELDS:
+        value = data[name]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"item {index}: {name} is not an integer")
+        values[name] = value
+    for name in _FLOAT_FIELDS:
+        value = data[name]
+        if value == "nan":
+            values[name] = math.nan
+        elif isinstance(value, int | float) and not isinstance(value, bool):
+            values[name] = float(value)
+        else:
+            raise ValueError(f"item {index}: {name} is not a number")
+    return RawItem(**values)
+
+
+class MissionStore:
+    """The mission file at ``path``."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+
+    def save(self, mission: Mission) -> None:
+        """Persist ``mission`` atomically (an empty mission is stored as an empty list).
+
+        Raises:
+            MissionError: the file could not be written (MAV_MISSION_ERROR); the old file,
+                if any, is untouched.
+        """
+        document = {
+            "version": FORMAT_VERSION,
+            "opaque_id": mission.opaque_id,
+            "items": [_item_to_json(item) for item in mission.raw],
+        }
+        text = json.dumps(document, indent=1)
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with open(tmp, "w", encoding="utf-8") as handle:
+                handle.write(text)
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.replace(tmp, self.path)
+            directory = os.open(self.path.parent, os.O_RDONLY)
+            try:
+                os.fsync(directory)
+            finally:
+                os.close(directory)
+        except OSError as err:
+            raise MissionError(
+                f"cannot store mission in {self.path}: {err}", result=MISSION_ERROR
+            ) from err
+
+    def load(self, build: Callable[[Sequence[RawItem]], Mission]) -> Restored:
+        """Read the stored mission and re-validate it with ``build``.
+
+        A missing file is an empty mission; an unreadable, corrupt or no longer valid one
+        is reported in :attr:`Restored.problem` (never raised), and an empty mission used.
+        """
+        if not self.path.exists():
+            return Restored(EMPTY_MISSION)
+        try:
+            document = json.loads(self.path.read_text(encoding="utf-8"))
+            if not isinstance(document, dict) or document.get("version") != FORMAT_VERSION:
+                raise ValueError("not a version-1 mission file")
+            items = document.get("items")
+            if not isinstance(items, list):
+                raise ValueError("no item list")
+            raw = [_item_from_json(data, index) for index, data in enumerate(items)]
+        except (OSError, ValueError, TypeError) as err:
+            return Restored(EMPTY_MISSION, f"{self.path}: unusable mission file: {err}")
+        if not raw:
+            return Restored(EMPTY_MISSION)
+        try:
+            return Restored(build(raw))
+        except MissionError as err:
+            return Restored(EMPTY_MISSION, f"{self.path}: stored mission no longer valid: {err}")

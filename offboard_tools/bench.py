@@ -1,0 +1,244 @@
+"""``offboard bench``: benchmarks that print JSON figures (never timed assertions).
+
+``offboard bench mpc`` replays the QPs of a real closed-loop flight (a 10 m x step from
+hover, then the helix) for each (N, M) and backend and reports the whole MPC step time
+(p50/p99) next to the bare solve time of the same problems, measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import json
+import os
+import sys
+import time
+import warnings
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from offboard.config import Config, load_config
+from offboard.core.control.base import ControlResult
+from offboard.core.control.mpc import MPC
+from offboard.core.control.qp import QPSolution, QPSolver, make_solver
+from offboard.core.model import FloatArray, VehicleParams, hover_trim
+from offboard.core.reference import Helix, Step, Steps
+
+
+class RecordingSolver(QPSolver):
+    """Wraps a backend and keeps every (f, lower, upper) it is asked to solve."""
+
+    def __init__(self, inner: QPSolver):
+        super().__init__(inner.tolerance, inner.iteration_limit)
+        self.inner = inner
+        self.name = inner.name
+        self.problems: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+
+    def _setup(self) -> None:
+        self.inner.setup(self._h, self._a)
+
+    def solve(self, f: FloatArray, lower: FloatArray, upper: FloatArray) -> QPSolution:
+        self.problems.append((f.copy(), lower.copy(), upper.copy()))
+        return self.inner.solve(f, lower, upper)
+
+    def _solve(
+        self, f: FloatArray, lower: FloatArray, upper: FloatArray
+    ) -> tuple[FloatArray | None, int, float, bool]:
+        return self.inner._solve(f, lower, upper)
+
+
+def _percentiles_us(samples_s: list[float]) -> dict[str, float]:
+    arr = np.asarray(samples_s) * 1e6
+    return {
+        "p50_us": round(float(np.percentile(arr, 50)), 2),
+        "p99_us": round(float(np.percentile(arr, 99)), 2),
+        "max_us": round(float(arr.max()), 2),
+    }
+
+
+def _flight_inputs(config: Config, ticks: int) -> list[tuple[FloatArray, FloatArray]]:
+    """States and previews of a closed-loop flight (x step, then helix) under ``config``."""
+    from sim.closed_loop import fly
+    from sim.plant import Plant
+
+    params = VehicleParams.from_config(config.vehicle)
+    ts = config.mpc.period_s
+    xi, u = hover_trim(params, 10.0)
+    half = ticks // 2
+    step = fly(
+        MPC(config), Plant(params, xi), Steps((0, 0, 10), (Step(0, 0, 10.0),)), half * ts, ts, u
+    )
+    xi2, u2 = hover_trim(params, 0.0)
+    xi2[0] = 2.0
+    helix = fly(MPC(config), Plant(params, xi2), Helix(), (ticks - half) * ts, ts, u2)
+    from offboard.core.reference import preview
+
+    out: list[tuple[FloatArray, FloatArray]] = []
+    for log, ref in ((step, Steps((0, 0, 10), (Step(0, 0, 10.0),))), (helix, Helix())):
+        for t, state in zip(log.time_s, log.state, strict=True):
+            out.append((state, preview(ref, t, ts, config.mpc.prediction_horizon)))
+    return out
+
+
+def bench_case(config: Config, backends: list[str], ticks: int, passes: int = 1) -> dict[str, Any]:
+    """Step and bare-solve timings of one (N, M) for every backend.
+
+    A first, untimed flight records the QP the MPC poses at every tick. Then ``passes``
+    timed replays each fly the same inputs through a fresh MPC and, right after each step,
+    solve that tick's recorded QP on a fresh bare solver: the step and the bare solve of the
+    same problem are timed back to back, under the same machine conditions, and the
+    percentiles rest on ``passes`` x ticks samples. Timed replays keep no results (a growing
+    list would bring the cyclic garbage collector into the steps).
+    """
+    inputs = _flight_inputs(config, ticks)
+    params = VehicleParams.from_config(config.vehicle)
+    _, u0 = hover_trim(params, 10.0)
+    tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
+    results: dict[str, Any] = {}
+    reference_commands: list[FloatArray] | None = None  # the first backend's, for accuracy
+    resets = (0, ticks // 2)  # the x step, then the helix
+
+    for backend in backends:
+        recorder = RecordingSolver(make_solver(backend, tol, iters))
+        mpc = MPC(config, solver=recorder, relaxed_solver=make_solver(backend, tol, iters))
+        recorded: list[ControlResult] = []
+        for i, (state, ref) in enumerate(inputs):
+            if i in resets:
+                mpc.reset(state, u0)
+            recorded.append(mpc.step(state, ref))
+        commands = [result.u for result in recorded]
+        statuses: dict[str, int] = {}
+        for result in recorded:
+            statuses[result.status.value] = statuses.get(result.status.value, 0) + 1
+        if reference_commands is None:
+            reference_commands = commands
+        step_times: list[float] = []
+        solve_times: list[float] = []
+        for _ in range(passes):
+            mpc = MPC(
+                config,
+                solver=make_solver(backend, tol, iters),
+                relaxed_solver=make_solver(backend, tol, iters),
+            )
+            bare = make_solver(backend, tol, iters)
+            bare.setup(mpc.hessian, mpc.constraint_matrix)
+            for i, ((state, ref), (f, lower, upper)) in enumerate(
+                zip(inputs, recorder.problems, strict=True)
+            ):
+                if i in resets:
+                    mpc.reset(state, u0)
+                start = time.perf_counter()
+                mpc.step(state, ref)
+                middle = time.perf_counter()
+                bare._solve(f, lower, upper)
+                end = time.perf_counter()
+                step_times.append(middle - start)
+                solve_times.append(end - middle)
+        results[backend] = {
+            "step": _percentiles_us(step_times),
+            "bare_solve": _percentiles_us(solve_times),
+            "statuses": statuses,
+            "ticks": len(inputs),
+            "samples": len(step_times),
+            "max_command_difference_vs_first_rad_s": round(
+                float(np.max(np.abs(np.asarray(commands) - np.asarray(reference_commands)))), 6
+            ),
+        }
+    return results
+
+
+def run_mpc_bench(args: argparse.Namespace) -> int:
+    """Print the MPC benchmark as JSON on stdout."""
+    base = load_config(args.config)
+    import qpsolvers
+
+    backends = (
+        args.backends.split(",")
+        if args.backends
+        else (["daqp"] + [f"qpsolvers:{name}" for name in sorted(qpsolvers.available_solvers)])
+    )
+    slow = {"qpsolvers:osqp", "qpsolvers:clarabel", "qpsolvers:piqp", "qpsolvers:proxqp"}
+    grid = [(n, m) for n in (20, 30, 50, 70, 90) for m in (3, 5, 10)]
+    report: dict[str, Any] = {"cases": []}
+    for n, m in grid:
+        config = base.replace(
+            mpc=dataclasses.replace(base.mpc, prediction_horizon=n, control_horizon=m)
+        )
+        chosen = (
+            backends
+            if (n, m) == (70, 5) or args.all_backends_everywhere
+            else [b for b in backends if b not in slow]
+        )
+        print(f"bench N={n} M={m}: {', '.join(chosen)}", file=sys.stderr)
+        ticks = args.ticks if (n, m) == (70, 5) else max(100, args.ticks // 2)
+        with _quiet_solvers():
+            figures = bench_case(config, chosen, ticks, args.passes if (n, m) == (70, 5) else 1)
+        report["cases"].append({"N": n, "M": m, "ticks": ticks, "backends": figures})
+    main = next(c for c in report["cases"] if (c["N"], c["M"]) == (70, 5))["backends"]
+    fastest = min(main, key=lambda b: main[b]["bare_solve"]["p99_us"])
+    ours = main.get("daqp", main[fastest])
+    report["summary_N70_M5"] = {
+        "step_p50_us": ours["step"]["p50_us"],
+        "step_p99_us": ours["step"]["p99_us"],
+        "fastest_bare_p50_us": main[fastest]["bare_solve"]["p50_us"],
+        "fastest_bare_backend": fastest,
+        "fastest_bare_p99_us": main[fastest]["bare_solve"]["p99_us"],
+        "step_p99_over_fastest_bare_p99": round(
+            ours["step"]["p99_us"] / main[fastest]["bare_solve"]["p99_us"], 2
+        ),
+        "step_p50_over_fastest_bare_p50": round(
+            ours["step"]["p50_us"] / main[fastest]["bare_solve"]["p50_us"], 2
+        ),
+    }
+    json.dump(report, sys.stdout, indent=1)
+    print()
+    return 0
+
+
+@contextlib.contextmanager
+def _quiet_solvers() -> Iterator[None]:
+    """Silence file descriptor 1 and Python warnings while solvers run: some (OSQP) print
+    from C on every solve, and the JSON owns stdout. Our progress goes to stderr."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.close(devnull)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def register(subparsers: Any) -> None:
+    """Add ``bench`` and its subcommands to the ``offboard`` CLI."""
+    bench = subparsers.add_parser("bench", help="benchmarks that print JSON figures")
+    kinds = bench.add_subparsers(dest="bench", required=True, metavar="KIND")
+    mpc = kinds.add_parser("mpc", help="MPC step and bare QP solve times over (N, M) and backends")
+    mpc.add_argument("--config", default=None, help="YAML config (default: built-in paper tuning)")
+    mpc.add_argument("--ticks", type=int, default=400, help="ticks replayed at N=70, M=5")
+    mpc.add_argument(
+        "--passes",
+        type=int,
+        default=5,
+        help="timed replays of the flight at N=70, M=5 (samples = passes x ticks)",
+    )
+    mpc.add_argument(
+        "--backends", default="", help="comma list (default: daqp + every qpsolvers one)"
+    )
+    mpc.add_argument(
+        "--all-backends-everywhere",
+        action="store_true",
+        help="also run the slow backends on every (N, M), not only N=70, M=5",
+    )
+    mpc.set_defaults(func=run_mpc_bench)
+    from offboard_tools import loopbench
+
+    loopbench.register(kinds)

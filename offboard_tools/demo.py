@@ -1,0 +1,95 @@
+"""``offboard demo``: fly the paper's helix (section 5.1) and print tracking metrics.
+
+By default the full loop flies over UDP loopback: ``offboard-sim`` (the vehicle stand-in)
+and ``offboard run`` (the daemon) start as separate processes, in lockstep, and the daemon
+flies the helix from the emulator's hover at 10 m. ``--realtime`` flies the same on the
+wall clock; ``--in-process`` flies the MPC against the RK4 plant without sockets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from offboard.config import Config, load_config
+from offboard.core.control.mpc import MPC
+from offboard.core.model import VehicleParams, hover_trim
+from offboard.core.reference import Helix
+
+HELIX = "helix r = 2 m, w = 0.2 rad/s, climb 0.2 m/s (paper section 5.1)"
+
+
+def _in_process(config: Config, duration_s: float) -> dict[str, Any]:
+    from sim.closed_loop import fly, tracking_rms_m
+    from sim.plant import Plant
+
+    params = VehicleParams.from_config(config.vehicle)
+    helix = Helix()
+    xi, u = hover_trim(params, 0.0)
+    xi[0] = helix.radius_m
+    start = time.perf_counter()
+    log = fly(MPC(config), Plant(params, xi), helix, duration_s, config.mpc.period_s, u)
+    wall_s = time.perf_counter() - start
+    y = log.outputs()
+    return {
+        "mode": "in-process",
+        "position_rms_after_10s_m": tracking_rms_m(log, after_s=10.0),
+        "max_tilt_deg": float(np.degrees(np.abs(y[:, 3:5]).max())),
+        "statuses": dict(Counter(log.status)),
+        "solve_time_p99_ms": float(np.percentile(log.solve_time_s, 99) * 1e3),
+        "real_time_factor": duration_s / wall_s,
+    }
+
+
+def _over_mavlink(config: Config, duration_s: float, lockstep: bool) -> dict[str, Any]:
+    from offboard_tools.sitl import fly_sitl
+
+    helix_config = config.replace(reference=dataclasses.replace(config.reference, kind="helix"))
+    print(
+        f"demo: starting offboard-sim and offboard run over UDP loopback "
+        f"({'lockstep' if lockstep else 'real time'}), flying {duration_s:g} s ...",
+        file=sys.stderr,
+    )
+    result = fly_sitl(helix_config, duration_s, lockstep=lockstep, timeout_s=duration_s * 3 + 60)
+    summary = result.summary
+    metrics = result.metrics
+    return {
+        "mode": "mavlink-lockstep" if lockstep else "mavlink-realtime",
+        "position_rms_after_10s_m": metrics.get("tracking_rms_m"),
+        "max_tilt_deg": metrics.get("max_tilt_deg"),
+        "statuses": {k[6:]: v for k, v in metrics.items() if k.startswith("ticks_")},
+        "final_position_m": metrics.get("final_position_m"),
+        "daemon": {k: summary[k] for k in sorted(summary) if not isinstance(summary[k], dict)},
+        "flight_log": str(result.flight_log),
+        "logs": str(Path(result.workdir)),
+    }
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """Fly the helix and print JSON metrics on stdout."""
+    config = load_config(args.config)
+    if args.in_process:
+        metrics = _in_process(config, args.duration)
+    else:
+        metrics = _over_mavlink(config, args.duration, lockstep=not args.realtime)
+    print(json.dumps({"reference": HELIX, "duration_s": args.duration, **metrics}, indent=1))
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``demo`` to the ``offboard`` CLI."""
+    demo = subparsers.add_parser("demo", help="fly the paper's helix and print tracking metrics")
+    demo.add_argument("--config", default=None, help="YAML config (default: built-in paper tuning)")
+    demo.add_argument("--duration", type=float, default=60.0, help="flight time, s")
+    mode = demo.add_mutually_exclusive_group()
+    mode.add_argument("--realtime", action="store_true", help="over MAVLink on the wall clock")
+    mode.add_argument("--in-process", action="store_true", help="no sockets: MPC + RK4 plant")
+    demo.set_defaults(func=run_demo)

@@ -1,0 +1,74 @@
+"""``offboard bench loop``: the full MAVLink loop's latency and real-time factor, as JSON.
+
+Flies the helix in lockstep against ``offboard-sim`` over UDP loopback (two processes) and
+reports, from the daemon's own measurements:
+
+* latency from the arrival of the state datagram that completes a tick (the
+  LOCAL_POSITION_NED of a stamp) to the departure of its SET_ACTUATOR_CONTROL_TARGET,
+  p50 / p99 / max (target p99 <= 1 ms);
+* of which processing: from the daemon reading that datagram to the command leaving
+  (the rest is the kernel waking the daemon up), p50 / p99; in real time, from the tick's
+  start to the command leaving;
+* the real-time factor of the whole lockstep loop: flight time over the wall time from the
+  first command to the end (target >= 50x); it includes the emulator's plant integration.
+
+With ``--realtime`` it flies the same reference in real time and reports the tick jitter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+from offboard.config import load_config
+from offboard_tools.sitl import fly_sitl
+
+
+def run_loop_bench(args: argparse.Namespace) -> int:
+    """Fly and print the JSON figures."""
+    config = load_config(args.config)
+    config = config.replace(reference=dataclasses.replace(config.reference, kind="helix"))
+    result = fly_sitl(
+        config,
+        args.duration,
+        lockstep=not args.realtime,
+        workdir=Path(args.workdir) if args.workdir else None,
+        timeout_s=args.duration * (1.5 if args.realtime else 0.5) + 60.0,
+    )
+    s = result.summary
+    figures: dict[str, Any] = {
+        "clock": s["clock"],
+        "flight_time_s": s["flight_time_s"],
+        "commanded_ticks": s["commanded_ticks"],
+        "latency_p50_ms": s["latency_p50_ms"],
+        "latency_p99_ms": s["latency_p99_ms"],
+        "latency_max_ms": s["latency_max_ms"],
+        "processing_p50_ms": s["processing_p50_ms"],
+        "processing_p99_ms": s["processing_p99_ms"],
+        "real_time_factor": s["real_time_factor"],
+        "jitter_p50_ms": s["jitter_p50_ms"],
+        "jitter_p99_ms": s["jitter_p99_ms"],
+        "overruns": s["overruns"],
+        "tracking_rms_m": result.metrics.get("tracking_rms_m"),
+        "max_tilt_deg": result.metrics.get("max_tilt_deg"),
+        "targets": {"latency_p99_ms": 1.0, "real_time_factor": 50.0},
+        "log": str(result.flight_log),
+    }
+    print(json.dumps(figures, indent=2))
+    return 0
+
+
+def register(kinds: Any) -> None:
+    """Add ``loop`` to the ``offboard bench`` kinds (or ``bench-loop`` to a top-level parser)."""
+    loop = kinds.add_parser("loop", help="full MAVLink loop: latency p50/p99 and real-time factor")
+    loop.add_argument("--config", default=None, help="YAML config (default: built-in)")
+    loop.add_argument("--duration", type=float, default=60.0, help="flight time, s (default 60)")
+    loop.add_argument("--realtime", action="store_true", help="real time (reports tick jitter)")
+    loop.add_argument("--workdir", default=None, help="keep logs here (default: a temp dir)")
+    loop.set_defaults(func=run_loop_bench)
+
+
+__all__ = ["register", "run_loop_bench"]

@@ -1,0 +1,325 @@
+"""Software in the loop: start ``offboard-sim`` and ``offboard run`` as processes, fly, measure.
+
+:func:`fly_sitl` is what ``offboard demo`` and ``offboard bench loop`` build on: it starts the
+emulator on an ephemeral UDP port, points a daemon at it (lockstep or real time), lets the
+daemon fly ``duration_s`` of flight time and exit, stops the emulator and returns the
+daemon's run summary and the figures of its flight log (tracking RMS, tilt, ladder rungs).
+Both processes log into ``workdir``. Everything is bounded by ``timeout_s``.
+
+:func:`sitl_processes` is the one way the pair is started (``fly_sitl`` and the experiments'
+``--mavlink`` backend use it): a context manager that starts the emulator, reads its port
+from the summary line it prints, starts the daemon against it, and stops both on exit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import itertools
+import json
+import math
+import os
+import select
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from offboard.config import Config
+from offboard.errors import OffboardError
+from offboard.threads import single_threaded_environment
+
+
+class SitlError(OffboardError):
+    """The emulator or the daemon did not start, or did not finish in time."""
+
+
+def config_to_mapping(config: Any) -> Any:
+    """A config dataclass as plain YAML-able data (tuples become lists)."""
+    if dataclasses.is_dataclass(config) and not isinstance(config, type):
+        return {
+            f.name: config_to_mapping(getattr(config, f.name)) for f in dataclasses.fields(config)
+        }
+    if isinstance(config, tuple | list):
+        return [config_to_mapping(v) for v in config]
+    return config
+
+
+@dataclass(frozen=True)
+class SitlResult:
+    """The outcome of one SITL flight.
+
+    Attributes:
+        summary: the daemon's run summary (latency in ms, RTF, counters ...).
+        metrics: figures of the flight log: ``tracking_rms_m`` (after ``after_s``),
+            ``max_tilt_deg``, ``ticks_<rung>`` counts, ``final_position_m``.
+        flight_log: path of the daemon's CSV.
+        workdir: where both processes logged.
+    """
+
+    summary: dict[str, Any]
+    metrics: dict[str, Any]
+    flight_log: Path
+    workdir: Path
+
+
+def _read_line(proc: subprocess.Popen[str], timeout_s: float) -> str:
+    """The first stdout line of ``proc`` within ``timeout_s`` (select, no busy wait)."""
+    stream = proc.stdout
+    if stream is None:
+        raise SitlError("no stdout pipe")
+    ready, _, _ = select.select([stream], [], [], timeout_s)
+    if not ready:
+        raise SitlError(f"{proc.args!r} printed nothing in {timeout_s:g} s")
+    return stream.readline()
+
+
+def _port_of(summary_line: str) -> int:
+    tokens = summary_line.replace(",", " ").split()
+    for word, value in itertools.pairwise(tokens):
+        if word == "port" and value.isdigit():
+            return int(value)
+    raise SitlError(f"no port in the emulator summary {summary_line!r}")
+
+
+def flight_metrics(log_path: Path, after_s: float) -> dict[str, Any]:
+    """Figures of a daemon CSV flight log (commanded ticks only)."""
+    with log_path.open(encoding="utf-8") as f:
+        rows = [r for r in csv.DictReader(f) if r["verdict"] == "command" and r["status"] != "none"]
+    if not rows:
+        return {"ticks": 0}
+    sq = [
+        sum((float(r[f"{a}_m"]) - float(r[f"ref_{a}_m"])) ** 2 for a in "xyz")
+        for r in rows
+        if float(r["t_s"]) >= after_s
+    ]
+    tilt = max(max(abs(float(r["phi_rad"])), abs(float(r["theta_rad"]))) for r in rows)
+    statuses = [r["status"] for r in rows]
+    last = rows[-1]
+    return {
+        "ticks": len(rows),
+        "tracking_after_s": after_s,
+        "tracking_rms_m": math.sqrt(sum(sq) / len(sq)) if sq else math.nan,
+        "max_tilt_deg": math.degrees(tilt),
+        **{f"ticks_{s}": statuses.count(s) for s in sorted(set(statuses))},
+        "final_position_m": [float(last["x_m"]), float(last["y_m"]), float(last["z_m"])],
+    }
+
+
+def write_config(config: Config, path: Path) -> Path:
+    """Write ``config`` as the YAML file both processes read; returns ``path``."""
+    path.write_text(yaml.safe_dump(config_to_mapping(config)), encoding="utf-8")
+    return path
+
+
+def _tail(path: Path, chars: int = 800) -> str:
+    """The last ``chars`` characters of a process's stderr file ('' if there is none)."""
+    try:
+        return path.read_text(encoding="utf-8", errors="replace")[-chars:]
+    except OSError:
+        return ""
+
+
+def _stop(proc: subprocess.Popen[str]) -> None:
+    """Terminate ``proc`` if it still runs (SIGTERM, then SIGKILL after 10 s)."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(10.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(10.0)
+
+
+@dataclass(frozen=True)
+class SitlProcesses:
+    """A running emulator / daemon pair (see :func:`sitl_processes`).
+
+    Attributes:
+        port: the emulator's UDP port on 127.0.0.1, read from its stdout summary line.
+        emulator: the ``offboard-sim serve`` process.
+        daemon: the ``offboard run`` process (stdout piped if asked for, else discarded).
+        workdir: where ``emulator.err`` and ``daemon.err`` are written.
+    """
+
+    port: int
+    emulator: subprocess.Popen[str]
+    daemon: subprocess.Popen[str]
+    workdir: Path
+
+    @property
+    def daemon_err(self) -> Path:
+        """The daemon's stderr file."""
+        return self.workdir / "daemon.err"
+
+    @property
+    def emulator_err(self) -> Path:
+        """The emulator's stderr file."""
+        return self.workdir / "emulator.err"
+
+
+@contextlib.contextmanager
+def sitl_processes(
+    config_path: Path,
+    workdir: Path,
+    duration_s: float,
+    max_wall_s: float,
+    lockstep: bool = True,
+    emulator_args: Sequence[str] = (),
+    daemon_args: Sequence[str] = (),
+    capture_daemon_stdout: bool = True,
+    start_timeout_s: float = 30.0,
+    python: str = sys.executable,
+) -> Iterator[SitlProcesses]:
+    """Start the emulator, then a daemon flying against it; stop both on leaving the block.
+
+    The emulator listens on an ephemeral UDP port of 127.0.0.1; its port is read from the
+    summary line it prints on stdout (select, no polling). The daemon is started with
+    ``--vehicle-url udpout:127.0.0.1:PORT``. Waiting for the daemon is the caller's business;
+    on exit whatever still runs is terminated (daemon first).
+
+    Args:
+        config_path: the YAML config both processes read (see :func:`write_config`).
+        workdir: where the processes' stderr files go.
+        duration_s: the daemon's ``--duration``, flight time, s.
+        max_wall_s: the daemon's ``--max-wall``, wall time from its start, s.
+        lockstep: ``--lockstep`` (else ``--realtime``) for the emulator.
+        emulator_args: extra ``offboard-sim serve`` options (``--log``, gusts ...).
+        daemon_args: extra ``offboard run`` options (``--log-level`` ...).
+        capture_daemon_stdout: pipe the daemon's stdout (its JSON run summary) for the caller.
+        start_timeout_s: how long the emulator may take to print its port, s (wall).
+        python: interpreter of both processes.
+
+    Raises:
+        SitlError: the emulator did not report its port in time.
+    """
+    emu_argv = [
+        python,
+        "-m",
+        "sim.cli",
+        "serve",
+        "--config",
+        str(config_path),
+        "--listen",
+        "udpin:127.0.0.1:0",
+        "--lockstep" if lockstep else "--realtime",
+        *emulator_args,
+    ]
+    daemon_out = subprocess.PIPE if capture_daemon_stdout else subprocess.DEVNULL
+    with (
+        (workdir / "emulator.err").open("w", encoding="utf-8") as emu_err,
+        (workdir / "daemon.err").open("w", encoding="utf-8") as d_err,
+    ):
+        env = single_threaded_environment(os.environ)
+        emulator = subprocess.Popen(
+            emu_argv, stdout=subprocess.PIPE, stderr=emu_err, text=True, env=env
+        )
+        daemon: subprocess.Popen[str] | None = None
+        try:
+            line = _read_line(emulator, start_timeout_s)
+            if not line:
+                emulator.wait(10.0)
+                raise SitlError(
+                    f"the emulator exited {emulator.returncode}: {_tail(workdir / 'emulator.err')}"
+                )
+            port = _port_of(line)
+            daemon_argv = [
+                python,
+                "-m",
+                "offboard.daemon.run",
+                "--config",
+                str(config_path),
+                "--vehicle-url",
+                f"udpout:127.0.0.1:{port}",
+                "--duration",
+                str(duration_s),
+                "--max-wall",
+                str(max_wall_s),
+                *daemon_args,
+            ]
+            daemon = subprocess.Popen(
+                daemon_argv, stdout=daemon_out, stderr=d_err, text=True, env=env
+            )
+            yield SitlProcesses(port, emulator, daemon, workdir)
+        finally:
+            for proc in (daemon, emulator):
+                if proc is not None:
+                    _stop(proc)
+            for stream in (emulator.stdout, daemon.stdout if daemon is not None else None):
+                if stream is not None:
+                    stream.close()
+
+
+def fly_sitl(
+    config: Config,
+    duration_s: float,
+    lockstep: bool = True,
+    emulator_args: Sequence[str] = (),
+    workdir: Path | None = None,
+    after_s: float = 10.0,
+    timeout_s: float = 120.0,
+) -> SitlResult:
+    """Fly ``config`` (its reference) for ``duration_s`` of flight time over UDP loopback.
+
+    Args:
+        config: the daemon's configuration (``daemon.clock`` and the URLs are overridden).
+        duration_s: flight time to fly, s.
+        lockstep: lockstep (deterministic, fast) or real time.
+        emulator_args: extra ``offboard-sim serve`` options (gusts, motor limits ...).
+        workdir: where logs go (default: a new temporary directory).
+        after_s: tracking RMS is taken over flight times from this on, s.
+        timeout_s: wall-clock bound on the whole run, s.
+
+    Raises:
+        SitlError: a process failed to start or to finish in time.
+    """
+    work = workdir or Path(tempfile.mkdtemp(prefix="offboard-sitl-"))
+    work.mkdir(parents=True, exist_ok=True)
+    clock: Literal["lockstep", "realtime"] = "lockstep" if lockstep else "realtime"
+    cfg = config.replace(
+        daemon=dataclasses.replace(config.daemon, clock=clock, log_dir=str(work / "logs")),
+        link=dataclasses.replace(config.link, gcs_url="none"),
+        mission=dataclasses.replace(config.mission, storage_path=str(work / "mission.json")),
+    )
+    config_path = write_config(cfg, work / "offboard.yaml")
+    deadline = time.monotonic() + timeout_s
+    with sitl_processes(
+        config_path,
+        work,
+        duration_s,
+        max_wall_s=timeout_s,
+        lockstep=lockstep,
+        emulator_args=emulator_args,
+        start_timeout_s=min(30.0, timeout_s),
+    ) as sitl:
+        try:
+            out, _ = sitl.daemon.communicate(timeout=max(1.0, deadline - time.monotonic() + 5.0))
+        except subprocess.TimeoutExpired as err:
+            raise SitlError(f"the daemon did not finish in {timeout_s:g} s") from err
+        if sitl.daemon.returncode != 0:
+            raise SitlError(f"the daemon exited {sitl.daemon.returncode}; see {sitl.daemon_err}")
+    lines = [line for line in out.splitlines() if line.startswith("{")]
+    if not lines:
+        raise SitlError("the daemon printed no summary")
+    summary: dict[str, Any] = json.loads(lines[-1])
+    log_path = Path(summary["log_path"])
+    return SitlResult(summary, flight_metrics(log_path, after_s), log_path, work)
+
+
+__all__ = [
+    "SitlError",
+    "SitlProcesses",
+    "SitlResult",
+    "config_to_mapping",
+    "flight_metrics",
+    "fly_sitl",
+    "sitl_processes",
+    "write_config",
+]
