@@ -113,8 +113,12 @@ def flight_metrics(log_path: Path, after_s: float) -> dict[str, Any]:
     }
 
 
-def write_config(config: Config, path: Path) -> Path:
-    """Write ``config`` as the YAML file both processes read; returns ``path``."""
+def write_config(config: object, path: Path) -> Path:
+    """Write a config dataclass as a YAML file; returns ``path``.
+
+    A SITL setup writes two: the flight :class:`~offboard.config.Config` (both processes
+    read it) and the emulator's ``sim.config.EmulatorConfig`` (``--emulator-config``).
+    """
     path.write_text(yaml.safe_dump(config_to_mapping(config)), encoding="utf-8")
     return path
 
@@ -172,6 +176,7 @@ def sitl_processes(
     duration_s: float,
     max_wall_s: float,
     lockstep: bool = True,
+    emulator_config_path: Path | None = None,
     emulator_args: Sequence[str] = (),
     daemon_args: Sequence[str] = (),
     capture_daemon_stdout: bool = True,
@@ -186,11 +191,13 @@ def sitl_processes(
     on exit whatever still runs is terminated (daemon first).
 
     Args:
-        config_path: the YAML config both processes read (see :func:`write_config`).
+        config_path: the flight YAML config both processes read (see :func:`write_config`).
         workdir: where the processes' stderr files go.
         duration_s: the daemon's ``--duration``, flight time, s.
         max_wall_s: the daemon's ``--max-wall``, wall time from its start, s.
         lockstep: ``--lockstep`` (else ``--realtime``) for the emulator.
+        emulator_config_path: the emulator's own YAML config (``--emulator-config``; None:
+            its built-in defaults); the flight config has no emulator section.
         emulator_args: extra ``offboard-sim serve`` options (``--log``, gusts ...).
         daemon_args: extra ``offboard run`` options (``--log-level`` ...).
         capture_daemon_stdout: pipe the daemon's stdout (its JSON run summary) for the caller.
@@ -210,6 +217,7 @@ def sitl_processes(
         "--listen",
         "udpin:127.0.0.1:0",
         "--lockstep" if lockstep else "--realtime",
+        *(["--emulator-config", str(emulator_config_path)] if emulator_config_path else []),
         *emulator_args,
     ]
     daemon_out = subprocess.PIPE if capture_daemon_stdout else subprocess.DEVNULL
@@ -263,6 +271,7 @@ def fly_sitl(
     lockstep: bool = True,
     emulator_args: Sequence[str] = (),
     workdir: Path | None = None,
+    emulator_config_path: Path | None = None,
     after_s: float = 10.0,
     timeout_s: float = 120.0,
 ) -> SitlResult:
@@ -274,6 +283,7 @@ def fly_sitl(
         lockstep: lockstep (deterministic, fast) or real time.
         emulator_args: extra ``offboard-sim serve`` options (gusts, motor limits ...).
         workdir: where logs go (default: a new temporary directory).
+        emulator_config_path: the emulator's YAML config (None: its built-in defaults).
         after_s: tracking RMS is taken over flight times from this on, s.
         timeout_s: wall-clock bound on the whole run, s.
 
@@ -296,6 +306,7 @@ def fly_sitl(
         duration_s,
         max_wall_s=timeout_s,
         lockstep=lockstep,
+        emulator_config_path=emulator_config_path,
         emulator_args=emulator_args,
         start_timeout_s=min(30.0, timeout_s),
     ) as sitl:

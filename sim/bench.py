@@ -28,6 +28,7 @@ from offboard.config import Config
 from offboard.core.model import VehicleParams, hover_trim
 from offboard.errors import OffboardError
 from offboard.mavlink.motors import GROUP_MOTOR_SPEED
+from sim.config import EmulatorConfig
 from sim.messages import ActuatorTarget, CommandLong, Source
 from sim.plant import Plant
 from sim.scenario import plant_setup
@@ -52,9 +53,9 @@ def plant_rtf(steps: int) -> float:
 
 def vehicle_rtf(steps: int) -> float:
     """Real-time factor of the emulator core: arm, then per step one hover command + Ts."""
-    config = Config()
-    settings = VehicleSettings.from_config(config, lockstep=True)
-    vehicle = Vehicle(settings, plant_setup(config, config.emulator.physics_step_s))
+    config, emu = Config(), EmulatorConfig()
+    settings = VehicleSettings.from_config(config, emu, lockstep=True)
+    vehicle = Vehicle(settings, plant_setup(config, emu, emu.physics_step_s))
     source = Source(1, 191)
     vehicle.handle(CommandLong(source, 1, 1, 400, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
     hover = hover_trim(VehicleParams.from_config(config.vehicle))[1]

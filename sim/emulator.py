@@ -42,6 +42,7 @@ from collections.abc import Callable
 from offboard.config import Config
 from offboard.errors import LinkError
 from offboard.mavlink.link import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
+from sim.config import EmulatorConfig
 from sim.mavcodec import Encoder, decode_datagram
 from sim.scenario import plant_setup
 from sim.vehicle import StepRecord, Vehicle, VehicleSettings
@@ -135,8 +136,9 @@ class Emulator:
     """The vehicle on a UDP socket, in real time or lockstep.
 
     Args:
-        config: the whole configuration (``emulator``, ``vehicle``, ``mpc.period_s``,
+        config: the flight configuration (``vehicle``, ``mpc.period_s``,
             ``daemon.motor_channels``).
+        emulator: the emulator's configuration (default: the built-in defaults).
         url: override of ``emulator.listen_url``.
         lockstep: override of ``emulator.clock``.
         recorder: called with every physics step (the CSV log).
@@ -148,17 +150,19 @@ class Emulator:
     def __init__(
         self,
         config: Config,
+        emulator: EmulatorConfig | None = None,
         *,
         url: str | None = None,
         lockstep: bool | None = None,
         recorder: Callable[[StepRecord], None] | None = None,
     ):
         self.config = config
-        self.settings = VehicleSettings.from_config(config, lockstep=lockstep)
+        self.emulator_config = emu = EmulatorConfig() if emulator is None else emulator
+        self.settings = VehicleSettings.from_config(config, emu, lockstep=lockstep)
         self.vehicle = Vehicle(
-            self.settings, plant_setup(config, config.emulator.physics_step_s), recorder
+            self.settings, plant_setup(config, emu, emu.physics_step_s), recorder
         )
-        self.endpoint = parse_url(url or config.emulator.listen_url)
+        self.endpoint = parse_url(url or emu.listen_url)
         self.link = UdpLink(self.endpoint)
         self.encoder = Encoder(self.settings.system_id, self.settings.component_id)
         self._stop = threading.Event()
@@ -180,7 +184,7 @@ class Emulator:
 
     def summary(self) -> str:
         """One line saying what is served."""
-        s, emu = self.settings, self.config.emulator
+        s, emu = self.settings, self.emulator_config
         clock = f"lockstep Ts {s.period_us / 1e6:g} s" if s.lockstep else "real time"
         start = f"hover at {emu.initial_altitude_m:g} m" if emu.initial == "hover" else "ground"
         return (
@@ -191,7 +195,7 @@ class Emulator:
 
     def _differences(self) -> str:
         """How the simulated vehicle differs from the config's ("as config" if not at all)."""
-        emu = self.config.emulator
+        emu = self.emulator_config
         out = [
             f"{name} x{value:g}"
             for name, value in (
@@ -291,7 +295,7 @@ class Emulator:
 
     def _run_lockstep(self) -> None:
         vehicle = self.vehicle
-        emu = self.config.emulator
+        emu = self.emulator_config
         wall_start = time.monotonic()
 
         def wall_us() -> int:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offboard.config import Config, EmulatorConfig
+from offboard.config import Config
 from offboard.core.frames import (
     AttitudeFRD,
     LocalPositionNED,
@@ -19,6 +19,7 @@ from offboard.core.frames import (
     state_from_mavlink,
 )
 from offboard.core.model import FloatArray, VehicleParams
+from sim.config import EmulatorConfig
 from sim.plant import GustEvent, NoiseOptions, ParamScales, PlantOptions, WindOptions, true_params
 
 
@@ -94,13 +95,14 @@ def plant_options(emu: EmulatorConfig, substeps: int) -> PlantOptions:
     )
 
 
-def plant_setup(config: Config, physics_step_s: float) -> PlantSetup:
-    """The nominal and true vehicles, options and initial state for ``config``.
+def plant_setup(config: Config, emu: EmulatorConfig, physics_step_s: float) -> PlantSetup:
+    """The nominal and true vehicles, options and initial state for ``config`` and ``emu``.
 
     Args:
+        config: the flight config (the nominal vehicle, ``mpc.period_s``).
+        emu: the emulator config (true vehicle scales, disturbances, start).
         physics_step_s: duration of one :meth:`sim.plant.Plant.advance` call, s.
     """
-    emu = config.emulator
     nominal = VehicleParams.from_config(config.vehicle)
     scales = ParamScales(
         mass=emu.mass_scale,

@@ -1,6 +1,8 @@
 """``offboard-sim serve``: run the emulator until SIGINT or SIGTERM.
 
-Command-line options override the ``emulator`` section of the config file; vectors are NED
+The flight config (``--config``) says what the vehicle is; the emulator config
+(``--emulator-config``, :mod:`sim.config`) how the simulated one behaves and differs from
+it. Command-line options override the emulator config; vectors are NED
 (world) and FRD (body), as on the wire. Prints one summary line on stdout (with the actual
 port, also written to ``--port-file`` if given), logs true state and commands to ``--log``.
 """
@@ -16,8 +18,10 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from offboard.config import Config, load_config
+from offboard.config import load_config
+from offboard.config.declare import message_of
 from offboard.errors import ConfigError, OffboardError
+from sim.config import EmulatorConfig, load_emulator_config
 from sim.csvlog import CsvLog
 from sim.emulator import Emulator
 
@@ -57,7 +61,14 @@ def _gust(text: str) -> tuple[float, ...]:
 def register(subparsers: Any) -> None:
     """Add the ``serve`` subcommand."""
     p = subparsers.add_parser("serve", help="serve the MAVLink vehicle (default)")
-    p.add_argument("--config", type=Path, help="YAML config (default: built-in paper values)")
+    p.add_argument(
+        "--config", type=Path, help="flight YAML config (default: built-in paper values)"
+    )
+    p.add_argument(
+        "--emulator-config",
+        type=Path,
+        help="emulator YAML config (default: built-in values, sim/emulator.yaml)",
+    )
     where = p.add_mutually_exclusive_group()
     where.add_argument("--listen", metavar="URL", help="udpin:HOST:PORT (port 0: any free)")
     where.add_argument("--connect", metavar="URL", help="udpout:HOST:PORT")
@@ -96,13 +107,13 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def emulator_config(args: argparse.Namespace) -> Config:
-    """The config file with the command-line overrides applied.
+def emulator_config(args: argparse.Namespace) -> EmulatorConfig:
+    """The emulator config file with the command-line overrides applied.
 
     Raises:
         ConfigError: the file or an override is invalid (naming the key).
     """
-    config = load_config(args.config)
+    base = load_emulator_config(args.emulator_config)
     changes: dict[str, Any] = {}
     if args.listen or args.connect:
         changes["listen_url"] = args.listen or args.connect
@@ -140,18 +151,18 @@ def emulator_config(args: argparse.Namespace) -> Config:
             noise_rate_deg_s=0.5,
         )
     try:
-        emulator = dataclasses.replace(config.emulator, **changes)
+        return dataclasses.replace(base, **changes)
     except ConfigError as err:
-        raise ConfigError(str(err).split(": ", 1)[-1], key=f"emulator.{err.key}") from None
-    return config.replace(emulator=emulator)
+        raise ConfigError(message_of(err), path="command-line options", key=err.key) from None
 
 
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT / SIGTERM; returns the exit code."""
-    config = emulator_config(args)
+    config = load_config(args.config)
+    emu = emulator_config(args)
     log = CsvLog(args.log) if args.log else None
     try:
-        emulator = Emulator(config, recorder=log)
+        emulator = Emulator(config, emu, recorder=log)
         try:
             return _serve(emulator, args.port_file)
         finally:

@@ -39,6 +39,7 @@ from offboard.core.frames import mavlink_from_state
 from offboard.core.model import N_INPUTS, FloatArray, hover_trim
 from offboard.errors import MessageError
 from offboard.mavlink.motors import decode_controls
+from sim.config import EmulatorConfig
 from sim.messages import (
     ARM_FORCE_MAGIC,
     MAV_CMD_COMPONENT_ARM_DISARM,
@@ -124,9 +125,16 @@ class VehicleSettings:
     command_max_rad_s: tuple[float, ...]
 
     @classmethod
-    def from_config(cls, config: Config, *, lockstep: bool | None = None) -> VehicleSettings:
-        """Settings from a loaded config (``lockstep`` overrides ``emulator.clock``)."""
-        emu = config.emulator
+    def from_config(
+        cls,
+        config: Config,
+        emulator: EmulatorConfig | None = None,
+        *,
+        lockstep: bool | None = None,
+    ) -> VehicleSettings:
+        """Settings from the flight config and the emulator's (default: built-in defaults);
+        ``lockstep`` overrides ``emulator.clock``."""
+        emu = EmulatorConfig() if emulator is None else emulator
         return cls(
             system_id=emu.system_id,
             component_id=emu.component_id,

@@ -17,8 +17,9 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink.mavutil picks its dialect
 
 from pymavlink import mavutil
 
-from offboard.config import Config, EmulatorConfig
+from offboard.config import Config
 from offboard.mavlink.motors import GROUP_MOTOR_SPEED, encode_controls
+from sim.config import EmulatorConfig
 from sim.emulator import Emulator
 
 mavutil.set_dialect("common")
@@ -125,16 +126,16 @@ class Client:
         self.conn.close()
 
 
-def config_with(**emulator: Any) -> Config:
-    """The default config with some ``emulator`` fields changed (port 0 by default)."""
+def config_with(**emulator: Any) -> EmulatorConfig:
+    """The default emulator config with some fields changed (port 0 by default)."""
     fields = {"listen_url": "udpin:127.0.0.1:0", **emulator}
-    return Config().replace(emulator=EmulatorConfig(**fields))
+    return EmulatorConfig(**fields)
 
 
 @contextmanager
-def running(config: Config, **kwargs: Any) -> Iterator[Emulator]:
-    """An emulator serving in a thread; stopped and joined on exit."""
-    emulator = Emulator(config, **kwargs)
+def running(emulator_config: EmulatorConfig, **kwargs: Any) -> Iterator[Emulator]:
+    """An emulator of the default vehicle serving in a thread; stopped and joined on exit."""
+    emulator = Emulator(Config(), emulator_config, **kwargs)
     thread = threading.Thread(target=emulator.run, name="emulator", daemon=True)
     thread.start()
     try:

@@ -224,7 +224,7 @@ def test_command_loss_failsafe_levels_and_lands_softly() -> None:
         assert position.z == pytest.approx(0.0, abs=1e-9)
         vehicle = emu.vehicle
         assert vehicle.failsafe_touchdown_m_s == pytest.approx(touchdown_m_s, abs=0.01)
-        limit = config.emulator.max_touchdown_speed_m_s
+        limit = config.max_touchdown_speed_m_s
         assert all(s <= limit for s in vehicle.touchdown_speeds_m_s)
         print(
             f"failsafe touchdown {touchdown_m_s:.2f} m/s at sim time {vehicle.time_us / 1e6:.2f} s"

@@ -106,7 +106,7 @@ def test_realtime_subprocess_serves_and_stops_on_sigint(tmp_path: Path) -> None:
 
 def test_bad_override_names_the_key(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["--mass-scale", "-1", "--listen", "udpin:127.0.0.1:0"]) == 1
-    assert "emulator.mass_scale" in capsys.readouterr().err
+    assert "command-line options, key 'mass_scale'" in capsys.readouterr().err
     assert main(["serve", "--listen", "tcp:127.0.0.1:5760"]) == 1
     assert "listen_url" in capsys.readouterr().err
 

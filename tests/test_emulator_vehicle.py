@@ -6,9 +6,10 @@ import math
 
 import pytest
 
-from offboard.config import Config, EmulatorConfig, VehicleConfig
+from offboard.config import Config, VehicleConfig
 from offboard.core.model import VehicleParams
 from offboard.mavlink.motors import GROUP_ACTUATOR, GROUP_MOTOR_SPEED
+from sim.config import EmulatorConfig
 from sim.messages import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
@@ -36,9 +37,9 @@ TS_US = 50_000
 
 
 def make(lockstep: bool = True, **emulator: object) -> Vehicle:
-    config = Config().replace(emulator=EmulatorConfig(**emulator))  # type: ignore[arg-type]
-    settings = VehicleSettings.from_config(config, lockstep=lockstep)
-    return Vehicle(settings, plant_setup(config, config.emulator.physics_step_s))
+    config, emu = Config(), EmulatorConfig(**emulator)  # type: ignore[arg-type]
+    settings = VehicleSettings.from_config(config, emu, lockstep=lockstep)
+    return Vehicle(settings, plant_setup(config, emu, emu.physics_step_s))
 
 
 def command(vehicle: Vehicle, cmd: int, *params: float, target: tuple[int, int] = (1, 1)) -> int:
@@ -234,17 +235,15 @@ def test_gust_rows_convert_ned_frd_to_model_frame() -> None:
 
 
 def test_config_disturbances_reach_the_plant() -> None:
-    config = Config().replace(
-        emulator=EmulatorConfig(
-            motor_max_rpm=(4500, 4500, 2700, 4500),
-            mass_scale=1.2,
-            motor_lag_s=0.03,
-            wind_ned_m_s=(0.0, 3.0, 0.0),
-            gust_std_m_s=1.0,
-            noise_angle_deg=0.2,
-        )
+    emu = EmulatorConfig(
+        motor_max_rpm=(4500, 4500, 2700, 4500),
+        mass_scale=1.2,
+        motor_lag_s=0.03,
+        wind_ned_m_s=(0.0, 3.0, 0.0),
+        gust_std_m_s=1.0,
+        noise_angle_deg=0.2,
     )
-    setup = plant_setup(config, 0.01)
+    setup = plant_setup(Config(), emu, 0.01)
     assert setup.true.motor_max_rad_s[2] == pytest.approx(2700 * math.pi / 30)
     assert setup.true.mass_kg == pytest.approx(4.8)
     assert setup.nominal.mass_kg == 4.0

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from offboard.config import Config, config_from_mapping
-from offboard_tools.sitl import SitlError, sitl_processes
+from offboard_tools.sitl import SitlError, config_to_mapping, sitl_processes
+from sim.config import emulator_config_from_mapping
 from sim.experiments.backend import InProcessBackend, UnsupportedFlightError
 from sim.experiments.claims import DIFFERS, PARTLY, REPRODUCED
 from sim.experiments.cli import main
@@ -243,10 +244,11 @@ def test_cli_runs_helix_and_draws_its_figure(
 
 def test_loop_config_round_trips_through_the_yaml_loader(tmp_path: Path) -> None:
     spec = next(s for s in robustness_flights(Config()) if s.key.endswith("wind 3 m/s + gusts"))
-    config, offset = loop_config(spec, tmp_path)
+    config, emulator, offset = loop_config(spec, tmp_path)
     assert config_from_mapping(config_mapping(config)) == config
+    assert emulator_config_from_mapping(config_to_mapping(emulator)) == emulator
     assert offset.tolist() == [-2.0, 0.0, 10.0]  # the helix start moved to the emulator's hover
-    assert config.emulator.wind_ned_m_s == (3.0, -0.0, -0.0)
+    assert emulator.wind_ned_m_s == (3.0, -0.0, -0.0)
 
 
 def test_mavlink_backend_flies_the_same_flight_as_in_process() -> None:

@@ -7,16 +7,14 @@ import math
 
 import pytest
 
-from offboard.config import Config, ConfigError, EmulatorConfig
+from offboard.config import Config, ConfigError
+from sim.config import EmulatorConfig
 from sim.scenario import plant_setup
 
 
 def test_the_papers_tilted_start_is_given_as_mavlink_attitude() -> None:
-    base = Config()
-    config = base.replace(
-        emulator=dataclasses.replace(base.emulator, initial_attitude_deg=(-4.0, 4.0, -10.0))
-    )
-    xi = plant_setup(config, 0.05).initial_state
+    emu = dataclasses.replace(EmulatorConfig(), initial_attitude_deg=(-4.0, 4.0, -10.0))
+    xi = plant_setup(Config(), emu, 0.05).initial_state
     # Model frame (NWU/FLU): phi = roll, theta = -pitch, psi = -yaw: the paper's -4/-4/10.
     assert [math.degrees(a) for a in xi[[6, 8, 10]]] == pytest.approx([-4.0, -4.0, 10.0])
     assert xi[4] == pytest.approx(10.0)

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from offboard.config import VehicleConfig
+from offboard.config.schema import VehicleConfig
 
 FloatArray = NDArray[np.float64]
 

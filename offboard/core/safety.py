@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offboard.config import SafetyConfig
+from offboard.config.schema import SafetyConfig
 from offboard.core.control.base import ControlStatus
 from offboard.core.model import PHI, THETA, FloatArray, X, Y, Z
 

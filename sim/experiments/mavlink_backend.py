@@ -1,8 +1,9 @@
 """The ``--mavlink`` flight backend: the real loop, emulator and daemon as two processes.
 
-Each flight writes a YAML config, starts ``offboard-sim serve --lockstep`` (the MAVLink
-vehicle emulator) on an ephemeral UDP port, runs ``offboard run --clock lockstep`` (the
-daemon, with the controller the config selects) against it for the flight's duration, stops
+Each flight writes its flight and emulator YAML configs, starts ``offboard-sim serve
+--lockstep`` (the MAVLink vehicle emulator) on an ephemeral UDP port, runs ``offboard run
+--clock lockstep`` (the daemon, with the controller the config selects) against it for the
+flight's duration, stops
 the emulator (both through :func:`offboard_tools.sitl.sitl_processes`, like ``offboard demo``),
 and rebuilds a :class:`FlightRecord` from the daemon's flight log (per tick:
 status, reference, command, solve time, latency) and the emulator's CSV log (true state and
@@ -51,6 +52,7 @@ from offboard.core.reference import Helix, Reference, Step, Steps
 from offboard.errors import OffboardError
 from offboard.io.flightlog import STATE_COLUMNS
 from offboard_tools.sitl import SitlError, config_to_mapping, sitl_processes, write_config
+from sim.config import EmulatorConfig
 from sim.experiments.backend import UnsupportedFlightError
 from sim.experiments.flights import (
     LOST_TILT_DEG,
@@ -154,16 +156,16 @@ def _step_output(step: Step) -> Any:
     return name
 
 
-def loop_config(spec: FlightSpec, log_dir: Path) -> tuple[Config, FloatArray]:
-    """The config both processes read, and the translation applied to the flight."""
+def loop_config(spec: FlightSpec, log_dir: Path) -> tuple[Config, EmulatorConfig, FloatArray]:
+    """The flight config (both processes read it), the emulator's, and the translation
+    applied to the flight."""
     offset = _offset(spec)
     config = spec.config
     start_z = float(spec.initial_state[Z] + offset[2])
     options = spec.plant_options
     wind = options.wind
     noise = options.noise
-    emulator = dataclasses.replace(
-        config.emulator,
+    emulator = EmulatorConfig(
         clock="lockstep",
         lockstep_timeout_s=LOCKSTEP_TIMEOUT_S,
         initial="hover",
@@ -182,7 +184,7 @@ def loop_config(spec: FlightSpec, log_dir: Path) -> tuple[Config, FloatArray]:
             else (0.0, 0.0, 0.0)
         ),
         gust_std_m_s=wind.gust_std_m_s if wind else 0.0,
-        wind_drag_n_s_m=wind.drag_n_s_m if wind else config.emulator.wind_drag_n_s_m,
+        wind_drag_n_s_m=wind.drag_n_s_m if wind else EmulatorConfig().wind_drag_n_s_m,
         noise_position_m=noise.position_m if noise else 0.0,
         noise_velocity_m_s=noise.velocity_m_s if noise else 0.0,
         noise_angle_deg=math.degrees(noise.angle_rad) if noise else 0.0,
@@ -190,12 +192,11 @@ def loop_config(spec: FlightSpec, log_dir: Path) -> tuple[Config, FloatArray]:
         seed=wind.seed if wind else (noise.seed if noise else 0),
     )
     loop = config.replace(
-        emulator=emulator,
         daemon=dataclasses.replace(config.daemon, clock="lockstep", log_dir=str(log_dir)),
         safety=dataclasses.replace(config.safety, max_tilt_deg=EXPERIMENT_MAX_TILT_DEG),
         reference=reference_config(spec.reference, offset),
     )
-    return loop, offset
+    return loop, emulator, offset
 
 
 def _floats(row: dict[str, str], names: tuple[str, ...]) -> FloatArray:
@@ -294,13 +295,15 @@ class MavlinkBackend:
         started = self._clock()
         with tempfile.TemporaryDirectory(prefix="offboard-exp-") as tmp:
             work = Path(tmp)
-            config, offset = loop_config(spec, work / "logs")
+            config, emulator, offset = loop_config(spec, work / "logs")
             config_path = write_config(config, work / "config.yaml")
+            emulator_path = write_config(emulator, work / "emulator.yaml")
             emu_csv = work / "emulator.csv"
             try:
                 with sitl_processes(
                     config_path,
                     work,
+                    emulator_config_path=emulator_path,
                     # Half a period short of the end: the last tick is t = duration - Ts.
                     duration_s=round(spec.duration_s - 0.5 * spec.period_s, 6),
                     max_wall_s=round(self.timeout_s, 1),

@@ -49,7 +49,7 @@ import math
 
 import numpy as np
 
-from offboard.config import Config
+from offboard.config.schema import Config
 from offboard.core.control.base import ControlResult, ControlStatus
 from offboard.core.control.checks import checked_preview, checked_state
 from offboard.core.control.mixer import mix

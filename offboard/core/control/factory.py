@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from offboard.config import Config
+from offboard.config.schema import Config
 from offboard.core.control.backstepping import Backstepping
 from offboard.core.control.base import Controller
 from offboard.core.control.mpc import MPC

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offboard.config import Config
+from offboard.config.schema import Config
 from offboard.core.control import _tick
 from offboard.core.control.base import ControlInputError, ControlResult, ControlStatus
 from offboard.core.control.checks import checked_state

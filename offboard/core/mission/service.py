@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from offboard.config import Config
+from offboard.config.schema import Config
 from offboard.core.mission.executor import (
     CurrentChanged,
     Event,

@@ -1,5 +1,7 @@
 # The paper's vehicle (Fig. 1) and tuning (sections 4-5). Every key is optional: a missing
-# key takes the built-in default, which is the value written here. Unknown keys are refused.
+# key takes the built-in default, which is the value written here. Unknown keys are refused,
+# and every number has a physical range (see offboard/config/schema.py). The emulator's
+# settings are not here: offboard-sim reads its own file (sim/emulator.yaml).
 
 vehicle:
   mass_kg: 4.0
@@ -41,6 +43,7 @@ pid:                                       # controller: pid (Castillo et al. 20
   integral_limit: 6.0
   integral_zone_m: 1.0                     # integrators run only this close to the setpoint
   integral_zone_deg: 2.0
+  max_vertical_accel_m_s2: 9.0             # the altitude PID's acceleration demand is clipped
 
 backstepping:                              # controller: backstepping (Bouabdallah and Siegwart 2005)
   roll_alphas: [10.0, 10.0]
@@ -50,40 +53,9 @@ backstepping:                              # controller: backstepping (Bouabdall
   x_alphas: [0.7, 3.0]
   y_alphas: [0.7, 3.0]
   max_tilt_deg: 35.0                       # virtual roll/pitch commands clipped (not in the paper)
-  max_feedforward_speed_m_s: 3.0
-
-emulator:                                  # offboard-sim, the vehicle stand-in (NED world, FRD body)
-  listen_url: udpin:127.0.0.1:14560        # udpin:HOST:PORT (0: any free port) | udpout:HOST:PORT
-  system_id: 1
-  component_id: 1
-  telemetry_rate_hz: 50.0                  # ATTITUDE, LOCAL_POSITION_NED (real time)
-  esc_rate_hz: 10.0                        # ESC_STATUS (real time)
-  command_timeout_s: 0.5                   # armed, no valid motor command this long: failsafe land
-  clock: realtime                          # realtime | lockstep (one state per mpc.period_s)
-  lockstep_timeout_s: 1.0                  # lockstep: advance without a command after (wall), s
-  lockstep_resend_s: 0.25                  # lockstep: re-send the waiting state every (wall), s
-  initial: hover                           # hover (the paper's 10 m, frozen until armed) | ground
-  initial_altitude_m: 10.0
-  initial_attitude_deg: [0.0, 0.0, 0.0]     # roll, pitch, yaw (FRD in NED) of the start
-  physics_step_s: 0.01                     # real time: plant / failsafe stabiliser step
-  failsafe_descent_m_s: 0.7
-  max_touchdown_speed_m_s: 1.0             # faster touchdowns are reported as crashes
-  mass_scale: 1.0                          # true vehicle / vehicle section
-  inertia_scale: 1.0
-  thrust_scale: 1.0
-  drag_scale: 1.0
-  motor_max_rpm: null                      # true limits, e.g. [4500, 4500, 2700, 4500] (Fig. 9)
-  motor_lag_s: 0.0                         # first-order motor time constant
-  input_delay_s: 0.0                       # e.g. 0.05: one control tick
-  wind_ned_m_s: [0.0, 0.0, 0.0]            # steady wind, acting through linear drag
-  gust_std_m_s: 0.0                        # random gusts (Gauss-Markov, seeded)
-  wind_drag_n_s_m: 0.3
-  gusts: []                                # [at_s, duration_s, fN, fE, fD, t_roll, t_pitch, t_yaw]
-  noise_position_m: 0.0                    # sensor noise std on the reported state
-  noise_velocity_m_s: 0.0
-  noise_angle_deg: 0.0
-  noise_rate_deg_s: 0.0
-  seed: 0
+  max_vertical_accel_m_s2: 12.0
+  max_feedforward_speed_m_s: 3.0           # reference derivatives from the preview are clipped
+  max_feedforward_accel_m_s2: 3.0
 
 link:                                      # the daemon's MAVLink endpoints (offboard run)
   vehicle_url: udpout:127.0.0.1:14560      # the vehicle / emulator; the daemon talks first
@@ -135,6 +107,8 @@ mission:                                   # the mission microservice (offboard 
   climb_speed_m_s: 1.0
   descent_speed_m_s: 0.7
   max_vertical_speed_m_s: 2.0
+  horizontal_accel_m_s2: 0.5               # peak acceleration of a leg (the 5 deg band: 0.86)
+  vertical_accel_m_s2: 0.5
   yaw_rate_deg_s: 30.0
   acceptance_radius_m: 0.5                 # for items that give 0
   land_descent_speed_m_s: 0.5

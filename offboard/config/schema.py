@@ -1,0 +1,523 @@
+"""The flight configuration's schema: frozen dataclasses with declared physical ranges.
+
+Pure: no file, clock or OS access (the YAML file is read by :mod:`offboard.config.loader`);
+modules of ``offboard.core`` import their sections from here.
+
+Every section is a frozen dataclass whose defaults are the paper's values, so ``Config()`` is
+the paper's vehicle and tuning and the shipped ``offboard/config/default.yaml`` spells the
+same values out. Every number declares its physical range and unit in its field metadata
+(:func:`offboard.config.declare.bounds`); one generic validator checks them when a section is
+built (from a file or in code), and only the cross-field rules (M <= N, min < max, ...) are
+written out, in each section's ``check``. The ranges are generous physical envelopes, not
+tuning advice: they refuse typos and absurd values (1e308 s, a negative mass), nothing a
+real vehicle could use.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from offboard.config.declare import Section, bounds, parse, positive, require
+from offboard.mavlink.motors import DAEMON_COMPONENT_ID
+
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+OUTPUT_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
+"""Names of the model outputs y = [x, y, z, phi, theta, psi] (model frame, NWU/FLU)."""
+
+MAX_RPM = 100_000.0
+"""Largest motor speed accepted anywhere, RPM (small racing motors reach about 50 000)."""
+MAX_FLIGHT_TIME_S = 86_400.0
+"""Largest time of a flight event (reference step, helix start), s: one day."""
+MAX_DISTANCE_M = 100_000.0
+"""Largest position coordinate, m (100 km: well beyond any geofence)."""
+IDS = bounds(1, 255)
+"""MAVLink system ids (0 is the broadcast address)."""
+COMPONENT_IDS = bounds(0, 255)
+"""MAVLink component ids (uint8)."""
+
+
+@dataclass(frozen=True)
+class VehicleConfig(Section):
+    """Physical parameters of the quadrotor (paper Fig. 1) and its motor limits.
+
+    Motors are numbered as in the paper: 1 front, 2 right, 3 rear, 4 left; 1 and 3 spin
+    clockwise seen from above.
+
+    Ranges: masses 0.01..1000 kg (a micro drone to a heavy-lift multicopter), gravity
+    0.1..30 m/s^2 (small moons to Jupiter), inertias 1e-6..1000 kg m^2, arms 0.01..10 m,
+    rotor coefficients up to 1 (in N s^2 and N m s^2: props of any size), speeds 0..100 000
+    RPM.
+    """
+
+    mass_kg: float = field(default=4.0, metadata=bounds(0.01, 1000.0, "kg"))
+    gravity_m_s2: float = field(default=9.81, metadata=bounds(0.1, 30.0, "m/s^2"))
+    inertia_kg_m2: tuple[float, float, float] = field(
+        default=(0.033, 0.033, 0.066), metadata=bounds(1e-6, 1000.0, "kg m^2")
+    )
+    arm_length_m: float = field(default=0.5, metadata=bounds(0.01, 10.0, "m"))
+    thrust_coefficient_n_s2: float = field(default=2.64e-4, metadata=positive(1.0, "N s^2"))
+    drag_coefficient_n_m_s2: float = field(default=7.5e-7, metadata=positive(1.0, "N m s^2"))
+    motor_min_rpm: tuple[float, float, float, float] = field(
+        default=(0.0, 0.0, 0.0, 0.0), metadata=bounds(0.0, MAX_RPM, "RPM")
+    )
+    motor_max_rpm: tuple[float, float, float, float] = field(
+        default=(4500.0, 4500.0, 4500.0, 4500.0), metadata=positive(MAX_RPM, "RPM")
+    )
+
+    def check(self) -> None:
+        """Each motor's minimum speed is below its maximum."""
+        for i, (lo, hi) in enumerate(zip(self.motor_min_rpm, self.motor_max_rpm, strict=True)):
+            require(lo < hi, "motor_max_rpm", f"motor {i + 1}: min {lo} >= max {hi}")
+
+    @property
+    def motor_min_rad_s(self) -> tuple[float, ...]:
+        """Per-motor lower speed limit, rad/s."""
+        return tuple(v * RPM_TO_RAD_S for v in self.motor_min_rpm)
+
+    @property
+    def motor_max_rad_s(self) -> tuple[float, ...]:
+        """Per-motor upper speed limit, rad/s."""
+        return tuple(v * RPM_TO_RAD_S for v in self.motor_max_rpm)
+
+
+@dataclass(frozen=True)
+class OutputConstraint(Section):
+    """A band ``min <= y_j <= max`` held over the whole prediction horizon.
+
+    Angles (roll, pitch, yaw) are given in degrees, positions in metres; either bound within
+    +-100 000 (m or deg).
+    """
+
+    output: Literal["x", "y", "z", "roll", "pitch", "yaw"]
+    min: float = field(metadata=bounds(-MAX_DISTANCE_M, MAX_DISTANCE_M, "m or deg"))
+    max: float = field(metadata=bounds(-MAX_DISTANCE_M, MAX_DISTANCE_M, "m or deg"))
+
+    def check(self) -> None:
+        """The band is not empty."""
+        require(self.min < self.max, "min", f"min {self.min} >= max {self.max}")
+
+    @property
+    def index(self) -> int:
+        """Index of the output in y = [x, y, z, phi, theta, psi]."""
+        return OUTPUT_NAMES.index(self.output)
+
+    @property
+    def bounds_si(self) -> tuple[float, float]:
+        """(min, max) in SI units (rad for angles, m for positions)."""
+        scale = math.radians(1.0) if self.index >= 3 else 1.0
+        return self.min * scale, self.max * scale
+
+
+def _default_output_constraints() -> tuple[OutputConstraint, ...]:
+    return (OutputConstraint("roll", -5.0, 5.0), OutputConstraint("pitch", -5.0, 5.0))
+
+
+@dataclass(frozen=True)
+class MPCConfig(Section):
+    """The condensed incremental MPC of paper eqs. 5-12.
+
+    Attributes:
+        period_s: control period Ts, s (1 ms .. 1 s: 1 kHz down to 1 Hz).
+        prediction_horizon: N, steps (1..1000).
+        control_horizon: M, steps (1..1000, M <= N).
+        output_weights: mu for y = [x, y, z, phi, theta, psi] (0..1e6 each).
+        input_weights: rho for the four rotor-speed increments ((0, 1e6] each).
+        output_constraints: fictitious bands (default roll and pitch +-5 deg).
+        prediction_model: ``derived`` (linearised from the dynamics) or ``paper`` (eq. 4).
+        hover_altitude_m: altitude of the linearisation point (the paper's 10 m), m
+            (-1000..20 000, as the altitude envelope).
+        slack_weight: quadratic weight on the output-constraint slack of the relaxed QP
+            ((0, 1e12]).
+        slack_linear_weight: linear (exact-penalty) weight on that slack (0..1e12).
+        max_shifted_ticks: ticks the previous plan may be replayed before the LQR takes over
+            (0..1000).
+    """
+
+    period_s: float = field(default=0.05, metadata=bounds(0.001, 1.0, "s"))
+    prediction_horizon: int = field(default=70, metadata=bounds(1, 1000, "steps"))
+    control_horizon: int = field(default=5, metadata=bounds(1, 1000, "steps"))
+    output_weights: tuple[float, float, float, float, float, float] = field(
+        default=(1, 1, 1, 0, 0, 10), metadata=bounds(0.0, 1e6)
+    )
+    input_weights: tuple[float, float, float, float] = field(
+        default=(0.01, 0.01, 0.01, 0.01), metadata=positive(1e6)
+    )
+    output_constraints: tuple[OutputConstraint, ...] = field(
+        default_factory=_default_output_constraints
+    )
+    prediction_model: Literal["derived", "paper"] = "derived"
+    hover_altitude_m: float = field(default=10.0, metadata=bounds(-1000.0, 20_000.0, "m"))
+    slack_weight: float = field(default=1.0e4, metadata=positive(1e12))
+    slack_linear_weight: float = field(default=1.0e3, metadata=bounds(0.0, 1e12))
+    max_shifted_ticks: int = field(default=4, metadata=bounds(0, 1000, "ticks"))
+
+    def check(self) -> None:
+        """M <= N; one band per output."""
+        require(
+            self.control_horizon <= self.prediction_horizon,
+            "control_horizon",
+            f"M = {self.control_horizon} > N = {self.prediction_horizon}",
+        )
+        names = [c.output for c in self.output_constraints]
+        require(len(set(names)) == len(names), "output_constraints", "duplicate output")
+
+
+@dataclass(frozen=True)
+class SolverConfig(Section):
+    """QP backend and the checks applied to every solution.
+
+    Attributes:
+        backend: ``daqp`` (persistent dense active-set, the default) or any qpsolvers name.
+        primal_tolerance: largest constraint violation accepted in a solution (1e-15..1).
+        iteration_limit: solver iteration cap (1..10 000 000).
+        deadline_s: a solve slower than this counts as an overrun (ladder step 3), s
+            ((0, 1]: no control period is longer than 1 s).
+    """
+
+    backend: str = "daqp"
+    primal_tolerance: float = field(default=1.0e-6, metadata=bounds(1e-15, 1.0))
+    iteration_limit: int = field(default=1000, metadata=bounds(1, 10_000_000))
+    deadline_s: float = field(default=0.025, metadata=positive(1.0, "s"))
+
+    def check(self) -> None:
+        """A backend is named."""
+        require(bool(self.backend), "backend", "must name a solver")
+
+
+@dataclass(frozen=True)
+class LinkConfig(Section):
+    """The daemon's MAVLink endpoints and identity.
+
+    Attributes:
+        vehicle_url: pymavlink URL of the vehicle link (default: the emulator's port).
+        gcs_url: URL on which ground stations and ``offboard mission`` reach the daemon.
+        system_id, component_id: the daemon's own ids (same sysid as the vehicle, compid 191).
+        vehicle_system_id, vehicle_component_id: the vehicle it commands.
+        heartbeat_timeout_s: a peer is lost after this long without a HEARTBEAT, s
+            (0.01..600: MAVLink heartbeats are 1 Hz, tests use fractions of a second).
+        motor_command_autopilots: HEARTBEAT ``autopilot`` values (MAV_AUTOPILOT, 0..255) of
+            vehicles that take the per-motor SET_ACTUATOR_CONTROL_TARGET convention of
+            offboard/mavlink/motors.py; 0 (GENERIC) is what offboard-sim reports. The daemon never
+            arms or commands any other vehicle: PX4 (12) and ArduPilot (3) would read the
+            controls as attitude and thrust.
+    """
+
+    vehicle_url: str = "udpout:127.0.0.1:14560"
+    gcs_url: str = "udpin:127.0.0.1:14551"
+    system_id: int = field(default=1, metadata=IDS)
+    component_id: int = field(default=DAEMON_COMPONENT_ID, metadata=COMPONENT_IDS)
+    vehicle_system_id: int = field(default=1, metadata=IDS)
+    vehicle_component_id: int = field(default=1, metadata=COMPONENT_IDS)
+    heartbeat_timeout_s: float = field(default=3.0, metadata=bounds(0.01, 600.0, "s"))
+    motor_command_autopilots: tuple[int, ...] = field(default=(0,), metadata=bounds(0, 255))
+
+
+@dataclass(frozen=True)
+class DaemonConfig(Section):
+    """The ``offboard run`` loop.
+
+    Attributes:
+        clock: ``realtime`` (monotonic 20 Hz) or ``lockstep`` (one tick per emulator state).
+        output_mode: ``actuator`` (controls normalised 0..1 of each motor's max speed) or
+            ``motor_speed`` (controls in rad/s).
+        motor_channels: controls[] index of motors 1..4 (four distinct indices 0..7).
+        arm_on_start: arm the vehicle once its link is up.
+        log_dir: where the per-run flight logs go.
+        stream_rate_hz: ATTITUDE / LOCAL_POSITION_NED rate requested from the vehicle, Hz
+            (0.1..1000).
+        telemetry_decimation: solver telemetry (DEBUG_VECT) goes out every this many ticks
+            (1..100 000).
+        tlog: also record every MAVLink datagram of the vehicle link in a ``.tlog``.
+    """
+
+    clock: Literal["realtime", "lockstep"] = "realtime"
+    output_mode: Literal["actuator", "motor_speed"] = "actuator"
+    motor_channels: tuple[int, int, int, int] = field(default=(0, 1, 2, 3), metadata=bounds(0, 7))
+    arm_on_start: bool = True
+    log_dir: str = "/var/log/offboard"
+    stream_rate_hz: float = field(default=50.0, metadata=bounds(0.1, 1000.0, "Hz"))
+    telemetry_decimation: int = field(default=1, metadata=bounds(1, 100_000, "ticks"))
+    tlog: bool = False
+
+    def check(self) -> None:
+        """The motor channels are distinct."""
+        require(
+            len(set(self.motor_channels)) == len(self.motor_channels),
+            "motor_channels",
+            "must be four distinct indices in 0..7",
+        )
+
+
+@dataclass(frozen=True)
+class SafetyConfig(Section):
+    """Watchdogs and envelope of the daemon (rung 5 of the ladder).
+
+    Attributes:
+        stale_state_periods: the state is stale after this many control periods without one
+            ((0, 1000]).
+        max_tilt_deg: roll or pitch beyond this leaves the envelope, deg ((0, 90)).
+        min_altitude_m, max_altitude_m: altitude envelope (model frame z, up), m
+            (-1000..20 000 each: below a take-off point to above any multicopter ceiling).
+        geofence_radius_m: horizontal distance from the origin allowed, m ((0, 100 km]).
+        max_fallback_ticks: consecutive ticks on the LQR fallback (rung 4) before the daemon
+            stops commanding and hands over to the vehicle's failsafe (1..1 000 000).
+        max_consecutive_overruns: consecutive control ticks that miss their period before the
+            daemon hands over (1..1 000 000).
+    """
+
+    stale_state_periods: float = field(default=3.0, metadata=positive(1000.0, "periods"))
+    max_tilt_deg: float = field(
+        default=45.0, metadata=bounds(0.0, 90.0, "deg", lo_open=True, hi_open=True)
+    )
+    min_altitude_m: float = field(default=-1.0, metadata=bounds(-1000.0, 20_000.0, "m"))
+    max_altitude_m: float = field(default=120.0, metadata=bounds(-1000.0, 20_000.0, "m"))
+    geofence_radius_m: float = field(default=200.0, metadata=positive(MAX_DISTANCE_M, "m"))
+    max_fallback_ticks: int = field(default=40, metadata=bounds(1, 1_000_000, "ticks"))
+    max_consecutive_overruns: int = field(default=10, metadata=bounds(1, 1_000_000, "ticks"))
+
+    def check(self) -> None:
+        """The altitude band is not empty."""
+        require(self.min_altitude_m < self.max_altitude_m, "min_altitude_m", "min >= max")
+
+
+@dataclass(frozen=True)
+class StepConfig(Section):
+    """One timed step of a ``steps`` reference: at ``at_s`` (0..1 day, s) ``output`` jumps
+    to ``value`` (m or deg, within +-100 000)."""
+
+    at_s: float = field(metadata=bounds(0.0, MAX_FLIGHT_TIME_S, "s"))
+    output: Literal["x", "y", "z", "yaw"]
+    value: float = field(metadata=bounds(-MAX_DISTANCE_M, MAX_DISTANCE_M, "m or deg"))
+
+
+@dataclass(frozen=True)
+class ReferenceConfig(Section):
+    """The reference the daemon flies until a mission is started.
+
+    Attributes:
+        kind: ``hold`` (hold ``position_m``), ``steps`` or ``helix`` (section 5.1).
+        position_m: hold position / start of the steps, model frame (x fwd, y left, z up), m
+            (+-100 km each).
+        yaw_deg: yaw reference, deg (+-360: a turn either way).
+        steps: timed steps, each ``{at_s, output, value}`` (value in m or deg).
+        helix_radius_m, helix_omega_rad_s, helix_climb_rate_m_s: the helix (section 5.1);
+            it starts at ``position_m`` (its centre is ``helix_radius_m`` behind it in x);
+            radius 0..10 000 m, angular rate +-10 rad/s, climb rate +-20 m/s.
+        helix_start_s: flight time at which the helix starts (held before), s (0..1 day).
+        helix_duration_s: after this long the helix holds its last point (None: never), s
+            ((0, 1 day]).
+    """
+
+    kind: Literal["hold", "steps", "helix"] = "hold"
+    position_m: tuple[float, float, float] = field(
+        default=(0.0, 0.0, 10.0), metadata=bounds(-MAX_DISTANCE_M, MAX_DISTANCE_M, "m")
+    )
+    yaw_deg: float = field(default=0.0, metadata=bounds(-360.0, 360.0, "deg"))
+    steps: tuple[StepConfig, ...] = ()
+    helix_radius_m: float = field(default=2.0, metadata=bounds(0.0, 10_000.0, "m"))
+    helix_omega_rad_s: float = field(default=0.2, metadata=bounds(-10.0, 10.0, "rad/s"))
+    helix_climb_rate_m_s: float = field(default=0.2, metadata=bounds(-20.0, 20.0, "m/s"))
+    helix_start_s: float = field(default=0.0, metadata=bounds(0.0, MAX_FLIGHT_TIME_S, "s"))
+    helix_duration_s: float | None = field(default=None, metadata=positive(MAX_FLIGHT_TIME_S, "s"))
+
+
+@dataclass(frozen=True)
+class MissionConfig(Section):
+    """The daemon's mission microservice (offboard/mission): transfer, storage and motion.
+
+    The geofence that mission items must respect is ``safety`` (radius and altitude band).
+    Speeds are bounded by 50 m/s horizontally and 20 m/s vertically, accelerations by
+    20 m/s^2 (2 g), protocol timeouts by 60 s (a ground station gives up long before).
+
+    Attributes:
+        max_items: largest mission accepted (MAV_MISSION_NO_SPACE beyond; 1..65535, the
+            uint16 sequence numbers).
+        storage_path: where the accepted mission is persisted (atomically).
+        item_timeout_s: wait for the next item / request before retrying (QGC's 1.5 s), s.
+        max_retries: retries of one request before the transfer is cancelled (0..100).
+        cruise_speed_m_s: default horizontal speed along waypoint legs, m/s.
+        max_speed_m_s: largest horizontal speed DO_CHANGE_SPEED may set, m/s.
+        climb_speed_m_s, descent_speed_m_s: default vertical speeds, m/s.
+        max_vertical_speed_m_s: largest vertical speed DO_CHANGE_SPEED may set, m/s.
+        horizontal_accel_m_s2: peak horizontal acceleration of a leg, m/s^2 (the +-5 degree
+            tilt band allows about g tan 5 deg = 0.86 m/s^2).
+        vertical_accel_m_s2: peak vertical acceleration of a leg, m/s^2.
+        yaw_rate_deg_s: largest yaw rate of a leg, deg/s ((0, 360]).
+        acceptance_radius_m: acceptance radius of items that give 0, m ((0, 1000]).
+        land_descent_speed_m_s: vertical speed of NAV_LAND, m/s ((0, 10]).
+        current_interval_s: period of the MISSION_CURRENT stream, s ([0.01, 60]).
+        home_latitude_deg, home_longitude_deg: WGS-84 position of the local origin; when set,
+            items in global frames are accepted and mapped to local NED (flat earth about
+            home); when None, global frames get MAV_MISSION_UNSUPPORTED_FRAME. Latitude
+            within +-89 deg (the flat-earth map breaks down at the poles), longitude +-180.
+        home_altitude_m: altitude AMSL of the local origin (for MAV_FRAME_GLOBAL), m
+            (-500..10 000: the Dead Sea shore to above any airfield).
+    """
+
+    max_items: int = field(default=256, metadata=bounds(1, 65535, "items"))
+    storage_path: str = "/var/lib/offboard/mission.json"
+    item_timeout_s: float = field(default=1.5, metadata=positive(60.0, "s"))
+    max_retries: int = field(default=5, metadata=bounds(0, 100))
+    cruise_speed_m_s: float = field(default=2.0, metadata=positive(50.0, "m/s"))
+    max_speed_m_s: float = field(default=5.0, metadata=positive(50.0, "m/s"))
+    climb_speed_m_s: float = field(default=1.0, metadata=positive(20.0, "m/s"))
+    descent_speed_m_s: float = field(default=0.7, metadata=positive(20.0, "m/s"))
+    max_vertical_speed_m_s: float = field(default=2.0, metadata=positive(20.0, "m/s"))
+    horizontal_accel_m_s2: float = field(default=0.5, metadata=positive(20.0, "m/s^2"))
+    vertical_accel_m_s2: float = field(default=0.5, metadata=positive(20.0, "m/s^2"))
+    yaw_rate_deg_s: float = field(default=30.0, metadata=positive(360.0, "deg/s"))
+    acceptance_radius_m: float = field(default=0.5, metadata=positive(1000.0, "m"))
+    land_descent_speed_m_s: float = field(default=0.5, metadata=positive(10.0, "m/s"))
+    current_interval_s: float = field(default=1.0, metadata=bounds(0.01, 60.0, "s"))
+    home_latitude_deg: float | None = field(default=None, metadata=bounds(-89.0, 89.0, "deg"))
+    home_longitude_deg: float | None = field(default=None, metadata=bounds(-180.0, 180.0, "deg"))
+    home_altitude_m: float = field(default=0.0, metadata=bounds(-500.0, 10_000.0, "m"))
+
+    def check(self) -> None:
+        """Home is given whole or not at all; the cruise speed is within the maximum."""
+        require(
+            (self.home_latitude_deg is None) == (self.home_longitude_deg is None),
+            "home_latitude_deg",
+            "give both home_latitude_deg and home_longitude_deg, or neither",
+        )
+        require(self.cruise_speed_m_s <= self.max_speed_m_s, "cruise_speed_m_s", "> max_speed_m_s")
+
+
+GAINS = bounds(0.0, 1e4)
+"""Range of a PID gain (kp 1/s^2, ki 1/s^3, kd 1/s): 0..10 000 (the stiffest default is 100)."""
+
+
+@dataclass(frozen=True)
+class PIDConfig(Section):
+    """Gains of the PID attitude and altitude stabiliser (``controller: pid``).
+
+    The law of Castillo et al. (2004): thrust ``m (g + a_z) / (cos phi cos theta)`` with
+    ``a_z`` a PID on the altitude error, and a PID per angle giving an angular acceleration
+    that is multiplied by the axis inertia. Gains are per unit mass / inertia, so they are
+    the coefficients of the closed-loop polynomials: ``kp`` in 1/s^2, ``ki`` in 1/s^3,
+    ``kd`` in 1/s. x and y are not controlled.
+
+    Attributes:
+        altitude_gains: (kp, ki, kd) on z (each 0..1e4, kp > 0).
+        roll_pitch_gains: (kp, ki, kd) on roll and on pitch.
+        yaw_gains: (kp, ki, kd) on yaw.
+        integral_limit: each integrator state (error x time) is clipped to +- this (m s or
+            rad s): anti-windup (6 m s lets ki = 0.3 carry 1.8 m/s^2: a 20 % heavier vehicle);
+            0..1000.
+        integral_zone_m, integral_zone_deg: an integrator accumulates only while its error
+            is inside +- this zone (conditional integration: no windup during a 10 m step);
+            (0, 1000] m and (0, 180] deg.
+        max_vertical_accel_m_s2: the altitude PID's acceleration demand is clipped to +- this
+            ((0, 100] m/s^2, about 10 g).
+    """
+
+    altitude_gains: tuple[float, float, float] = field(default=(2.25, 0.3, 3.0), metadata=GAINS)
+    roll_pitch_gains: tuple[float, float, float] = field(
+        default=(100.0, 20.0, 14.0), metadata=GAINS
+    )
+    yaw_gains: tuple[float, float, float] = field(default=(4.0, 0.5, 4.0), metadata=GAINS)
+    integral_limit: float = field(default=6.0, metadata=bounds(0.0, 1000.0, "m s or rad s"))
+    integral_zone_m: float = field(default=1.0, metadata=positive(1000.0, "m"))
+    integral_zone_deg: float = field(default=2.0, metadata=positive(180.0, "deg"))
+    max_vertical_accel_m_s2: float = field(default=9.0, metadata=positive(100.0, "m/s^2"))
+
+    def check(self) -> None:
+        """Every kp is positive."""
+        for key in ("altitude_gains", "roll_pitch_gains", "yaw_gains"):
+            require(getattr(self, key)[0] > 0, key, "gains must be finite and >= 0, kp > 0")
+
+
+ALPHAS = positive(1000.0, "1/s")
+"""Range of a backstepping gain: (0, 1000] 1/s."""
+
+
+@dataclass(frozen=True)
+class BacksteppingConfig(Section):
+    """Gains of the backstepping controller of Bouabdallah and Siegwart (2005).
+
+    Each subsystem (roll, pitch, yaw, z, x, y) is a double integrator closed by two
+    backstepping steps with positive gains (alpha_1, alpha_2); the tracking errors then obey
+    ``e'' + (a1 + a2) e' + (1 + a1 a2) e = 0`` (units 1/s). x and y produce virtual roll and
+    pitch commands for the attitude loops.
+
+    Attributes:
+        roll_alphas, pitch_alphas, yaw_alphas, z_alphas, x_alphas, y_alphas: (alpha_1,
+            alpha_2) per subsystem, 1/s ((0, 1000] each).
+        max_tilt_deg: virtual roll and pitch commands are clipped to +- this, deg ((0, 90)).
+        max_vertical_accel_m_s2: the z subsystem's acceleration demand is clipped to +- this
+            ((0, 100] m/s^2).
+        max_feedforward_speed_m_s, max_feedforward_accel_m_s2: reference derivatives taken
+            from the preview are clipped to these (a step would otherwise look infinitely
+            fast); 0..100 m/s and 0..100 m/s^2.
+    """
+
+    roll_alphas: tuple[float, float] = field(default=(10.0, 10.0), metadata=ALPHAS)
+    pitch_alphas: tuple[float, float] = field(default=(10.0, 10.0), metadata=ALPHAS)
+    yaw_alphas: tuple[float, float] = field(default=(2.0, 2.0), metadata=ALPHAS)
+    z_alphas: tuple[float, float] = field(default=(1.5, 1.5), metadata=ALPHAS)
+    x_alphas: tuple[float, float] = field(default=(0.7, 3.0), metadata=ALPHAS)
+    y_alphas: tuple[float, float] = field(default=(0.7, 3.0), metadata=ALPHAS)
+    max_tilt_deg: float = field(
+        default=35.0, metadata=bounds(0.0, 90.0, "deg", lo_open=True, hi_open=True)
+    )
+    max_vertical_accel_m_s2: float = field(default=12.0, metadata=positive(100.0, "m/s^2"))
+    max_feedforward_speed_m_s: float = field(default=3.0, metadata=bounds(0.0, 100.0, "m/s"))
+    max_feedforward_accel_m_s2: float = field(default=3.0, metadata=bounds(0.0, 100.0, "m/s^2"))
+
+
+@dataclass(frozen=True)
+class Config(Section):
+    """The whole flight configuration; sections default to the paper's values.
+
+    The emulator's settings are not part of it: they belong to the simulator
+    (:mod:`sim.config`), which reads its own file.
+    """
+
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    mpc: MPCConfig = field(default_factory=MPCConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    controller: Literal["mpc", "pid", "backstepping"] = "mpc"
+    pid: PIDConfig = field(default_factory=PIDConfig)
+    backstepping: BacksteppingConfig = field(default_factory=BacksteppingConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
+    daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    mission: MissionConfig = field(default_factory=MissionConfig)
+
+    def replace(self, **sections: Any) -> Config:
+        """A copy with whole sections replaced (validated like a loaded file)."""
+        return dataclasses.replace(self, **sections)
+
+
+def config_from_mapping(data: Mapping[str, Any], source: str | None = None) -> Config:
+    """Validate a parsed mapping into a :class:`Config`.
+
+    Raises:
+        ConfigError: naming ``source`` and the dotted key of the first bad value.
+    """
+    return parse(Config, data, source)
+
+
+__all__ = [
+    "OUTPUT_NAMES",
+    "RPM_TO_RAD_S",
+    "BacksteppingConfig",
+    "Config",
+    "DaemonConfig",
+    "LinkConfig",
+    "MPCConfig",
+    "MissionConfig",
+    "OutputConstraint",
+    "PIDConfig",
+    "ReferenceConfig",
+    "SafetyConfig",
+    "SolverConfig",
+    "StepConfig",
+    "VehicleConfig",
+    "config_from_mapping",
+]

@@ -1,0 +1,37 @@
+# The emulator's defaults (offboard-sim serve --emulator-config FILE). Every key is optional:
+# a missing key takes the built-in default, which is the value written here. Unknown keys are
+# refused, and every number has a physical range (see sim/config.py). The vehicle itself
+# (mass, inertia, rotor coefficients, motor limits) comes from the flight config
+# (--config); the scales below make the true vehicle differ from it. NED world, FRD body.
+
+listen_url: udpin:127.0.0.1:14560        # udpin:HOST:PORT (0: any free port) | udpout:HOST:PORT
+system_id: 1
+component_id: 1
+telemetry_rate_hz: 50.0                  # ATTITUDE, LOCAL_POSITION_NED (real time)
+esc_rate_hz: 10.0                        # ESC_STATUS (real time)
+command_timeout_s: 0.5                   # armed, no valid motor command this long: failsafe land
+clock: realtime                          # realtime | lockstep (one state per mpc.period_s)
+lockstep_timeout_s: 1.0                  # lockstep: advance without a command after (wall), s
+lockstep_resend_s: 0.25                  # lockstep: re-send the waiting state every (wall), s
+initial: hover                           # hover (the paper's 10 m, frozen until armed) | ground
+initial_altitude_m: 10.0
+initial_attitude_deg: [0.0, 0.0, 0.0]     # roll, pitch, yaw (FRD in NED) of the start
+physics_step_s: 0.01                     # real time: plant / failsafe stabiliser step
+failsafe_descent_m_s: 0.7
+max_touchdown_speed_m_s: 1.0             # faster touchdowns are reported as crashes
+mass_scale: 1.0                          # true vehicle / vehicle section
+inertia_scale: 1.0
+thrust_scale: 1.0
+drag_scale: 1.0
+motor_max_rpm: null                      # true limits, e.g. [4500, 4500, 2700, 4500] (Fig. 9)
+motor_lag_s: 0.0                         # first-order motor time constant
+input_delay_s: 0.0                       # e.g. 0.05: one control tick
+wind_ned_m_s: [0.0, 0.0, 0.0]            # steady wind, acting through linear drag
+gust_std_m_s: 0.0                        # random gusts (Gauss-Markov, seeded)
+wind_drag_n_s_m: 0.3
+gusts: []                                # [at_s, duration_s, fN, fE, fD, t_roll, t_pitch, t_yaw]
+noise_position_m: 0.0                    # sensor noise std on the reported state
+noise_velocity_m_s: 0.0
+noise_angle_deg: 0.0
+noise_rate_deg_s: 0.0
+seed: 0
