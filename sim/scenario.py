@@ -1,6 +1,6 @@
 """From configuration to a plant: true parameters, options and the initial state.
 
-The ``emulator`` config section speaks the wire's frames (NED world, FRD body); the plant
+The emulator config (:mod:`sim.config`) speaks the wire's frames (NED world, FRD body); the plant
 speaks the model's (NWU, FLU). The conversion goes through :mod:`offboard.core.frames`.
 """
 
