@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import shutil
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -28,6 +29,7 @@ from offboard.core.mission.messages import (
     RequestListIn,
     RequestOut,
 )
+from offboard.core.mission.persistence import MemoryMissionStore
 from offboard.core.mission.service import MissionService
 from offboard.core.mission.trajectory import Leg, MotionLimits, Pose, Profile
 from offboard.core.reference import Helix
@@ -47,10 +49,11 @@ def square_items(altitude_m: float = 10.0, hold_s: float = 1.0) -> list[it.RawIt
 
 
 def service(tmp_path: Path, **mission: object) -> MissionService:
+    """A service whose missions are kept in the real store, ``tmp_path / "m.json"``."""
     config = Config().replace(
         mission=replace(MissionConfig(), storage_path=str(tmp_path / "m.json"), **mission)
     )
-    return MissionService(config, 0.0)
+    return MissionService(config, 0.0, MissionStore.for_config(config))
 
 
 def upload(svc: MissionService, raw: list[it.RawItem], now_s: float = 0.0) -> list[object]:
@@ -290,6 +293,18 @@ def test_store_round_trip_restores_an_identical_mission(tmp_path: Path) -> None:
     assert not list(tmp_path.glob(".*.tmp"))
 
 
+def test_the_injected_store_is_what_the_service_keeps_and_restores() -> None:
+    store = MemoryMissionStore()
+    svc = MissionService(Config(), 0.0, store)
+    upload(svc, square_items())
+    assert store.raw == svc.mission.raw
+    again = MissionService(Config(), 0.0, store)
+    assert again.restore_problem is None
+    assert again.mission.opaque_id == svc.mission.opaque_id
+    tight = Config().replace(mission=replace(MissionConfig(), max_items=2))
+    assert "no longer valid" in (MissionService(tight, 0.0, store).restore_problem or "")
+
+
 def test_a_corrupt_store_is_reported_not_fatal(tmp_path: Path) -> None:
     (tmp_path / "m.json").write_text('{"version": 1, "items": [{"seq": ', encoding="utf-8")
     svc = service(tmp_path)
@@ -301,10 +316,14 @@ def test_a_corrupt_store_is_reported_not_fatal(tmp_path: Path) -> None:
 
 
 def test_an_unwritable_store_refuses_the_upload_and_keeps_the_mission(tmp_path: Path) -> None:
-    svc = service(tmp_path)
+    config = Config().replace(
+        mission=replace(MissionConfig(), storage_path=str(tmp_path / "dir" / "m.json"))
+    )
+    svc = MissionService(config, 0.0, MissionStore.for_config(config))
     upload(svc, square_items())
     before = svc.mission
-    svc._store = MissionStore(tmp_path / "m.json" / "nested")  # a file as a directory
+    shutil.rmtree(tmp_path / "dir")
+    (tmp_path / "dir").write_text("a file where the store's directory was", encoding="utf-8")
     out = upload(svc, square_items(altitude_m=11.0), 3.0)
     assert acks(out)[-1].result == it.MISSION_ERROR
     assert svc.mission is before
@@ -475,12 +494,11 @@ def test_global_frames_map_to_local_ned_about_home() -> None:
 def test_a_global_mission_is_flown_with_a_configured_home(tmp_path: Path) -> None:
     mission = replace(
         MissionConfig(),
-        storage_path=str(tmp_path / "m.json"),
         home_latitude_deg=HOME.latitude_deg,
         home_longitude_deg=HOME.longitude_deg,
         home_altitude_m=HOME.altitude_m,
     )
-    svc = MissionService(Config().replace(mission=mission), 0.0)
+    svc = MissionService(Config().replace(mission=mission), 0.0, MemoryMissionStore())
     raw = [
         global_waypoint(0, 5.0, 0.0, 10.0, it.FRAME_GLOBAL_RELATIVE_ALT_INT),
         global_waypoint(1, 5.0, 5.0, HOME.altitude_m + 10.0, it.FRAME_GLOBAL),

@@ -21,6 +21,7 @@ import pytest
 
 from offboard.config import Config, MissionConfig
 from offboard.core.mission import items as it
+from offboard.core.mission.persistence import MemoryMissionStore
 from offboard.core.mission.service import MissionService
 from offboard.daemon.mission_endpoint import MissionServer
 from offboard.mission.client import MissionClient
@@ -34,15 +35,16 @@ HOME = (47.397742, 8.545594, 488.0)
 
 
 @pytest.fixture
-def autopilot(tmp_path: Path) -> Iterator[tuple[MissionServer, MissionService]]:
+def autopilot() -> Iterator[tuple[MissionServer, MissionService]]:
     mission = replace(
         MissionConfig(),
-        storage_path=str(tmp_path / "mission.json"),
         home_latitude_deg=HOME[0],
         home_longitude_deg=HOME[1],
         home_altitude_m=HOME[2],
     )
-    service = MissionService(Config().replace(mission=mission), time.monotonic())
+    service = MissionService(
+        Config().replace(mission=mission), time.monotonic(), MemoryMissionStore()
+    )
     state = np.zeros(12)
     state[4] = 10.0
     server = MissionServer(

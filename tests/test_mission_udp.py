@@ -20,8 +20,10 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config, MissionConfig
 from offboard.core.mission import items as it
+from offboard.core.mission.persistence import MemoryMissionStore
 from offboard.core.mission.service import MissionService
 from offboard.daemon.mission_endpoint import MissionServer
+from offboard.io.mission_store import MissionStore
 from offboard.mission.client import MissionClient, MissionRejectedError, TransferTimeoutError
 from offboard.mission.files import load_items
 
@@ -38,7 +40,8 @@ class Host:
     """A MissionServer with a service over ``store``; the vehicle hovers at 10 m."""
 
     def __init__(self, store: Path, **mission: object) -> None:
-        self.service = MissionService(make_config(store, **mission), time.monotonic())
+        config = make_config(store, **mission)
+        self.service = MissionService(config, time.monotonic(), MissionStore.for_config(config))
         t0 = time.monotonic()
         state = np.zeros(12)
         state[4] = 10.0
@@ -349,7 +352,9 @@ def test_transfer_times_of_a_long_mission(host: Host) -> None:
 
 def test_cli_watch_follows_a_mission_to_completion(tmp_path: Path) -> None:
     """A service whose vehicle follows the reference exactly; ``watch`` prints the events."""
-    service = MissionService(make_config(tmp_path / "m.json"), time.monotonic())
+    service = MissionService(
+        make_config(tmp_path / "m.json"), time.monotonic(), MemoryMissionStore()
+    )
     t0 = time.monotonic()
     state = np.zeros(12)
     state[4] = 10.0

@@ -15,17 +15,18 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config
+from offboard.core.mission.persistence import MissionPersistence
 from offboard.core.mission.service import RESULT_ACCEPTED, ArmRequest, MissionService
 from offboard.core.model import FloatArray
 from offboard.daemon.mission_endpoint import MissionEndpoint
 from offboard.daemon.seams import DaemonPort, GcsHandler, ReferenceSource, TickView
+from offboard.io.mission_store import MissionStore
 
 
 def _drop(msg: Any) -> bool:
@@ -55,7 +56,7 @@ class MissionGcsHandler:
     Args:
         port: what the daemon lends (GCS link, flight time, latest state, arming).
         config: the whole config.
-        store_path: mission file (default ``config.mission.storage_path``).
+        store: where missions are kept (default: the file ``config.mission.storage_path``).
         present_as_autopilot: also answer requests addressed to the vehicle's component.
         clock: monotonic clock, s.
     """
@@ -64,12 +65,14 @@ class MissionGcsHandler:
         self,
         port: DaemonPort,
         config: Config,
-        store_path: str | Path | None = None,
+        store: MissionPersistence | None = None,
         present_as_autopilot: bool = True,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self._port = port
-        self.service = MissionService(config, clock(), store_path)
+        if store is None:
+            store = MissionStore.for_config(config)
+        self.service = MissionService(config, clock(), store)
         ids = [config.link.component_id]
         if present_as_autopilot:
             ids.append(config.link.vehicle_component_id)
@@ -113,11 +116,11 @@ class MissionGcsHandler:
 
 
 def mission_handler_factory(
-    config: Config, store_path: str | Path | None = None
+    config: Config, store: MissionPersistence | None = None
 ) -> Callable[[DaemonPort], GcsHandler]:
-    """A ``GcsHandlerFactory`` for the daemon."""
+    """A ``GcsHandlerFactory`` for the daemon (``store`` as :class:`MissionGcsHandler`'s)."""
 
     def build(port: DaemonPort) -> GcsHandler:
-        return MissionGcsHandler(port, config, store_path)
+        return MissionGcsHandler(port, config, store)
 
     return build

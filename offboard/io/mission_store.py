@@ -12,31 +12,19 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any
 
+from offboard.config import Config
 from offboard.core.mission.items import MISSION_ERROR, RawItem
+from offboard.core.mission.persistence import MissionBuilder, Restored
 from offboard.core.mission.validate import EMPTY_MISSION, Mission
 from offboard.errors import MissionError
 
 FORMAT_VERSION = 1
 _FLOAT_FIELDS = ("param1", "param2", "param3", "param4", "z")
 _INT_FIELDS = tuple(f.name for f in fields(RawItem) if f.name not in _FLOAT_FIELDS)
-
-
-@dataclass(frozen=True)
-class Restored:
-    """What :meth:`MissionStore.load` found.
-
-    Attributes:
-        mission: the restored mission (empty if there was none or it was unusable).
-        problem: why the file could not be used, or None.
-    """
-
-    mission: Mission
-    problem: str | None = None
 
 
 def _encode_float(value: float) -> float | str:
@@ -71,10 +59,15 @@ def _item_from_json(data: Any, index: int) -> RawItem:
 
 
 class MissionStore:
-    """The mission file at ``path``."""
+    """The mission file at ``path``: a ``offboard.core.mission.persistence.MissionPersistence``."""
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
+
+    @classmethod
+    def for_config(cls, config: Config, path: str | os.PathLike[str] | None = None) -> MissionStore:
+        """The store at ``path``, default ``config.mission.storage_path``."""
+        return cls(path if path is not None else config.mission.storage_path)
 
     def save(self, mission: Mission) -> None:
         """Persist ``mission`` atomically (an empty mission is stored as an empty list).
@@ -107,7 +100,7 @@ class MissionStore:
                 f"cannot store mission in {self.path}: {err}", result=MISSION_ERROR
             ) from err
 
-    def load(self, build: Callable[[Sequence[RawItem]], Mission]) -> Restored:
+    def load(self, build: MissionBuilder) -> Restored:
         """Read the stored mission and re-validate it with ``build``.
 
         A missing file is an empty mission; an unreadable, corrupt or no longer valid one
@@ -131,3 +124,6 @@ class MissionStore:
             return Restored(build(raw))
         except MissionError as err:
             return Restored(EMPTY_MISSION, f"{self.path}: stored mission no longer valid: {err}")
+
+
+__all__ = ["FORMAT_VERSION", "MissionStore", "Restored"]

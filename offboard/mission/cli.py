@@ -172,9 +172,10 @@ def _cmd_watch(args: argparse.Namespace) -> int:
 def _cmd_serve(args: argparse.Namespace) -> int:
     from offboard.core.mission.service import MissionService
     from offboard.daemon.mission_endpoint import MissionServer
+    from offboard.io.mission_store import MissionStore
 
     config = load_config(args.config)
-    service = MissionService(config, time.monotonic(), args.store)
+    service = MissionService(config, time.monotonic(), MissionStore.for_config(config, args.store))
     if service.restore_problem:
         print(f"warning: {service.restore_problem}", file=sys.stderr)
     component = config.link.component_id

@@ -7,10 +7,13 @@ The pure part lives here; its shells are elsewhere:
 * ``trajectory`` smooth rest-to-rest legs, holds, the analytic helix; a ``Plan`` Reference.
 * ``executor``   current item, MISSION_ITEM_REACHED, pause/resume/land, the N-step preview.
 * ``protocol``   the transfer state machine (upload/download/clear, timeouts and retries).
+* ``persistence`` :class:`MissionPersistence`, the store the service is given (injected),
+  and :class:`MemoryMissionStore`.
 * ``service``    :class:`MissionService`: protocol + store + executor + mission commands.
 * ``messages``   the typed messages the pure core consumes and produces.
 
-Shells: ``offboard.io.mission_store`` (atomic persistence: tmp, fsync, rename, fsync dir),
+Shells: ``offboard.io.mission_store`` (the daemon's ``MissionPersistence``: a JSON file written
+atomically: tmp, fsync, rename, fsync dir),
 ``offboard.daemon.mission_endpoint`` (pymavlink <-> messages, :class:`MissionEndpoint`, and
 :class:`MissionServer`, an endpoint on its own UDP socket in a thread),
 ``offboard.daemon.gcs`` (:class:`MissionGcsHandler`, the daemon's ``seams.GcsHandler``), and

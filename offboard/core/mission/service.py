@@ -1,7 +1,9 @@
 """MissionService: the mission microservice, storage, executor and mission commands, pure.
 
-Time is an argument everywhere, the vehicle state (model frame 12-vector) is handed in, and
-every method returns the :mod:`.messages` to send; the shell (:mod:`.endpoint`) does I/O.
+Time is an argument everywhere, the vehicle state (model frame 12-vector) is handed in,
+persistence is injected (:class:`~offboard.core.mission.persistence.MissionPersistence`), and
+every method returns the :mod:`.messages` to send; the shells
+(``offboard.daemon.mission_endpoint``, ``offboard.daemon.gcs``) do the I/O.
 """
 
 from __future__ import annotations
@@ -10,7 +12,6 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -37,12 +38,12 @@ from offboard.core.mission.messages import (
     SetCurrentIn,
     StatusTextOut,
 )
+from offboard.core.mission.persistence import MissionPersistence
 from offboard.core.mission.protocol import MissionProtocol, TransferSettings
 from offboard.core.mission.trajectory import MotionLimits
 from offboard.core.mission.validate import Geofence, Mission, build_mission, check_geofence
 from offboard.core.model import FloatArray
 from offboard.errors import MissionError
-from offboard.io.mission_store import MissionStore
 
 _log = logging.getLogger(__name__)
 
@@ -138,10 +139,11 @@ class MissionService:
     Args:
         config: the whole config (``mission`` and ``safety`` sections are read).
         now_s: the current monotonic time, s.
-        store_path: where the mission is persisted (default ``config.mission.storage_path``).
+        store: where the accepted mission is kept; the one it holds is restored now
+            (``offboard.io.mission_store.MissionStore.for_config(config)`` in the daemon).
     """
 
-    def __init__(self, config: Config, now_s: float, store_path: str | Path | None = None):
+    def __init__(self, config: Config, now_s: float, store: MissionPersistence):
         m = config.mission
         self._fence = geofence(config)
         self._speed_limits = SpeedLimits(m.max_speed_m_s, m.max_vertical_speed_m_s)
@@ -152,7 +154,7 @@ class MissionService:
             else None
         )
         self._current_interval_s = m.current_interval_s
-        self._store = MissionStore(store_path if store_path is not None else m.storage_path)
+        self._store = store
         self.executor = MissionExecutor(
             motion_limits(config), m.acceptance_radius_m, m.land_descent_speed_m_s, self._fence
         )
