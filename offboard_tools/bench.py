@@ -25,7 +25,7 @@ from offboard.core.control.base import ControlResult
 from offboard.core.control.mpc import MPC
 from offboard.core.control.qp import QPSolution, QPSolver, make_solver
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
-from offboard.core.reference import Helix, Step, Steps
+from offboard.core.reference import Helix, Step, Steps, preview
 
 
 class RecordingSolver(QPSolver):
@@ -61,25 +61,35 @@ def _percentiles_us(samples_s: list[float]) -> dict[str, float]:
 
 def _flight_inputs(config: Config, ticks: int) -> list[tuple[FloatArray, FloatArray]]:
     """States and previews of a closed-loop flight (x step, then helix) under ``config``."""
-    from sim.closed_loop import fly
-    from sim.plant import Plant
+    from sim.experiments.backend import InProcessBackend
+    from sim.experiments.flights import FlightSpec
+    from sim.plant import PlantOptions
 
     params = VehicleParams.from_config(config.vehicle)
     ts = config.mpc.period_s
-    xi, u = hover_trim(params, 10.0)
+    mpc_config = config.replace(controller="mpc")
     half = ticks // 2
-    step = fly(
-        MPC(config), Plant(params, xi), Steps((0, 0, 10), (Step(0, 0, 10.0),)), half * ts, ts, u
+    step_start, _ = hover_trim(params, 10.0)
+    helix_start, _ = hover_trim(params, 0.0)
+    helix_start[0] = 2.0
+    legs = (
+        ("x-step", step_start, Steps((0, 0, 10), (Step(0, 0, 10.0),)), half),
+        ("helix", helix_start, Helix(), ticks - half),
     )
-    xi2, u2 = hover_trim(params, 0.0)
-    xi2[0] = 2.0
-    helix = fly(MPC(config), Plant(params, xi2), Helix(), (ticks - half) * ts, ts, u2)
-    from offboard.core.reference import preview
-
     out: list[tuple[FloatArray, FloatArray]] = []
-    for log, ref in ((step, Steps((0, 0, 10), (Step(0, 0, 10.0),))), (helix, Helix())):
-        for t, state in zip(log.time_s, log.state, strict=True):
-            out.append((state, preview(ref, t, ts, config.mpc.prediction_horizon)))
+    for key, start, ref, leg_ticks in legs:
+        spec = FlightSpec(
+            key=key,
+            label=key,
+            config=mpc_config,
+            initial_state=tuple(float(v) for v in start),
+            reference=ref,
+            duration_s=leg_ticks * ts,
+            plant_options=PlantOptions(),
+        )
+        record = InProcessBackend().fly(spec)
+        for t, state in zip(record.time_s, record.state, strict=True):
+            out.append((state, preview(ref, float(t), ts, config.mpc.prediction_horizon)))
     return out
 
 

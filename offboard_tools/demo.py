@@ -12,15 +12,11 @@ import argparse
 import dataclasses
 import json
 import sys
-import time
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from offboard.config import Config, load_config
-from offboard.core.control.mpc import MPC
 from offboard.core.model import VehicleParams, hover_trim
 from offboard.core.reference import Helix
 
@@ -28,24 +24,34 @@ HELIX = "helix r = 2 m, w = 0.2 rad/s, climb 0.2 m/s (paper section 5.1)"
 
 
 def _in_process(config: Config, duration_s: float) -> dict[str, Any]:
-    from sim.closed_loop import fly, tracking_rms_m
-    from sim.plant import Plant
+    from sim.experiments.backend import InProcessBackend
+    from sim.experiments.flights import FlightSpec
+    from sim.experiments.metrics import flight_metrics
+    from sim.plant import PlantOptions
 
     params = VehicleParams.from_config(config.vehicle)
     helix = Helix()
-    xi, u = hover_trim(params, 0.0)
+    xi, _ = hover_trim(params, 0.0)
     xi[0] = helix.radius_m
-    start = time.perf_counter()
-    log = fly(MPC(config), Plant(params, xi), helix, duration_s, config.mpc.period_s, u)
-    wall_s = time.perf_counter() - start
-    y = log.outputs()
+    spec = FlightSpec(
+        key="demo-helix",
+        label="MPC helix",
+        config=config.replace(controller="mpc"),
+        initial_state=tuple(float(v) for v in xi),
+        reference=helix,
+        duration_s=duration_s,
+        plant_options=PlantOptions(),
+        rms_after_s=10.0,
+    )
+    record = InProcessBackend().fly(spec)
+    metrics = flight_metrics(record)
     return {
         "mode": "in-process",
-        "position_rms_after_10s_m": tracking_rms_m(log, after_s=10.0),
-        "max_tilt_deg": float(np.degrees(np.abs(y[:, 3:5]).max())),
-        "statuses": dict(Counter(log.status)),
-        "solve_time_p99_ms": float(np.percentile(log.solve_time_s, 99) * 1e3),
-        "real_time_factor": duration_s / wall_s,
+        "position_rms_after_10s_m": metrics.tracking_rms_m,
+        "max_tilt_deg": max(metrics.peak_roll_deg, metrics.peak_pitch_deg),
+        "statuses": dict(Counter(record.status)),
+        "solve_time_p99_ms": metrics.solve_time_p99_ms,
+        "real_time_factor": duration_s / record.wall_time_s,
     }
 
 

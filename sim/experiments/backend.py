@@ -1,9 +1,10 @@
 """Who flies a :class:`~sim.experiments.flights.FlightSpec`: the swappable flight backend.
 
 :class:`InProcessBackend` runs controller and plant in this process, tick by tick (fast,
-deterministic). A MAVLink backend (emulator + daemon over UDP) implements the same
-:class:`FlightBackend` protocol, so every experiment, metric and figure is the same whichever
-backend flew it.
+deterministic); it is the one in-process closed loop (controller + RK4 plant), flown by the
+experiments, ``offboard demo --in-process``, ``offboard bench`` and the tests. A MAVLink
+backend (emulator + daemon over UDP) implements the same :class:`FlightBackend` protocol, so
+every experiment, metric and figure is the same whichever backend flew it.
 """
 
 from __future__ import annotations
@@ -15,11 +16,14 @@ from typing import Protocol
 import numpy as np
 
 from offboard.core.control.factory import make_controller
-from offboard.core.model import VehicleParams
+from offboard.core.model import FloatArray, VehicleParams
 from offboard.core.reference import preview
 from offboard.errors import OffboardError
 from sim.experiments.flights import FlightRecord, FlightSpec, RecordBuilder, is_lost
 from sim.plant import Plant, true_params
+
+LostPredicate = Callable[[FloatArray, FloatArray], bool]
+"""Whether a flight is lost, from the true state (12, model frame) and the reference row (6)."""
 
 
 class UnsupportedFlightError(OffboardError):
@@ -45,12 +49,17 @@ class InProcessBackend:
 
     Args:
         clock: monotonic seconds, used only to time the controller's steps.
+        lost: when the flight stops early (default :func:`~sim.experiments.flights.is_lost`);
+            the tick that is lost is recorded, then the flight ends.
     """
 
     name = "in-process"
 
-    def __init__(self, clock: Callable[[], float] = time.perf_counter):
+    def __init__(
+        self, clock: Callable[[], float] = time.perf_counter, lost: LostPredicate = is_lost
+    ):
         self._clock = clock
+        self._lost = lost
 
     def fly(self, spec: FlightSpec) -> FlightRecord:
         """Fly ``spec``: each tick the controller gets the measured state and the preview, its
@@ -92,11 +101,11 @@ class InProcessBackend:
                 result.solve_time_s,
                 step_s,
             )
-            if is_lost(true_state, ref_now):
+            if self._lost(true_state, ref_now):
                 lost_at = t
                 break
             plant.advance(result.u, period)
         return recorder.record(lost_at, true.u_max_rad_s, self._clock() - started)
 
 
-__all__ = ["FlightBackend", "InProcessBackend", "UnsupportedFlightError"]
+__all__ = ["FlightBackend", "InProcessBackend", "LostPredicate", "UnsupportedFlightError"]
