@@ -30,7 +30,7 @@ from offboard.errors import OffboardError
 from offboard.mavlink.motors import GROUP_MOTOR_SPEED
 from sim.messages import ActuatorTarget, CommandLong, Source
 from sim.plant import Plant
-from sim.scenario import plant_setup
+from sim.plant_setup import plant_setup
 from sim.vehicle import Vehicle, VehicleSettings
 
 STARTUP_TIMEOUT_S = 20.0

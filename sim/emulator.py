@@ -43,7 +43,7 @@ from offboard.config import Config
 from offboard.errors import LinkError
 from offboard.mavlink.link import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
 from sim.mavcodec import Encoder, decode_datagram
-from sim.scenario import plant_setup
+from sim.plant_setup import plant_setup
 from sim.vehicle import StepRecord, Vehicle, VehicleSettings
 
 PEER_TIMEOUT_S = 10.0

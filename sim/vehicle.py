@@ -77,7 +77,7 @@ from sim.messages import (
     SysStatus,
 )
 from sim.plant import Plant
-from sim.scenario import PlantSetup
+from sim.plant_setup import PlantSetup
 from sim.stabiliser import Stabiliser
 
 CUSTOM_MODE_OFFBOARD = 1

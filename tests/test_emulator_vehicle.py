@@ -27,7 +27,7 @@ from sim.messages import (
     Source,
     StatusText,
 )
-from sim.scenario import gust_from_row, plant_setup
+from sim.plant_setup import gust_from_row, plant_setup
 from sim.vehicle import CUSTOM_MODE_FAILSAFE_LAND, CUSTOM_MODE_OFFBOARD, Vehicle, VehicleSettings
 
 DAEMON = Source(1, 191)

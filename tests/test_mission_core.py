@@ -30,7 +30,7 @@ from offboard.core.mission.messages import (
     RequestOut,
 )
 from offboard.core.mission.persistence import MemoryMissionStore
-from offboard.core.mission.service import MissionService
+from offboard.core.mission.service import MAV_RESULT_NAMES, MissionService
 from offboard.core.mission.trajectory import Leg, MotionLimits, Pose, Profile
 from offboard.core.reference import Helix
 from offboard.errors import MissionError
@@ -79,8 +79,10 @@ def test_our_constants_are_the_common_dialect_values() -> None:
     assert it.FRAME_LOCAL_NED == mavlink2.MAV_FRAME_LOCAL_NED
     assert it.FRAME_LOCAL_OFFSET_NED == mavlink2.MAV_FRAME_LOCAL_OFFSET_NED
     assert it.CMD_DO_CHANGE_SPEED == mavlink2.MAV_CMD_DO_CHANGE_SPEED
-    for code, name in it.RESULT_NAMES.items():
+    for code, name in it.MISSION_RESULT_NAMES.items():
         assert getattr(mavlink2, name) == code
+    for code, name in MAV_RESULT_NAMES.items():  # this pymavlink lacks MAV_RESULT_CANCELLED
+        assert getattr(mavlink2, name, code) == code
 
 
 def test_local_xy_is_metres_times_1e4() -> None:

@@ -21,8 +21,9 @@ from offboard.core.mission.items import (
     MISSION_ACCEPTED,
     MISSION_TYPE_MISSION,
     RawItem,
-    result_name,
+    mission_result_name,
 )
+from offboard.core.mission.service import command_result_name
 from offboard.daemon.mission_endpoint import raw_from_int_item
 from offboard.errors import OffboardError
 from offboard.mavlink.extensions import read_extensions
@@ -35,15 +36,6 @@ Progress = Callable[[int, int], None]
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
 MAV_STATE_ACTIVE = 4
-RESULT_NAMES = {
-    0: "ACCEPTED",
-    1: "TEMPORARILY_REJECTED",
-    2: "DENIED",
-    3: "UNSUPPORTED",
-    4: "FAILED",
-    5: "IN_PROGRESS",
-    6: "CANCELLED",
-}
 
 
 class TransferTimeoutError(OffboardError):
@@ -65,7 +57,7 @@ class MissionRejectedError(OffboardError):
         self.reason = reason
         where = f"item {seq}: " if seq is not None else ""
         because = f" ({reason})" if reason else ""
-        super().__init__(f"{where}rejected with {result_name(result)}{because}")
+        super().__init__(f"{where}rejected with {mission_result_name(result)}{because}")
 
 
 class CommandFailedError(OffboardError):
@@ -75,8 +67,7 @@ class CommandFailedError(OffboardError):
         self.command = command
         self.result = result
         because = f" ({reason})" if reason else ""
-        name = RESULT_NAMES.get(result, str(result))
-        super().__init__(f"command {command} answered MAV_RESULT_{name}{because}")
+        super().__init__(f"command {command} answered {command_result_name(result)}{because}")
 
 
 @dataclass(frozen=True)

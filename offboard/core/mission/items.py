@@ -102,7 +102,7 @@ MISSION_INVALID_SEQUENCE = 13
 MISSION_DENIED = 14
 MISSION_OPERATION_CANCELLED = 15
 
-RESULT_NAMES = {
+MISSION_RESULT_NAMES = {
     MISSION_ACCEPTED: "MAV_MISSION_ACCEPTED",
     MISSION_ERROR: "MAV_MISSION_ERROR",
     MISSION_UNSUPPORTED_FRAME: "MAV_MISSION_UNSUPPORTED_FRAME",
@@ -139,9 +139,9 @@ def _float32(value: float) -> float:
     return packed
 
 
-def result_name(result: int) -> str:
+def mission_result_name(result: int) -> str:
     """The MAV_MISSION_RESULT name of a code (``MAV_MISSION_RESULT_<n>`` if unknown)."""
-    return RESULT_NAMES.get(result, f"MAV_MISSION_RESULT_{result}")
+    return MISSION_RESULT_NAMES.get(result, f"MAV_MISSION_RESULT_{result}")
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ from offboard.core.mission.items import (
     MISSION_TYPE_MISSION,
     MISSION_UNSUPPORTED,
     RawItem,
-    result_name,
+    mission_result_name,
 )
 from offboard.core.mission.messages import (
     SEVERITY_ERROR,
@@ -277,7 +277,10 @@ class MissionProtocol:
         if upload is not None and upload.peer == message.source:
             self._upload = None
             return [
-                _text(SEVERITY_WARNING, f"Mission upload cancelled: {result_name(message.result)}")
+                _text(
+                    SEVERITY_WARNING,
+                    f"Mission upload cancelled: {mission_result_name(message.result)}",
+                )
             ]
         return []
 

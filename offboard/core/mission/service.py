@@ -63,12 +63,24 @@ MISSION_COMMANDS = (
     CMD_COMPONENT_ARM_DISARM,
 )
 
-# MAV_RESULT
+# MAV_RESULT (COMMAND_ACK.result)
 RESULT_ACCEPTED = 0
 RESULT_TEMPORARILY_REJECTED = 1
 RESULT_DENIED = 2
 RESULT_UNSUPPORTED = 3
 RESULT_FAILED = 4
+RESULT_IN_PROGRESS = 5
+RESULT_CANCELLED = 6
+MAV_RESULT_NAMES = {
+    RESULT_ACCEPTED: "MAV_RESULT_ACCEPTED",
+    RESULT_TEMPORARILY_REJECTED: "MAV_RESULT_TEMPORARILY_REJECTED",
+    RESULT_DENIED: "MAV_RESULT_DENIED",
+    RESULT_UNSUPPORTED: "MAV_RESULT_UNSUPPORTED",
+    RESULT_FAILED: "MAV_RESULT_FAILED",
+    RESULT_IN_PROGRESS: "MAV_RESULT_IN_PROGRESS",
+    RESULT_CANCELLED: "MAV_RESULT_CANCELLED",
+}
+"""MAV_RESULT names (the MAV_MISSION_RESULT ones are ``items.MISSION_RESULT_NAMES``)."""
 
 FORCE_ARM_MAGIC = 21196.0
 # PX4 custom modes (DO_SET_MODE param2 main / param3 sub), as MAVSDK's Mission plugin sends
@@ -127,6 +139,11 @@ def geofence(config: Config) -> Geofence:
     """The geofence of ``config.safety``."""
     s = config.safety
     return Geofence(s.geofence_radius_m, s.min_altitude_m, s.max_altitude_m)
+
+
+def command_result_name(result: int) -> str:
+    """The MAV_RESULT name of a COMMAND_ACK code (``MAV_RESULT_<n>`` if unknown)."""
+    return MAV_RESULT_NAMES.get(result, f"MAV_RESULT_{result}")
 
 
 class MissionService:

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from offboard.config import Config, ConfigError, EmulatorConfig
-from sim.scenario import plant_setup
+from sim.plant_setup import plant_setup
 
 
 def test_the_papers_tilted_start_is_given_as_mavlink_attitude() -> None:
