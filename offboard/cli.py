@@ -17,11 +17,8 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from offboard import __version__
-from offboard.errors import OffboardError
+from offboard.cliutil import EXIT_ERROR, EXIT_OK, EXIT_USAGE, run_cli
 
-EXIT_OK = 0
-EXIT_ERROR = 1
-EXIT_USAGE = 2
 COMMAND_PLUGINS = "offboard.commands"
 """Entry-point group of the subcommands that live outside the flight package."""
 
@@ -47,16 +44,10 @@ def plugin_registrars() -> list[Callable[[Any], None]]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``offboard`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        code: int = args.func(args)
-    except OffboardError as err:
-        print(f"offboard: error: {err}", file=sys.stderr)
-        return EXIT_ERROR
-    except KeyboardInterrupt:
-        return 130
-    return code
+    return run_cli(build_parser(), argv, "offboard")
+
+
+__all__ = ["COMMAND_PLUGINS", "EXIT_ERROR", "EXIT_OK", "EXIT_USAGE", "build_parser", "main"]
 
 
 if __name__ == "__main__":

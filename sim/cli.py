@@ -12,10 +12,8 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from offboard.errors import OffboardError
+from offboard.cliutil import EXIT_ERROR, EXIT_OK, run_cli
 
-EXIT_OK = 0
-EXIT_ERROR = 1
 DEFAULT_COMMAND = "serve"
 
 
@@ -36,13 +34,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser, commands = build_parser()
     if not args_in or (args_in[0] not in commands and args_in[0] not in ("-h", "--help")):
         args_in.insert(0, DEFAULT_COMMAND)
-    args = parser.parse_args(args_in)
-    try:
-        code: int = args.func(args)
-    except OffboardError as err:
-        print(f"offboard-sim: error: {err}", file=sys.stderr)
-        return EXIT_ERROR
-    return code
+    return run_cli(parser, args_in, "offboard-sim")
+
+
+__all__ = ["DEFAULT_COMMAND", "EXIT_ERROR", "EXIT_OK", "build_parser", "main"]
 
 
 if __name__ == "__main__":

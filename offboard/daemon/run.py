@@ -24,13 +24,14 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from offboard.cliutil import run_cli
 from offboard.config import Config, load_config
 from offboard.core.control.base import Controller
 from offboard.core.control.factory import make_controller
 from offboard.daemon.gcs import MissionGcsHandler
 from offboard.daemon.loop import Daemon
 from offboard.daemon.seams import DaemonPort, GcsHandler, GcsHandlerFactory
-from offboard.errors import LinkError, OffboardError
+from offboard.errors import LinkError
 from offboard.io.flightlog import FlightLog, run_stem
 from offboard.io.notify import Notifier
 from offboard.mavlink.link import GcsLink, UdpEndpoint, VehicleLink
@@ -215,12 +216,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m offboard.daemon.run``: the same as ``offboard run``."""
     parser = argparse.ArgumentParser(prog="offboard run", description=__doc__.splitlines()[0])
     add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return command(args)
-    except OffboardError as err:
-        print(f"offboard run: error: {err}", file=sys.stderr)
-        return 1
+    parser.set_defaults(func=command)
+    return run_cli(parser, argv, "offboard run")
 
 
 if __name__ == "__main__":

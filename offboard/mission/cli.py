@@ -15,9 +15,9 @@ import threading
 import time
 from typing import Any
 
+from offboard.cliutil import EXIT_OK, Command, Failure, run_cli, run_command
 from offboard.config import load_config
 from offboard.core.mission.items import RawItem, raw_helix
-from offboard.errors import OffboardError
 from offboard.mavlink.motors import DAEMON_COMPONENT_ID
 from offboard.mission.client import (
     CommandFailedError,
@@ -27,9 +27,7 @@ from offboard.mission.client import (
 )
 from offboard.mission.files import MissionFileError, load_items, wpl_text
 
-EXIT_OK = 0
-EXIT_ERROR = 1
-EXIT_USAGE = 2
+PROG = "offboard mission"
 EXIT_REJECTED = 3
 EXIT_TIMEOUT = 4
 EXIT_BAD_FILE = 5
@@ -199,23 +197,19 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _run(func: Any) -> Any:
+FAILURES = (
+    Failure((MissionFileError,), "bad file", EXIT_BAD_FILE),
+    Failure((MissionRejectedError, CommandFailedError), "refused", EXIT_REJECTED, new_line=True),
+    Failure((TransferTimeoutError,), "timeout", EXIT_TIMEOUT, new_line=True),
+)
+"""The mission commands' own exit codes (any other OffboardError: ``error``, exit 1)."""
+
+
+def _run(func: Command) -> Command:
+    """``func`` with the mission commands' errors turned into their exit codes."""
+
     def wrapped(args: argparse.Namespace) -> int:
-        try:
-            code: int = func(args)
-        except MissionFileError as err:
-            print(f"offboard mission: bad file: {err}", file=sys.stderr)
-            return EXIT_BAD_FILE
-        except (MissionRejectedError, CommandFailedError) as err:
-            print(f"\noffboard mission: refused: {err}", file=sys.stderr)
-            return EXIT_REJECTED
-        except TransferTimeoutError as err:
-            print(f"\noffboard mission: timeout: {err}", file=sys.stderr)
-            return EXIT_TIMEOUT
-        except OffboardError as err:
-            print(f"offboard mission: error: {err}", file=sys.stderr)
-            return EXIT_ERROR
-        return code
+        return run_command(func, args, PROG, FAILURES)
 
     return wrapped
 
@@ -312,9 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m offboard.mission.cli ...`` (same as ``offboard mission ...``)."""
     parser = argparse.ArgumentParser(prog="offboard")
     register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    code: int = args.func(args)
-    return code
+    return run_cli(parser, argv, PROG)
 
 
 if __name__ == "__main__":

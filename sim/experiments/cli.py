@@ -79,16 +79,12 @@ def register(subparsers: Any) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m sim.experiments NAME --out DIR``."""
-    from offboard.errors import OffboardError
+    from offboard.cliutil import run_cli
 
     parser = argparse.ArgumentParser(prog="python -m sim.experiments")
     add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except OffboardError as err:
-        print(f"experiment: error: {err}", file=sys.stderr)
-        return 1
+    parser.set_defaults(func=run)
+    return run_cli(parser, argv, "experiment")
 
 
 __all__ = ["add_arguments", "main", "register", "run"]

@@ -1,0 +1,95 @@
+"""What every command line of the project shares: exit codes, and turning errors into them.
+
+``offboard``, ``offboard run``, ``offboard mission``, ``offboard-sim`` and
+``python -m sim.experiments`` all parse their arguments into a namespace whose ``func(args)``
+returns the exit code; :func:`run_cli` runs it the same way for all of them: an
+:class:`~offboard.errors.OffboardError` is printed as ``PROG: error: MESSAGE`` on stderr and
+exits 1, Ctrl-C exits 130 without a traceback. A command with its own exit codes for some
+errors (``offboard mission``) lists them as :class:`Failure` values for :func:`run_command`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from offboard.errors import OffboardError
+
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_USAGE = 2
+"""Bad arguments (what ``argparse`` exits with)."""
+EXIT_INTERRUPTED = 130
+"""Ctrl-C (128 + SIGINT, as a shell reports it)."""
+
+Command = Callable[[argparse.Namespace], int]
+"""A subcommand: parsed arguments in, exit code out."""
+
+
+@dataclass(frozen=True)
+class Failure:
+    """How a command reports one kind of error.
+
+    Attributes:
+        kinds: the error classes it covers.
+        label: printed as ``PROG: LABEL: MESSAGE``.
+        exit_code: the process exit code.
+        new_line: start on a fresh line (after a progress line).
+    """
+
+    kinds: tuple[type[OffboardError], ...]
+    label: str
+    exit_code: int
+    new_line: bool = False
+
+
+GENERIC_FAILURE = Failure((OffboardError,), "error", EXIT_ERROR)
+"""Any other :class:`OffboardError`: ``PROG: error: MESSAGE``, exit 1."""
+
+
+def run_command(
+    func: Command, args: argparse.Namespace, prog: str, failures: Sequence[Failure] = ()
+) -> int:
+    """``func(args)``'s exit code, or the exit code of the error it raised.
+
+    Args:
+        prog: the name errors are printed under.
+        failures: command-specific errors, tried in order before :data:`GENERIC_FAILURE`.
+    """
+    try:
+        return func(args)
+    except OffboardError as err:
+        failure = next(f for f in (*failures, GENERIC_FAILURE) if isinstance(err, f.kinds))
+        start = "\n" if failure.new_line else ""
+        print(f"{start}{prog}: {failure.label}: {err}", file=sys.stderr)
+        return failure.exit_code
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+def run_cli(parser: argparse.ArgumentParser, argv: Sequence[str] | None, prog: str) -> int:
+    """Parse ``argv`` (default ``sys.argv[1:]``) and run the ``func`` it selects.
+
+    Args:
+        parser: sets ``func`` (a :data:`Command`) on the namespace, through
+            ``set_defaults`` on it or on its subcommands.
+        prog: the name errors are printed under.
+    """
+    args = parser.parse_args(argv)
+    func: Command = args.func
+    return run_command(func, args, prog)
+
+
+__all__ = [
+    "EXIT_ERROR",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_USAGE",
+    "GENERIC_FAILURE",
+    "Command",
+    "Failure",
+    "run_cli",
+    "run_command",
+]
