@@ -15,6 +15,7 @@ from offboard.core.reference import Helix, Reference, Step, Steps
 from sim.experiments.backend import InProcessBackend, LostPredicate
 from sim.experiments.flights import FlightRecord, FlightSpec
 from sim.experiments.metrics import flight_metrics
+from sim.experiments.scenarios import SECTION_5_3_STEPS
 from sim.plant import PlantOptions
 
 CONFIG = Config()
@@ -115,22 +116,9 @@ def test_helix_is_tracked_to_a_centimetre() -> None:
     assert np.all(np.abs(log.outputs[:, 3:5]) <= FIVE_DEG + ANGLE_TOL)
 
 
-SECTION_5_3 = Steps(
-    (0.0, 0.0, 10.0),
-    (
-        Step(5.0, 0, 10.0),
-        Step(15.0, 1, 10.0),
-        Step(25.0, 2, 20.0),
-        Step(40.0, 0, 0.0),
-        Step(40.0, 1, 0.0),
-        Step(40.0, 2, 10.0),
-    ),
-)
-
-
 def test_section_5_3_without_constraints_is_lost_and_with_them_converges() -> None:
-    free = fly_from_hover(with_mpc(output_constraints=()), SECTION_5_3, 70.0)
-    held = fly_from_hover(CONFIG, SECTION_5_3, 70.0)
+    free = fly_from_hover(with_mpc(output_constraints=()), SECTION_5_3_STEPS, 70.0)
+    held = fly_from_hover(CONFIG, SECTION_5_3_STEPS, 70.0)
     free_y, held_y = free.outputs, held.outputs
     lost_at = free.time_s[-1]
     print(

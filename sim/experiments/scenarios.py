@@ -85,19 +85,24 @@ def horizon_flights(base: Config) -> list[FlightSpec]:
     ]
 
 
+SECTION_5_3_STEPS = Steps(
+    (0.0, 0.0, 10.0),
+    (
+        Step(5.0, 0, 10.0),
+        Step(15.0, 1, 10.0),
+        Step(25.0, 2, 20.0),
+        Step(40.0, 0, 0.0),
+        Step(40.0, 1, 0.0),
+        Step(40.0, 2, 10.0),
+    ),
+)
+"""Section 5.3's schedule from a hover at (0, 0, 10) m: x -> 10 m at 5 s, y -> 10 m at 15 s,
+z -> 20 m at 25 s, all three back at once at 40 s."""
+
+
 def constraint_flights(base: Config) -> list[FlightSpec]:
     """Section 5.3: the staggered x, y, z steps, then all back at once at 40 s."""
-    ref = Steps(
-        (0.0, 0.0, 10.0),
-        (
-            Step(5.0, 0, 10.0),
-            Step(15.0, 1, 10.0),
-            Step(25.0, 2, 20.0),
-            Step(40.0, 0, 0.0),
-            Step(40.0, 1, 0.0),
-            Step(40.0, 2, 10.0),
-        ),
-    )
+    ref = SECTION_5_3_STEPS
     # The preview shows the 40 s change N Ts = 3.5 s early: evaluate the first steps up to 36 s.
     axes = (
         StepAxis(0, 5.0, 0.0, 10.0, 36.0),
@@ -235,6 +240,7 @@ __all__ = [
     "HORIZONS_M",
     "HORIZONS_N",
     "ROBUSTNESS_CASES",
+    "SECTION_5_3_STEPS",
     "asymmetric_flights",
     "constraint_flights",
     "helix_flight",
