@@ -9,7 +9,7 @@ import pytest
 
 from offboard.config import Config, ConfigError
 from sim.config import EmulatorConfig
-from sim.scenario import plant_setup
+from sim.plant_setup import plant_setup
 
 
 def test_the_papers_tilted_start_is_given_as_mavlink_attitude() -> None:
