@@ -112,8 +112,13 @@ def bench_case(config: Config, backends: list[str], ticks: int, passes: int = 1)
     resets = (0, ticks // 2)  # the x step, then the helix
 
     for backend in backends:
-        recorder = RecordingSolver(make_solver(backend, tol, iters))
-        mpc = MPC(config, solver=recorder, relaxed_solver=make_solver(backend, tol, iters))
+        recorder = RecordingSolver(make_solver(backend, time.perf_counter, tol, iters))
+        mpc = MPC(
+            config,
+            clock=time.perf_counter,
+            solver=recorder,
+            relaxed_solver=make_solver(backend, time.perf_counter, tol, iters),
+        )
         recorded: list[ControlResult] = []
         for i, (state, ref) in enumerate(inputs):
             if i in resets:
@@ -130,10 +135,11 @@ def bench_case(config: Config, backends: list[str], ticks: int, passes: int = 1)
         for _ in range(passes):
             mpc = MPC(
                 config,
-                solver=make_solver(backend, tol, iters),
-                relaxed_solver=make_solver(backend, tol, iters),
+                clock=time.perf_counter,
+                solver=make_solver(backend, time.perf_counter, tol, iters),
+                relaxed_solver=make_solver(backend, time.perf_counter, tol, iters),
             )
-            bare = make_solver(backend, tol, iters)
+            bare = make_solver(backend, time.perf_counter, tol, iters)
             bare.setup(mpc.hessian, mpc.constraint_matrix)
             for i, ((state, ref), (f, lower, upper)) in enumerate(
                 zip(inputs, recorder.problems, strict=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import time
 
 import numpy as np
 import pytest
@@ -79,7 +80,7 @@ def test_mixer_saturates_each_motor_to_its_own_limit() -> None:
 @pytest.mark.parametrize("kind", ["pid", "backstepping"])
 def test_baseline_at_hover_commands_hover_speed(kind: str) -> None:
     config = Config().replace(controller=kind)
-    controller = make_controller(config)
+    controller = make_controller(config, time.perf_counter)
     xi, u = hover_trim(PARAMS)
     controller.reset(xi, u)
     r = preview(Hold((0.0, 0.0, 10.0)), 0.0, 0.05, controller.horizon)
@@ -89,14 +90,16 @@ def test_baseline_at_hover_commands_hover_speed(kind: str) -> None:
 
 
 def test_factory_builds_the_selected_controller() -> None:
-    assert isinstance(make_controller(Config(controller="mpc")), MPC)
-    assert isinstance(make_controller(Config(controller="pid")), PIDStabiliser)
-    assert isinstance(make_controller(Config(controller="backstepping")), Backstepping)
+    assert isinstance(make_controller(Config(controller="mpc"), time.perf_counter), MPC)
+    assert isinstance(make_controller(Config(controller="pid"), time.perf_counter), PIDStabiliser)
+    assert isinstance(
+        make_controller(Config(controller="backstepping"), time.perf_counter), Backstepping
+    )
 
 
 @pytest.mark.parametrize("kind", ["pid", "backstepping"])
 def test_baselines_reject_malformed_inputs(kind: str) -> None:
-    controller = make_controller(Config().replace(controller=kind))
+    controller = make_controller(Config().replace(controller=kind), time.perf_counter)
     xi, _ = hover_trim(PARAMS)
     good = np.zeros((controller.horizon, 6))
     with pytest.raises(ControlInputError):

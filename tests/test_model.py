@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -122,7 +124,7 @@ def test_the_papers_matrices_are_a_selectable_prediction_model() -> None:
     np.testing.assert_array_equal(model.b, PAPER_B)
     np.testing.assert_array_equal(model.a[list(PAPER_A_ROWS)], PAPER_A_PRINTED)
     assert model.a[7, 7] == 1.0
-    mpc = MPC(config)
+    mpc = MPC(config, clock=time.perf_counter)
     xi, u = hover_trim(PARAMS, 10.0)
     mpc.reset(xi, u)
     preview = np.zeros((70, 6))

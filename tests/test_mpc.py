@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 import pytest
@@ -34,7 +35,7 @@ def unconstrained_config() -> Config:
 
 def test_unconstrained_step_equals_the_closed_form() -> None:
     config = unconstrained_config()
-    mpc = MPC(config)
+    mpc = MPC(config, clock=time.perf_counter)
     xi, u = hover_trim(PARAMS, 10.0)
     xi[1] = 0.2  # moving forward, so Delta x(k) is not zero
     mpc.reset(xi, u)
@@ -93,7 +94,7 @@ def test_returned_plan_satisfies_every_constraint(
     attitude_deg: tuple[float, float, float],
     velocity: tuple[float, float, float],
 ) -> None:
-    mpc = MPC(CONFIG)
+    mpc = MPC(CONFIG, clock=time.perf_counter)
     xi, u = hover_trim(PARAMS, 10.0)
     xi[[PHI, THETA, 10]] = np.radians(attitude_deg)
     xi[[1, 3, 5]] = velocity
@@ -111,7 +112,7 @@ def test_returned_plan_satisfies_every_constraint(
 
 
 def test_roll_outside_the_band_returns_relaxed_with_a_finite_command() -> None:
-    mpc = MPC(CONFIG)
+    mpc = MPC(CONFIG, clock=time.perf_counter)
     xi, u = hover_trim(PARAMS, 10.0)
     # 30 deg and rolling away at 5 rad/s: even full differential thrust cannot bring the
     # predicted roll into the band at k+1, so the hard QP has no feasible point.
@@ -142,7 +143,7 @@ class FailingSolver(DaqpSolver):
 
 
 def test_solver_failure_shifts_the_previous_plan_then_falls_back_to_lqr() -> None:
-    mpc = MPC(CONFIG, solver=FailingSolver(ok_solves=1))
+    mpc = MPC(CONFIG, clock=time.perf_counter, solver=FailingSolver(ok_solves=1))
     xi, u = hover_trim(PARAMS, 10.0)
     mpc.reset(xi, u)
     preview = hold_preview(x=5.0)
@@ -164,7 +165,7 @@ def test_solver_failure_shifts_the_previous_plan_then_falls_back_to_lqr() -> Non
 
 
 def test_failure_without_any_plan_goes_straight_to_fallback() -> None:
-    mpc = MPC(CONFIG, solver=FailingSolver(ok_solves=0))
+    mpc = MPC(CONFIG, clock=time.perf_counter, solver=FailingSolver(ok_solves=0))
     xi, u = hover_trim(PARAMS, 10.0)
     mpc.reset(xi, u)
     assert mpc.step(xi, hold_preview()).status is ControlStatus.FALLBACK
@@ -182,7 +183,7 @@ def test_a_deadline_overrun_counts_as_a_failure() -> None:
 
 def test_recovery_after_failure_returns_to_optimal() -> None:
     solver = FailingSolver(ok_solves=1)
-    mpc = MPC(CONFIG, solver=solver)
+    mpc = MPC(CONFIG, clock=time.perf_counter, solver=solver)
     xi, u = hover_trim(PARAMS, 10.0)
     mpc.reset(xi, u)
     mpc.step(xi, hold_preview())
@@ -192,7 +193,7 @@ def test_recovery_after_failure_returns_to_optimal() -> None:
 
 
 def test_bad_inputs_are_refused() -> None:
-    mpc = MPC(CONFIG)
+    mpc = MPC(CONFIG, clock=time.perf_counter)
     xi, u = hover_trim(PARAMS, 10.0)
     mpc.reset(xi, u)
     bad = xi.copy()
@@ -204,7 +205,7 @@ def test_bad_inputs_are_refused() -> None:
 
 
 def test_yaw_reference_is_tracked_the_short_way_round() -> None:
-    mpc = MPC(CONFIG)
+    mpc = MPC(CONFIG, clock=time.perf_counter)
     xi, u = hover_trim(PARAMS, 10.0)
     xi[10] = math.radians(179.0)
     mpc.reset(xi, u)
@@ -217,7 +218,7 @@ def test_yaw_reference_is_tracked_the_short_way_round() -> None:
 
 
 def test_a_heading_crossing_180_degrees_is_a_small_increment() -> None:
-    mpc = MPC(CONFIG)
+    mpc = MPC(CONFIG, clock=time.perf_counter)
     xi, u = hover_trim(PARAMS, 10.0)
     xi[10] = math.pi - 0.001
     xi[11] = 0.03  # turning slowly left

@@ -8,6 +8,7 @@ buffer as it was.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -242,7 +243,7 @@ def two_mpcs_at_hover() -> tuple[MPC, MPC, FloatArray, FloatArray]:
     preview = np.zeros((70, 6))
     preview[:, 2] = 10.0
     preview[:, 0] = 1.0
-    pair = MPC(config), MPC(config)
+    pair = MPC(config, clock=time.perf_counter), MPC(config, clock=time.perf_counter)
     for mpc in pair:
         mpc.reset(xi, u)
     return pair[0], pair[1], xi, preview

@@ -13,6 +13,7 @@ tick and, while a mission flies, returns the reference source the tick must use.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from typing import Any
@@ -27,6 +28,8 @@ from offboard.core.model import FloatArray
 from offboard.daemon.mission_endpoint import MissionEndpoint
 from offboard.daemon.seams import DaemonPort, GcsHandler, ReferenceSource, TickView
 from offboard.io.mission_store import MissionStore
+
+_LOG = logging.getLogger(__name__)
 
 
 def _drop(msg: Any) -> bool:
@@ -93,7 +96,10 @@ class MissionGcsHandler:
         )
         self._reference = MissionReference(self.service)
         if self.service.restore_problem:
+            _LOG.error("mission restore: %s", self.service.restore_problem)
             port.status_text(3, "Stored mission unusable")
+        elif self.service.mission.count:
+            _LOG.info("mission restored: %d items", self.service.mission.count)
 
     def _arm(self, request: ArmRequest) -> int:
         self._port.request_arm(request.arm)

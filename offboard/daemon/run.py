@@ -19,6 +19,7 @@ import os
 import signal
 import socket
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from types import FrameType
@@ -142,7 +143,7 @@ def build_daemon(
         config,
         vehicle,
         gcs,
-        controller if controller is not None else make_controller(config),
+        controller if controller is not None else make_controller(config, time.perf_counter),
         notifier,
         flight_log=flight_log,
         handler_factory=handler_factory or default_handler_factory(config),

@@ -76,7 +76,7 @@ class InProcessBackend:
             spec.plant_options,
             omega_rad_s=hover,
         )
-        controller = make_controller(config)
+        controller = make_controller(config, time.perf_counter)
         controller.reset(plant.measure(), hover)
         ticks = round(spec.duration_s / period)
         recorder = RecordBuilder(spec, self.name)

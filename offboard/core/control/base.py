@@ -7,10 +7,18 @@ and the in-process closed loop only see this interface.
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
 from typing import NamedTuple, Protocol
 
 from offboard.core.model import FloatArray
 from offboard.errors import OffboardError
+
+Clock = Callable[[], float]
+"""Monotonic seconds, read by a controller only to time its own work (solve deadlines).
+
+The pure core never reads a clock by itself: the shell that builds a controller hands it one
+(``time.perf_counter`` on the vehicle, a scripted sequence in tests).
+"""
 
 
 class ControlStatus(str, enum.Enum):

@@ -23,15 +23,13 @@ rejected solution or a deadline overrun replays the next move of the last plan
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from offboard.config.schema import Config
 from offboard.core.control import _tick
-from offboard.core.control.base import ControlInputError, ControlResult, ControlStatus
+from offboard.core.control.base import Clock, ControlInputError, ControlResult, ControlStatus
 from offboard.core.control.checks import checked_state
 from offboard.core.control.lqr import HoverLQR
 from offboard.core.control.qp import QPSolver, make_solver
@@ -181,7 +179,8 @@ class MPC:
         model: prediction model; default is the one ``config.mpc.prediction_model`` selects.
         solver, relaxed_solver: QP backends for the hard and the relaxed problem; default
             from ``config.solver.backend``.
-        clock: monotonic seconds, used only to time solves against ``solver.deadline_s``.
+        clock: monotonic seconds, used only to time solves against ``solver.deadline_s``
+            (the shell passes ``time.perf_counter``; the core reads no clock itself).
     """
 
     def __init__(
@@ -190,7 +189,8 @@ class MPC:
         model: LinearModel | None = None,
         solver: QPSolver | None = None,
         relaxed_solver: QPSolver | None = None,
-        clock: Callable[[], float] = time.perf_counter,
+        *,
+        clock: Clock,
     ):
         mpc = config.mpc
         self.config = config
@@ -273,11 +273,11 @@ class MPC:
         )
 
         tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
-        self._solver = solver or make_solver(config.solver.backend, tol, iters)
+        self._solver = solver or make_solver(config.solver.backend, clock, tol, iters)
         self._solver.setup(self.hessian, self.constraint_matrix)
         self._relaxed: QPSolver | None = None
         if n_out_rows:
-            self._relaxed = relaxed_solver or make_solver(config.solver.backend, tol, iters)
+            self._relaxed = relaxed_solver or make_solver(config.solver.backend, clock, tol, iters)
             h_rel = np.zeros((nu + 1, nu + 1))
             h_rel[:nu, :nu] = self.hessian
             h_rel[nu, nu] = 2.0 * mpc.slack_weight

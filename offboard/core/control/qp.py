@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import abc
 import math
-import time
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from offboard.core.control._tick import Residual
+from offboard.core.control.base import Clock
 from offboard.core.model import FloatArray
 from offboard.errors import ConfigError, InfeasibleError, SolverError
 
@@ -177,7 +177,13 @@ class QpsolversSolver(QPSolver):
     tries the relaxed QP (always feasible) before it replays its plan.
     """
 
-    def __init__(self, solver: str, tolerance: float = 1e-6, iteration_limit: int = 1000):
+    def __init__(
+        self,
+        solver: str,
+        clock: Clock,
+        tolerance: float = 1e-6,
+        iteration_limit: int = 1000,
+    ):
         import qpsolvers  # imported only when a qpsolvers backend is chosen
 
         self._qpsolvers = qpsolvers
@@ -191,6 +197,7 @@ class QpsolversSolver(QPSolver):
         super().__init__(tolerance, iteration_limit)
         self.name = f"qpsolvers:{solver}"
         self._solver = solver
+        self._clock = clock
 
     def _solver_options(self) -> dict[str, Any]:
         if self._solver == "osqp":
@@ -214,27 +221,30 @@ class QpsolversSolver(QPSolver):
         g = np.vstack([self._a[up], -self._a[lo]])
         h = np.concatenate([upper[up], -lower[lo]])
         problem = qpsolvers.Problem(self._h, f, g, h)
-        start = time.perf_counter()
+        start = self._clock()
         try:
             solution = qpsolvers.solve_problem(
                 problem, solver=self._solver, **self._solver_options()
             )
         except (qpsolvers.SolverError, ValueError) as err:
             raise SolverError("failed", f"{self.name}: {err}") from err
-        elapsed = time.perf_counter() - start
+        elapsed = self._clock() - start
         if not solution.found or solution.x is None:
             return None, 0, elapsed, True
         return np.ascontiguousarray(solution.x, dtype=float), 0, elapsed, False
 
 
-def make_solver(backend: str, tolerance: float = 1e-6, iteration_limit: int = 1000) -> QPSolver:
+def make_solver(
+    backend: str, clock: Clock, tolerance: float = 1e-6, iteration_limit: int = 1000
+) -> QPSolver:
     """The backend named in config: ``daqp`` (persistent fast path) or a qpsolvers name.
 
-    A ``qpsolvers:`` prefix forces the qpsolvers route (e.g. ``qpsolvers:daqp``).
+    A ``qpsolvers:`` prefix forces the qpsolvers route (e.g. ``qpsolvers:daqp``). ``clock``
+    (monotonic seconds) times the qpsolvers backends' solves; DAQP reports its own time.
 
     Raises:
         ConfigError: on ``solver.backend`` when the solver is not installed.
     """
     if backend == "daqp":
         return DaqpSolver(tolerance, iteration_limit)
-    return QpsolversSolver(backend.removeprefix("qpsolvers:"), tolerance, iteration_limit)
+    return QpsolversSolver(backend.removeprefix("qpsolvers:"), clock, tolerance, iteration_limit)

@@ -8,7 +8,6 @@ every method returns the :mod:`.messages` to send; the shells
 
 from __future__ import annotations
 
-import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -44,8 +43,6 @@ from offboard.core.mission.trajectory import MotionLimits
 from offboard.core.mission.validate import Geofence, Mission, build_mission, check_geofence
 from offboard.core.model import FloatArray
 from offboard.errors import MissionError
-
-_log = logging.getLogger(__name__)
 
 # MAV_CMD handled here
 CMD_NAV_LAND = 21
@@ -180,10 +177,8 @@ class MissionService:
         """Why the stored mission could not be restored (None if it was, or there was none)."""
         self._pending: list[Outgoing] = []
         if restored.problem:
-            _log.error("mission restore: %s", restored.problem)
             self._pending.append(StatusTextOut(SEVERITY_ERROR, "Stored mission unusable"))
         elif restored.mission.count:
-            _log.info("mission restored: %d items", restored.mission.count)
             self._pending.append(
                 StatusTextOut(SEVERITY_INFO, f"Mission restored: {restored.mission.count} items")
             )
