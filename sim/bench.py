@@ -27,8 +27,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from offboard.config import Config
 from offboard.core.model import VehicleParams, hover_trim
 from offboard.errors import OffboardError
+from offboard.mavlink.messages import ActuatorTarget, CommandLong, Peer
 from offboard.mavlink.motors import GROUP_MOTOR_SPEED
-from sim.messages import ActuatorTarget, CommandLong, Source
 from sim.plant import Plant
 from sim.scenario import plant_setup
 from sim.vehicle import Vehicle, VehicleSettings
@@ -55,14 +55,14 @@ def vehicle_rtf(steps: int) -> float:
     config = Config()
     settings = VehicleSettings.from_config(config, lockstep=True)
     vehicle = Vehicle(settings, plant_setup(config, config.emulator.physics_step_s))
-    source = Source(1, 191)
-    vehicle.handle(CommandLong(source, 1, 1, 400, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
+    source, target = Peer(1, 191), Peer(1, 1)
+    vehicle.handle(CommandLong(source, target, 400, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
     hover = hover_trim(VehicleParams.from_config(config.vehicle))[1]
     controls = (*(float(w) for w in hover), 0.0, 0.0, 0.0, 0.0)
     start = time.perf_counter()
     for _ in range(steps):
         stamp = vehicle.expected_stamp_us
-        vehicle.handle(ActuatorTarget(source, 1, 1, stamp, GROUP_MOTOR_SPEED, controls))
+        vehicle.handle(ActuatorTarget(source, target, stamp, GROUP_MOTOR_SPEED, controls))
         vehicle.step(settings.period_us)
         vehicle.publish_state()
         vehicle.drain()

@@ -1,6 +1,6 @@
 """The MAVLink vehicle emulator: a thin UDP shell around :class:`sim.vehicle.Vehicle`.
 
-Connection (pymavlink URL syntax, parsed by the daemon's :func:`offboard.mavlink.link.parse_url`,
+Connection (pymavlink URL syntax, parsed by the daemon's :func:`offboard.io.udp.parse_url`,
 which also takes ``udp:`` for ``udpin:``):
 
 * ``udpin:HOST:PORT`` listens (port 0 picks a free port, see :attr:`Emulator.port`) and
@@ -41,8 +41,8 @@ from collections.abc import Callable
 
 from offboard.config import Config
 from offboard.errors import LinkError
-from offboard.mavlink.link import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
-from sim.mavcodec import Encoder, decode_datagram
+from offboard.io.udp import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
+from offboard.mavlink.codec import VEHICLE_INPUTS, Encoder, decode_datagram
 from sim.scenario import plant_setup
 from sim.vehicle import StepRecord, Vehicle, VehicleSettings
 
@@ -60,15 +60,16 @@ def url_text(endpoint: UdpUrl, port: int | None = None) -> str:
 class UdpLink:
     """The emulator's UDP socket and its peers.
 
-    Not :class:`offboard.mavlink.link.UdpEndpoint`, on purpose: that one parses datagrams into
-    pymavlink messages (the emulator needs the raw bytes, so that :mod:`sim.mavcodec` can
-    report bad and truncated frames), keeps the 8 most recent peers for ever, and with
+    Not :class:`offboard.io.udp.UdpEndpoint`, on purpose: that one parses datagrams into
+    pymavlink messages (the emulator needs the raw bytes, so that
+    :func:`offboard.mavlink.codec.decode_datagram` can report each bad and truncated frame to
+    the vehicle), keeps the 8 most recent peers for ever, and with
     ``udpout`` talks to the fixed address only. This one hands back raw datagrams, forgets a
     peer after :data:`PEER_TIMEOUT_S`, and with ``udpout`` also answers whoever sends to it.
 
     Args:
         endpoint: where to listen (udpin) or send (udpout), as parsed by
-            :func:`offboard.mavlink.link.parse_url`.
+            :func:`offboard.io.udp.parse_url`.
         clock: wall clock for peer expiry, s.
 
     Raises:
@@ -245,7 +246,7 @@ class Emulator:
     # ------------------------------------------------------------------ plumbing
     def _flush(self) -> None:
         for message in self.vehicle.drain():
-            self.link.send(self.encoder.encode(message))
+            self.link.send(self.encoder.pack(message))
 
     def _wait(self, timeout_s: float) -> bool:
         """Sleep until a datagram, a stop request or the timeout; True if data is waiting."""
@@ -260,7 +261,7 @@ class Emulator:
         """Handle every waiting datagram; True if one carried the lockstep command."""
         matched = False
         for datagram in self.link.receive():
-            for message in decode_datagram(datagram):
+            for message in decode_datagram(datagram, VEHICLE_INPUTS):
                 matched = self.vehicle.handle(message) or matched
         self._flush()
         return matched

@@ -3,8 +3,9 @@
 :class:`Vehicle` owns the plant and everything a flight controller would decide: arming,
 validation of motor commands, the command-loss failsafe, telemetry scheduling and the
 events reported as STATUSTEXT. It never touches a socket or a clock: the shell
-(:mod:`sim.emulator`) feeds it :data:`sim.messages.Inbound` values, tells it when to
-advance simulated time, and sends what :meth:`Vehicle.drain` returns.
+(:mod:`sim.emulator`) feeds it :data:`Inbound` values (decoded by
+:mod:`offboard.mavlink.codec`), tells it when to advance simulated time, and sends what
+:meth:`Vehicle.drain` returns.
 
 Rules (see also the README):
 
@@ -38,9 +39,24 @@ from offboard.config import Config
 from offboard.core.frames import mavlink_from_state
 from offboard.core.model import N_INPUTS, FloatArray, hover_trim
 from offboard.errors import MessageError
-from offboard.mavlink.motors import decode_controls
-from sim.messages import (
+from offboard.mavlink.messages import (
+    ActuatorTarget,
+    BadFrame,
+    CommandAck,
+    CommandLong,
+    EscStatus,
+    Heartbeat,
+    Message,
+    OtherMessage,
+    Peer,
+    StampedAttitude,
+    StampedPosition,
+    StatusText,
+    SysStatus,
+)
+from offboard.mavlink.messages.enums import (
     ARM_FORCE_MAGIC,
+    MAV_AUTOPILOT_GENERIC,
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
@@ -56,26 +72,15 @@ from sim.messages import (
     MAV_STATE_ACTIVE,
     MAV_STATE_CRITICAL,
     MAV_STATE_STANDBY,
-    MSG_ATTITUDE,
-    MSG_ESC_STATUS,
-    MSG_HEARTBEAT,
-    MSG_LOCAL_POSITION_NED,
-    MSG_SYS_STATUS,
-    ActuatorTarget,
-    BadFrame,
-    CommandAck,
-    CommandLong,
-    EscStatus,
-    Heartbeat,
-    Inbound,
-    Outbound,
-    PeerHeartbeat,
-    Source,
-    StampedAttitude,
-    StampedPosition,
-    StatusText,
-    SysStatus,
+    MAV_TYPE_QUADROTOR,
 )
+from offboard.mavlink.messages.enums import MSG_ID_ATTITUDE as MSG_ATTITUDE
+from offboard.mavlink.messages.enums import MSG_ID_ESC_STATUS as MSG_ESC_STATUS
+from offboard.mavlink.messages.enums import MSG_ID_HEARTBEAT as MSG_HEARTBEAT
+from offboard.mavlink.messages.enums import MSG_ID_LOCAL_POSITION_NED as MSG_LOCAL_POSITION_NED
+from offboard.mavlink.messages.enums import MSG_ID_SYS_STATUS as MSG_SYS_STATUS
+from offboard.mavlink.messages.mission import Incoming
+from offboard.mavlink.motors import decode_controls
 from sim.plant import Plant
 from sim.scenario import PlantSetup
 from sim.stabiliser import Stabiliser
@@ -84,6 +89,14 @@ CUSTOM_MODE_OFFBOARD = 1
 """HEARTBEAT.custom_mode while following (or waiting for) offboard motor commands."""
 CUSTOM_MODE_FAILSAFE_LAND = 2
 """HEARTBEAT.custom_mode while the command-loss failsafe lands the vehicle."""
+
+Inbound = Message | Incoming | BadFrame | OtherMessage
+"""What :meth:`Vehicle.handle` takes (it acts on COMMAND_LONG, SET_ACTUATOR_CONTROL_TARGET,
+HEARTBEAT and bad frames, and ignores the rest)."""
+Outbound = (
+    Heartbeat | StampedAttitude | StampedPosition | EscStatus | SysStatus | CommandAck | StatusText
+)
+"""What :meth:`Vehicle.drain` returns."""
 
 STATE_MESSAGES = (MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_ESC_STATUS)
 RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
@@ -234,7 +247,8 @@ class Vehicle:
         self._last_valid_us = 0
         self._last_stamp_us = -1
         self._seen_touchdowns = 0
-        self._peers: set[Source] = set()
+        self._peers: set[Peer] = set()
+        self.identity = Peer(settings.system_id, settings.component_id)
         self._text_times_us: dict[str, int] = {}
         self._outbox: list[Outbound] = []
         self._measured: tuple[int, FloatArray] | None = None
@@ -341,7 +355,14 @@ class Vehicle:
         base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_GUIDED_ENABLED
         if self.armed:
             base |= MAV_MODE_FLAG_SAFETY_ARMED
-        return Heartbeat(base, self.custom_mode, self.system_status)
+        return Heartbeat(
+            self.identity,
+            MAV_TYPE_QUADROTOR,
+            MAV_AUTOPILOT_GENERIC,
+            base,
+            self.custom_mode,
+            self.system_status,
+        )
 
     # ------------------------------------------------------------------ inputs
     def handle(self, message: Inbound) -> bool:
@@ -358,7 +379,7 @@ class Vehicle:
         elif isinstance(message, BadFrame):
             self.counters.bad_frames += 1
             self._repeated("bad", MAV_SEVERITY_WARNING, f"{self.counters.bad_frames} bad frames")
-        elif isinstance(message, PeerHeartbeat) and message.source not in self._peers:
+        elif isinstance(message, Heartbeat) and message.source not in self._peers:
             self._peers.add(message.source)
             src = message.source
             self._outbox.append(self.heartbeat())  # answer a new peer at once
@@ -367,14 +388,14 @@ class Vehicle:
             self._text(MAV_SEVERITY_INFO, f"peer {src.system_id}/{src.component_id} seen")
         return False
 
-    def _addressed(self, target_system: int, target_component: int, exact: bool) -> bool:
+    def _addressed(self, target: Peer, exact: bool) -> bool:
         s = self.settings
         if exact:
-            return target_system == s.system_id and target_component == s.component_id
-        return target_system in (0, s.system_id) and target_component in (0, s.component_id)
+            return target == self.identity
+        return target.system_id in (0, s.system_id) and target.component_id in (0, s.component_id)
 
     def _actuator(self, message: ActuatorTarget) -> bool:
-        if not self._addressed(message.target_system, message.target_component, exact=True):
+        if not self._addressed(message.target, exact=True):
             self.counters.not_addressed += 1
             return False
         if self.settings.lockstep:
@@ -416,7 +437,7 @@ class Vehicle:
         return True
 
     def _command_long(self, message: CommandLong) -> None:
-        if not self._addressed(message.target_system, message.target_component, exact=False):
+        if not self._addressed(message.target, exact=False):
             self.counters.not_addressed += 1
             return
         if message.command == MAV_CMD_COMPONENT_ARM_DISARM:
@@ -426,8 +447,7 @@ class Vehicle:
         else:
             result = MAV_RESULT_UNSUPPORTED
             self._text(MAV_SEVERITY_NOTICE, f"command {message.command} unsupported")
-        src = message.source
-        self._outbox.append(CommandAck(message.command, result, src.system_id, src.component_id))
+        self._outbox.append(CommandAck(self.identity, message.source, message.command, result))
 
     def _arm_disarm(self, arm: float, force: float) -> int:
         if arm == 1.0:

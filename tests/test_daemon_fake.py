@@ -24,7 +24,7 @@ from offboard.core.state import StateAssembler
 from offboard.daemon.loop import Daemon, RunSummary
 from offboard.daemon.run import build_daemon
 from offboard.daemon.seams import BasicGcsHandler, StaticReference, reference_from_config
-from offboard.mavlink.link import StampedAttitude, StampedPosition
+from offboard.mavlink.messages import StampedAttitude, StampedPosition
 
 HOVER_RAD_S = 192.77
 

@@ -16,7 +16,7 @@ import pytest
 
 from offboard.config import VehicleConfig
 from offboard.core.model import VehicleParams
-from sim.mavcodec import decode_esc_status
+from offboard.mavlink.codec import decode_esc_status
 from tests.emulator_client import Client, Lockstep, config_with, mavlink, mavutil, running
 
 P = VehicleParams.from_config(VehicleConfig())

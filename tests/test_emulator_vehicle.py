@@ -8,29 +8,34 @@ import pytest
 
 from offboard.config import Config, EmulatorConfig, VehicleConfig
 from offboard.core.model import VehicleParams
-from offboard.mavlink.motors import GROUP_ACTUATOR, GROUP_MOTOR_SPEED
-from sim.messages import (
+from offboard.mavlink.messages import (
+    ActuatorTarget,
+    BadFrame,
+    CommandAck,
+    CommandLong,
+    EscStatus,
+    Heartbeat,
+    Peer,
+    StatusText,
+)
+from offboard.mavlink.messages import StampedAttitude as Attitude
+from offboard.mavlink.messages import StampedPosition as LocalPosition
+from offboard.mavlink.messages.enums import (
+    MAV_AUTOPILOT_GENERIC,
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
     MAV_RESULT_UNSUPPORTED,
     MAV_STATE_ACTIVE,
     MAV_STATE_CRITICAL,
     MAV_STATE_STANDBY,
-    ActuatorTarget,
-    Attitude,
-    BadFrame,
-    CommandAck,
-    CommandLong,
-    EscStatus,
-    Heartbeat,
-    LocalPosition,
-    Source,
-    StatusText,
+    MAV_TYPE_QUADROTOR,
 )
+from offboard.mavlink.motors import GROUP_ACTUATOR, GROUP_MOTOR_SPEED
 from sim.scenario import gust_from_row, plant_setup
 from sim.vehicle import CUSTOM_MODE_FAILSAFE_LAND, CUSTOM_MODE_OFFBOARD, Vehicle, VehicleSettings
 
-DAEMON = Source(1, 191)
+DAEMON = Peer(1, 191)
+VEHICLE = Peer(1, 1)
 HOVER = VehicleParams.from_config(VehicleConfig()).hover_speed_rad_s
 TS_US = 50_000
 
@@ -43,17 +48,18 @@ def make(lockstep: bool = True, **emulator: object) -> Vehicle:
 
 def command(vehicle: Vehicle, cmd: int, *params: float, target: tuple[int, int] = (1, 1)) -> int:
     p = (*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)[:7]
-    vehicle.handle(CommandLong(DAEMON, target[0], target[1], cmd, p))  # type: ignore[arg-type]
+    vehicle.handle(CommandLong(DAEMON, Peer(*target), cmd, p))  # type: ignore[arg-type]
     acks = [m for m in vehicle.drain() if isinstance(m, CommandAck)]
     assert len(acks) == 1
-    assert (acks[0].target_system, acks[0].target_component) == (1, 191)
+    assert acks[0].target == DAEMON
+    assert acks[0].source == VEHICLE
     return acks[0].result
 
 
 def motors(vehicle: Vehicle, omega: list[float], stamp_us: int | None = None) -> bool:
     stamp = vehicle.expected_stamp_us if stamp_us is None else stamp_us
     controls = (*omega, 0.0, 0.0, 0.0, 0.0)
-    return vehicle.handle(ActuatorTarget(DAEMON, 1, 1, stamp, GROUP_MOTOR_SPEED, controls))
+    return vehicle.handle(ActuatorTarget(DAEMON, VEHICLE, stamp, GROUP_MOTOR_SPEED, controls))
 
 
 def texts(vehicle: Vehicle) -> list[str]:
@@ -88,7 +94,14 @@ def test_frozen_in_the_air_until_armed() -> None:
 
 def test_arm_disarm_results_and_heartbeat() -> None:
     vehicle = make(initial="ground")
-    assert vehicle.heartbeat() == Heartbeat(9, CUSTOM_MODE_OFFBOARD, MAV_STATE_STANDBY)
+    assert vehicle.heartbeat() == Heartbeat(
+        VEHICLE,
+        MAV_TYPE_QUADROTOR,
+        MAV_AUTOPILOT_GENERIC,
+        9,
+        CUSTOM_MODE_OFFBOARD,
+        MAV_STATE_STANDBY,
+    )
     assert command(vehicle, 400, 1.0) == MAV_RESULT_ACCEPTED
     assert vehicle.heartbeat().base_mode & 128
     assert vehicle.heartbeat().system_status == MAV_STATE_ACTIVE
@@ -96,7 +109,7 @@ def test_arm_disarm_results_and_heartbeat() -> None:
     assert not vehicle.armed
     assert command(vehicle, 400, 2.0) == MAV_RESULT_DENIED
     assert command(vehicle, 999) == MAV_RESULT_UNSUPPORTED
-    vehicle.handle(CommandLong(DAEMON, 2, 1, 400, (1.0, 0, 0, 0, 0, 0, 0)))
+    vehicle.handle(CommandLong(DAEMON, Peer(2, 1), 400, (1.0, 0, 0, 0, 0, 0, 0)))
     assert vehicle.drain() == []
     assert not vehicle.armed
     assert vehicle.counters.not_addressed == 1
@@ -123,7 +136,7 @@ def test_motor_command_must_be_addressed_exactly() -> None:
     command(vehicle, 400, 1.0)
     controls = (HOVER, HOVER, HOVER, HOVER, 0.0, 0.0, 0.0, 0.0)
     for target in ((0, 0), (1, 0), (2, 1), (1, 191)):
-        message = ActuatorTarget(DAEMON, *target, 0, GROUP_MOTOR_SPEED, controls)
+        message = ActuatorTarget(DAEMON, Peer(*target), 0, GROUP_MOTOR_SPEED, controls)
         assert not vehicle.handle(message)
     assert vehicle.counters.not_addressed == 4
     assert vehicle.counters.accepted == 0
@@ -138,8 +151,8 @@ def test_invalid_and_disarmed_commands_advance_lockstep_but_are_not_applied() ->
     assert motors(vehicle, [math.inf, 0.0, 0.0, 0.0])
     assert motors(vehicle, [600.0, 0.0, 0.0, 0.0])  # above 4500 RPM
     stamp = vehicle.expected_stamp_us
-    assert vehicle.handle(ActuatorTarget(DAEMON, 1, 1, stamp, 5, (0.1,) * 8))
-    assert vehicle.handle(ActuatorTarget(DAEMON, 1, 1, stamp, GROUP_ACTUATOR, (0.1,) * 3))
+    assert vehicle.handle(ActuatorTarget(DAEMON, VEHICLE, stamp, 5, (0.1,) * 8))
+    assert vehicle.handle(ActuatorTarget(DAEMON, VEHICLE, stamp, GROUP_ACTUATOR, (0.1,) * 3))
     assert vehicle.counters.refused_invalid == 4
     assert vehicle.counters.accepted == 0
     vehicle.step(TS_US)
@@ -168,7 +181,14 @@ def test_failsafe_engages_after_timeout_latches_and_lands() -> None:
     assert not vehicle.failsafe
     vehicle.step(TS_US)
     assert vehicle.failsafe
-    assert vehicle.heartbeat() == Heartbeat(137, CUSTOM_MODE_FAILSAFE_LAND, MAV_STATE_CRITICAL)
+    assert vehicle.heartbeat() == Heartbeat(
+        VEHICLE,
+        MAV_TYPE_QUADROTOR,
+        MAV_AUTOPILOT_GENERIC,
+        137,
+        CUSTOM_MODE_FAILSAFE_LAND,
+        MAV_STATE_CRITICAL,
+    )
     assert any("FAILSAFE" in t for t in texts(vehicle))
     assert motors(vehicle, [HOVER] * 4)  # latched: refused
     assert vehicle.counters.refused_failsafe == 1

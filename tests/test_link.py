@@ -11,18 +11,11 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from offboard.daemon.links import GcsLink, VehicleLink
 from offboard.errors import LinkError, MessageError
-from offboard.mavlink.link import (
-    GcsLink,
-    Heartbeat,
-    StampedAttitude,
-    StampedPosition,
-    UdpEndpoint,
-    VehicleLink,
-    decode_attitude,
-    decode_heartbeat,
-    parse_url,
-)
+from offboard.io.udp import UdpEndpoint, parse_url
+from offboard.mavlink.codec import decode_attitude, decode_heartbeat, raw_frame
+from offboard.mavlink.messages import Heartbeat, StampedAttitude, StampedPosition
 
 
 class Peer:
@@ -214,7 +207,8 @@ def test_gcs_link_relays_and_routes() -> None:
         vehicle_mav = mavlink2.MAVLink(None, 1, 1)
         att = attitude(vehicle_mav, 4000)
         att.pack(vehicle_mav)
-        assert not gcs.relay(att)  # nobody to relay to yet
+        frame = raw_frame(att)
+        assert not gcs.relay(frame)  # nobody to relay to yet
         where = ("127.0.0.1", gcs.endpoint.local_port)
         ground.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), to=where)
         ground.send(
@@ -227,8 +221,8 @@ def test_gcs_link_relays_and_routes() -> None:
         while gcs.endpoint.counters.rx_messages < 3:
             wait_readable(gcs.fileno())
             routed += gcs.receive()
-        assert [m.target_system for m in routed] == [1]
-        assert gcs.relay(att)
+        assert [m.target.system_id for m in routed] == [1]
+        assert gcs.relay(frame)
         msg, _ = ground.recv()
         assert msg.get_type() == "ATTITUDE"
         assert (msg.get_srcSystem(), msg.get_srcComponent()) == (1, 1)

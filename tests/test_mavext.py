@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.mavlink.extensions import read_extensions, with_extensions
+from offboard.mavlink.codec import read_extensions, with_extensions
 
 
 def round_trip(msg: object) -> object:

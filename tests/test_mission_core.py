@@ -14,7 +14,12 @@ from pymavlink.dialects.v20 import common as mavlink2
 from offboard.config import Config, MissionConfig
 from offboard.core.mission import items as it
 from offboard.core.mission.executor import CurrentChanged, ItemReached, MissionState
-from offboard.core.mission.messages import (
+from offboard.core.mission.service import MissionService
+from offboard.core.mission.trajectory import Leg, MotionLimits, Pose, Profile
+from offboard.core.reference import Helix
+from offboard.errors import MissionError
+from offboard.io.mission_store import MissionStore
+from offboard.mavlink.messages.mission import (
     AckIn,
     AckOut,
     ClearAllIn,
@@ -28,11 +33,6 @@ from offboard.core.mission.messages import (
     RequestListIn,
     RequestOut,
 )
-from offboard.core.mission.service import MissionService
-from offboard.core.mission.trajectory import Leg, MotionLimits, Pose, Profile
-from offboard.core.reference import Helix
-from offboard.errors import MissionError
-from offboard.io.mission_store import MissionStore
 
 GCS = Peer(255, 190)
 OTHER = Peer(250, 190)

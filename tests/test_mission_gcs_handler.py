@@ -12,6 +12,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from offboard.config import Config, MissionConfig
 from offboard.daemon.gcs import MissionGcsHandler
 from offboard.daemon.seams import TickView
+from offboard.mavlink.codec import Encoder, decode_message
+from offboard.mavlink.messages import Peer
 from offboard.mission.files import load_items
 
 MISSIONS = Path(__file__).resolve().parents[1] / "config" / "missions"
@@ -21,12 +23,12 @@ class FakeGcs:
     """Collects what the handler sends, decoded again as a ground station would see it."""
 
     def __init__(self) -> None:
-        self.mav = mavlink2.MAVLink(None, 1, 191)
+        self._encoder = Encoder(1, 191)
         self._parser = mavlink2.MAVLink(None)
         self.sent: list[Any] = []
 
-    def send(self, msg: Any) -> bool:
-        self.sent.extend(self._parser.parse_buffer(msg.pack(self.mav)) or [])
+    def send(self, value: Any, sender: Peer | None = None) -> bool:
+        self.sent.extend(self._parser.parse_buffer(self._encoder.pack(value, sender)) or [])
         return True
 
     def of(self, kind: str) -> list[Any]:
@@ -53,7 +55,7 @@ GCS = mavlink2.MAVLink(None, 255, 190)
 
 def incoming(msg: Any) -> Any:
     (decoded,) = mavlink2.MAVLink(None).parse_buffer(msg.pack(GCS))
-    return decoded
+    return decode_message(decoded)
 
 
 def handler(tmp_path: Path) -> tuple[Any, FakePort]:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 from offboard.core.frames import state_from_mavlink
 from offboard.core.model import FloatArray
-from offboard.mavlink.link import StampedAttitude, StampedPosition
+from offboard.mavlink.messages import StampedAttitude, StampedPosition
 
 
 @dataclass(frozen=True)

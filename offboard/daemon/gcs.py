@@ -16,19 +16,19 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config
 from offboard.core.mission.service import RESULT_ACCEPTED, ArmRequest, MissionService
 from offboard.core.model import FloatArray
-from offboard.daemon.mission_endpoint import MissionEndpoint
+from offboard.daemon.mission_endpoint import MissionEndpoint, Request
 from offboard.daemon.seams import DaemonPort, GcsHandler, ReferenceSource, TickView
+from offboard.mavlink.codec import Encodable
+from offboard.mavlink.messages import Peer
 
 
-def _drop(msg: Any) -> bool:
+def _drop(msg: Encodable, sender: Peer) -> bool:
     """Send nowhere."""
     return False
 
@@ -74,16 +74,12 @@ class MissionGcsHandler:
         if present_as_autopilot:
             ids.append(config.link.vehicle_component_id)
         gcs = port.gcs
-        if gcs is not None:
-            mav, send = gcs.mav, gcs.send
-        else:  # no GCS link: missions restored from disk still fly; nothing to answer
-            mav = mavlink2.MAVLink(None, config.link.system_id, config.link.component_id)
-            send = _drop
+        # no GCS link: missions restored from disk still fly; nothing to answer
+        send = gcs.send if gcs is not None else _drop
         self.endpoint = MissionEndpoint(
             self.service,
-            mav,
             send,
-            config.link.system_id,
+            Peer(config.link.system_id, config.link.component_id),
             ids,
             on_arm=self._arm,
             answer_unknown_commands=True,
@@ -96,7 +92,7 @@ class MissionGcsHandler:
         self._port.request_arm(request.arm)
         return RESULT_ACCEPTED
 
-    def on_gcs_message(self, msg: Any, now_s: float) -> None:
+    def on_gcs_message(self, msg: Request, now_s: float) -> None:
         """One routed GCS message."""
         self.endpoint.handle_message(msg, now_s, self._port.flight_time_s, self._port.latest_state)
         self.endpoint.poll(now_s)

@@ -28,13 +28,13 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any
 
 from offboard.config import Config
 from offboard.core.control.base import ControlInputError, Controller, ControlResult, ControlStatus
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
 from offboard.core.safety import Assessment, SafetyEvent, SafetyMonitor, Severity, Verdict
 from offboard.core.state import CompleteState, StateAssembler
+from offboard.daemon.links import GcsLink, VehicleLink
 from offboard.daemon.seams import (
     BasicGcsHandler,
     GcsHandler,
@@ -47,7 +47,15 @@ from offboard.daemon.seams import (
 from offboard.daemon.timing import LatencyStats, RateLimiter
 from offboard.io.flightlog import FlightLog
 from offboard.io.notify import Notifier
-from offboard.mavlink.link import (
+from offboard.mavlink.messages import (
+    CommandAck,
+    Heartbeat,
+    RawFrame,
+    StampedAttitude,
+    StampedPosition,
+    StatusText,
+)
+from offboard.mavlink.messages.enums import (
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_RESULT_ACCEPTED,
@@ -57,13 +65,6 @@ from offboard.mavlink.link import (
     MAV_STATE_STANDBY,
     MSG_ID_ATTITUDE,
     MSG_ID_LOCAL_POSITION_NED,
-    CommandAck,
-    GcsLink,
-    Heartbeat,
-    StampedAttitude,
-    StampedPosition,
-    StatusText,
-    VehicleLink,
 )
 from offboard.mavlink.motors import encode_controls, group_for_mode
 
@@ -201,7 +202,7 @@ class Daemon:
         self.resent_commands = 0
         self._first_command_s: float | None = None
         self._next_rejection_log_s = 0.0
-        self._to_relay: list[Any] = []
+        self._to_relay: list[RawFrame] = []
         self.handler: GcsHandler = (handler_factory or BasicGcsHandler)(self)
 
     # ------------------------------------------------------------------ DaemonPort

@@ -28,12 +28,13 @@ from offboard.config import Config, load_config
 from offboard.core.control.base import Controller
 from offboard.core.control.factory import make_controller
 from offboard.daemon.gcs import MissionGcsHandler
+from offboard.daemon.links import GcsLink, VehicleLink
 from offboard.daemon.loop import Daemon
 from offboard.daemon.seams import DaemonPort, GcsHandler, GcsHandlerFactory
 from offboard.errors import LinkError, OffboardError
 from offboard.io.flightlog import FlightLog, run_stem
 from offboard.io.notify import Notifier
-from offboard.mavlink.link import GcsLink, UdpEndpoint, VehicleLink
+from offboard.io.udp import UdpEndpoint
 
 _LOG = logging.getLogger("offboard.daemon.run")
 

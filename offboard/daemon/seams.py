@@ -16,21 +16,22 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from offboard.config import ReferenceConfig
 from offboard.core.model import FloatArray
 from offboard.core.reference import Helix, Hold, Reference, Step, Steps, preview
-from offboard.mavlink.link import (
+from offboard.mavlink.messages import CommandLong
+from offboard.mavlink.messages.enums import (
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_UNSUPPORTED,
 )
 
-MavlinkMessage = Any
-"""A pymavlink message object (only the link and the missions package look inside)."""
+if TYPE_CHECKING:
+    from offboard.daemon.links import GcsRequest
 
 _STEP_OUTPUT_INDEX = {"x": 0, "y": 1, "z": 2, "yaw": 5}
 
@@ -119,7 +120,7 @@ class DaemonPort(Protocol):
 
     @property
     def gcs(self) -> Any:
-        """The :class:`~offboard.mavlink.link.GcsLink` to answer on (``mav`` encodes, ``send``)."""
+        """The :class:`~offboard.daemon.links.GcsLink` to answer on (``send`` typed values)."""
         ...
 
     @property
@@ -144,8 +145,8 @@ class DaemonPort(Protocol):
 class GcsHandler(Protocol):
     """Handles GCS requests and may take over the reference."""
 
-    def on_gcs_message(self, msg: MavlinkMessage, now_s: float) -> None:
-        """One routed GCS message (type in :data:`offboard.mavlink.link.GCS_ROUTED_TYPES`)."""
+    def on_gcs_message(self, msg: GcsRequest, now_s: float) -> None:
+        """One routed GCS request (decoded from :data:`offboard.daemon.links.GCS_ROUTED_TYPES`)."""
         ...
 
     def on_tick(self, view: TickView) -> ReferenceSource | None:
@@ -170,16 +171,16 @@ class BasicGcsHandler:
     def __init__(self, port: DaemonPort):
         self.port = port
 
-    def on_gcs_message(self, msg: MavlinkMessage, now_s: float) -> None:
+    def on_gcs_message(self, msg: GcsRequest, now_s: float) -> None:
         """Answer COMMAND_LONG."""
-        if msg.get_type() != "COMMAND_LONG":
+        if not isinstance(msg, CommandLong):
             return
-        if int(msg.command) == MAV_CMD_COMPONENT_ARM_DISARM:
-            self.port.request_arm(float(msg.param1) == 1.0)
+        if msg.command == MAV_CMD_COMPONENT_ARM_DISARM:
+            self.port.request_arm(msg.params[0] == 1.0)
             result = MAV_RESULT_ACCEPTED
         else:
             result = MAV_RESULT_UNSUPPORTED
-        self.port.gcs.send_command_ack(int(msg.command), result, msg)
+        self.port.gcs.send_command_ack(msg.command, result, msg.source)
 
     def on_tick(self, view: TickView) -> ReferenceSource | None:
         """Never replaces the YAML reference."""

@@ -1,7 +1,7 @@
 """The ground-station side of the mission protocol, for ``offboard mission`` and tests.
 
 :class:`MissionClient` speaks to the daemon (sysid 1, compid 191 by default) from the CLI's
-ids (255 / 190) over an ``offboard.mavlink.link`` UDP endpoint. Every wait is bounded: a request not
+ids (255 / 190) over an ``offboard.io.udp`` UDP endpoint. Every wait is bounded: a request not
 answered within ``timeout_s`` is re-sent up to ``retries`` times (the spec's GCS side), then
 :class:`TransferTimeoutError` is raised. A MISSION_ACK that is not ACCEPTED raises
 :class:`MissionRejectedError` naming the item being transferred, the MAV_MISSION_RESULT and the
@@ -23,10 +23,9 @@ from offboard.core.mission.items import (
     RawItem,
     result_name,
 )
-from offboard.daemon.mission_endpoint import raw_from_int_item
 from offboard.errors import OffboardError
-from offboard.mavlink.extensions import read_extensions
-from offboard.mavlink.link import UdpEndpoint
+from offboard.io.udp import UdpEndpoint
+from offboard.mavlink.codec import raw_from_int_item, read_extensions
 from offboard.mavlink.motors import CLI_COMPONENT_ID, CLI_SYSTEM_ID, DAEMON_COMPONENT_ID
 
 Progress = Callable[[int, int], None]
@@ -145,7 +144,7 @@ class MissionClient:
     # ------------------------------------------------------------------ plumbing
     def send(self, msg: Any) -> None:
         """Send a message built with :attr:`mav`."""
-        self._link.send(msg)
+        self._link.send_mavlink(msg)
 
     @property
     def mav(self) -> Any:

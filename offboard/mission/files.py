@@ -44,8 +44,8 @@ from offboard.core.mission.items import (
     RawItem,
     local_xy,
 )
-from offboard.daemon.mission_endpoint import raw_from_float_item
 from offboard.errors import MissionError, OffboardError
+from offboard.mavlink.codec import raw_from_float_item
 
 
 class MissionFileError(OffboardError):

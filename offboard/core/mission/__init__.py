@@ -1,6 +1,7 @@
 """Missions (pure): the MAVLink mission microservice, mission items, trajectories and execution.
 
-The pure part lives here; its shells are elsewhere:
+The pure part lives here (its typed messages are ``offboard.mavlink.messages.mission``,
+decoded and encoded by ``offboard.mavlink.codec``); its shells are elsewhere:
 
 * ``items``      MISSION_ITEM_INT fields (:class:`RawItem`) and typed items, decode + checks.
 * ``validate``   whole-mission checks (count, sequence, geofence) -> :class:`Mission` + id.
@@ -8,10 +9,9 @@ The pure part lives here; its shells are elsewhere:
 * ``executor``   current item, MISSION_ITEM_REACHED, pause/resume/land, the N-step preview.
 * ``protocol``   the transfer state machine (upload/download/clear, timeouts and retries).
 * ``service``    :class:`MissionService`: protocol + store + executor + mission commands.
-* ``messages``   the typed messages the pure core consumes and produces.
 
 Shells: ``offboard.io.mission_store`` (atomic persistence: tmp, fsync, rename, fsync dir),
-``offboard.daemon.mission_endpoint`` (pymavlink <-> messages, :class:`MissionEndpoint`, and
+``offboard.daemon.mission_endpoint`` (typed requests <-> service, :class:`MissionEndpoint`, and
 :class:`MissionServer`, an endpoint on its own UDP socket in a thread),
 ``offboard.daemon.gcs`` (:class:`MissionGcsHandler`, the daemon's ``seams.GcsHandler``), and
 the ground side ``offboard.mission`` (``offboard mission ...``).

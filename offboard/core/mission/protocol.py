@@ -45,7 +45,9 @@ from offboard.core.mission.items import (
     RawItem,
     result_name,
 )
-from offboard.core.mission.messages import (
+from offboard.core.mission.validate import EMPTY_MISSION, Mission
+from offboard.errors import MissionError
+from offboard.mavlink.messages.mission import (
     SEVERITY_ERROR,
     SEVERITY_INFO,
     SEVERITY_WARNING,
@@ -64,8 +66,6 @@ from offboard.core.mission.messages import (
     RequestOut,
     StatusTextOut,
 )
-from offboard.core.mission.validate import EMPTY_MISSION, Mission
-from offboard.errors import MissionError
 
 Validator = Callable[[Sequence[RawItem]], Mission]
 """Turns a complete list of raw items into a Mission or raises MissionError."""

@@ -25,7 +25,13 @@ from offboard.core.mission.executor import (
     MissionState,
 )
 from offboard.core.mission.items import Home, RawItem, SpeedLimits, decode_item
-from offboard.core.mission.messages import (
+from offboard.core.mission.protocol import MissionProtocol, TransferSettings
+from offboard.core.mission.trajectory import MotionLimits
+from offboard.core.mission.validate import Geofence, Mission, build_mission, check_geofence
+from offboard.core.model import FloatArray
+from offboard.errors import MissionError
+from offboard.io.mission_store import MissionStore
+from offboard.mavlink.messages.mission import (
     SEVERITY_ERROR,
     SEVERITY_INFO,
     SEVERITY_NOTICE,
@@ -37,12 +43,6 @@ from offboard.core.mission.messages import (
     SetCurrentIn,
     StatusTextOut,
 )
-from offboard.core.mission.protocol import MissionProtocol, TransferSettings
-from offboard.core.mission.trajectory import MotionLimits
-from offboard.core.mission.validate import Geofence, Mission, build_mission, check_geofence
-from offboard.core.model import FloatArray
-from offboard.errors import MissionError
-from offboard.io.mission_store import MissionStore
 
 _log = logging.getLogger(__name__)
 

@@ -1,8 +1,10 @@
-"""Typed mission-protocol messages: what the endpoint decodes from and encodes to MAVLink.
+"""The mission microservice, named from the daemon's side: ``...In`` a GCS sends to the
+daemon, ``...Out`` the daemon sends to a GCS.
 
-The pure core (protocol, service) consumes and produces only these frozen dataclasses; the
-endpoint is the one place that maps them to pymavlink messages. ``Peer`` is the remote side
-(its source ids on the way in, the target ids on the way out).
+The pure mission core (:mod:`offboard.core.mission.protocol`, ``service``) consumes and
+produces only these values; :mod:`offboard.mavlink.codec` maps them to and from MAVLink. An
+incoming value names its ``source`` (the GCS) and the ``target`` it addressed; an outgoing
+one names its ``target`` and goes out with the ids the endpoint chooses.
 """
 
 from __future__ import annotations
@@ -10,14 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from offboard.core.mission.items import MISSION_TYPE_MISSION, RawItem
-
-
-@dataclass(frozen=True)
-class Peer:
-    """A MAVLink component: system and component id."""
-
-    system_id: int
-    component_id: int
+from offboard.mavlink.messages.enums import (
+    MAV_SEVERITY_ERROR,
+    MAV_SEVERITY_INFO,
+    MAV_SEVERITY_NOTICE,
+    MAV_SEVERITY_WARNING,
+)
+from offboard.mavlink.messages.peer import BROADCAST, Peer
 
 
 # ----------------------------------------------------------------------------- incoming
@@ -28,6 +29,7 @@ class CountIn:
     source: Peer
     count: int
     mission_type: int = MISSION_TYPE_MISSION
+    target: Peer = BROADCAST
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,7 @@ class ItemIn:
     source: Peer
     item: RawItem
     is_int: bool = True
+    target: Peer = BROADCAST
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,7 @@ class RequestIn:
     seq: int
     mission_type: int = MISSION_TYPE_MISSION
     is_int: bool = True
+    target: Peer = BROADCAST
 
 
 @dataclass(frozen=True)
@@ -55,6 +59,7 @@ class RequestListIn:
 
     source: Peer
     mission_type: int = MISSION_TYPE_MISSION
+    target: Peer = BROADCAST
 
 
 @dataclass(frozen=True)
@@ -64,6 +69,7 @@ class AckIn:
     source: Peer
     result: int
     mission_type: int = MISSION_TYPE_MISSION
+    target: Peer = BROADCAST
 
 
 @dataclass(frozen=True)
@@ -72,6 +78,7 @@ class ClearAllIn:
 
     source: Peer
     mission_type: int = MISSION_TYPE_MISSION
+    target: Peer = BROADCAST
 
 
 @dataclass(frozen=True)
@@ -80,6 +87,7 @@ class SetCurrentIn:
 
     source: Peer
     seq: int
+    target: Peer = BROADCAST
 
 
 Incoming = CountIn | ItemIn | RequestIn | RequestListIn | AckIn | ClearAllIn | SetCurrentIn
@@ -152,7 +160,31 @@ class StatusTextOut:
 
 Outgoing = CountOut | RequestOut | ItemOut | AckOut | CurrentOut | ReachedOut | StatusTextOut
 
-SEVERITY_ERROR = 3
-SEVERITY_WARNING = 4
-SEVERITY_NOTICE = 5
-SEVERITY_INFO = 6
+SEVERITY_ERROR = MAV_SEVERITY_ERROR
+SEVERITY_WARNING = MAV_SEVERITY_WARNING
+SEVERITY_NOTICE = MAV_SEVERITY_NOTICE
+SEVERITY_INFO = MAV_SEVERITY_INFO
+
+__all__ = [
+    "SEVERITY_ERROR",
+    "SEVERITY_INFO",
+    "SEVERITY_NOTICE",
+    "SEVERITY_WARNING",
+    "AckIn",
+    "AckOut",
+    "ClearAllIn",
+    "CountIn",
+    "CountOut",
+    "CurrentOut",
+    "Incoming",
+    "ItemIn",
+    "ItemOut",
+    "Outgoing",
+    "Peer",
+    "ReachedOut",
+    "RequestIn",
+    "RequestListIn",
+    "RequestOut",
+    "SetCurrentIn",
+    "StatusTextOut",
+]

@@ -1,0 +1,247 @@
+"""The daemon's two link roles over :class:`~offboard.io.udp.UdpEndpoint`: vehicle and GCS.
+
+Both speak only :mod:`offboard.mavlink.messages` values; :mod:`offboard.mavlink.codec` decodes
+(validating) and encodes. A message with an invalid field is counted and dropped, never
+handed on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from offboard.errors import MessageError
+from offboard.io.udp import UdpEndpoint
+from offboard.mavlink.codec import (
+    GCS_REQUESTS,
+    VEHICLE_TELEMETRY,
+    Encodable,
+    decode_message,
+    raw_frame,
+    source_of,
+)
+from offboard.mavlink.messages import (
+    ActuatorTarget,
+    CommandAck,
+    CommandInt,
+    CommandLong,
+    DebugVect,
+    Heartbeat,
+    NamedValueFloat,
+    Peer,
+    RawFrame,
+    StampedAttitude,
+    StampedPosition,
+    StatusText,
+)
+from offboard.mavlink.messages.enums import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_TYPE_ONBOARD_CONTROLLER,
+    MSG_ID_ATTITUDE,
+    MSG_ID_ESC_STATUS,
+    MSG_ID_HEARTBEAT,
+    MSG_ID_LOCAL_POSITION_NED,
+    MSG_ID_STATUSTEXT,
+    MSG_ID_SYS_STATUS,
+)
+from offboard.mavlink.messages.mission import Incoming
+
+FORWARDED_TO_GCS = frozenset(
+    {
+        MSG_ID_HEARTBEAT,
+        MSG_ID_ATTITUDE,
+        MSG_ID_LOCAL_POSITION_NED,
+        MSG_ID_SYS_STATUS,
+        MSG_ID_STATUSTEXT,
+        MSG_ID_ESC_STATUS,  # development dialect; relayed as raw bytes
+    }
+)
+"""Vehicle messages relayed, unchanged, to ground stations."""
+
+GCS_ROUTED_TYPES = GCS_REQUESTS
+"""GCS message types handed to the daemon's GCS handler."""
+
+VehicleMessage = Heartbeat | StampedAttitude | StampedPosition | CommandAck | StatusText
+"""What the daemon types from its vehicle."""
+GcsRequest = CommandLong | CommandInt | Incoming
+"""What the daemon's GCS handler receives."""
+
+
+def _our_heartbeat(source: Peer, system_status: int) -> Heartbeat:
+    """Our HEARTBEAT (onboard controller, no autopilot) with MAV_STATE ``system_status``."""
+    return Heartbeat(
+        source, MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, system_status
+    )
+
+
+class VehicleLink:
+    """The daemon's link to the vehicle: typed sends and receives.
+
+    Args:
+        endpoint: the UDP endpoint (our ids set on it).
+        vehicle_system_id, vehicle_component_id: the vehicle we accept from and command.
+    """
+
+    def __init__(self, endpoint: UdpEndpoint, vehicle_system_id: int, vehicle_component_id: int):
+        self.endpoint = endpoint
+        self.vehicle_system_id = vehicle_system_id
+        self.vehicle_component_id = vehicle_component_id
+        self.vehicle = Peer(vehicle_system_id, vehicle_component_id)
+        self.rejected = 0
+        self.foreign = 0
+        self.last_rejection = ""
+        self._unacknowledged: dict[tuple[int, tuple[float, ...]], int] = {}
+        """Sends of each (command, params) since the command's last COMMAND_ACK."""
+
+    def fileno(self) -> int:
+        """Descriptor for ``select``."""
+        return self.endpoint.fileno()
+
+    def receive(self) -> list[tuple[RawFrame, VehicleMessage | None, int, int]]:
+        """Messages from our vehicle: (frame, decoded or None if unused, arrival ns, read ns).
+
+        Messages from other systems or components are counted in ``foreign`` and dropped;
+        messages with invalid fields are counted in ``rejected`` and dropped.
+        """
+        out: list[tuple[RawFrame, VehicleMessage | None, int, int]] = []
+        for msg, arrival_ns, read_ns in self.endpoint.receive_timed():
+            if source_of(msg) != self.vehicle:
+                self.foreign += 1
+                continue
+            try:
+                value = decode_message(msg, VEHICLE_TELEMETRY)
+            except MessageError as err:
+                self.rejected += 1
+                self.last_rejection = str(err)
+                continue
+            if not isinstance(value, VehicleMessage | None):
+                continue  # VEHICLE_TELEMETRY decodes to nothing else
+            if isinstance(value, CommandAck):
+                for key in [k for k in self._unacknowledged if k[0] == value.command]:
+                    del self._unacknowledged[key]
+            out.append((raw_frame(msg), value, arrival_ns, read_ns))
+        return out
+
+    def _send(self, value: Encodable) -> bool:
+        return self.endpoint.send(value)
+
+    def send_heartbeat(self, system_status: int) -> bool:
+        """Our HEARTBEAT: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, a MAV_STATE."""
+        return self._send(_our_heartbeat(self.endpoint.identity, system_status))
+
+    def send_command_long(self, command: int, params: Sequence[float]) -> bool:
+        """COMMAND_LONG to the vehicle with up to 7 params (zeros after).
+
+        ``confirmation`` counts the re-sends of the same command and params since the
+        command's last COMMAND_ACK (0 the first time), as the command protocol asks of a
+        retransmission.
+        """
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        seven = (p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+        key = (command, seven)
+        confirmation = self._unacknowledged.get(key, 0)
+        self._unacknowledged[key] = min(confirmation + 1, 255)
+        value = CommandLong(self.endpoint.identity, self.vehicle, command, seven, confirmation)
+        return self._send(value)
+
+    def request_message_interval(self, message_id: int, rate_hz: float) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for ``message_id`` at ``rate_hz``."""
+        return self.send_command_long(MAV_CMD_SET_MESSAGE_INTERVAL, [message_id, 1e6 / rate_hz])
+
+    def send_arm(self, arm: bool) -> bool:
+        """MAV_CMD_COMPONENT_ARM_DISARM (param1 1 arms, 0 disarms)."""
+        return self.send_command_long(MAV_CMD_COMPONENT_ARM_DISARM, [1.0 if arm else 0.0])
+
+    def send_actuator_controls(self, time_usec: int, group_mlx: int, controls: list[float]) -> bool:
+        """SET_ACTUATOR_CONTROL_TARGET (#139) to the vehicle (8 controls)."""
+        value = ActuatorTarget(
+            self.endpoint.identity, self.vehicle, time_usec, group_mlx, tuple(controls)
+        )
+        return self._send(value)
+
+    def send_statustext(self, severity: int, text: str) -> bool:
+        """STATUSTEXT (50 characters at most)."""
+        return self._send(StatusText(severity, text))
+
+
+class GcsLink:
+    """The daemon's ground-station endpoint: relays vehicle telemetry, routes GCS requests.
+
+    Args:
+        endpoint: the UDP endpoint (usually ``udpin``).
+        system_id: our system id (GCS requests for other systems are ignored).
+    """
+
+    def __init__(self, endpoint: UdpEndpoint, system_id: int):
+        self.endpoint = endpoint
+        self.system_id = system_id
+        self.rejected = 0
+        self.last_rejection = ""
+
+    def fileno(self) -> int:
+        """Descriptor for ``select``."""
+        return self.endpoint.fileno()
+
+    def receive(self) -> list[GcsRequest]:
+        """GCS requests for our system (or broadcast) that the GCS handler should see.
+
+        Requests with invalid fields are counted in ``rejected`` and dropped.
+        """
+        out: list[GcsRequest] = []
+        for msg, _, _ in self.endpoint.receive_timed():
+            try:
+                value = decode_message(msg, GCS_REQUESTS)
+            except MessageError as err:
+                self.rejected += 1
+                self.last_rejection = str(err)
+                continue
+            if not isinstance(value, GcsRequest):
+                continue
+            if value.target.system_id in (0, self.system_id):
+                out.append(value)
+        return out
+
+    def relay(self, frame: RawFrame) -> bool:
+        """Forward a vehicle frame unchanged (its own ids) if it is one GCSs want."""
+        if frame.message_id not in FORWARDED_TO_GCS or not self.endpoint.peers:
+            return False
+        return self.endpoint.send_bytes(frame.data)
+
+    def send(self, value: Encodable, sender: Peer | None = None) -> bool:
+        """Send a typed value (header: ``sender``, else the value's source, else our ids)."""
+        if not self.endpoint.peers:
+            return False
+        return self.endpoint.send(value, sender)
+
+    def send_heartbeat(self, system_status: int) -> bool:
+        """Our HEARTBEAT on the GCS link."""
+        return self.send(_our_heartbeat(self.endpoint.identity, system_status))
+
+    def send_statustext(self, severity: int, text: str) -> bool:
+        """STATUSTEXT to ground stations."""
+        return self.send(StatusText(severity, text))
+
+    def send_solver_telemetry(
+        self, time_usec: int, solve_time_ms: float, slack: float, status_code: int
+    ) -> bool:
+        """DEBUG_VECT ``mpc``: x = solve time (ms), y = slack (rad or m), z = ladder rung."""
+        return self.send(DebugVect("mpc", time_usec, solve_time_ms, slack, float(status_code)))
+
+    def send_named_value(self, time_boot_ms: int, name: str, value: float) -> bool:
+        """NAMED_VALUE_FLOAT (name cut to 10 characters)."""
+        return self.send(NamedValueFloat(time_boot_ms, name, value))
+
+    def send_command_ack(self, command: int, result: int, requester: Peer) -> bool:
+        """COMMAND_ACK from us to ``requester`` (a GCS that sent a COMMAND_LONG)."""
+        return self.send(CommandAck(self.endpoint.identity, requester, command, result))
+
+
+__all__ = [
+    "FORWARDED_TO_GCS",
+    "GCS_ROUTED_TYPES",
+    "GcsLink",
+    "GcsRequest",
+    "VehicleLink",
+    "VehicleMessage",
+]

@@ -1,0 +1,232 @@
+"""MAVLink over UDP: one non-blocking socket, select-able, timestamped, optionally logged.
+
+The endpoint moves frames; :mod:`offboard.mavlink.codec` parses each datagram (a fresh
+parser per datagram) and packs each value. Two modes:
+
+* ``udpout:HOST:PORT`` sends to HOST:PORT (from an ephemeral port) and hears the replies;
+  we must talk first so that the peer learns our address;
+* ``udpin:HOST:PORT`` binds HOST:PORT and answers whoever sent to it (up to
+  :data:`MAX_PEERS` peers, most recent first). Port 0 binds an ephemeral port.
+
+The arrival time of a datagram is the kernel's receive timestamp where Linux gives one
+(``SO_TIMESTAMPNS``), so the daemon can time a state from arrival to command departure.
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+import struct
+import time
+from dataclasses import dataclass
+from typing import BinaryIO, Literal
+
+from offboard.errors import LinkError
+from offboard.mavlink.codec import Encodable, Encoder, Mavlink, MavlinkMessage, parse_datagram
+from offboard.mavlink.messages import Peer
+
+MAX_PEERS = 8
+SO_TIMESTAMPNS = 35
+"""Linux ``SO_TIMESTAMPNS`` (= ``SCM_TIMESTAMPNS``; the socket module does not export it)."""
+_TIMESPEC = struct.Struct("@ll")
+MAX_DATAGRAM_BYTES = 65535
+
+
+@dataclass(frozen=True)
+class UdpUrl:
+    """A parsed endpoint URL.
+
+    Attributes:
+        mode: ``udpin`` (bind and answer) or ``udpout`` (send to a fixed address).
+        host: IPv4 address or host name.
+        port: UDP port (0 with ``udpin``: an ephemeral one).
+    """
+
+    mode: Literal["udpin", "udpout"]
+    host: str
+    port: int
+
+
+def parse_url(url: str) -> UdpUrl:
+    """Parse ``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` (``udp:`` is ``udpin:``).
+
+    Raises:
+        LinkError: anything else, naming the URL.
+    """
+    parts = url.split(":")
+    if len(parts) != 3 or parts[0] not in ("udp", "udpin", "udpout") or not parts[1]:
+        raise LinkError(f"unsupported MAVLink URL {url!r} (expected udpin:HOST:PORT or udpout:...)")
+    try:
+        port = int(parts[2])
+    except ValueError:
+        raise LinkError(f"bad port in MAVLink URL {url!r}") from None
+    mode: Literal["udpin", "udpout"] = "udpout" if parts[0] == "udpout" else "udpin"
+    if not (0 <= port <= 65535) or (mode == "udpout" and port == 0):
+        raise LinkError(f"port out of range in MAVLink URL {url!r}")
+    return UdpUrl(mode, parts[1], port)
+
+
+@dataclass
+class LinkCounters:
+    """Traffic counters of one endpoint."""
+
+    rx_datagrams: int = 0
+    rx_messages: int = 0
+    rx_bad: int = 0
+    tx_messages: int = 0
+    tx_errors: int = 0
+
+
+class UdpEndpoint:
+    """One MAVLink 2 endpoint on a non-blocking UDP socket.
+
+    Args:
+        url: ``udpin:HOST:PORT`` or ``udpout:HOST:PORT``.
+        system_id, component_id: our identity, stamped on everything we send.
+        tlog: optional binary file receiving every datagram in and out, tlog format (a
+            big-endian 64-bit microsecond wall-clock stamp before each message).
+
+    Raises:
+        LinkError: the URL is bad or the socket cannot be opened.
+    """
+
+    def __init__(
+        self, url: str, system_id: int, component_id: int, tlog: BinaryIO | None = None
+    ) -> None:
+        self.url = parse_url(url)
+        self.system_id = system_id
+        self.component_id = component_id
+        self.counters = LinkCounters()
+        self._tlog = tlog
+        self.encoder = Encoder(system_id, component_id)
+        self._peers: list[tuple[str, int]] = []
+        try:
+            self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._sock.setblocking(False)
+            if self.url.mode == "udpin":
+                self._sock.bind((self.url.host, self.url.port))
+            else:
+                self._peers = [(socket.gethostbyname(self.url.host), self.url.port)]
+                self._sock.bind(("0.0.0.0", 0))
+        except OSError as err:
+            raise LinkError(f"cannot open {url}: {err.strerror or err}") from err
+        self._cmsg_size = 0
+        try:
+            self._sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+            self._cmsg_size = socket.CMSG_SPACE(_TIMESPEC.size)
+        except OSError:
+            self.kernel_timestamps = False
+        else:
+            self.kernel_timestamps = True
+
+    @property
+    def identity(self) -> Peer:
+        """Our (system, component)."""
+        return self.encoder.identity
+
+    @property
+    def mav(self) -> Mavlink:
+        """The pymavlink encoder with our ids (for callers that still build pymavlink
+        messages: send them with :meth:`send_mavlink`)."""
+        return self.encoder.mav
+
+    @property
+    def local_port(self) -> int:
+        """The UDP port we are bound to."""
+        port: int = self._sock.getsockname()[1]
+        return port
+
+    @property
+    def peers(self) -> tuple[tuple[str, int], ...]:
+        """Addresses we send to."""
+        return tuple(self._peers)
+
+    def fileno(self) -> int:
+        """The socket's descriptor, for ``select``."""
+        return self._sock.fileno()
+
+    def receive(self) -> list[tuple[MavlinkMessage, int]]:
+        """Every message waiting on the socket with its arrival time (see :meth:`receive_timed`)."""
+        return [(msg, arrival_ns) for msg, arrival_ns, _ in self.receive_timed()]
+
+    def receive_timed(self) -> list[tuple[MavlinkMessage, int, int]]:
+        """Every message waiting on the socket: (pymavlink message, arrival ns, read ns).
+
+        Both times are on the ``time.time_ns`` clock: the arrival is the kernel's receive
+        timestamp of the datagram where the system gives one (Linux ``SO_TIMESTAMPNS``), else
+        the time ``recvmsg`` returned, which is the read time. Garbage, bad CRCs and truncated
+        frames are counted in ``counters.rx_bad`` and dropped.
+        """
+        out: list[tuple[MavlinkMessage, int, int]] = []
+        while True:
+            try:
+                data, ancillary, _, addr = self._sock.recvmsg(MAX_DATAGRAM_BYTES, self._cmsg_size)
+            except BlockingIOError:
+                return out
+            except OSError as err:  # e.g. ECONNREFUSED from an ICMP error: nothing to read
+                if err.errno in (errno.ECONNREFUSED, errno.ECONNRESET):
+                    continue
+                raise LinkError(f"{self.url.mode}:{self.url.port}: receive failed: {err}") from err
+            read_ns = arrival_ns = time.time_ns()
+            for level, kind, payload in ancillary:
+                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+                    sec, nsec = _TIMESPEC.unpack_from(payload)
+                    arrival_ns = sec * 1_000_000_000 + nsec
+            self.counters.rx_datagrams += 1
+            if self.url.mode == "udpin":
+                self._learn_peer(addr)
+            if self._tlog is not None:
+                self._write_tlog(data)
+            parsed = parse_datagram(data)
+            self.counters.rx_bad += len(parsed.bad)
+            self.counters.rx_messages += len(parsed.messages)
+            out.extend((msg, arrival_ns, read_ns) for msg in parsed.messages)
+
+    def _learn_peer(self, addr: tuple[str, int]) -> None:
+        if self._peers and self._peers[0] == addr:
+            return
+        if addr in self._peers:
+            self._peers.remove(addr)
+        self._peers.insert(0, addr)
+        del self._peers[MAX_PEERS:]
+
+    def _write_tlog(self, data: bytes) -> None:
+        if self._tlog is not None:
+            self._tlog.write(struct.pack(">Q", time.time_ns() // 1000) + data)
+
+    def send(self, value: Encodable, sender: Peer | None = None) -> bool:
+        """Encode a typed value and send it to every peer; False if nobody got it.
+
+        ``sender``: the header's ids if not the value's ``source`` or ours.
+        """
+        return self.send_bytes(self.encoder.pack(value, sender))
+
+    def send_mavlink(self, msg: MavlinkMessage) -> bool:
+        """Pack a pymavlink message built with :attr:`mav` and send it to every peer."""
+        return self.send_bytes(self.encoder.pack_mavlink(msg))
+
+    def send_bytes(self, data: bytes) -> bool:
+        """Send an already packed frame (e.g. a relayed one) to every peer."""
+        delivered = False
+        for peer in self._peers:
+            try:
+                self._sock.sendto(data, peer)
+            except OSError:
+                self.counters.tx_errors += 1
+                continue
+            delivered = True
+        if delivered:
+            self.counters.tx_messages += 1
+            if self._tlog is not None:
+                self._write_tlog(data)
+        return delivered
+
+    def close(self) -> None:
+        """Close the socket (and the tlog, which the endpoint owns)."""
+        self._sock.close()
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None
+
+
+__all__ = ["MAX_DATAGRAM_BYTES", "LinkCounters", "UdpEndpoint", "UdpUrl", "parse_url"]

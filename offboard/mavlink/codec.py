@@ -1,0 +1,784 @@
+"""The one pymavlink boundary: pymavlink messages <-> :mod:`offboard.mavlink.messages` values.
+
+Decoding validates once, here: a message of a typed kind with a non-finite or out-of-range
+field raises :class:`~offboard.errors.MessageError` and is never handed on. Encoding builds
+MAVLink 2 frames of the common dialect; the header's sender is the value's ``source`` (or the
+one the caller names), else the encoder's own ids, set explicitly (pymavlink's 255/0 never).
+
+Parsing is one fresh robust parser per UDP datagram (:func:`parse_datagram`): a datagram
+carries whole frames, so a truncated frame is reported and cannot corrupt the next datagram,
+with no parser internals touched (about 2 us more per datagram than reusing one parser).
+
+Two kinds of frame are built by hand, with pymavlink's public CRC (:func:`_frame_v2`):
+
+* ESC_STATUS (#291) is in upstream common.xml but not in pymavlink 2.4.50's generated common
+  dialect (CRC extra 10, computed from its field list as MAVLink's generator does);
+  :func:`decode_esc_status` reads it back from the ``MAVLink_unknown`` pymavlink yields.
+* the mission plan ids (``opaque_id`` of MISSION_COUNT / MISSION_ACK, ``mission_id`` ... of
+  MISSION_CURRENT) are MAVLink 2 extensions newer than that dialect. Extensions follow the
+  base fields on the wire and do not enter the CRC extra, so :func:`with_extensions` appends
+  them; :func:`read_extensions` reads them back (0 when absent or truncated).
+
+Hand-built frames cannot be signed: :func:`_frame_v2` refuses when signing is on.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable, Collection, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from offboard.core.frames import AttitudeFRD, LocalPositionNED
+from offboard.core.mission.items import (
+    FRAME_LOCAL_NED,
+    FRAME_LOCAL_OFFSET_NED,
+    INT32_MAX,
+    LOCAL_XY_SCALE,
+    MISSION_TYPE_MISSION,
+    RawItem,
+)
+from offboard.errors import LinkError, MessageError
+from offboard.mavlink.messages import (
+    ActuatorTarget,
+    BadFrame,
+    CommandAck,
+    CommandInt,
+    CommandLong,
+    DebugVect,
+    EscStatus,
+    Heartbeat,
+    Message,
+    NamedValueFloat,
+    OtherMessage,
+    Peer,
+    RawFrame,
+    StampedAttitude,
+    StampedPosition,
+    StatusText,
+    SysStatus,
+)
+from offboard.mavlink.messages.enums import MSG_ID_ESC_STATUS, STATUSTEXT_MAX_CHARS
+from offboard.mavlink.messages.mission import (
+    AckIn,
+    AckOut,
+    ClearAllIn,
+    CountIn,
+    CountOut,
+    CurrentOut,
+    Incoming,
+    ItemIn,
+    ItemOut,
+    Outgoing,
+    ReachedOut,
+    RequestIn,
+    RequestListIn,
+    RequestOut,
+    SetCurrentIn,
+    StatusTextOut,
+)
+
+MavlinkMessage = Any
+"""A pymavlink message object (pymavlink ships no type information)."""
+Mavlink = Any
+"""A pymavlink ``MAVLink`` object (sequence numbers, sender ids, signing)."""
+
+MAX_POSITION_M = 1.0e6
+MAX_VELOCITY_M_S = 1.0e3
+MAX_BODY_RATE_RAD_S = 100.0
+ANGLE_SLACK_RAD = 1.0e-3
+ESC_STATUS_CRC_EXTRA = 10
+_ESC_STATUS_PAYLOAD = struct.Struct("<Q4i4f4fB")
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
+_NAME_CHARS = 10
+
+Decoded = Message | Incoming
+"""What :func:`decode_message` yields."""
+Inbound = Decoded | BadFrame | OtherMessage
+"""What :func:`decode_datagram` yields."""
+Encodable = Message | Outgoing | Incoming
+"""What :class:`Encoder` packs."""
+
+EXTENSIONS: dict[str, tuple[tuple[str, str], ...]] = {
+    "MISSION_COUNT": (("opaque_id", "I"),),
+    "MISSION_ACK": (("opaque_id", "I"),),
+    "MISSION_CURRENT": (("mission_id", "I"), ("fence_id", "I"), ("rally_points_id", "I")),
+}
+"""Per message: the extension fields past the dialect's, in wire order (struct codes)."""
+
+
+def new_mavlink(system_id: int = 0, component_id: int = 0) -> Mavlink:
+    """A pymavlink ``MAVLink`` object (MAVLink 2, common dialect) with explicit sender ids."""
+    return mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+
+
+# ---------------------------------------------------------------------------- datagrams
+@dataclass(frozen=True)
+class ParsedDatagram:
+    """The frames of one datagram.
+
+    Attributes:
+        messages: the valid pymavlink messages (``MAVLink_unknown`` included), in order.
+        bad: why each bad stretch of bytes was dropped (bad prefix, CRC, truncation ...).
+    """
+
+    messages: tuple[MavlinkMessage, ...]
+    bad: tuple[str, ...]
+
+
+def parse_datagram(data: bytes) -> ParsedDatagram:
+    """Every frame of one datagram, parsed with a fresh robust parser (no state carried)."""
+    parser = mavlink2.MAVLink(None)
+    parser.robust_parsing = True
+    try:
+        frames = parser.parse_buffer(data) or []
+    except mavlink2.MAVError as err:
+        return ParsedDatagram((), (f"unparsable datagram: {err}",))
+    good: list[MavlinkMessage] = []
+    bad: list[str] = []
+    for frame in frames:
+        if isinstance(frame, mavlink2.MAVLink_bad_data):
+            bad.append(str(frame.reason))
+        else:
+            good.append(frame)
+    if parser.buf_len() > 0:
+        bad.append(f"truncated frame ({parser.buf_len()} bytes left)")
+    return ParsedDatagram(tuple(good), tuple(bad))
+
+
+def source_of(msg: MavlinkMessage) -> Peer:
+    """The header's sender of a pymavlink message."""
+    return Peer(int(msg.get_srcSystem()), int(msg.get_srcComponent()))
+
+
+def raw_frame(msg: MavlinkMessage) -> RawFrame:
+    """A received message kept as its frame bytes, for relaying unchanged."""
+    return RawFrame(source_of(msg), int(msg.get_msgId()), bytes(msg.get_msgbuf()))
+
+
+# ---------------------------------------------------------------------------- decoding
+def _finite(name: str, value: float, limit: float) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise MessageError(f"{name} is not finite ({v})")
+    if abs(v) > limit:
+        raise MessageError(f"{name} = {v:.6g} outside +-{limit:.6g}")
+    return v
+
+
+def _target(msg: MavlinkMessage) -> Peer:
+    return Peer(int(getattr(msg, "target_system", 0)), int(getattr(msg, "target_component", 0)))
+
+
+def _text(raw: str | bytes) -> str:
+    text = raw if isinstance(raw, str) else bytes(raw).decode("utf-8", "replace")
+    return "".join(c for c in text.rstrip("\0") if c.isprintable())
+
+
+def decode_attitude(msg: MavlinkMessage) -> StampedAttitude:
+    """ATTITUDE (#30) -> :class:`StampedAttitude`.
+
+    Raises:
+        MessageError: a non-finite field, an angle outside its range (roll and yaw +-pi,
+            pitch +-pi/2) or a body rate beyond 100 rad/s.
+    """
+    pi = math.pi + ANGLE_SLACK_RAD
+    return StampedAttitude(
+        time_boot_ms=int(msg.time_boot_ms),
+        attitude=AttitudeFRD(
+            roll_rad=_finite("ATTITUDE.roll", msg.roll, pi),
+            pitch_rad=_finite("ATTITUDE.pitch", msg.pitch, math.pi / 2 + ANGLE_SLACK_RAD),
+            yaw_rad=_finite("ATTITUDE.yaw", msg.yaw, pi),
+            rollspeed_rad_s=_finite("ATTITUDE.rollspeed", msg.rollspeed, MAX_BODY_RATE_RAD_S),
+            pitchspeed_rad_s=_finite("ATTITUDE.pitchspeed", msg.pitchspeed, MAX_BODY_RATE_RAD_S),
+            yawspeed_rad_s=_finite("ATTITUDE.yawspeed", msg.yawspeed, MAX_BODY_RATE_RAD_S),
+        ),
+    )
+
+
+def decode_local_position(msg: MavlinkMessage) -> StampedPosition:
+    """LOCAL_POSITION_NED (#32) -> :class:`StampedPosition`.
+
+    Raises:
+        MessageError: a non-finite field, a position beyond 1000 km or a speed beyond 1 km/s.
+    """
+    p, v = MAX_POSITION_M, MAX_VELOCITY_M_S
+    return StampedPosition(
+        time_boot_ms=int(msg.time_boot_ms),
+        position=LocalPositionNED(
+            x_m=_finite("LOCAL_POSITION_NED.x", msg.x, p),
+            y_m=_finite("LOCAL_POSITION_NED.y", msg.y, p),
+            z_m=_finite("LOCAL_POSITION_NED.z", msg.z, p),
+            vx_m_s=_finite("LOCAL_POSITION_NED.vx", msg.vx, v),
+            vy_m_s=_finite("LOCAL_POSITION_NED.vy", msg.vy, v),
+            vz_m_s=_finite("LOCAL_POSITION_NED.vz", msg.vz, v),
+        ),
+    )
+
+
+def decode_heartbeat(msg: MavlinkMessage) -> Heartbeat:
+    """HEARTBEAT (#0) -> :class:`Heartbeat`.
+
+    Raises:
+        MessageError: system_status is not a MAV_STATE value.
+    """
+    status = int(msg.system_status)
+    if status not in mavlink2.enums["MAV_STATE"]:
+        raise MessageError(f"HEARTBEAT.system_status {status} is not a MAV_STATE")
+    return Heartbeat(
+        source=source_of(msg),
+        mav_type=int(msg.type),
+        autopilot=int(msg.autopilot),
+        base_mode=int(msg.base_mode),
+        custom_mode=int(msg.custom_mode),
+        system_status=status,
+    )
+
+
+def decode_command_ack(msg: MavlinkMessage) -> CommandAck:
+    """COMMAND_ACK (#77) -> :class:`CommandAck`.
+
+    Raises:
+        MessageError: the result is not a MAV_RESULT value.
+    """
+    result = int(msg.result)
+    if result not in mavlink2.enums["MAV_RESULT"]:
+        raise MessageError(f"COMMAND_ACK.result {result} is not a MAV_RESULT")
+    return CommandAck(source_of(msg), _target(msg), int(msg.command), result)
+
+
+def decode_statustext(msg: MavlinkMessage) -> StatusText:
+    """STATUSTEXT (#253) -> :class:`StatusText` (text stripped of NULs and non-printables,
+    severity clamped to 0..7)."""
+    return StatusText(severity=max(0, min(7, int(msg.severity))), text=_text(msg.text))
+
+
+def decode_command_long(msg: MavlinkMessage) -> CommandLong:
+    """COMMAND_LONG (#76) -> :class:`CommandLong` (params as sent, NaN included)."""
+    params = (
+        float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4),
+        float(msg.param5), float(msg.param6), float(msg.param7),
+    )  # fmt: skip
+    return CommandLong(
+        source_of(msg), _target(msg), int(msg.command), params, int(msg.confirmation)
+    )
+
+
+def decode_command_int(msg: MavlinkMessage) -> CommandInt:
+    """COMMAND_INT (#75) -> :class:`CommandInt`."""
+    params4 = (float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4))
+    return CommandInt(
+        source_of(msg), _target(msg), int(msg.command), int(msg.frame), params4,
+        int(msg.x), int(msg.y), float(msg.z),
+    )  # fmt: skip
+
+
+def decode_actuator_target(msg: MavlinkMessage) -> ActuatorTarget:
+    """SET_ACTUATOR_CONTROL_TARGET (#139) -> :class:`ActuatorTarget` (controls as sent: the
+    motor convention validates them)."""
+    return ActuatorTarget(
+        source=source_of(msg),
+        target=_target(msg),
+        time_usec=int(msg.time_usec),
+        group_mlx=int(msg.group_mlx),
+        controls=tuple(float(v) for v in msg.controls),
+    )
+
+
+def decode_sys_status(msg: MavlinkMessage) -> SysStatus:
+    """SYS_STATUS (#1) -> :class:`SysStatus` (its error counters)."""
+    return SysStatus(
+        int(msg.errors_comm), int(msg.errors_count1), int(msg.errors_count2),
+        int(msg.errors_count3), int(msg.errors_count4),
+    )  # fmt: skip
+
+
+def decode_debug_vect(msg: MavlinkMessage) -> DebugVect:
+    """DEBUG_VECT (#250) -> :class:`DebugVect`."""
+    return DebugVect(_text(msg.name), int(msg.time_usec), float(msg.x), float(msg.y), float(msg.z))
+
+
+def decode_named_value_float(msg: MavlinkMessage) -> NamedValueFloat:
+    """NAMED_VALUE_FLOAT (#251) -> :class:`NamedValueFloat`."""
+    return NamedValueFloat(int(msg.time_boot_ms), _text(msg.name), float(msg.value))
+
+
+def _local_frame(frame: int) -> bool:
+    return frame in (FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED)
+
+
+def raw_from_float_item(msg: MavlinkMessage) -> RawItem:
+    """A raw item from a (deprecated, float x/y) MISSION_ITEM: local metres become m * 1e4,
+    global degrees become degE7 (as MISSION_ITEM_INT carries them; non-finite: INT32_MAX)."""
+    scale = LOCAL_XY_SCALE if _local_frame(msg.frame) else 1.0e7
+
+    def to_int(value: float) -> int:
+        if not math.isfinite(value):
+            return INT32_MAX
+        return max(-(2**31), min(INT32_MAX, round(value * scale)))
+
+    return _raw_item(msg, to_int(msg.x), to_int(msg.y))
+
+
+def raw_from_int_item(msg: MavlinkMessage) -> RawItem:
+    """A raw item from a MISSION_ITEM_INT."""
+    return _raw_item(msg, int(msg.x), int(msg.y))
+
+
+def _raw_item(msg: MavlinkMessage, x: int, y: int) -> RawItem:
+    """The fields both item messages share, with x and y as MISSION_ITEM_INT carries them."""
+    return RawItem(
+        seq=int(msg.seq),
+        frame=int(msg.frame),
+        command=int(msg.command),
+        current=int(msg.current),
+        autocontinue=int(msg.autocontinue),
+        param1=float(msg.param1),
+        param2=float(msg.param2),
+        param3=float(msg.param3),
+        param4=float(msg.param4),
+        x=x,
+        y=y,
+        z=float(msg.z),
+        mission_type=int(getattr(msg, "mission_type", MISSION_TYPE_MISSION)),
+    )
+
+
+def _mission_type(msg: MavlinkMessage) -> int:
+    return int(getattr(msg, "mission_type", MISSION_TYPE_MISSION))
+
+
+_MISSION_REQUESTS: dict[str, Callable[[MavlinkMessage], Incoming]] = {
+    "MISSION_COUNT": lambda m: CountIn(source_of(m), int(m.count), _mission_type(m), _target(m)),
+    "MISSION_ITEM_INT": lambda m: ItemIn(source_of(m), raw_from_int_item(m), True, _target(m)),
+    "MISSION_ITEM": lambda m: ItemIn(source_of(m), raw_from_float_item(m), False, _target(m)),
+    "MISSION_REQUEST_INT": lambda m: RequestIn(
+        source_of(m), int(m.seq), _mission_type(m), True, _target(m)
+    ),
+    "MISSION_REQUEST": lambda m: RequestIn(
+        source_of(m), int(m.seq), _mission_type(m), False, _target(m)
+    ),
+    "MISSION_REQUEST_LIST": lambda m: RequestListIn(source_of(m), _mission_type(m), _target(m)),
+    "MISSION_ACK": lambda m: AckIn(source_of(m), int(m.type), _mission_type(m), _target(m)),
+    "MISSION_CLEAR_ALL": lambda m: ClearAllIn(source_of(m), _mission_type(m), _target(m)),
+    "MISSION_SET_CURRENT": lambda m: SetCurrentIn(source_of(m), int(m.seq), _target(m)),
+}
+"""The mission protocol as the daemon receives it (from a GCS)."""
+
+DECODERS: dict[str, Callable[[MavlinkMessage], Decoded]] = {
+    "HEARTBEAT": decode_heartbeat,
+    "ATTITUDE": decode_attitude,
+    "LOCAL_POSITION_NED": decode_local_position,
+    "COMMAND_ACK": decode_command_ack,
+    "STATUSTEXT": decode_statustext,
+    "COMMAND_LONG": decode_command_long,
+    "COMMAND_INT": decode_command_int,
+    "SET_ACTUATOR_CONTROL_TARGET": decode_actuator_target,
+    "SYS_STATUS": decode_sys_status,
+    "DEBUG_VECT": decode_debug_vect,
+    "NAMED_VALUE_FLOAT": decode_named_value_float,
+    **_MISSION_REQUESTS,
+}
+"""Type name -> decoder, for every typed message a vehicle or the daemon receives."""
+
+VEHICLE_TELEMETRY = frozenset(
+    {"ATTITUDE", "LOCAL_POSITION_NED", "HEARTBEAT", "COMMAND_ACK", "STATUSTEXT"}
+)
+"""What the daemon types from its vehicle."""
+GCS_REQUESTS = frozenset({"COMMAND_LONG", "COMMAND_INT", *_MISSION_REQUESTS})
+"""What the daemon types from ground stations (handed to its GCS handler)."""
+VEHICLE_INPUTS = frozenset({"COMMAND_LONG", "SET_ACTUATOR_CONTROL_TARGET", "HEARTBEAT"})
+"""What the emulated vehicle types from its peers."""
+
+
+def decode_message(msg: MavlinkMessage, types: Collection[str] | None = None) -> Decoded | None:
+    """The typed value of a pymavlink message, or None for a type not typed (or not among
+    ``types`` when given).
+
+    Raises:
+        MessageError: the message is of a typed kind but has an invalid field.
+    """
+    kind = msg.get_type()
+    if types is not None and kind not in types:
+        return None
+    decoder = DECODERS.get(kind)
+    return None if decoder is None else decoder(msg)
+
+
+def _unknown_id(msg: MavlinkMessage) -> int:
+    """The message id of a ``MAVLink_unknown`` (pymavlink reports -2), read from its frame."""
+    frame = bytes(msg.get_msgbuf())
+    if len(frame) >= _V2_HEADER.size and frame[0] == mavlink2.PROTOCOL_MARKER_V2:
+        return int(frame[7] | frame[8] << 8 | frame[9] << 16)
+    return int(frame[5]) if len(frame) > 5 else -1
+
+
+def decode_datagram(data: bytes, types: Collection[str] | None = None) -> list[Inbound]:
+    """Every message of one datagram as a typed value; never raises.
+
+    Bad bytes, unknown ids and refused fields become :class:`BadFrame`; valid messages that
+    are not typed (or not among ``types``) become :class:`OtherMessage`.
+    """
+    parsed = parse_datagram(data)
+    out: list[Inbound] = []
+    for msg in parsed.messages:
+        if isinstance(msg, mavlink2.MAVLink_unknown):
+            out.append(BadFrame(f"unknown message id {_unknown_id(msg)}"))
+            continue
+        try:
+            value = decode_message(msg, types)
+        except MessageError as err:
+            out.append(BadFrame(str(err)))
+            continue
+        out.append(OtherMessage(source_of(msg), int(msg.get_msgId())) if value is None else value)
+    out.extend(BadFrame(reason) for reason in parsed.bad)
+    return out
+
+
+_MISSION_REPLIES: dict[str, Callable[[MavlinkMessage], Outgoing]] = {
+    "MISSION_COUNT": lambda m: CountOut(
+        _target(m), int(m.count), _mission_type(m), read_extensions(m)["opaque_id"]
+    ),
+    "MISSION_REQUEST_INT": lambda m: RequestOut(_target(m), int(m.seq), _mission_type(m)),
+    "MISSION_ITEM_INT": lambda m: ItemOut(_target(m), raw_from_int_item(m), True),
+    "MISSION_ITEM": lambda m: ItemOut(_target(m), raw_from_float_item(m), False),
+    "MISSION_ACK": lambda m: AckOut(
+        _target(m), int(m.type), _mission_type(m), read_extensions(m)["opaque_id"]
+    ),
+    "MISSION_CURRENT": lambda m: CurrentOut(
+        int(m.seq),
+        int(m.total),
+        int(m.mission_state),
+        int(m.mission_mode),
+        read_extensions(m)["mission_id"],
+    ),
+    "MISSION_ITEM_REACHED": lambda m: ReachedOut(int(m.seq)),
+    "STATUSTEXT": lambda m: StatusTextOut(int(m.severity), _text(m.text)),
+}
+
+
+def decode_mission_reply(msg: MavlinkMessage) -> Outgoing | None:
+    """The mission protocol as a ground station receives it (the daemon's replies), or None."""
+    decoder = _MISSION_REPLIES.get(msg.get_type())
+    return None if decoder is None else decoder(msg)
+
+
+def decode_esc_status(frame: bytes) -> EscStatus | None:
+    """ESC_STATUS from a whole MAVLink 2 frame (e.g. ``MAVLink_unknown.get_msgbuf()``).
+
+    Returns ``None`` if the frame is not a valid, unsigned ESC_STATUS.
+    """
+    if len(frame) < _V2_HEADER.size + 2 or frame[0] != mavlink2.PROTOCOL_MARKER_V2:
+        return None
+    _, length, incompat, _, _, _, _, low, high = _V2_HEADER.unpack(frame[: _V2_HEADER.size])
+    if (low | high << 16) != MSG_ID_ESC_STATUS or incompat != 0:
+        return None
+    if len(frame) != _V2_HEADER.size + length + 2:
+        return None
+    payload = frame[_V2_HEADER.size : _V2_HEADER.size + length]
+    crc = mavlink2.x25crc(frame[1 : _V2_HEADER.size] + payload)
+    crc.accumulate(bytes([ESC_STATUS_CRC_EXTRA]))
+    if struct.unpack("<H", frame[-2:])[0] != crc.crc:
+        return None
+    padded = payload[: _ESC_STATUS_PAYLOAD.size].ljust(_ESC_STATUS_PAYLOAD.size, b"\x00")
+    fields = _ESC_STATUS_PAYLOAD.unpack(padded)
+    return EscStatus(time_usec=int(fields[0]), rpm=(fields[1], fields[2], fields[3], fields[4]))
+
+
+# ---------------------------------------------------------------------------- extensions
+def _frame_v2(mav: Mavlink, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
+    """A MAVLink 2 frame built from public pieces: header from ``mav`` (seq, sender ids),
+    payload with trailing zeros truncated as MAVLink 2 does, X.25 CRC with ``crc_extra``.
+
+    Raises:
+        LinkError: ``mav`` signs outgoing frames (hand-built frames are never signed).
+    """
+    if mav.signing.sign_outgoing:
+        raise LinkError(f"message {msg_id}: cannot sign a hand-built frame")
+    payload = payload.rstrip(b"\x00") or b"\x00"
+    header = _V2_HEADER.pack(
+        mavlink2.PROTOCOL_MARKER_V2, len(payload), 0, 0, mav.seq, mav.srcSystem,
+        mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16,
+    )  # fmt: skip
+    crc = mavlink2.x25crc(header[1:] + payload)
+    crc.accumulate(bytes([crc_extra]))
+    return header + payload + struct.pack("<H", crc.crc)
+
+
+class ExtendedMessage:
+    """A pymavlink message plus extension fields its dialect lacks, packed after its own.
+
+    Reads like the message (its attributes, the extension fields too) and packs with the
+    message's CRC extra. Only for messages of scalar fields (MISSION_COUNT, MISSION_ACK,
+    MISSION_CURRENT).
+    """
+
+    def __init__(self, msg: MavlinkMessage, extra: Sequence[tuple[str, str, int]]):
+        self._msg = msg
+        self._extra = tuple(extra)
+        for name, _, value in self._extra:
+            setattr(msg, name, value)
+
+    def pack(self, mav: Mavlink) -> bytes:
+        """The MAVLink 2 frame, with ``mav``'s sequence number and sender ids."""
+        msg = self._msg
+        payload = msg.unpacker.pack(*(getattr(msg, f) for f in msg.ordered_fieldnames))
+        codes = "".join(code for _, code, _ in self._extra)
+        payload += struct.pack("<" + codes, *(value for _, _, value in self._extra))
+        return _frame_v2(mav, int(msg.get_msgId()), int(msg.crc_extra), payload)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._msg, name)
+
+
+def with_extensions(msg: MavlinkMessage, **values: int) -> MavlinkMessage:
+    """``msg`` carrying the named extension fields (0 for any of its extensions not given).
+
+    Fields the dialect already defines are set on the message itself.
+    """
+    known = list(EXTENSIONS.get(msg.get_type(), ()))
+    missing = [(name, code) for name, code in known if name not in msg.fieldnames]
+    for name, value in values.items():
+        if name in msg.fieldnames:
+            setattr(msg, name, value)
+    if not missing:
+        return msg
+    return ExtendedMessage(msg, [(name, code, int(values.get(name, 0))) for name, code in missing])
+
+
+def read_extensions(msg: MavlinkMessage) -> dict[str, int]:
+    """The extension fields of a received message that its dialect does not know (0 when the
+    sender left them out or truncated them as trailing zeros)."""
+    fields = [(n, c) for n, c in EXTENSIONS.get(msg.get_type(), ()) if n not in msg.fieldnames]
+    if not fields:
+        return {n: int(getattr(msg, n)) for n, _ in EXTENSIONS.get(msg.get_type(), ())}
+    frame = bytes(msg.get_msgbuf())
+    if not frame or frame[0] != mavlink2.PROTOCOL_MARKER_V2:  # MAVLink 1: no extensions
+        return {n: 0 for n, _ in fields}
+    payload = frame[_V2_HEADER.size : _V2_HEADER.size + frame[1]]
+    tail_format = "<" + "".join(c for _, c in fields)
+    size = struct.calcsize(tail_format)
+    tail = payload[msg.unpacker.size :].ljust(size, b"\0")
+    values = struct.unpack(tail_format, tail[:size])
+    return {name: int(v) for (name, _), v in zip(fields, values, strict=True)}
+
+
+# ---------------------------------------------------------------------------- encoding
+def _ascii(text: str, limit: int) -> bytes:
+    return text.encode("ascii", "replace")[:limit]
+
+
+def _scale_xy(frame: int) -> float:
+    return LOCAL_XY_SCALE if _local_frame(frame) else 1.0e7
+
+
+def _encode_item(mav: Mavlink, target: Peer, r: RawItem, is_int: bool) -> MavlinkMessage:
+    t = (target.system_id, target.component_id)
+    if is_int:
+        return mav.mission_item_int_encode(
+            *t, r.seq, r.frame, r.command, r.current, r.autocontinue,
+            r.param1, r.param2, r.param3, r.param4, r.x, r.y, r.z, r.mission_type,
+        )  # fmt: skip
+    scale = _scale_xy(r.frame)
+    return mav.mission_item_encode(
+        *t, r.seq, r.frame, r.command, r.current, r.autocontinue,
+        r.param1, r.param2, r.param3, r.param4, r.x / scale, r.y / scale, r.z, r.mission_type,
+    )  # fmt: skip
+
+
+def _encode_mission(mav: Mavlink, value: Outgoing | Incoming) -> MavlinkMessage:
+    if isinstance(value, CountOut):
+        t = value.target
+        msg = mav.mission_count_encode(t.system_id, t.component_id, value.count, value.mission_type)
+        return with_extensions(msg, opaque_id=value.opaque_id)
+    if isinstance(value, RequestOut):
+        t = value.target
+        return mav.mission_request_int_encode(
+            t.system_id, t.component_id, value.seq, value.mission_type
+        )
+    if isinstance(value, ItemOut):
+        return _encode_item(mav, value.target, value.item, value.is_int)
+    if isinstance(value, AckOut):
+        t = value.target
+        msg = mav.mission_ack_encode(t.system_id, t.component_id, value.result, value.mission_type)
+        return with_extensions(msg, opaque_id=value.opaque_id)
+    if isinstance(value, CurrentOut):
+        msg = mav.mission_current_encode(
+            value.seq, value.total, value.mission_state, value.mission_mode
+        )
+        return with_extensions(msg, mission_id=value.mission_id)
+    if isinstance(value, ReachedOut):
+        return mav.mission_item_reached_encode(value.seq)
+    if isinstance(value, StatusTextOut):
+        return mav.statustext_encode(value.severity, _ascii(value.text, STATUSTEXT_MAX_CHARS))
+    t = value.target
+    ids = (t.system_id, t.component_id)
+    if isinstance(value, CountIn):
+        return mav.mission_count_encode(*ids, value.count, value.mission_type)
+    if isinstance(value, ItemIn):
+        return _encode_item(mav, t, value.item, value.is_int)
+    if isinstance(value, RequestIn):
+        if value.is_int:
+            return mav.mission_request_int_encode(*ids, value.seq, value.mission_type)
+        return mav.mission_request_encode(*ids, value.seq, value.mission_type)
+    if isinstance(value, RequestListIn):
+        return mav.mission_request_list_encode(*ids, value.mission_type)
+    if isinstance(value, AckIn):
+        return mav.mission_ack_encode(*ids, value.result, value.mission_type)
+    if isinstance(value, ClearAllIn):
+        return mav.mission_clear_all_encode(*ids, value.mission_type)
+    return mav.mission_set_current_encode(*ids, value.seq)
+
+
+def encode(mav: Mavlink, value: Encodable) -> MavlinkMessage:
+    """The pymavlink message for a typed value (packed later with ``mav``'s header).
+
+    ESC_STATUS has no pymavlink message: use :meth:`Encoder.pack`.
+
+    Raises:
+        LinkError: ``value`` is an :class:`EscStatus`.
+    """
+    if isinstance(value, Heartbeat):
+        return mav.heartbeat_encode(
+            value.mav_type, value.autopilot, value.base_mode, value.custom_mode,
+            value.system_status,
+        )  # fmt: skip
+    if isinstance(value, StampedAttitude):
+        a = value.attitude
+        return mav.attitude_encode(
+            value.time_boot_ms, a.roll_rad, a.pitch_rad, a.yaw_rad,
+            a.rollspeed_rad_s, a.pitchspeed_rad_s, a.yawspeed_rad_s,
+        )  # fmt: skip
+    if isinstance(value, StampedPosition):
+        p = value.position
+        return mav.local_position_ned_encode(
+            value.time_boot_ms, p.x_m, p.y_m, p.z_m, p.vx_m_s, p.vy_m_s, p.vz_m_s
+        )
+    if isinstance(value, CommandLong):
+        t = value.target
+        return mav.command_long_encode(
+            t.system_id, t.component_id, value.command, value.confirmation, *value.params
+        )
+    if isinstance(value, CommandInt):
+        t = value.target
+        return mav.command_int_encode(
+            t.system_id, t.component_id, value.frame, value.command, 0, 0, *value.params4,
+            value.x, value.y, value.z,
+        )  # fmt: skip
+    if isinstance(value, CommandAck):
+        t = value.target
+        return mav.command_ack_encode(
+            value.command, value.result, 0, 0, t.system_id, t.component_id
+        )
+    if isinstance(value, ActuatorTarget):
+        t = value.target
+        return mav.set_actuator_control_target_encode(
+            value.time_usec, value.group_mlx, t.system_id, t.component_id, list(value.controls)
+        )
+    if isinstance(value, SysStatus):
+        return mav.sys_status_encode(
+            0, 0, 0, 0, 16000, -1, -1, 0,
+            min(value.errors_comm, 65535), min(value.errors_count1, 65535),
+            min(value.errors_count2, 65535), min(value.errors_count3, 65535),
+            min(value.errors_count4, 65535),
+        )  # fmt: skip
+    if isinstance(value, StatusText):
+        return mav.statustext_encode(value.severity, _ascii(value.text, STATUSTEXT_MAX_CHARS))
+    if isinstance(value, DebugVect):
+        return mav.debug_vect_encode(
+            _ascii(value.name, _NAME_CHARS), value.time_usec, value.x, value.y, value.z
+        )
+    if isinstance(value, NamedValueFloat):
+        return mav.named_value_float_encode(
+            value.time_boot_ms, _ascii(value.name, _NAME_CHARS), value.value
+        )
+    if isinstance(value, EscStatus):
+        raise LinkError("ESC_STATUS has no pymavlink message; pack it with an Encoder")
+    return _encode_mission(mav, value)
+
+
+class Encoder:
+    """Packs typed values (and pymavlink messages) into MAVLink 2 frames.
+
+    The header's sender is, in order: the ``sender`` given to :meth:`pack`, the value's own
+    ``source`` if it has one, else the encoder's ids. The sequence number advances with
+    every frame.
+
+    Args:
+        system_id, component_id: the encoder's own ids (set explicitly, never 255/0).
+    """
+
+    def __init__(self, system_id: int, component_id: int):
+        self.mav: Mavlink = new_mavlink(system_id, component_id)
+        self.identity = Peer(system_id, component_id)
+
+    def pack(self, value: Encodable, sender: Peer | None = None) -> bytes:
+        """One frame for ``value``.
+
+        Raises:
+            LinkError: the frame cannot be built (a hand-built one while signing).
+        """
+        if sender is None:
+            sender = getattr(value, "source", None)
+        mav = self.mav
+        if sender is not None:
+            mav.srcSystem, mav.srcComponent = sender.system_id, sender.component_id
+        try:
+            if isinstance(value, EscStatus):
+                return self._advance(self._esc_status(value))
+            return self._advance(bytes(encode(mav, value).pack(mav)))
+        finally:
+            mav.srcSystem, mav.srcComponent = self.identity.system_id, self.identity.component_id
+
+    def pack_mavlink(self, msg: MavlinkMessage) -> bytes:
+        """One frame for a pymavlink message built with :attr:`mav` (the ground-side client's
+        raw path)."""
+        return self._advance(bytes(msg.pack(self.mav)))
+
+    def _advance(self, frame: bytes) -> bytes:
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return frame
+
+    def _esc_status(self, value: EscStatus) -> bytes:
+        payload = _ESC_STATUS_PAYLOAD.pack(value.time_usec, *value.rpm, *([0.0] * 8), 0)
+        return _frame_v2(self.mav, MSG_ID_ESC_STATUS, ESC_STATUS_CRC_EXTRA, payload)
+
+
+__all__ = [
+    "DECODERS",
+    "EXTENSIONS",
+    "GCS_REQUESTS",
+    "VEHICLE_INPUTS",
+    "VEHICLE_TELEMETRY",
+    "Decoded",
+    "Encodable",
+    "Encoder",
+    "Inbound",
+    "Mavlink",
+    "MavlinkMessage",
+    "ParsedDatagram",
+    "decode_actuator_target",
+    "decode_attitude",
+    "decode_command_ack",
+    "decode_command_int",
+    "decode_command_long",
+    "decode_datagram",
+    "decode_esc_status",
+    "decode_heartbeat",
+    "decode_local_position",
+    "decode_message",
+    "decode_mission_reply",
+    "decode_statustext",
+    "encode",
+    "new_mavlink",
+    "parse_datagram",
+    "raw_frame",
+    "raw_from_float_item",
+    "raw_from_int_item",
+    "read_extensions",
+    "source_of",
+    "with_extensions",
+]

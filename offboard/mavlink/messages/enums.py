@@ -1,0 +1,54 @@
+"""Common-dialect numbers the project uses (fixed by MAVLink; checked against pymavlink's
+dialect in the codec tests), so that pure code can name them without importing pymavlink."""
+
+from __future__ import annotations
+
+# Message ids.
+MSG_ID_HEARTBEAT = 0
+MSG_ID_SYS_STATUS = 1
+MSG_ID_ATTITUDE = 30
+MSG_ID_LOCAL_POSITION_NED = 32
+MSG_ID_STATUSTEXT = 253
+MSG_ID_ESC_STATUS = 291
+"""ESC_STATUS: in upstream common.xml, not in pymavlink 2.4.50's generated common dialect."""
+
+# MAV_CMD
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+ARM_FORCE_MAGIC = 21196.0
+"""param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces a disarm in flight."""
+
+# MAV_RESULT
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+
+# MAV_STATE
+MAV_STATE_BOOT = 1
+MAV_STATE_STANDBY = 3
+MAV_STATE_ACTIVE = 4
+MAV_STATE_CRITICAL = 5
+MAV_STATE_EMERGENCY = 6
+
+# MAV_MODE_FLAG
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_GUIDED_ENABLED = 8
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+
+# MAV_TYPE, MAV_AUTOPILOT
+MAV_TYPE_QUADROTOR = 2
+MAV_TYPE_GCS = 6
+MAV_TYPE_ONBOARD_CONTROLLER = 18
+MAV_AUTOPILOT_GENERIC = 0
+MAV_AUTOPILOT_INVALID = 8
+
+# MAV_SEVERITY
+MAV_SEVERITY_CRITICAL = 2
+MAV_SEVERITY_ERROR = 3
+MAV_SEVERITY_WARNING = 4
+MAV_SEVERITY_NOTICE = 5
+MAV_SEVERITY_INFO = 6
+
+STATUSTEXT_MAX_CHARS = 50
+"""STATUSTEXT carries at most this many bytes of text (longer text is cut on encoding)."""
