@@ -8,6 +8,7 @@ handed on.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import cast
 
 from offboard.errors import MessageError
 from offboard.io.udp import UdpEndpoint
@@ -17,7 +18,6 @@ from offboard.mavlink.codec import (
     Encodable,
     decode_message,
     raw_frame,
-    source_of,
 )
 from offboard.mavlink.messages import (
     ActuatorTarget,
@@ -106,17 +106,19 @@ class VehicleLink:
         """
         out: list[tuple[RawFrame, VehicleMessage | None, int, int]] = []
         for msg, arrival_ns, read_ns in self.endpoint.receive_timed():
-            if source_of(msg) != self.vehicle:
+            if (
+                msg.get_srcSystem() != self.vehicle_system_id
+                or msg.get_srcComponent() != self.vehicle_component_id
+            ):
                 self.foreign += 1
                 continue
             try:
-                value = decode_message(msg, VEHICLE_TELEMETRY)
+                # VEHICLE_TELEMETRY decodes to nothing else (no isinstance: the latency path)
+                value = cast("VehicleMessage | None", decode_message(msg, VEHICLE_TELEMETRY))
             except MessageError as err:
                 self.rejected += 1
                 self.last_rejection = str(err)
                 continue
-            if not isinstance(value, VehicleMessage | None):
-                continue  # VEHICLE_TELEMETRY decodes to nothing else
             if isinstance(value, CommandAck):
                 for key in [k for k in self._unacknowledged if k[0] == value.command]:
                     del self._unacknowledged[key]

@@ -1,7 +1,7 @@
 """MAVLink over UDP: one non-blocking socket, select-able, timestamped, optionally logged.
 
-The endpoint moves frames; :mod:`offboard.mavlink.codec` parses each datagram (a fresh
-parser per datagram) and packs each value. Two modes:
+The endpoint moves frames; :mod:`offboard.mavlink.codec` parses each datagram (no parser
+state carried from one datagram to the next) and packs each value. Two modes:
 
 * ``udpout:HOST:PORT`` sends to HOST:PORT (from an ephemeral port) and hears the replies;
   we must talk first so that the peer learns our address;
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import BinaryIO, Literal
 
 from offboard.errors import LinkError
-from offboard.mavlink.codec import Encodable, Encoder, Mavlink, MavlinkMessage, parse_datagram
+from offboard.mavlink.codec import DatagramParser, Encodable, Encoder, Mavlink, MavlinkMessage
 from offboard.mavlink.messages import Peer
 
 MAX_PEERS = 8
@@ -99,6 +99,7 @@ class UdpEndpoint:
         self.counters = LinkCounters()
         self._tlog = tlog
         self.encoder = Encoder(system_id, component_id)
+        self._parser = DatagramParser()
         self._peers: list[tuple[str, int]] = []
         try:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -177,7 +178,7 @@ class UdpEndpoint:
                 self._learn_peer(addr)
             if self._tlog is not None:
                 self._write_tlog(data)
-            parsed = parse_datagram(data)
+            parsed = self._parser.parse(data)
             self.counters.rx_bad += len(parsed.bad)
             self.counters.rx_messages += len(parsed.messages)
             out.extend((msg, arrival_ns, read_ns) for msg in parsed.messages)

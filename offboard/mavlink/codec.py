@@ -5,9 +5,12 @@ field raises :class:`~offboard.errors.MessageError` and is never handed on. Enco
 MAVLink 2 frames of the common dialect; the header's sender is the value's ``source`` (or the
 one the caller names), else the encoder's own ids, set explicitly (pymavlink's 255/0 never).
 
-Parsing is one fresh robust parser per UDP datagram (:func:`parse_datagram`): a datagram
-carries whole frames, so a truncated frame is reported and cannot corrupt the next datagram,
-with no parser internals touched (about 2 us more per datagram than reusing one parser).
+A UDP datagram carries whole frames, so no parser state may outlive a datagram: a truncated
+frame is reported, never completed by the next datagram. :class:`DatagramParser` keeps one
+robust parser while datagrams parse cleanly and replaces it with a fresh one after any
+datagram that left bytes behind or held bad data (public pymavlink only: no parser internals
+are reset). :func:`parse_datagram` uses a fresh parser every time (about 2 us more per
+datagram: fine for the emulator, not on the daemon's latency path).
 
 Two kinds of frame are built by hand, with pymavlink's public CRC (:func:`_frame_v2`):
 
@@ -129,10 +132,13 @@ class ParsedDatagram:
     bad: tuple[str, ...]
 
 
-def parse_datagram(data: bytes) -> ParsedDatagram:
-    """Every frame of one datagram, parsed with a fresh robust parser (no state carried)."""
+def _robust_parser() -> Mavlink:
     parser = mavlink2.MAVLink(None)
     parser.robust_parsing = True
+    return parser
+
+
+def _parse_with(parser: Mavlink, data: bytes) -> ParsedDatagram:
     try:
         frames = parser.parse_buffer(data) or []
     except mavlink2.MAVError as err:
@@ -144,9 +150,34 @@ def parse_datagram(data: bytes) -> ParsedDatagram:
             bad.append(str(frame.reason))
         else:
             good.append(frame)
-    if parser.buf_len() > 0:
-        bad.append(f"truncated frame ({parser.buf_len()} bytes left)")
+    left = parser.buf_len()
+    if left > 0:
+        bad.append(f"truncated frame ({left} bytes left)")
     return ParsedDatagram(tuple(good), tuple(bad))
+
+
+def parse_datagram(data: bytes) -> ParsedDatagram:
+    """Every frame of one datagram, parsed with a fresh robust parser (no state carried)."""
+    return _parse_with(_robust_parser(), data)
+
+
+class DatagramParser:
+    """Parses datagram after datagram with no state carried from one to the next.
+
+    One robust parser is reused while datagrams parse cleanly (the common case costs no
+    parser construction); after a datagram that left bytes behind or held bad data the
+    parser is replaced by a fresh one.
+    """
+
+    def __init__(self) -> None:
+        self._parser: Mavlink = _robust_parser()
+
+    def parse(self, data: bytes) -> ParsedDatagram:
+        """Every frame of one datagram."""
+        parsed = _parse_with(self._parser, data)
+        if parsed.bad:
+            self._parser = _robust_parser()
+        return parsed
 
 
 def source_of(msg: MavlinkMessage) -> Peer:
@@ -156,7 +187,7 @@ def source_of(msg: MavlinkMessage) -> Peer:
 
 def raw_frame(msg: MavlinkMessage) -> RawFrame:
     """A received message kept as its frame bytes, for relaying unchanged."""
-    return RawFrame(source_of(msg), int(msg.get_msgId()), bytes(msg.get_msgbuf()))
+    return RawFrame(msg.get_msgId(), bytes(msg.get_msgbuf()))
 
 
 # ---------------------------------------------------------------------------- decoding
@@ -753,6 +784,7 @@ __all__ = [
     "GCS_REQUESTS",
     "VEHICLE_INPUTS",
     "VEHICLE_TELEMETRY",
+    "DatagramParser",
     "Decoded",
     "Encodable",
     "Encoder",

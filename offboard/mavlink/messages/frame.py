@@ -28,12 +28,10 @@ class RawFrame:
     """A received frame kept as bytes, to be relayed unchanged (its own header ids).
 
     Attributes:
-        source: the header's sender.
         message_id: the MAVLink message id.
         data: the whole frame as received.
     """
 
-    source: Peer
     message_id: int
     data: bytes
 
