@@ -25,15 +25,22 @@ from offboard.core.mission.items import (
 )
 from offboard.errors import OffboardError
 from offboard.io.udp import UdpEndpoint
-from offboard.mavlink.codec import raw_from_int_item, read_extensions
+from offboard.mavlink.codec import Encodable, raw_from_int_item, read_extensions
+from offboard.mavlink.messages import CommandLong, Heartbeat, Peer
+from offboard.mavlink.messages.enums import MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE, MAV_TYPE_GCS
+from offboard.mavlink.messages.mission import (
+    AckIn,
+    ClearAllIn,
+    CountIn,
+    ItemIn,
+    RequestIn,
+    RequestListIn,
+)
 from offboard.mavlink.motors import CLI_COMPONENT_ID, CLI_SYSTEM_ID, DAEMON_COMPONENT_ID
 
 Progress = Callable[[int, int], None]
 """Called with (items done, items total) during a transfer."""
 
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
-MAV_STATE_ACTIVE = 4
 RESULT_NAMES = {
     0: "ACCEPTED",
     1: "TEMPORARILY_REJECTED",
@@ -122,6 +129,8 @@ class MissionClient:
         self._mav = self._link.mav
         self.target_system = target_system
         self.target_component = target_component
+        self._me = Peer(CLI_SYSTEM_ID, CLI_COMPONENT_ID)
+        self._target = Peer(target_system, target_component)
         self.timeout_s = timeout_s
         self.retries = retries
         self._clock = clock
@@ -143,19 +152,21 @@ class MissionClient:
 
     # ------------------------------------------------------------------ plumbing
     def send(self, msg: Any) -> None:
-        """Send a message built with :attr:`mav`."""
+        """Send a raw pymavlink message built with :attr:`mav` (tests of odd requests)."""
         self._link.send_mavlink(msg)
+
+    def _send(self, value: Encodable) -> None:
+        """Send a typed value (encoded by :mod:`offboard.mavlink.codec`)."""
+        self._link.send(value)
 
     @property
     def mav(self) -> Any:
-        """The pymavlink encoder with our ids."""
+        """The pymavlink encoder with our ids (for :meth:`send`)."""
         return self._mav
 
     def heartbeat(self) -> None:
         """Announce ourselves (a GCS heartbeat), so a udpin peer learns our address."""
-        self.send(
-            self._mav.heartbeat_encode(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE)
-        )
+        self._send(Heartbeat(self._me, MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE))
 
     def _from_target(self, msg: Any) -> bool:
         return bool(
@@ -212,11 +223,8 @@ class MissionClient:
         t0 = self._clock()
         texts_before = len(self.statustexts)
         self.heartbeat()
-        count_msg = self._mav.mission_count_encode(
-            self.target_system, self.target_component, len(items), MISSION_TYPE_MISSION
-        )
-        last_sent = count_msg
-        self.send(last_sent)
+        last_sent: Encodable = CountIn(self._me, len(items), MISSION_TYPE_MISSION, self._target)
+        self._send(last_sent)
         resent, attempts, current_seq = 0, 0, None
         wanted = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
         while True:
@@ -227,7 +235,7 @@ class MissionClient:
                     where = f" at item {current_seq}" if current_seq is not None else ""
                     raise TransferTimeoutError(f"upload: no answer from the daemon{where}")
                 resent += 1
-                self.send(last_sent)
+                self._send(last_sent)
                 continue
             if msg.get_type() == "MISSION_ACK" and (
                 getattr(msg, "mission_type", 0) != MISSION_TYPE_MISSION
@@ -256,26 +264,13 @@ class MissionClient:
             current_seq = seq
             if progress is not None:
                 progress(seq, len(items))
-            last_sent = self._encode_item(items[seq], msg.get_type() == "MISSION_REQUEST_INT")
-            self.send(last_sent)
+            as_int = msg.get_type() == "MISSION_REQUEST_INT"
+            last_sent = ItemIn(self._me, items[seq], as_int, self._target)
+            self._send(last_sent)
 
-    def _encode_item(self, r: RawItem, as_int: bool) -> Any:
-        t = (self.target_system, self.target_component)
-        if as_int:
-            return self._mav.mission_item_int_encode(
-                *t, r.seq, r.frame, r.command, r.current, r.autocontinue,
-                r.param1, r.param2, r.param3, r.param4, r.x, r.y, r.z, r.mission_type,
-            )  # fmt: skip
-        scale = 1.0e4 if r.frame in (1, 7) else 1.0e7
-        return self._mav.mission_item_encode(
-            *t, r.seq, r.frame, r.command, r.current, r.autocontinue,
-            r.param1, r.param2, r.param3, r.param4, r.x / scale, r.y / scale, r.z,
-            r.mission_type,
-        )  # fmt: skip
-
-    def _request(self, msg: Any, types: Sequence[str], what: str) -> Any:
+    def _request(self, value: Encodable, types: Sequence[str], what: str) -> Any:
         for _ in range(self.retries + 1):
-            self.send(msg)
+            self._send(value)
             reply = self.receive(types, self._clock() + self.timeout_s)
             if reply is not None:
                 return reply
@@ -289,8 +284,7 @@ class MissionClient:
             TransferTimeoutError: no answer within the retries.
         """
         self.heartbeat()
-        t = (self.target_system, self.target_component)
-        request_list = self._mav.mission_request_list_encode(*t, MISSION_TYPE_MISSION)
+        request_list = RequestListIn(self._me, MISSION_TYPE_MISSION, self._target)
         reply = self._request(request_list, ("MISSION_COUNT", "MISSION_ACK"), "download")
         if reply.get_type() == "MISSION_ACK":
             raise MissionRejectedError(reply.type, None, None)
@@ -299,7 +293,7 @@ class MissionClient:
         for seq in range(count):
             if progress is not None:
                 progress(seq, count)
-            request = self._mav.mission_request_int_encode(*t, seq, MISSION_TYPE_MISSION)
+            request = RequestIn(self._me, seq, MISSION_TYPE_MISSION, True, self._target)
             for _ in range(self.retries + 1):
                 answer = self._request(
                     request, ("MISSION_ITEM_INT", "MISSION_ACK"), f"download item {seq}"
@@ -313,7 +307,7 @@ class MissionClient:
                     f"download: the daemon kept sending items other than {seq}"
                 )
             items.append(raw_from_int_item(answer))
-        self.send(self._mav.mission_ack_encode(*t, MISSION_ACCEPTED, MISSION_TYPE_MISSION))
+        self._send(AckIn(self._me, MISSION_ACCEPTED, MISSION_TYPE_MISSION, self._target))
         if progress is not None:
             progress(count, count)
         return items
@@ -325,9 +319,8 @@ class MissionClient:
             MissionRejectedError, TransferTimeoutError: as for uploads.
         """
         self.heartbeat()
-        t = (self.target_system, self.target_component)
-        msg = self._mav.mission_clear_all_encode(*t, MISSION_TYPE_MISSION)
-        ack = self._request(msg, ("MISSION_ACK",), "clear")
+        clear = ClearAllIn(self._me, MISSION_TYPE_MISSION, self._target)
+        ack = self._request(clear, ("MISSION_ACK",), "clear")
         if ack.type != MISSION_ACCEPTED:
             raise MissionRejectedError(ack.type, None, None)
 
@@ -341,11 +334,9 @@ class MissionClient:
         self.heartbeat()
         texts_before = len(self.statustexts)
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        seven = (p[0], p[1], p[2], p[3], p[4], p[5], p[6])
         for confirmation in range(self.retries + 1):
-            msg = self._mav.command_long_encode(
-                self.target_system, self.target_component, command, confirmation, *p[:7]
-            )
-            self.send(msg)
+            self._send(CommandLong(self._me, self._target, command, seven, confirmation))
             until = self._clock() + self.timeout_s
             while True:
                 ack = self.receive(("COMMAND_ACK",), until)
