@@ -59,7 +59,7 @@ def lint_imports() -> Path:
 def test_the_tree_keeps_its_layers(lint_imports: Path, tmp_path: Path) -> None:
     result = _lint(_copy_tree(tmp_path))
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "broken" not in result.stdout.lower()
+    assert "Contracts: 4 kept, 0 broken." in result.stdout, result.stdout
 
 
 @pytest.mark.parametrize(
@@ -73,6 +73,16 @@ def test_the_tree_keeps_its_layers(lint_imports: Path, tmp_path: Path) -> None:
             "offboard.core is not allowed to import offboard.io",
         ),
         ("offboard.daemon.loop", "import sim.plant", "offboard is not allowed to import sim"),
+        (
+            "offboard.daemon.loop",
+            "from pymavlink import mavutil",
+            "offboard is not allowed to import pymavlink",
+        ),
+        (
+            "offboard.mavlink.messages.mission",
+            "import select",
+            "offboard.mavlink.messages is not allowed to import select",
+        ),
         (
             "offboard.cli",
             "import offboard_tools.demo",

@@ -15,7 +15,13 @@ from pymavlink.dialects.v20 import common as mavlink2
 from offboard.config import Config, MissionConfig
 from offboard.core.mission import items as it
 from offboard.core.mission.executor import CurrentChanged, ItemReached, MissionState
-from offboard.core.mission.messages import (
+from offboard.core.mission.persistence import MemoryMissionStore
+from offboard.core.mission.service import MAV_RESULT_NAMES, MissionService
+from offboard.core.mission.trajectory import Leg, MotionLimits, Pose, Profile
+from offboard.core.reference import Helix
+from offboard.errors import MissionError
+from offboard.io.mission_store import MissionStore
+from offboard.mavlink.messages.mission import (
     AckIn,
     AckOut,
     ClearAllIn,
@@ -29,12 +35,6 @@ from offboard.core.mission.messages import (
     RequestListIn,
     RequestOut,
 )
-from offboard.core.mission.persistence import MemoryMissionStore
-from offboard.core.mission.service import MAV_RESULT_NAMES, MissionService
-from offboard.core.mission.trajectory import Leg, MotionLimits, Pose, Profile
-from offboard.core.reference import Helix
-from offboard.errors import MissionError
-from offboard.io.mission_store import MissionStore
 
 GCS = Peer(255, 190)
 OTHER = Peer(250, 190)
