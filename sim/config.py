@@ -13,15 +13,13 @@ config's machinery (:mod:`offboard.config.declare`).
 
 from __future__ import annotations
 
-import importlib.resources
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from offboard.config.declare import Section, bounds, parse, positive, require
-from offboard.config.loader import load_file
-from offboard.errors import ConfigError
+from offboard.config.loader import load_file, package_file
 
 DEFAULT_EMULATOR_CONFIG_NAME = "emulator.yaml"
 """The shipped emulator defaults, package data of :mod:`sim`."""
@@ -180,10 +178,7 @@ def default_emulator_config_path() -> Path:
     Raises:
         ConfigError: the package is installed in a form without files on disk (a zip).
     """
-    resource = importlib.resources.files("sim").joinpath(DEFAULT_EMULATOR_CONFIG_NAME)
-    if not isinstance(resource, Path):
-        raise ConfigError(f"the package data {DEFAULT_EMULATOR_CONFIG_NAME} is not a file on disk")
-    return resource
+    return package_file("sim", DEFAULT_EMULATOR_CONFIG_NAME)
 
 
 __all__ = [

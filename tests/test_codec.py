@@ -310,13 +310,25 @@ def test_datagrams_keep_untyped_and_unwanted_messages_apart() -> None:
     assert "unknown message id 291" in unknown.reason
 
 
+NEWER_THAN_THE_DIALECT = {"MAV_RESULT_CANCELLED": 6}
+"""Enum values of the current MAVLink common.xml that pymavlink 2.4's dialect lacks."""
+
+
 def test_the_vocabulary_numbers_are_the_dialects() -> None:
     for name in dir(enums):
+        value = getattr(enums, name)
+        if not isinstance(value, int):
+            continue
         if name.startswith("MSG_ID_") and name != "MSG_ID_ESC_STATUS":
-            assert getattr(enums, name) == getattr(mavlink2, "MAVLINK_" + name), name
+            assert value == getattr(mavlink2, "MAVLINK_" + name), name
+        elif name in NEWER_THAN_THE_DIALECT:
+            assert value == NEWER_THAN_THE_DIALECT[name], name
         elif name.startswith(("MAV_", "MAVLINK_")):
-            assert getattr(enums, name) == getattr(mavlink2, name), name
+            assert value == getattr(mavlink2, name), name
     assert enums.MSG_ID_ESC_STATUS == 291
+    assert set(enums.MAV_RESULT_NAMES.values()) == {
+        name for name in dir(enums) if name.startswith("MAV_RESULT_") and name != "MAV_RESULT_NAMES"
+    }
 
 
 def test_no_parser_state_outlives_a_datagram() -> None:

@@ -59,7 +59,9 @@ def lint_imports() -> Path:
 def test_the_tree_keeps_its_layers(lint_imports: Path, tmp_path: Path) -> None:
     result = _lint(_copy_tree(tmp_path))
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "Contracts: 4 kept, 0 broken." in result.stdout, result.stdout
+    contracts = (ROOT / "pyproject.toml").read_text().count("[[tool.importlinter.contracts]]")
+    assert contracts >= 4
+    assert f"Contracts: {contracts} kept, 0 broken." in result.stdout, result.stdout
 
 
 @pytest.mark.parametrize(

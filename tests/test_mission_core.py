@@ -16,11 +16,12 @@ from offboard.config import Config, MissionConfig
 from offboard.core.mission import items as it
 from offboard.core.mission.executor import CurrentChanged, ItemReached, MissionState
 from offboard.core.mission.persistence import MemoryMissionStore
-from offboard.core.mission.service import MAV_RESULT_NAMES, MissionService
+from offboard.core.mission.service import MissionService
 from offboard.core.mission.trajectory import Leg, MotionLimits, Pose, Profile
 from offboard.core.reference import Helix
 from offboard.errors import MissionError
 from offboard.io.mission_store import MissionStore
+from offboard.mavlink.messages.enums import MAV_RESULT_NAMES
 from offboard.mavlink.messages.mission import (
     AckIn,
     AckOut,

@@ -97,10 +97,19 @@ def default_config_path() -> Path:
     Raises:
         ConfigError: the package is installed in a form without files on disk (a zip).
     """
-    resource = importlib.resources.files("offboard.config").joinpath(DEFAULT_CONFIG_NAME)
+    return package_file("offboard.config", DEFAULT_CONFIG_NAME)
+
+
+def package_file(package: str, name: str) -> Path:
+    """Path of the package data file ``name`` of ``package``, found where it is installed.
+
+    Raises:
+        ConfigError: the package is installed in a form without files on disk (a zip).
+    """
+    resource = importlib.resources.files(package).joinpath(name)
     if not isinstance(resource, Path):
-        raise ConfigError(f"the package data {DEFAULT_CONFIG_NAME} is not a file on disk")
+        raise ConfigError(f"the package data {name} is not a file on disk")
     return resource
 
 
-__all__ = ["default_config_path", "load_config", "load_file", "read_mapping"]
+__all__ = ["default_config_path", "load_config", "load_file", "package_file", "read_mapping"]

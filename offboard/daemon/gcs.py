@@ -21,13 +21,14 @@ import numpy as np
 
 from offboard.config import Config
 from offboard.core.mission.persistence import MissionPersistence
-from offboard.core.mission.service import RESULT_ACCEPTED, ArmRequest, MissionService
+from offboard.core.mission.service import ArmRequest, MissionService
 from offboard.core.model import FloatArray
 from offboard.daemon.mission_endpoint import MissionEndpoint, Request
 from offboard.daemon.seams import DaemonPort, GcsHandler, ReferenceSource, TickView
 from offboard.io.mission_store import MissionStore
 from offboard.mavlink.codec import Encodable
 from offboard.mavlink.messages import Peer
+from offboard.mavlink.messages.enums import MAV_RESULT_ACCEPTED
 
 _LOG = logging.getLogger(__name__)
 
@@ -99,7 +100,7 @@ class MissionGcsHandler:
 
     def _arm(self, request: ArmRequest) -> int:
         self._port.request_arm(request.arm)
-        return RESULT_ACCEPTED
+        return MAV_RESULT_ACCEPTED
 
     def on_gcs_message(self, msg: Request, now_s: float) -> None:
         """One routed GCS message."""

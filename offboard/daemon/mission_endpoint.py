@@ -21,7 +21,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable
 
-from offboard.core.mission.service import RESULT_UNSUPPORTED, ArmRequest, MissionService
+from offboard.core.mission.service import ArmRequest, MissionService
 from offboard.core.model import FloatArray
 from offboard.errors import MessageError
 from offboard.io.udp import UdpEndpoint
@@ -30,6 +30,7 @@ from offboard.mavlink.messages import CommandAck, CommandInt, CommandLong, Heart
 from offboard.mavlink.messages.enums import (
     MAV_AUTOPILOT_INVALID,
     MAV_RESULT_DENIED,
+    MAV_RESULT_UNSUPPORTED,
     MAV_STATE_ACTIVE,
     MAV_TYPE_ONBOARD_CONTROLLER,
 )
@@ -136,7 +137,7 @@ class MissionEndpoint:
         if outcome is None:
             if not self._answer_unknown:
                 return False
-            self.send_command_ack(requester, msg.command, RESULT_UNSUPPORTED, component)
+            self.send_command_ack(requester, msg.command, MAV_RESULT_UNSUPPORTED, component)
             return True
         result = outcome.result
         if outcome.action is not None:

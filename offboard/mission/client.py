@@ -23,12 +23,16 @@ from offboard.core.mission.items import (
     RawItem,
     mission_result_name,
 )
-from offboard.core.mission.service import command_result_name
 from offboard.errors import OffboardError
 from offboard.io.udp import UdpEndpoint
 from offboard.mavlink.codec import Encodable, raw_from_int_item, read_extensions
 from offboard.mavlink.messages import CommandLong, Heartbeat, Peer
-from offboard.mavlink.messages.enums import MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE, MAV_TYPE_GCS
+from offboard.mavlink.messages.enums import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_STATE_ACTIVE,
+    MAV_TYPE_GCS,
+    command_result_name,
+)
 from offboard.mavlink.messages.mission import (
     AckIn,
     ClearAllIn,

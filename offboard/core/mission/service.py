@@ -31,6 +31,11 @@ from offboard.core.mission.trajectory import MotionLimits
 from offboard.core.mission.validate import Geofence, Mission, build_mission, check_geofence
 from offboard.core.model import FloatArray
 from offboard.errors import MissionError
+from offboard.mavlink.messages.enums import (
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+)
 from offboard.mavlink.messages.mission import (
     SEVERITY_ERROR,
     SEVERITY_INFO,
@@ -60,24 +65,6 @@ MISSION_COMMANDS = (
     CMD_COMPONENT_ARM_DISARM,
 )
 
-# MAV_RESULT (COMMAND_ACK.result)
-RESULT_ACCEPTED = 0
-RESULT_TEMPORARILY_REJECTED = 1
-RESULT_DENIED = 2
-RESULT_UNSUPPORTED = 3
-RESULT_FAILED = 4
-RESULT_IN_PROGRESS = 5
-RESULT_CANCELLED = 6
-MAV_RESULT_NAMES = {
-    RESULT_ACCEPTED: "MAV_RESULT_ACCEPTED",
-    RESULT_TEMPORARILY_REJECTED: "MAV_RESULT_TEMPORARILY_REJECTED",
-    RESULT_DENIED: "MAV_RESULT_DENIED",
-    RESULT_UNSUPPORTED: "MAV_RESULT_UNSUPPORTED",
-    RESULT_FAILED: "MAV_RESULT_FAILED",
-    RESULT_IN_PROGRESS: "MAV_RESULT_IN_PROGRESS",
-    RESULT_CANCELLED: "MAV_RESULT_CANCELLED",
-}
-"""MAV_RESULT names (the MAV_MISSION_RESULT ones are ``items.MISSION_RESULT_NAMES``)."""
 
 FORCE_ARM_MAGIC = 21196.0
 # PX4 custom modes (DO_SET_MODE param2 main / param3 sub), as MAVSDK's Mission plugin sends
@@ -136,11 +123,6 @@ def geofence(config: Config) -> Geofence:
     """The geofence of ``config.safety``."""
     s = config.safety
     return Geofence(s.geofence_radius_m, s.min_altitude_m, s.max_altitude_m)
-
-
-def command_result_name(result: int) -> str:
-    """The MAV_RESULT name of a COMMAND_ACK code (``MAV_RESULT_<n>`` if unknown)."""
-    return MAV_RESULT_NAMES.get(result, f"MAV_RESULT_{result}")
 
 
 class MissionService:
@@ -278,14 +260,14 @@ class MissionService:
             ):
                 text = "Mission: not flying (not armed / no state)"
                 return CommandOutcome(
-                    RESULT_TEMPORARILY_REJECTED, outgoing=(StatusTextOut(SEVERITY_ERROR, text),)
+                    MAV_RESULT_TEMPORARILY_REJECTED, outgoing=(StatusTextOut(SEVERITY_ERROR, text),)
                 )
         now_s = self._t_s if t_s is None else t_s
         self._t_s = now_s
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         if command_id == CMD_COMPONENT_ARM_DISARM:
             if p[0] not in (0.0, 1.0):
-                return CommandOutcome(RESULT_DENIED)
+                return CommandOutcome(MAV_RESULT_DENIED)
             return CommandOutcome(None, ArmRequest(p[0] == 1.0, p[1] == FORCE_ARM_MAGIC, requester))
         if command_id == CMD_DO_SET_MODE:
             return self._set_mode(p, now_s, state)
@@ -295,17 +277,19 @@ class MissionService:
             return self._pause_continue(p[0], now_s)
         if command_id == CMD_NAV_LAND:
             if state is None and not self.executor.flying:
-                return CommandOutcome(RESULT_TEMPORARILY_REJECTED)
+                return CommandOutcome(MAV_RESULT_TEMPORARILY_REJECTED)
             self.executor.land(now_s, state if state is not None else _NO_STATE)
             return CommandOutcome(
-                RESULT_ACCEPTED,
+                MAV_RESULT_ACCEPTED,
                 outgoing=(StatusTextOut(SEVERITY_NOTICE, "Landing"), self.current_message()),
             )
         if command_id == CMD_DO_SET_MISSION_CURRENT:
             if not math.isfinite(p[0]) or p[0] != int(p[0]):
-                return CommandOutcome(RESULT_DENIED)
+                return CommandOutcome(MAV_RESULT_DENIED)
             ok, out = self._set_current(int(p[0]), now_s)
-            return CommandOutcome(RESULT_ACCEPTED if ok else RESULT_DENIED, outgoing=tuple(out))
+            return CommandOutcome(
+                MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED, outgoing=tuple(out)
+            )
         return None
 
     # ------------------------------------------------------------------ internals
@@ -341,7 +325,7 @@ class MissionService:
     def _start(self, p: Sequence[float], now_s: float, state: FloatArray | None) -> CommandOutcome:
         if state is None and not self.executor.flying:
             return CommandOutcome(
-                RESULT_TEMPORARILY_REJECTED,
+                MAV_RESULT_TEMPORARILY_REJECTED,
                 outgoing=(StatusTextOut(SEVERITY_ERROR, "Mission start: no vehicle state"),),
             )
         first = int(p[0]) if math.isfinite(p[0]) and p[0] >= 0 else None
@@ -349,9 +333,11 @@ class MissionService:
             events = self.executor.start(now_s, state if state is not None else _NO_STATE, first)
         except MissionError as err:
             text = f"Mission start denied: {err}"[:50]
-            return CommandOutcome(RESULT_DENIED, outgoing=(StatusTextOut(SEVERITY_ERROR, text),))
+            return CommandOutcome(
+                MAV_RESULT_DENIED, outgoing=(StatusTextOut(SEVERITY_ERROR, text),)
+            )
         started = StatusTextOut(SEVERITY_INFO, "Mission started")
-        return CommandOutcome(RESULT_ACCEPTED, outgoing=(started, *self._events(events)))
+        return CommandOutcome(MAV_RESULT_ACCEPTED, outgoing=(started, *self._events(events)))
 
     def _set_mode(
         self, p: Sequence[float], now_s: float, state: FloatArray | None
@@ -375,19 +361,20 @@ class MissionService:
     def _pause_continue(self, p1: float, now_s: float) -> CommandOutcome:
         if p1 == 0.0:
             if not self.executor.pause(now_s):
-                return CommandOutcome(RESULT_DENIED)
+                return CommandOutcome(MAV_RESULT_DENIED)
             paused = StatusTextOut(SEVERITY_INFO, "Mission paused")
-            return CommandOutcome(RESULT_ACCEPTED, outgoing=(paused, self.current_message()))
+            return CommandOutcome(MAV_RESULT_ACCEPTED, outgoing=(paused, self.current_message()))
         if p1 == 1.0:
             try:
                 events = self.executor.resume(now_s)
             except MissionError:
-                return CommandOutcome(RESULT_DENIED)
+                return CommandOutcome(MAV_RESULT_DENIED)
             resumed = StatusTextOut(SEVERITY_INFO, "Mission resumed")
             return CommandOutcome(
-                RESULT_ACCEPTED, outgoing=(resumed, self.current_message(), *self._events(events))
+                MAV_RESULT_ACCEPTED,
+                outgoing=(resumed, self.current_message(), *self._events(events)),
             )
-        return CommandOutcome(RESULT_DENIED)
+        return CommandOutcome(MAV_RESULT_DENIED)
 
     def _set_current(self, seq: int, now_s: float) -> tuple[bool, list[Outgoing]]:
         try:
