@@ -27,6 +27,8 @@ mpc:
   slack_weight: 10000.0                    # relaxed QP: quadratic weight on the slack
   slack_linear_weight: 1000.0              # relaxed QP: linear (exact-penalty) weight
   max_shifted_ticks: 4                     # ticks of the last plan before the LQR fallback
+  actuator_delay_s: 0.0                    # command sent -> rotors act (link, autopilot, ESC), s
+  motor_time_constant_s: 0.0               # rotor lag tau, s; > 0: rotor speeds as MPC states
 
 solver:
   backend: daqp                            # daqp (persistent fast path) | any qpsolvers name

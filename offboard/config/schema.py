@@ -135,6 +135,11 @@ class MPCConfig(Section):
         slack_linear_weight: linear (exact-penalty) weight on that slack (0..1e12).
         max_shifted_ticks: ticks the previous plan may be replayed before the LQR takes over
             (0..1000).
+        actuator_delay_s: estimated time from sending a command to its effect on the rotors
+            (link, autopilot, ESC), s (0..0.5); the state is carried over it and over its own
+            age before each solve.
+        motor_time_constant_s: estimated first-order rotor lag tau, s (0..0.5); > 0 makes
+            rotor speeds states of the prediction model (16 states, ``derived`` model only).
     """
 
     period_s: float = field(default=0.05, metadata=bounds(0.001, 1.0, "s"))
@@ -154,9 +159,16 @@ class MPCConfig(Section):
     slack_weight: float = field(default=1.0e4, metadata=positive(1e12))
     slack_linear_weight: float = field(default=1.0e3, metadata=bounds(0.0, 1e12))
     max_shifted_ticks: int = field(default=4, metadata=bounds(0, 1000, "ticks"))
+    actuator_delay_s: float = field(default=0.0, metadata=bounds(0.0, 0.5, "s"))
+    motor_time_constant_s: float = field(default=0.0, metadata=bounds(0.0, 0.5, "s"))
 
     def check(self) -> None:
-        """M <= N; one band per output."""
+        """M <= N; one band per output; rotor states only on the derived model."""
+        require(
+            self.prediction_model == "derived" or self.motor_time_constant_s == 0.0,
+            "motor_time_constant_s",
+            "rotor states need the derived prediction model (the paper's is 12-state)",
+        )
         require(
             self.control_horizon <= self.prediction_horizon,
             "control_horizon",

@@ -21,6 +21,8 @@ FloatArray = NDArray[np.float64]
 N_STATES = 12
 N_INPUTS = 4
 N_OUTPUTS = 6
+N_ROTOR_STATES = N_STATES + N_INPUTS
+"""States of the prediction model with rotor speeds as states: ``[xi, W1..W4]``."""
 
 # State indices.
 X, XD, Y, YD, Z, ZD, PHI, PHID, THETA, THETAD, PSI, PSID = range(N_STATES)
@@ -211,12 +213,63 @@ def discretise_zoh(
     return phi[:n, :n], phi[:n, n:]
 
 
-def output_matrix() -> FloatArray:
-    """C of y = C xi, selecting [x, y, z, phi, theta, psi] (6x12)."""
-    c = np.zeros((N_OUTPUTS, N_STATES))
+def output_matrix(n_states: int = N_STATES) -> FloatArray:
+    """C of y = C xi, selecting [x, y, z, phi, theta, psi] (6 x ``n_states``)."""
+    c = np.zeros((N_OUTPUTS, n_states))
     for row, col in enumerate(OUTPUT_STATE_INDEX):
         c[row, col] = 1.0
     return c
+
+
+@dataclass(frozen=True)
+class ContinuousModel:
+    """A continuous linear model x' = A_c (x - x_bar) + B_c (u - u_bar) about an operating point.
+
+    With rotor speeds as states (``motor_time_constant_s > 0``) x is ``[xi, W]`` (16): each
+    rotor follows its command through a first-order lag, W' = (u - W) / tau, and the rigid
+    body sees the rotor speeds, not the commands.
+
+    Attributes:
+        ac, bc: n x n and n x 4 matrices.
+        x_bar, u_bar: the operating point (state, rotor-speed command in rad/s).
+        motor_time_constant_s: tau of the rotor lag, s (0: rotors follow their commands).
+    """
+
+    ac: FloatArray
+    bc: FloatArray
+    x_bar: FloatArray
+    u_bar: FloatArray
+    motor_time_constant_s: float
+
+    @property
+    def n_states(self) -> int:
+        """12, or 16 with rotor states."""
+        return int(self.ac.shape[0])
+
+    def discretise(self, period_s: float) -> tuple[FloatArray, FloatArray]:
+        """ZOH ``(A, B)`` over ``period_s`` (any length, a fraction of Ts included)."""
+        return discretise_zoh(self.ac, self.bc, period_s)
+
+
+def hover_model(
+    p: VehicleParams, altitude_m: float = 10.0, motor_time_constant_s: float = 0.0
+) -> ContinuousModel:
+    """The Jacobians at hover, with rotor states when ``motor_time_constant_s`` > 0."""
+    xi_bar, u_bar = hover_trim(p, altitude_m)
+    ac, bc = jacobians(xi_bar, u_bar, p)
+    if motor_time_constant_s <= 0.0:
+        return ContinuousModel(ac, bc, xi_bar, u_bar, 0.0)
+    n, m = N_STATES, N_INPUTS
+    lag = 1.0 / motor_time_constant_s
+    ac_rotor = np.zeros((n + m, n + m))
+    ac_rotor[:n, :n] = ac
+    ac_rotor[:n, n:] = bc  # the body sees the rotor speeds
+    ac_rotor[n:, n:] = -lag * np.eye(m)
+    bc_rotor = np.zeros((n + m, m))
+    bc_rotor[n:] = lag * np.eye(m)
+    return ContinuousModel(
+        ac_rotor, bc_rotor, np.concatenate([xi_bar, u_bar]), u_bar, motor_time_constant_s
+    )
 
 
 @dataclass(frozen=True)
@@ -224,7 +277,7 @@ class LinearModel:
     """A discrete linear model x(k+1) = A x(k) + B u(k), y = C x, about an operating point.
 
     Attributes:
-        a, b, c: the matrices (12x12, 12x4, 6x12).
+        a, b, c: the matrices (n x n, n x 4, 6 x n; n = 12, or 16 with rotor states).
         xi_bar, u_bar: the operating point (state, rotor speeds in rad/s).
         period_s: the sampling period Ts the model was discretised with.
     """
@@ -236,13 +289,29 @@ class LinearModel:
     u_bar: FloatArray
     period_s: float
 
+    @property
+    def n_states(self) -> int:
+        """12, or 16 with rotor speeds as states."""
+        return int(self.a.shape[0])
 
-def linearise_hover(p: VehicleParams, period_s: float, altitude_m: float = 10.0) -> LinearModel:
-    """The derived prediction model: Jacobians at hover, discretised with ZOH."""
-    xi_bar, u_bar = hover_trim(p, altitude_m)
-    ac, bc = jacobians(xi_bar, u_bar, p)
-    a, b = discretise_zoh(ac, bc, period_s)
-    return LinearModel(a=a, b=b, c=output_matrix(), xi_bar=xi_bar, u_bar=u_bar, period_s=period_s)
+
+def linearise_hover(
+    p: VehicleParams,
+    period_s: float,
+    altitude_m: float = 10.0,
+    motor_time_constant_s: float = 0.0,
+) -> LinearModel:
+    """The derived prediction model: Jacobians at hover (rotor states if tau > 0), ZOH."""
+    continuous = hover_model(p, altitude_m, motor_time_constant_s)
+    a, b = continuous.discretise(period_s)
+    return LinearModel(
+        a=a,
+        b=b,
+        c=output_matrix(continuous.n_states),
+        xi_bar=continuous.x_bar,
+        u_bar=continuous.u_bar,
+        period_s=period_s,
+    )
 
 
 # Paper eq. (4) as printed. The paper prints 11 rows of A: the phid row (index 7) is missing;

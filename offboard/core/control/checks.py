@@ -10,14 +10,15 @@ from offboard.core.control.base import ControlInputError
 from offboard.core.model import N_OUTPUTS, N_STATES, FloatArray
 
 
-def checked_state(state: FloatArray) -> FloatArray:
-    """A private float copy of ``state`` as a finite 12-vector, or :class:`ControlInputError`.
+def checked_state(state: FloatArray, n_states: int = N_STATES) -> FloatArray:
+    """A private float copy of ``state`` as a finite ``n_states``-vector (12, or 16 with
+    rotor states), or :class:`ControlInputError`.
 
     (A sum is finite exactly when every element is, short of overflow near 1e308.)
     """
     xi = np.array(state, dtype=float)
-    if xi.shape != (N_STATES,) or not math.isfinite(xi.sum()):
-        raise ControlInputError(f"state must be a finite {N_STATES}-vector")
+    if xi.shape != (n_states,) or not math.isfinite(xi.sum()):
+        raise ControlInputError(f"state must be a finite {n_states}-vector")
     return xi
 
 

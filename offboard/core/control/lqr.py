@@ -14,6 +14,8 @@ from offboard.core.frames import wrap_pi
 from offboard.core.model import PSI, FloatArray, LinearModel, X, Y, Z
 
 DEFAULT_STATE_WEIGHTS = (1.0, 1.0, 1.0, 1.0, 4.0, 2.0, 20.0, 1.0, 20.0, 1.0, 4.0, 1.0)
+ROTOR_STATE_WEIGHT = 1.0e-6
+"""Q weight on each rotor-speed state, 1/(rad/s)^2: rotor speeds are free, only the body counts."""
 
 
 class HoverLQR:
@@ -22,7 +24,8 @@ class HoverLQR:
     Args:
         model: the discrete linear model about hover (A, B, xi_bar, u_bar).
         u_min_rad_s, u_max_rad_s: per-motor limits, rad/s.
-        state_weights: diagonal of Q, per state.
+        state_weights: diagonal of Q, per rigid-body state (rotor states, when the model has
+            them, get ``ROTOR_STATE_WEIGHT``).
         input_weight: diagonal value of R, per motor (1/(rad/s)^2).
         max_position_error_m: each position error component is clipped to this, m.
     """
@@ -36,7 +39,8 @@ class HoverLQR:
         input_weight: float = 1e-2,
         max_position_error_m: float = 1.0,
     ):
-        q = np.diag(state_weights)
+        rotor = (ROTOR_STATE_WEIGHT,) * (model.n_states - len(state_weights))
+        q = np.diag((*state_weights, *rotor))
         r = input_weight * np.eye(model.b.shape[1])
         p = scipy.linalg.solve_discrete_are(model.a, model.b, q, r)
         self.gain = np.linalg.solve(r + model.b.T @ p @ model.b, model.b.T @ p @ model.a)

@@ -64,9 +64,10 @@ MPCResult = ControlResult
 def prediction_model(config: Config) -> LinearModel:
     """The linear model the config selects (``mpc.prediction_model``)."""
     params = VehicleParams.from_config(config.vehicle)
-    if config.mpc.prediction_model == "paper":
-        return paper_model(params, config.mpc.hover_altitude_m)
-    return linearise_hover(params, config.mpc.period_s, config.mpc.hover_altitude_m)
+    mpc = config.mpc
+    if mpc.prediction_model == "paper":
+        return paper_model(params, mpc.hover_altitude_m)
+    return linearise_hover(params, mpc.period_s, mpc.hover_altitude_m, mpc.motor_time_constant_s)
 
 
 @dataclass(frozen=True)
@@ -294,6 +295,7 @@ class MPC:
             self._slack_linear = mpc.slack_linear_weight
             self._inf_rows = np.full(n_out_rows, np.inf)
         self.lqr = HoverLQR(self.model, self.u_min, self.u_max)
+        self.n_states = self.model.n_states
         self._x_prev[:] = self.model.xi_bar
         self._u_prev[:] = self.model.u_bar
         self._last_plan: MPCPrediction | None = None
@@ -310,7 +312,7 @@ class MPC:
         The previous state is reconstructed from the model, x(k-1) = A^-1 (x(k) - B du), so
         the first Delta x is consistent with a vehicle already in motion.
         """
-        state = checked_state(state)
+        state = checked_state(state, self.model.n_states)
         u_prev = np.clip(np.asarray(u_prev, dtype=float), self.u_min, self.u_max)
         m = self.model
         deviation = state - m.xi_bar - m.b @ (u_prev - m.u_bar)
@@ -323,7 +325,8 @@ class MPC:
         """One receding-horizon tick.
 
         Args:
-            state: measured 12-vector xi(k) in the model frame.
+            state: state xi(k) in the model frame: 12, or 16 with rotor states (``[xi, W]``,
+                as :class:`~offboard.core.control.compensation.DelayCompensator` carries it).
             preview: N x 6 reference r(k+1..k+N) for y = [x, y, z, phi, theta, psi].
 
         Returns:

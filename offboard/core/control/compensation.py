@@ -1,0 +1,165 @@
+"""Delay compensation: the measured state carried to the time the next command takes effect.
+
+A command computed now does not act now: the state it is computed from is already some time
+old (its age: the tick runs after the state arrived, and the link took time), and the command
+takes a configured actuator delay to reach the rotors (link, autopilot, ESC). Between the
+state's time and the command's effect, the commands already sent keep acting. The
+compensator replays them through the hover model with the zero-order hold, one segment per
+command in force (fractions of a period included), so the controller plans from the state at
+the instant its command starts to act::
+
+    t_state = t_now - age,   t_effect = t_now + actuator_delay
+    x(t_effect) = x_bar + Phi(h) (x(t_state) - x_bar) + Gamma(h) (u - u_bar), segment by segment
+
+With rotor speeds as states (``motor_time_constant_s`` > 0) the model is the 16-state one of
+:func:`~offboard.core.model.hover_model`, and the rotor speeds at the state's time are
+estimated open loop from the commands sent (each rotor follows its command through the
+first-order lag, solved exactly per segment), or taken from the vehicle's measured rotor
+speeds when it reports them (ESC_STATUS).
+
+Time is an argument (seconds on any monotonic base the caller keeps: the daemon's monotonic
+clock in real time, flight time in lockstep); nothing here reads a clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from offboard.core.model import N_STATES, ContinuousModel, FloatArray
+from offboard.errors import ConfigError
+
+QUANTUM_S = 1.0e-4
+"""Segment lengths are rounded to this for the transition-matrix cache, s (0.1 ms)."""
+MAX_LEAD_S = 0.5
+"""Longest time a state is carried forward, s; a longer lead is clipped (and reported)."""
+
+
+class DelayCompensator:
+    """Carries a measured 12-state to the time the next command takes effect.
+
+    Args:
+        model: the continuous hover model (12 states, or 16 with rotor states).
+        actuator_delay_s: time from sending a command to its effect on the rotors, s.
+        period_s: the control period Ts, s (sizes the command history).
+        max_lead_s: the longest carry, s.
+    """
+
+    def __init__(
+        self,
+        model: ContinuousModel,
+        actuator_delay_s: float,
+        period_s: float,
+        max_lead_s: float = MAX_LEAD_S,
+    ):
+        if not 0.0 <= actuator_delay_s <= max_lead_s:
+            raise ConfigError(
+                f"must be in [0, {max_lead_s}] s, got {actuator_delay_s}",
+                key="mpc.actuator_delay_s",
+            )
+        if period_s <= 0.0:
+            raise ConfigError(f"must be > 0 s, got {period_s}", key="mpc.period_s")
+        self.model = model
+        self.actuator_delay_s = actuator_delay_s
+        self.max_lead_s = max_lead_s
+        self.rotor_states = model.n_states > N_STATES
+        self._tau_s = model.motor_time_constant_s
+        self._x_bar = model.x_bar
+        self._u_bar = model.u_bar
+        keep = math.ceil((max_lead_s + actuator_delay_s) / period_s) + 4
+        self._history: deque[tuple[float, FloatArray]] = deque(maxlen=keep)
+        self._cache: dict[int, tuple[FloatArray, FloatArray]] = {}
+        self._rotor_time_s = -math.inf
+        self._rotor_rad_s = model.u_bar.copy()
+
+    @property
+    def n_states(self) -> int:
+        """States of the carried vector: 12, or 16 with rotor speeds."""
+        return self.model.n_states
+
+    def lead_s(self, state_age_s: float) -> float:
+        """How far a state ``state_age_s`` old is carried: its age plus the actuator delay, s."""
+        return min(max(state_age_s, 0.0) + self.actuator_delay_s, self.max_lead_s)
+
+    def reset(self, u_prev_rad_s: FloatArray, now_s: float) -> None:
+        """Forget the commands sent; ``u_prev_rad_s`` has been in force (and the rotors at it)."""
+        u = np.array(u_prev_rad_s, dtype=float)
+        self._history.clear()
+        self._history.append((-math.inf, u))
+        self._rotor_time_s = now_s
+        self._rotor_rad_s = u.copy()
+
+    def record(self, u_rad_s: FloatArray, sent_s: float) -> None:
+        """A command sent at ``sent_s``: it takes effect ``actuator_delay_s`` later."""
+        self._history.append((sent_s + self.actuator_delay_s, np.array(u_rad_s, dtype=float)))
+
+    def measured_rotors(self, rotor_rad_s: FloatArray, time_s: float) -> None:
+        """Rotor speeds the vehicle measured at ``time_s`` replace the open-loop estimate."""
+        if self.rotor_states and time_s >= self._rotor_time_s:
+            self._rotor_rad_s = np.array(rotor_rad_s, dtype=float)
+            self._rotor_time_s = time_s
+
+    def command_at(self, time_s: float) -> FloatArray:
+        """The command in force at ``time_s``: the last one whose effect time has come."""
+        u = self._history[0][1] if self._history else self._u_bar
+        for effect_s, command in self._history:
+            if effect_s > time_s:
+                break
+            u = command
+        return u
+
+    def carry(self, state: FloatArray, state_time_s: float, effect_time_s: float) -> FloatArray:
+        """The state at ``effect_time_s`` from the 12-state ``state`` measured at
+        ``state_time_s`` and the commands in force in between.
+
+        Returns:
+            The 12-state, or ``[xi, W]`` with rotor states, at ``effect_time_s``.
+        """
+        xi = np.asarray(state, dtype=float)
+        x = np.concatenate([xi, self._rotors_at(state_time_s)]) if self.rotor_states else xi
+        start = state_time_s
+        end = min(effect_time_s, state_time_s + self.max_lead_s)
+        if end - start < 0.5 * QUANTUM_S:
+            return x.copy() if x is xi else x
+        changes = [t for t, _ in self._history if start < t < end]
+        for stop in (*changes, end):
+            x = self._advance(x, self.command_at(start), stop - start)
+            start = stop
+        return x
+
+    def _advance(self, x: FloatArray, u: FloatArray, duration_s: float) -> FloatArray:
+        steps = round(duration_s / QUANTUM_S)
+        if steps <= 0:
+            return x
+        cached = self._cache.get(steps)
+        if cached is None:
+            cached = self.model.discretise(steps * QUANTUM_S)
+            self._cache[steps] = cached
+        a, b = cached
+        out: FloatArray = self._x_bar + a @ (x - self._x_bar) + b @ (u - self._u_bar)
+        return out
+
+    def _rotors_at(self, time_s: float) -> FloatArray:
+        """Open-loop rotor speeds at ``time_s``, advanced through the lag from the last estimate.
+
+        Times before the last estimate get that estimate (the estimate only moves forward).
+        """
+        start = self._rotor_time_s
+        if time_s <= start:
+            return self._rotor_rad_s.copy()
+        w = self._rotor_rad_s
+        if math.isinf(start):
+            start = time_s
+        changes = [t for t, _ in self._history if start < t < time_s]
+        for stop in (*changes, time_s):
+            u = self.command_at(start)
+            w = u + (w - u) * math.exp(-(stop - start) / self._tau_s)
+            start = stop
+        self._rotor_rad_s = w
+        self._rotor_time_s = time_s
+        return w.copy()
+
+
+__all__ = ["MAX_LEAD_S", "QUANTUM_S", "DelayCompensator"]
