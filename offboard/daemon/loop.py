@@ -30,7 +30,8 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 from offboard.config import Config
-from offboard.core.control.base import ControlInputError, Controller, ControlResult, ControlStatus
+from offboard.core.control.base import ControlInputError, ControlResult, ControlStatus
+from offboard.core.control.flight import FlightController
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
 from offboard.core.safety import Assessment, SafetyEvent, SafetyMonitor, Severity, Verdict
 from offboard.core.state import CompleteState, StateAssembler
@@ -129,7 +130,9 @@ class Daemon:
         config: the whole configuration.
         vehicle: the vehicle link (opened).
         gcs: the GCS link, or None.
-        controller: anything satisfying :class:`~offboard.core.control.base.Controller`.
+        controller: the control law behind its delay compensation (``make_flight_controller``);
+            the tick hands it the state's age (0 in lockstep) and the tick time (flight time
+            in lockstep, the monotonic clock in real time).
         notifier: the systemd notifier (a no-op one without NOTIFY_SOCKET).
         flight_log: the CSV log, or None.
         handler_factory: builds the GCS handler (default :class:`BasicGcsHandler`).
@@ -142,7 +145,7 @@ class Daemon:
         config: Config,
         vehicle: VehicleLink,
         gcs: GcsLink | None,
-        controller: Controller,
+        controller: FlightController,
         notifier: Notifier,
         flight_log: FlightLog | None = None,
         handler_factory: GcsHandlerFactory | None = None,
@@ -519,18 +522,21 @@ class Daemon:
         latency_ns = 0
         t_s = math.nan
         if current is not None and assessment.verdict is Verdict.COMMAND:
-            if not self.commanding:
-                u0 = self._u_last if self._u_last is not None else self._u_hover
-                self.controller.reset(current.state, u0)
             if self._origin_ms is None:
                 self._origin_ms = current.time_boot_ms
             t_s = self._time_offset_s + (current.time_boot_ms - self._origin_ms) / 1000.0
+            tick_time_s = t_s if self.lockstep else now
+            if not self.commanding:
+                u0 = self._u_last if self._u_last is not None else self._u_hover
+                self.controller.reset(current.state, u0, tick_time_s)
             self.flight_time_s_value = t_s
             view = TickView(t_s, now, current.state, True, self.armed)
             source = self.handler.on_tick(view) or self.static_reference
             try:
-                pv = source.preview(t_s, self.period_s, self.controller.horizon)
-                result = self.controller.step(current.state, pv)
+                age_s = 0.0 if self.lockstep else max(now - current.received_s, 0.0)
+                lead_s = self.controller.lead_s(age_s)
+                pv = source.preview(t_s + lead_s, self.period_s, self.controller.horizon)
+                result = self.controller.step(current.state, pv, age_s, tick_time_s)
             except ControlInputError as err:
                 events.extend(self.safety.record_controller_error(now, str(err)))
                 result = None

@@ -28,7 +28,7 @@ from typing import Any
 from offboard.cliutil import run_cli
 from offboard.config import Config, load_config
 from offboard.core.control.base import Controller
-from offboard.core.control.factory import make_controller
+from offboard.core.control.flight import make_flight_controller
 from offboard.daemon.gcs import MissionGcsHandler
 from offboard.daemon.links import GcsLink, VehicleLink
 from offboard.daemon.loop import Daemon
@@ -144,7 +144,7 @@ def build_daemon(
         config,
         vehicle,
         gcs,
-        controller if controller is not None else make_controller(config, time.perf_counter),
+        make_flight_controller(config, time.perf_counter, controller),
         notifier,
         flight_log=flight_log,
         handler_factory=handler_factory or default_handler_factory(config),

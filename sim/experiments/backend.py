@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from offboard.core.control.factory import make_controller
+from offboard.core.control.flight import make_flight_controller
 from offboard.core.model import FloatArray, VehicleParams
 from offboard.core.reference import preview
 from offboard.errors import OffboardError
@@ -76,8 +76,8 @@ class InProcessBackend:
             spec.plant_options,
             omega_rad_s=hover,
         )
-        controller = make_controller(config, time.perf_counter)
-        controller.reset(plant.measure(), hover)
+        controller = make_flight_controller(config, time.perf_counter)
+        controller.reset(plant.measure(), hover, 0.0)
         ticks = round(spec.duration_s / period)
         recorder = RecordBuilder(spec, self.name)
         lost_at: float | None = None
@@ -87,9 +87,10 @@ class InProcessBackend:
             ref_now = spec.reference.sample(np.array([t]))[0]
             rotor = plant.omega_rad_s.copy()
             measured = plant.measure()
-            r = preview(spec.reference, t, period, controller.horizon)
+            # The plant's state is current (age 0); the command acts after the delay estimate.
+            r = preview(spec.reference, t + controller.lead_s(0.0), period, controller.horizon)
             t0 = self._clock()
-            result = controller.step(measured, r)
+            result = controller.step(measured, r, 0.0, t)
             step_s = self._clock() - t0
             recorder.add(
                 t,

@@ -80,12 +80,15 @@ class FlightController:
         return result
 
 
-def make_flight_controller(config: Config, clock: Clock) -> FlightController:
+def make_flight_controller(
+    config: Config, clock: Clock, controller: Controller | None = None
+) -> FlightController:
     """The controller ``config`` selects behind the compensation ``config.mpc`` describes.
 
     The delay and rotor-lag estimates are the MPC's (``mpc.actuator_delay_s``,
     ``mpc.motor_time_constant_s``); the baselines fly the measured state as published.
-    ``clock`` (monotonic seconds) times the MPC's solves.
+    ``clock`` (monotonic seconds) times the MPC's solves; ``controller`` replaces the one
+    ``config`` selects (a scripted one in tests: its state size must be the compensator's).
     """
     params = VehicleParams.from_config(config.vehicle)
     mpc = config.mpc
@@ -94,7 +97,8 @@ def make_flight_controller(config: Config, clock: Clock) -> FlightController:
     delay_s = mpc.actuator_delay_s if is_mpc else 0.0
     model = hover_model(params, mpc.hover_altitude_m, lag_s)
     compensator = DelayCompensator(model, delay_s, mpc.period_s)
-    return FlightController(make_controller(config, clock), compensator)
+    law = controller if controller is not None else make_controller(config, clock)
+    return FlightController(law, compensator)
 
 
 __all__ = ["FlightController", "make_flight_controller"]
