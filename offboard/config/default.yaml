@@ -18,6 +18,7 @@ mpc:
   prediction_horizon: 70                   # N
   control_horizon: 5                       # M
   output_weights: [1, 1, 1, 0, 0, 10]      # mu for [x, y, z, roll, pitch, yaw]
+  rate_weights: [0.0, 0.0]                # mu on roll and pitch rates (outputs when > 0)
   input_weights: [0.01, 0.01, 0.01, 0.01]  # rho
   output_constraints:                      # the "fictitious" bands (deg for angles, m for x/y/z)
     - {output: roll, min: -5.0, max: 5.0}

@@ -125,6 +125,8 @@ class MPCConfig(Section):
         prediction_horizon: N, steps (1..1000).
         control_horizon: M, steps (1..1000, M <= N).
         output_weights: mu for y = [x, y, z, phi, theta, psi] (0..1e6 each).
+        rate_weights: mu for roll and pitch rates (0..1e6 each; reference zero): any > 0
+            adds them as outputs of the prediction (damping of the attitude loop).
         input_weights: rho for the four rotor-speed increments ((0, 1e6] each).
         output_constraints: fictitious bands (default roll and pitch +-5 deg).
         prediction_model: ``derived`` (linearised from the dynamics) or ``paper`` (eq. 4).
@@ -148,6 +150,7 @@ class MPCConfig(Section):
     output_weights: tuple[float, float, float, float, float, float] = field(
         default=(1, 1, 1, 0, 0, 10), metadata=bounds(0.0, 1e6)
     )
+    rate_weights: tuple[float, float] = field(default=(0.0, 0.0), metadata=bounds(0.0, 1e6))
     input_weights: tuple[float, float, float, float] = field(
         default=(0.01, 0.01, 0.01, 0.01), metadata=positive(1e6)
     )

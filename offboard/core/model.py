@@ -213,10 +213,16 @@ def discretise_zoh(
     return phi[:n, :n], phi[:n, n:]
 
 
-def output_matrix(n_states: int = N_STATES) -> FloatArray:
-    """C of y = C xi, selecting [x, y, z, phi, theta, psi] (6 x ``n_states``)."""
-    c = np.zeros((N_OUTPUTS, n_states))
-    for row, col in enumerate(OUTPUT_STATE_INDEX):
+RATE_OUTPUT_STATE_INDEX = (PHID, THETAD)
+"""State index of the optional rate outputs (roll and pitch rates, reference zero)."""
+
+
+def output_matrix(n_states: int = N_STATES, rate_outputs: bool = False) -> FloatArray:
+    """C of y = C xi, selecting [x, y, z, phi, theta, psi] (6 x ``n_states``), and with
+    ``rate_outputs`` also [phid, thetad] (8 x ``n_states``)."""
+    selected = OUTPUT_STATE_INDEX + (RATE_OUTPUT_STATE_INDEX if rate_outputs else ())
+    c = np.zeros((len(selected), n_states))
+    for row, col in enumerate(selected):
         c[row, col] = 1.0
     return c
 

@@ -23,6 +23,7 @@ rejected solution or a deadline overrun replays the next move of the last plan
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,12 +36,12 @@ from offboard.core.control.lqr import HoverLQR
 from offboard.core.control.qp import QPSolver, make_solver
 from offboard.core.model import (
     N_OUTPUTS,
-    OUTPUT_STATE_INDEX,
     PSI,
     FloatArray,
     LinearModel,
     VehicleParams,
     linearise_hover,
+    output_matrix,
     paper_model,
 )
 from offboard.errors import InfeasibleError, SolverError
@@ -66,8 +67,14 @@ def prediction_model(config: Config) -> LinearModel:
     params = VehicleParams.from_config(config.vehicle)
     mpc = config.mpc
     if mpc.prediction_model == "paper":
-        return paper_model(params, mpc.hover_altitude_m)
-    return linearise_hover(params, mpc.period_s, mpc.hover_altitude_m, mpc.motor_time_constant_s)
+        model = paper_model(params, mpc.hover_altitude_m)
+    else:
+        model = linearise_hover(
+            params, mpc.period_s, mpc.hover_altitude_m, mpc.motor_time_constant_s
+        )
+    if any(mpc.rate_weights):
+        model = dataclasses.replace(model, c=output_matrix(model.n_states, rate_outputs=True))
+    return model
 
 
 @dataclass(frozen=True)
@@ -160,7 +167,8 @@ class MPCPrediction:
         if self._outputs is None:
             n = self.condensed.s_dx.shape[1]
             y_hat = self.condensed.predict(self.increments_rad_s, self.free[:n], self.free[n:])
-            self._outputs = y_hat.reshape(-1, N_OUTPUTS)
+            n_y = self.condensed.gamma.shape[1]
+            self._outputs = y_hat.reshape(-1, n_y)[:, :N_OUTPUTS]
         return self._outputs
 
     @property
@@ -211,7 +219,8 @@ class MPC:
 
         self.prediction = CondensedPrediction.build(self.model, self.horizon, self.control_horizon)
         g = self.prediction.g
-        wy = np.tile(np.asarray(mpc.output_weights, dtype=float), self.horizon)
+        weights = (*mpc.output_weights, *mpc.rate_weights)[: self.model.c.shape[0]]
+        wy = np.tile(np.asarray(weights, dtype=float), self.horizon)
         wu = np.tile(np.asarray(mpc.input_weights, dtype=float), self.control_horizon)
         gt_wy = g.T * wy  # G' Wy with Wy diagonal
         self.hessian = 2.0 * (gt_wy @ g + np.diag(wu))
@@ -220,7 +229,11 @@ class MPC:
         self._k_all = np.hstack(
             [k_ref @ self.prediction.s_dx, k_ref @ self.prediction.gamma, -k_ref]
         )
-        n_x, n_y = self.model.a.shape[0], N_OUTPUTS
+        n_x, n_y = self.model.a.shape[0], self.model.c.shape[0]
+        # y = C x selects states: [x, y, z, phi, theta, psi] and, past those, extra outputs
+        # (roll and pitch rates) whose reference is zero.
+        output_state = tuple(int(np.flatnonzero(row)[0]) for row in self.model.c)
+        self.n_outputs = n_y
         self._n_free = n_x + n_y
         # v = [u(k-1), Delta x, y, R]: every per-tick quantity is a product with a slice of v.
         # The compiled tick (_tick.Tick) holds v, x(k-1), f and the bounds: they are only
@@ -233,9 +246,7 @@ class MPC:
         self._f = np.zeros(nu)
 
         # Constrained output rows of G and of the free response.
-        rows = [
-            i * N_OUTPUTS + c.index for i in range(self.horizon) for c in mpc.output_constraints
-        ]
+        rows = [i * n_y + c.index for i in range(self.horizon) for c in mpc.output_constraints]
         self._g_c = g[rows]
         self._free_c = np.hstack([self.prediction.s_dx[rows], self.prediction.gamma[rows]])
         bands = [c.bounds_si for c in mpc.output_constraints]
@@ -261,7 +272,7 @@ class MPC:
             bound_map=self._bound_map,
             lower0=self._lower0,
             upper0=self._upper0,
-            output_state=OUTPUT_STATE_INDEX,
+            output_state=output_state,
             yaw_state=PSI,
             yaw_output=YAW_OUTPUT,
             u_min=self.u_min,
@@ -294,6 +305,7 @@ class MPC:
             self._relaxed.setup(h_rel, a_rel)
             self._slack_linear = mpc.slack_linear_weight
             self._inf_rows = np.full(n_out_rows, np.inf)
+        self._preview_buffer = np.zeros((self.horizon, n_y))
         self.lqr = HoverLQR(self.model, self.u_min, self.u_max)
         self.n_states = self.model.n_states
         self._x_prev[:] = self.model.xi_bar
@@ -336,6 +348,14 @@ class MPC:
             ControlInputError: ``state`` or ``preview`` is malformed or not finite.
         """
         xi = np.ascontiguousarray(state, dtype=float)
+        if self.n_outputs > N_OUTPUTS:
+            padded = self._preview_buffer
+            if np.shape(preview) != (self.horizon, N_OUTPUTS):
+                raise ControlInputError(
+                    _INPUT_ERRORS[_tick.BAD_PREVIEW].format(horizon=self.horizon)
+                )
+            padded[:, :N_OUTPUTS] = preview
+            preview = padded
         code = self._tick.prepare(xi, np.ascontiguousarray(preview, dtype=float))
         if code != _tick.PREPARE_OK:
             raise ControlInputError(_INPUT_ERRORS[code].format(horizon=self.horizon))
