@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from offboard.config import Config, load_config
+from offboard.config import Config, load_config, profile_config
 from offboard.core.control.base import ControlResult
 from offboard.core.control.mpc import MPC
 from offboard.core.control.qp import QPSolution, QPSolver, make_solver
@@ -168,7 +168,7 @@ def bench_case(config: Config, backends: list[str], ticks: int, passes: int = 1)
 
 def run_mpc_bench(args: argparse.Namespace) -> int:
     """Print the MPC benchmark as JSON on stdout."""
-    base = load_config(args.config)
+    base = profile_config("paper") if args.config is None else load_config(args.config)
     import qpsolvers
 
     backends = (

@@ -9,7 +9,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from offboard.config import Config
+from offboard.config import Config, profile_config
 from offboard.core.model import VehicleParams, hover_trim
 from offboard.core.reference import Helix, Reference, Step, Steps
 from sim.experiments.backend import InProcessBackend, LostPredicate
@@ -18,7 +18,7 @@ from sim.experiments.metrics import flight_metrics
 from sim.experiments.scenarios import SECTION_5_3_STEPS
 from sim.plant import PlantOptions
 
-CONFIG = Config()
+CONFIG = profile_config("paper")
 PARAMS = VehicleParams.from_config(CONFIG.vehicle)
 TS = CONFIG.mpc.period_s
 FIVE_DEG = math.radians(5.0)

@@ -16,7 +16,7 @@ import yaml
 
 import offboard.config.declare
 import offboard.config.schema
-from offboard.config import Config, ConfigError, default_config_path, load_config
+from offboard.config import Config, ConfigError, default_config_path, load_config, profile_config
 from offboard.config.declare import BOUNDS_KEY, Bounds, field_bounds
 from offboard_tools.sitl import config_to_mapping
 from sim.config import (
@@ -81,19 +81,41 @@ def test_the_shipped_defaults_spell_out_every_key_and_nothing_else(
     cls: type[Any], path: Path
 ) -> None:
     data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    if cls is Config:
+        assert data.pop("profile") == "flight"
     assert _keys(cls, data) == _schema_keys(cls)
 
 
-def test_defaults_are_the_papers_tuning() -> None:
-    c = Config()
+def test_the_paper_profile_is_the_papers_tuning() -> None:
+    c = profile_config("paper")
     assert (c.mpc.prediction_horizon, c.mpc.control_horizon, c.mpc.period_s) == (70, 5, 0.05)
     assert c.mpc.output_weights == (1, 1, 1, 0, 0, 10)
     assert c.mpc.input_weights == (0.01,) * 4
+    assert (c.mpc.actuator_delay_s, c.mpc.motor_time_constant_s) == (0.0, 0.0)
     assert [(k.output, k.min, k.max) for k in c.mpc.output_constraints] == [
         ("roll", -5.0, 5.0),
         ("pitch", -5.0, 5.0),
     ]
     assert c.vehicle.motor_max_rad_s[0] == pytest.approx(4500 * 2 * math.pi / 60)
+
+
+def test_the_flight_profile_is_the_default_and_differs_from_the_paper_only_in_the_mpc() -> None:
+    flight, paper = Config(), profile_config("paper")
+    assert profile_config("flight") == flight
+    assert flight.replace(mpc=paper.mpc) == paper
+    assert flight.mpc.input_weights != paper.mpc.input_weights
+    assert flight.mpc.actuator_delay_s > 0.0
+    assert flight.mpc.motor_time_constant_s > 0.0
+
+
+def test_a_file_starts_from_its_profile_and_overrides_it(tmp_path: Path) -> None:
+    c = load_config(write(tmp_path, "profile: paper\nmpc:\n  prediction_horizon: 30\n"))
+    paper = profile_config("paper").mpc
+    assert c.mpc.prediction_horizon == 30
+    assert c.mpc.input_weights == paper.input_weights
+    assert c.mpc.actuator_delay_s == 0.0
+    with pytest.raises(ConfigError, match="key 'profile': unknown profile 'fast'"):
+        load_config(write(tmp_path, "profile: fast\n"))
 
 
 def test_a_partial_file_keeps_the_other_defaults(tmp_path: Path) -> None:

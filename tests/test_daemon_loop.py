@@ -41,10 +41,11 @@ def procs() -> Iterator[list[Proc]]:
         proc.stop(5.0)
 
 
-def lockstep_config(tmp_path: Path, reference: dict[str, Any]) -> Path:
+def lockstep_config(tmp_path: Path, reference: dict[str, Any], profile: str = "flight") -> Path:
     return write_config(
         tmp_path / "offboard.yaml",
         {
+            "profile": profile,
             "daemon": {"clock": "lockstep"},
             "link": {"gcs_url": "none"},
             "reference": reference,
@@ -73,12 +74,13 @@ def fly_lockstep(
     reference: dict[str, Any],
     duration_s: float,
     emulator_args: tuple[str, ...] = (),
+    profile: str = "flight",
 ) -> tuple[list[dict[str, str]], dict[str, Any]]:
     emulator, port = start_emulator(lockstep=True, extra=emulator_args)
     procs.append(emulator)
     log_dir = tmp_path / "logs"
     daemon = start_daemon(
-        lockstep_config(tmp_path, reference),
+        lockstep_config(tmp_path, reference, profile),
         port,
         log_dir,
         extra=("--duration", str(duration_s), "--max-wall", "60"),
@@ -142,7 +144,8 @@ def test_lockstep_helix(tmp_path: Path, procs: list[Proc]) -> None:
 def test_lockstep_gust_relaxed_qp_takes_over(tmp_path: Path, procs: list[Proc]) -> None:
     reference = {"kind": "hold", "position_m": [0.0, 0.0, 10.0]}
     gust = "3.0:0.2:0,0,0:6,0,0"  # 6 N m roll torque for 0.2 s at t = 3 s
-    rows, summary = fly_lockstep(tmp_path, procs, reference, 12.0, ("--gust", gust))
+    # The paper's tuning: its hard QP goes infeasible under the gust (the ladder's rung 2).
+    rows, summary = fly_lockstep(tmp_path, procs, reference, 12.0, ("--gust", gust), "paper")
     flown = commanded(rows)
     statuses = [r["status"] for r in flown]
     relaxed = statuses.count("relaxed")

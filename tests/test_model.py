@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from offboard.config import Config
+from offboard.config import Config, profile_config
 from offboard.core.control.mpc import MPC, prediction_model
 from offboard.core.model import (
     OUTPUT_STATE_INDEX,
@@ -118,8 +119,8 @@ def test_derived_b_magnitudes_differ_from_the_printed_ones_as_documented() -> No
 
 
 def test_the_papers_matrices_are_a_selectable_prediction_model() -> None:
-    base = Config()
-    config = base.replace(mpc=type(base.mpc)(prediction_model="paper"))
+    base = profile_config("paper")
+    config = base.replace(mpc=dataclasses.replace(base.mpc, prediction_model="paper"))
     model = prediction_model(config)
     np.testing.assert_array_equal(model.b, PAPER_B)
     np.testing.assert_array_equal(model.a[list(PAPER_A_ROWS)], PAPER_A_PRINTED)

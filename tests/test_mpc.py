@@ -11,14 +11,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from offboard.config import Config
+from offboard.config import Config, profile_config
 from offboard.core.control.base import ControlInputError, ControlStatus
 from offboard.core.control.mpc import MPC, CondensedPrediction, prediction_model
 from offboard.core.control.qp import DaqpSolver, QPSolution
 from offboard.core.model import PHI, THETA, FloatArray, VehicleParams, hover_trim
 from offboard.errors import SolverError
 
-CONFIG = Config()
+CONFIG = profile_config("paper")
 PARAMS = VehicleParams.from_config(CONFIG.vehicle)
 FIVE_DEG = math.radians(5.0)
 

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from offboard.config import Config
+from offboard.config import profile_config
 from offboard.core.control import _tick
 from offboard.core.control.base import ControlInputError, ControlStatus
 from offboard.core.control.mpc import MPC
@@ -238,7 +238,7 @@ def test_residual_flags_non_finite_solutions_and_nan_bounds() -> None:
 
 def two_mpcs_at_hover() -> tuple[MPC, MPC, FloatArray, FloatArray]:
     """Two identical MPCs reset at hover at 10 m, the state, and a 1 m x step preview."""
-    config = Config()
+    config = profile_config("paper")
     xi, u = hover_trim(VehicleParams.from_config(config.vehicle), 10.0)
     preview = np.zeros((70, 6))
     preview[:, 2] = 10.0

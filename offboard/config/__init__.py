@@ -31,6 +31,7 @@ from offboard.config.schema import (
     StepConfig,
     VehicleConfig,
     config_from_mapping,
+    profile_config,
 )
 from offboard.errors import ConfigError
 
@@ -58,5 +59,6 @@ __all__ = [
     "load_config",
     "load_file",
     "positive",
+    "profile_config",
     "read_mapping",
 ]

@@ -1,7 +1,11 @@
-# The paper's vehicle (Fig. 1) and tuning (sections 4-5). Every key is optional: a missing
-# key takes the built-in default, which is the value written here. Unknown keys are refused,
-# and every number has a physical range (see offboard/config/schema.py). The emulator's
-# settings are not here: offboard-sim reads its own file (sim/emulator.yaml).
+# The paper's vehicle (Fig. 1) and loop (sections 4-5), with the MPC tuned as the flight
+# profile. Every key is optional: a missing key takes the built-in default, which is the value
+# written here. `profile: paper` instead starts from the paper's own MPC values (N = 70,
+# rho = 0.01, no delay or rotor-lag compensation); the file's keys override either. Unknown
+# keys are refused, and every number has a physical range (see offboard/config/schema.py).
+# The emulator's settings are not here: offboard-sim reads its own file (sim/emulator.yaml).
+
+profile: flight                            # flight | paper
 
 vehicle:
   mass_kg: 4.0
@@ -15,11 +19,11 @@ vehicle:
 
 mpc:
   period_s: 0.05                           # Ts
-  prediction_horizon: 70                   # N
+  prediction_horizon: 90                   # N
   control_horizon: 5                       # M
-  output_weights: [1, 1, 1, 0, 0, 10]      # mu for [x, y, z, roll, pitch, yaw]
-  rate_weights: [0.0, 0.0]                # mu on roll and pitch rates (outputs when > 0)
-  input_weights: [0.01, 0.01, 0.01, 0.01]  # rho
+  output_weights: [1, 1, 100, 0, 0, 10]    # mu for [x, y, z, roll, pitch, yaw]
+  rate_weights: [0.0, 0.0]                 # mu on roll and pitch rates (outputs when > 0)
+  input_weights: [1000, 1000, 1000, 1000]  # rho
   output_constraints:                      # the "fictitious" bands (deg for angles, m for x/y/z)
     - {output: roll, min: -5.0, max: 5.0}
     - {output: pitch, min: -5.0, max: 5.0}
@@ -28,8 +32,8 @@ mpc:
   slack_weight: 10000.0                    # relaxed QP: quadratic weight on the slack
   slack_linear_weight: 1000.0              # relaxed QP: linear (exact-penalty) weight
   max_shifted_ticks: 4                     # ticks of the last plan before the LQR fallback
-  actuator_delay_s: 0.0                    # command sent -> rotors act (link, autopilot, ESC), s
-  motor_time_constant_s: 0.0               # rotor lag tau, s; > 0: rotor speeds as MPC states
+  actuator_delay_s: 0.02                   # command sent -> rotors act (link, autopilot, ESC), s
+  motor_time_constant_s: 0.03              # rotor lag tau, s; > 0: rotor speeds as MPC states
 
 solver:
   backend: daqp                            # daqp (persistent fast path) | any qpsolvers name

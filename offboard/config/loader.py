@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 import yaml
 
 from offboard.config.declare import parse
-from offboard.config.schema import Config
+from offboard.config.schema import Config, config_from_mapping
 from offboard.errors import ConfigError
 
 T = TypeVar("T")
@@ -80,7 +80,8 @@ def load_file(cls: type[T], path: str | Path) -> T:
 
 
 def load_config(path: str | Path | None = None) -> Config:
-    """Load and validate a YAML config file; ``None`` gives the built-in paper defaults.
+    """Load and validate a YAML config file; ``None`` gives the built-in defaults (the flight
+    profile). A top-level ``profile: paper`` starts the file from the paper's MPC values.
 
     Raises:
         ConfigError: the file cannot be read or parsed, or a value is invalid. The message
@@ -88,7 +89,7 @@ def load_config(path: str | Path | None = None) -> Config:
     """
     if path is None:
         return Config()
-    return load_file(Config, path)
+    return config_from_mapping(read_mapping(path), str(path))
 
 
 def default_config_path() -> Path:

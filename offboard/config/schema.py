@@ -3,9 +3,11 @@
 Pure: no file, clock or OS access (the YAML file is read by :mod:`offboard.config.loader`);
 modules of ``offboard.core`` import their sections from here.
 
-Every section is a frozen dataclass whose defaults are the paper's values, so ``Config()`` is
-the paper's vehicle and tuning and the shipped ``offboard/config/default.yaml`` spells the
-same values out. Every number declares its physical range and unit in its field metadata
+Every section is a frozen dataclass whose defaults are the product's: the paper's vehicle
+and loop with the MPC tuned as the flight profile, so ``Config()`` is what ``offboard run``
+flies and the shipped ``offboard/config/default.yaml`` spells the same values out;
+:func:`profile_config` ``("paper")`` is the paper's own tuning. Every number declares its
+physical range and unit in its field metadata
 (:func:`offboard.config.declare.bounds`); one generic validator checks them when a section is
 built (from a file or in code), and only the cross-field rules (M <= N, min < max, ...) are
 written out, in each section's ``check``. The ranges are generous physical envelopes, not
@@ -22,6 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from offboard.config.declare import Section, bounds, parse, positive, require
+from offboard.errors import ConfigError
 from offboard.mavlink.motors import DAEMON_COMPONENT_ID
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
@@ -120,6 +123,12 @@ def _default_output_constraints() -> tuple[OutputConstraint, ...]:
 class MPCConfig(Section):
     """The condensed incremental MPC of paper eqs. 5-12.
 
+    The defaults are the flight profile (README, 'Flight profile'): the paper's structure
+    with a heavier input weight, a longer horizon, a weight on altitude and the delay and
+    rotor-lag estimates of a small quadrotor, chosen by the robustness study
+    (``offboard-sim experiment robustness``). The paper's own values are the ``paper``
+    profile (:data:`PROFILES`).
+
     Attributes:
         period_s: control period Ts, s (1 ms .. 1 s: 1 kHz down to 1 Hz).
         prediction_horizon: N, steps (1..1000).
@@ -145,14 +154,14 @@ class MPCConfig(Section):
     """
 
     period_s: float = field(default=0.05, metadata=bounds(0.001, 1.0, "s"))
-    prediction_horizon: int = field(default=70, metadata=bounds(1, 1000, "steps"))
+    prediction_horizon: int = field(default=90, metadata=bounds(1, 1000, "steps"))
     control_horizon: int = field(default=5, metadata=bounds(1, 1000, "steps"))
     output_weights: tuple[float, float, float, float, float, float] = field(
-        default=(1, 1, 1, 0, 0, 10), metadata=bounds(0.0, 1e6)
+        default=(1, 1, 100, 0, 0, 10), metadata=bounds(0.0, 1e6)
     )
     rate_weights: tuple[float, float] = field(default=(0.0, 0.0), metadata=bounds(0.0, 1e6))
     input_weights: tuple[float, float, float, float] = field(
-        default=(0.01, 0.01, 0.01, 0.01), metadata=positive(1e6)
+        default=(1000.0, 1000.0, 1000.0, 1000.0), metadata=positive(1e6)
     )
     output_constraints: tuple[OutputConstraint, ...] = field(
         default_factory=_default_output_constraints
@@ -162,8 +171,8 @@ class MPCConfig(Section):
     slack_weight: float = field(default=1.0e4, metadata=positive(1e12))
     slack_linear_weight: float = field(default=1.0e3, metadata=bounds(0.0, 1e12))
     max_shifted_ticks: int = field(default=4, metadata=bounds(0, 1000, "ticks"))
-    actuator_delay_s: float = field(default=0.0, metadata=bounds(0.0, 0.5, "s"))
-    motor_time_constant_s: float = field(default=0.0, metadata=bounds(0.0, 0.5, "s"))
+    actuator_delay_s: float = field(default=0.02, metadata=bounds(0.0, 0.5, "s"))
+    motor_time_constant_s: float = field(default=0.03, metadata=bounds(0.0, 0.5, "s"))
 
     def check(self) -> None:
         """M <= N; one band per output; rotor states only on the derived model."""
@@ -486,7 +495,8 @@ class BacksteppingConfig(Section):
 
 @dataclass(frozen=True)
 class Config(Section):
-    """The whole flight configuration; sections default to the paper's values.
+    """The whole flight configuration; sections default to the flight profile (the MPC's
+    tuning: see :class:`MPCConfig`; everything else is the paper's vehicle and loop).
 
     The emulator's settings are not part of it: they belong to the simulator
     (:mod:`sim.config`), which reads its own file.
@@ -509,17 +519,74 @@ class Config(Section):
         return dataclasses.replace(self, **sections)
 
 
+PAPER_MPC: Mapping[str, Any] = {
+    "prediction_horizon": 70,
+    "control_horizon": 5,
+    "output_weights": (1, 1, 1, 0, 0, 10),
+    "rate_weights": (0.0, 0.0),
+    "input_weights": (0.01, 0.01, 0.01, 0.01),
+    "actuator_delay_s": 0.0,
+    "motor_time_constant_s": 0.0,
+}
+"""The paper's MPC (section 5: N = 70, M = 5, rho = 0.01, mu = (1, 1, 1, 0, 0, 10)), no
+delay or rotor-lag compensation: what ``offboard-sim experiment paper`` flies."""
+
+PROFILES: Mapping[str, Mapping[str, Mapping[str, Any]]] = {
+    "flight": {},
+    "paper": {"mpc": PAPER_MPC},
+}
+"""Named starting points of a config file (its top-level ``profile`` key, default
+``flight``): the values a profile sets, under which the file's own keys apply."""
+
+PROFILE_KEY = "profile"
+
+
 def config_from_mapping(data: Mapping[str, Any], source: str | None = None) -> Config:
     """Validate a parsed mapping into a :class:`Config`.
+
+    A top-level ``profile`` (``flight`` or ``paper``) picks the values the file starts from;
+    the file's own keys override them, section by section.
 
     Raises:
         ConfigError: naming ``source`` and the dotted key of the first bad value.
     """
-    return parse(Config, data, source)
+    return parse(Config, with_profile(data, source), source)
+
+
+def with_profile(data: Mapping[str, Any], source: str | None = None) -> Mapping[str, Any]:
+    """``data`` with its ``profile`` key replaced by the values that profile sets.
+
+    Raises:
+        ConfigError: the profile is not a known name.
+    """
+    name = data.get(PROFILE_KEY, "flight")
+    if not isinstance(name, str) or name not in PROFILES:
+        known = ", ".join(PROFILES)
+        raise ConfigError(f"unknown profile {name!r} (known: {known})", path=source, key="profile")
+    merged: dict[str, Any] = {key: dict(values) for key, values in PROFILES[name].items()}
+    for key, value in data.items():
+        if key == PROFILE_KEY:
+            continue
+        base = merged.get(key)
+        merged[key] = (
+            {**base, **value} if base is not None and isinstance(value, Mapping) else value
+        )
+    return merged
+
+
+def profile_config(name: str) -> Config:
+    """The configuration of the named profile with nothing else changed.
+
+    Raises:
+        ConfigError: ``name`` is not a profile.
+    """
+    return config_from_mapping({PROFILE_KEY: name}, source=f"profile {name}")
 
 
 __all__ = [
     "OUTPUT_NAMES",
+    "PAPER_MPC",
+    "PROFILES",
     "RPM_TO_RAD_S",
     "BacksteppingConfig",
     "Config",
@@ -535,4 +602,6 @@ __all__ = [
     "StepConfig",
     "VehicleConfig",
     "config_from_mapping",
+    "profile_config",
+    "with_profile",
 ]

@@ -25,7 +25,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("name", choices=[*EXPERIMENTS, ALL], help="experiment to run")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument(
-        "--config", type=Path, default=None, help="base YAML config (default: the paper's)"
+        "--config",
+        type=Path,
+        default=None,
+        help=(
+            "base YAML config (default: the paper profile; a file starts from the flight"
+            " profile unless it sets profile: paper)"
+        ),
     )
     parser.add_argument("--no-plots", action="store_true", help="do not draw figures")
     parser.add_argument(
@@ -53,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         args.name,
         args.out,
         backend=backend,
-        base_config=load_config(args.config),
+        base_config=None if args.config is None else load_config(args.config),
         progress=_progress,
         plots=not args.no_plots,
     )

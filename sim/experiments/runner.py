@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from offboard.config import Config
+from offboard.config import Config, profile_config
 from offboard.errors import OffboardError
 from sim.experiments import scenarios
 from sim.experiments.backend import FlightBackend, InProcessBackend, UnsupportedFlightError
@@ -229,7 +229,7 @@ def run_experiment(
     started = clock()
     names = experiment_names(name)
     backend = backend or InProcessBackend()
-    base = base_config or Config()
+    base = base_config or profile_config("paper")
     out_dir.mkdir(parents=True, exist_ok=True)
     progress(f"experiment {name}: {', '.join(names)} ({backend.name})")
     per_experiment = {n: EXPERIMENTS[n].flights(base) for n in names}
