@@ -69,10 +69,12 @@ class DelayCompensator:
         self._x_bar = model.x_bar
         self._u_bar = model.u_bar
         keep = math.ceil((max_lead_s + actuator_delay_s) / period_s) + 4
-        self._history: deque[tuple[float, FloatArray]] = deque(maxlen=keep)
+        # (effect time s, command rad/s, command - u_bar rad/s), in effect-time order.
+        self._history: deque[tuple[float, FloatArray, FloatArray]] = deque(maxlen=keep)
         self._cache: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._rotor_time_s = -math.inf
         self._rotor_rad_s = model.u_bar.copy()
+        self._zero_deviation = np.zeros_like(model.u_bar)
 
     @property
     def n_states(self) -> int:
@@ -87,13 +89,14 @@ class DelayCompensator:
         """Forget the commands sent; ``u_prev_rad_s`` has been in force (and the rotors at it)."""
         u = np.array(u_prev_rad_s, dtype=float)
         self._history.clear()
-        self._history.append((-math.inf, u))
+        self._history.append((-math.inf, u, u - self._u_bar))
         self._rotor_time_s = now_s
         self._rotor_rad_s = u.copy()
 
     def record(self, u_rad_s: FloatArray, sent_s: float) -> None:
         """A command sent at ``sent_s``: it takes effect ``actuator_delay_s`` later."""
-        self._history.append((sent_s + self.actuator_delay_s, np.array(u_rad_s, dtype=float)))
+        u = np.array(u_rad_s, dtype=float)
+        self._history.append((sent_s + self.actuator_delay_s, u, u - self._u_bar))
 
     def measured_rotors(self, rotor_rad_s: FloatArray, time_s: float) -> None:
         """Rotor speeds the vehicle measured at ``time_s`` replace the open-loop estimate."""
@@ -103,8 +106,9 @@ class DelayCompensator:
 
     def command_at(self, time_s: float) -> FloatArray:
         """The command in force at ``time_s``: the last one whose effect time has come."""
-        u = self._history[0][1] if self._history else self._u_bar
-        for effect_s, command in self._history:
+        history = self._history
+        u = history[0][1] if history else self._u_bar
+        for effect_s, command, _ in history:
             if effect_s > time_s:
                 break
             u = command
@@ -114,52 +118,74 @@ class DelayCompensator:
         """The state at ``effect_time_s`` from the 12-state ``state`` measured at
         ``state_time_s`` and the commands in force in between.
 
+        One pass over the commands in effect-time order: each one whose effect time falls
+        inside (``state_time_s``, end) closes a ZOH segment of the command before it.
+
         Returns:
             The 12-state, or ``[xi, W]`` with rotor states, at ``effect_time_s``.
         """
         xi = np.asarray(state, dtype=float)
-        x = np.concatenate([xi, self._rotors_at(state_time_s)]) if self.rotor_states else xi
+        x = np.concatenate((xi, self._rotors_at(state_time_s))) if self.rotor_states else xi
         start = state_time_s
         end = min(effect_time_s, state_time_s + self.max_lead_s)
         if end - start < 0.5 * QUANTUM_S:
             return x.copy() if x is xi else x
-        changes = [t for t, _ in self._history if start < t < end]
-        for stop in (*changes, end):
-            x = self._advance(x, self.command_at(start), stop - start)
-            start = stop
-        return x
+        history = self._history
+        du = history[0][2] if history else self._zero_deviation
+        dx = x - self._x_bar  # deviation from the operating point, carried segment by segment
+        for effect_s, _, command_du in history:
+            if effect_s <= start:
+                du = command_du
+                continue
+            if effect_s >= end:
+                break
+            dx = self._advance(dx, du, effect_s - start)
+            start = effect_s
+            du = command_du
+        out: FloatArray = self._x_bar + self._advance(dx, du, end - start)
+        return out
 
-    def _advance(self, x: FloatArray, u: FloatArray, duration_s: float) -> FloatArray:
+    def _advance(self, dx: FloatArray, du: FloatArray, duration_s: float) -> FloatArray:
+        """Deviation ``dx`` after ``duration_s`` of the command deviation ``du`` (ZOH)."""
         steps = round(duration_s / QUANTUM_S)
         if steps <= 0:
-            return x
+            return dx
         cached = self._cache.get(steps)
         if cached is None:
             cached = self.model.discretise(steps * QUANTUM_S)
             self._cache[steps] = cached
         a, b = cached
-        out: FloatArray = self._x_bar + a @ (x - self._x_bar) + b @ (u - self._u_bar)
+        out: FloatArray = a.dot(dx) + b.dot(du)  # .dot: half the call overhead of @
         return out
 
     def _rotors_at(self, time_s: float) -> FloatArray:
         """Open-loop rotor speeds at ``time_s``, advanced through the lag from the last estimate.
 
         Times before the last estimate get that estimate (the estimate only moves forward).
+        The array returned is the estimate itself: callers copy it (``carry`` concatenates).
         """
         start = self._rotor_time_s
         if time_s <= start:
-            return self._rotor_rad_s.copy()
+            return self._rotor_rad_s
         w = self._rotor_rad_s
         if math.isinf(start):
             start = time_s
-        changes = [t for t, _ in self._history if start < t < time_s]
-        for stop in (*changes, time_s):
-            u = self.command_at(start)
-            w = u + (w - u) * math.exp(-(stop - start) / self._tau_s)
-            start = stop
+        history = self._history
+        u = history[0][1] if history else self._u_bar
+        tau_s = self._tau_s
+        for effect_s, command, _ in history:
+            if effect_s <= start:
+                u = command
+                continue
+            if effect_s >= time_s:
+                break
+            w = u + (w - u) * math.exp(-(effect_s - start) / tau_s)
+            start = effect_s
+            u = command
+        w = u + (w - u) * math.exp(-(time_s - start) / tau_s)
         self._rotor_rad_s = w
         self._rotor_time_s = time_s
-        return w.copy()
+        return w
 
 
 __all__ = ["MAX_LEAD_S", "QUANTUM_S", "DelayCompensator"]
