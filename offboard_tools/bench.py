@@ -3,6 +3,9 @@
 ``offboard bench mpc`` replays the QPs of a real closed-loop flight (a 10 m x step from
 hover, then the helix) for each (N, M) and backend and reports the whole MPC step time
 (p50/p99) next to the bare solve time of the same problems, measured in the same run.
+It also times the step with the rotor-lag prediction (16 states, ``mpc.motor_time_constant_s``
+> 0) behind the FlightController's delay compensation: the compensation alone, the MPC step
+and the whole tick, each against the bare solve of that flight's QPs.
 """
 
 from __future__ import annotations
@@ -22,10 +25,11 @@ import numpy as np
 
 from offboard.config import Config, load_config
 from offboard.core.control.base import ControlResult
+from offboard.core.control.flight import FlightController, make_flight_controller
 from offboard.core.control.mpc import MPC
 from offboard.core.control.qp import QPSolution, QPSolver, make_solver
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
-from offboard.core.reference import Helix, Step, Steps, preview
+from offboard.core.reference import Helix, Reference, Step, Steps, preview
 
 
 class RecordingSolver(QPSolver):
@@ -59,25 +63,50 @@ def _percentiles_us(samples_s: list[float]) -> dict[str, float]:
     }
 
 
-def _flight_inputs(config: Config, ticks: int) -> list[tuple[FloatArray, FloatArray]]:
-    """States and previews of a closed-loop flight (x step, then helix) under ``config``."""
-    from sim.experiments.backend import InProcessBackend
-    from sim.experiments.flights import FlightSpec
-    from sim.plant import PlantOptions
+ROTOR_LAG_S = 0.03
+"""Motor lag (plant and estimate) of the rotor-lag case, s."""
+ACTUATOR_DELAY_S = 0.03
+"""Input delay (plant and estimate) of the rotor-lag case, s."""
 
+
+@dataclasses.dataclass(frozen=True)
+class Tick:
+    """One recorded tick: time t_k (s), measured 12-state, preview from the effect time."""
+
+    time_s: float
+    state: FloatArray
+    preview: FloatArray
+
+
+def _legs(config: Config, ticks: int) -> list[tuple[str, FloatArray, Reference, int]]:
+    """The bench flight: a 10 m x step from hover, then the helix (half the ticks each)."""
     params = VehicleParams.from_config(config.vehicle)
-    ts = config.mpc.period_s
-    mpc_config = config.replace(controller="mpc")
     half = ticks // 2
     step_start, _ = hover_trim(params, 10.0)
     helix_start, _ = hover_trim(params, 0.0)
     helix_start[0] = 2.0
-    legs = (
+    return [
         ("x-step", step_start, Steps((0, 0, 10), (Step(0, 0, 10.0),)), half),
         ("helix", helix_start, Helix(), ticks - half),
+    ]
+
+
+def _flight_ticks(config: Config, ticks: int, plant_delay_s: float = 0.0) -> list[Tick]:
+    """Ticks of a closed-loop flight (x step, then helix) under ``config``, on a plant with
+    the input delay ``plant_delay_s`` and the motor lag ``config.mpc.motor_time_constant_s``;
+    previews start at each tick's effect time (t_k + the actuator-delay estimate)."""
+    from sim.experiments.backend import InProcessBackend
+    from sim.experiments.flights import FlightSpec
+    from sim.plant import PlantOptions
+
+    ts = config.mpc.period_s
+    mpc_config = config.replace(controller="mpc")
+    options = PlantOptions(
+        motor_time_constant_s=config.mpc.motor_time_constant_s, input_delay_s=plant_delay_s
     )
-    out: list[tuple[FloatArray, FloatArray]] = []
-    for key, start, ref, leg_ticks in legs:
+    lead_s = config.mpc.actuator_delay_s
+    out: list[Tick] = []
+    for key, start, ref, leg_ticks in _legs(config, ticks):
         spec = FlightSpec(
             key=key,
             label=key,
@@ -85,12 +114,18 @@ def _flight_inputs(config: Config, ticks: int) -> list[tuple[FloatArray, FloatAr
             initial_state=tuple(float(v) for v in start),
             reference=ref,
             duration_s=leg_ticks * ts,
-            plant_options=PlantOptions(),
+            plant_options=options,
         )
         record = InProcessBackend().fly(spec)
         for t, state in zip(record.time_s, record.state, strict=True):
-            out.append((state, preview(ref, float(t), ts, config.mpc.prediction_horizon)))
+            r = preview(ref, float(t) + lead_s, ts, config.mpc.prediction_horizon)
+            out.append(Tick(float(t), state, r))
     return out
+
+
+def _flight_inputs(config: Config, ticks: int) -> list[tuple[FloatArray, FloatArray]]:
+    """States and previews of a closed-loop flight (x step, then helix) under ``config``."""
+    return [(tick.state, tick.preview) for tick in _flight_ticks(config, ticks)]
 
 
 def bench_case(config: Config, backends: list[str], ticks: int, passes: int = 1) -> dict[str, Any]:
@@ -166,6 +201,100 @@ def bench_case(config: Config, backends: list[str], ticks: int, passes: int = 1)
     return results
 
 
+def _flight_controller(
+    config: Config, backend: str, solver: QPSolver | None = None
+) -> tuple[FlightController, MPC]:
+    """The MPC of ``config`` on ``backend`` behind its delay compensation (and that MPC)."""
+    tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
+    mpc = MPC(
+        config,
+        clock=time.perf_counter,
+        solver=solver or make_solver(backend, time.perf_counter, tol, iters),
+        relaxed_solver=make_solver(backend, time.perf_counter, tol, iters),
+    )
+    return make_flight_controller(config, time.perf_counter, mpc), mpc
+
+
+def bench_rotor_lag_case(config: Config, backend: str, ticks: int, passes: int) -> dict[str, Any]:
+    """Timings of the tick with rotor states (16-state prediction) and delay compensation.
+
+    The flight is flown on a plant with the delay and lag the config estimates. A first,
+    untimed replay through a FlightController records the QPs. Each timed pass then replays
+    the ticks twice through fresh FlightControllers: once with the compensation (carry before
+    the step, record after it) and the MPC step timed apart, then the bare solve of that
+    tick's QP; once timing the whole :meth:`FlightController.step`. The ticks are lockstep
+    (state age 0), so every carry spans the actuator delay.
+    """
+    flight = _flight_ticks(config, ticks, plant_delay_s=config.mpc.actuator_delay_s)
+    params = VehicleParams.from_config(config.vehicle)
+    _, u0 = hover_trim(params, 10.0)
+    tol, iters = config.solver.primal_tolerance, config.solver.iteration_limit
+    resets = (0, ticks // 2)
+    recorder = RecordingSolver(make_solver(backend, time.perf_counter, tol, iters))
+    controller, _ = _flight_controller(config, backend, recorder)
+    statuses: dict[str, int] = {}
+    for i, tick in enumerate(flight):
+        if i in resets:
+            controller.reset(tick.state, u0, tick.time_s)
+        status = controller.step(tick.state, tick.preview, 0.0, tick.time_s).status.value
+        statuses[status] = statuses.get(status, 0) + 1
+    compensation_times: list[float] = []
+    step_times: list[float] = []
+    solve_times: list[float] = []
+    tick_times: list[float] = []
+    clock = time.perf_counter
+    for _ in range(passes):
+        parts, mpc = _flight_controller(config, backend)
+        compensator = parts.compensator
+        bare = make_solver(backend, clock, tol, iters)
+        bare.setup(mpc.hessian, mpc.constraint_matrix)
+        lead_s = compensator.lead_s(0.0)
+        for i, (tick, (f, lower, upper)) in enumerate(zip(flight, recorder.problems, strict=True)):
+            if i in resets:
+                parts.reset(tick.state, u0, tick.time_s)
+            now_s = tick.time_s
+            start = clock()
+            carried = compensator.carry(tick.state, now_s, now_s + lead_s)
+            carried_at = clock()
+            result = mpc.step(carried, tick.preview)
+            stepped_at = clock()
+            compensator.record(result.u, now_s)
+            recorded_at = clock()
+            bare._solve(f, lower, upper)
+            end = clock()
+            compensation_times.append((carried_at - start) + (recorded_at - stepped_at))
+            step_times.append(stepped_at - carried_at)
+            solve_times.append(end - recorded_at)
+        whole, _ = _flight_controller(config, backend)
+        for i, tick in enumerate(flight):
+            if i in resets:
+                whole.reset(tick.state, u0, tick.time_s)
+            start = clock()
+            whole.step(tick.state, tick.preview, 0.0, tick.time_s)
+            tick_times.append(clock() - start)
+    step, bare_solve = _percentiles_us(step_times), _percentiles_us(solve_times)
+    compensation, whole_tick = _percentiles_us(compensation_times), _percentiles_us(tick_times)
+    return {
+        "backend": backend,
+        "model_states": controller.compensator.n_states,
+        "actuator_delay_s": config.mpc.actuator_delay_s,
+        "motor_time_constant_s": config.mpc.motor_time_constant_s,
+        "step": step,
+        "compensation": compensation,
+        "tick": whole_tick,
+        "bare_solve": bare_solve,
+        "statuses": statuses,
+        "ticks": len(flight),
+        "samples": len(step_times),
+        "compensation_p50_us": compensation["p50_us"],
+        "compensation_p99_us": compensation["p99_us"],
+        "step_p50_over_bare_p50": round(step["p50_us"] / bare_solve["p50_us"], 2),
+        "step_p99_over_bare_p99": round(step["p99_us"] / bare_solve["p99_us"], 2),
+        "tick_p50_over_bare_p50": round(whole_tick["p50_us"] / bare_solve["p50_us"], 2),
+        "tick_p99_over_bare_p99": round(whole_tick["p99_us"] / bare_solve["p99_us"], 2),
+    }
+
+
 def run_mpc_bench(args: argparse.Namespace) -> int:
     """Print the MPC benchmark as JSON on stdout."""
     base = load_config(args.config)
@@ -209,6 +338,21 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
             ours["step"]["p50_us"] / main[fastest]["bare_solve"]["p50_us"], 2
         ),
     }
+    lag_config = base.replace(
+        mpc=dataclasses.replace(
+            base.mpc,
+            prediction_horizon=70,
+            control_horizon=5,
+            actuator_delay_s=ACTUATOR_DELAY_S,
+            motor_time_constant_s=ROTOR_LAG_S,
+        )
+    )
+    lag_backend = "daqp" if "daqp" in backends else backends[0]
+    print(f"bench N=70 M=5, 16 states + compensation: {lag_backend}", file=sys.stderr)
+    with _quiet_solvers():
+        report["rotor_lag_N70_M5"] = bench_rotor_lag_case(
+            lag_config, lag_backend, args.ticks, args.passes
+        )
     json.dump(report, sys.stdout, indent=1)
     print()
     return 0
