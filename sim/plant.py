@@ -261,7 +261,9 @@ class Plant:
         """Actual rotor speeds (after saturation, delay and lag), rad/s."""
         self.touchdowns: list[Touchdown] = []
         """Every ground contact so far, oldest first."""
-        self._history: list[tuple[float, FloatArray]] = []
+        # Until the first command takes effect (after the input delay) the rotors are driven
+        # at the speed they start at: the command in force before this plant's time began.
+        self._history: list[tuple[float, FloatArray]] = [(-math.inf, self.omega_rad_s.copy())]
         self._gust_m_s = np.zeros(3)
         wind = self.options.wind
         self._wind_rng = np.random.default_rng(wind.seed if wind else 0)
