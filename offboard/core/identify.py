@@ -47,12 +47,13 @@ class TimingEstimate:
             state's age when the log is from a real-time run).
         motor_time_constant_s: the rotors' first-order lag, s.
         residual_fraction: residual variance over the measured rate-change variance at the
-            best fit (0: the model explains everything; 1: nothing).
+            best fit (0: the model explains everything; 1: nothing), past the warm-up ticks.
         gains: the fitted roll and pitch gains (1 when the configured inertia and thrust
             coefficient are right).
         delay_range_s, time_constant_range_s: the candidates whose residual is within 5 % of
             the best: a rough uncertainty, s.
-        ticks: commanded ticks used.
+        ticks: commanded ticks in the run (the first ones, within the longest delay and
+            three time constants of the search, only warm the rotor estimate up).
     """
 
     delay_s: float
@@ -104,20 +105,29 @@ def identify_timing(
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
         raise IdentificationError("the log has non-finite states or commands")
     measured = np.stack([np.diff(x[:, PHID]), np.diff(x[:, THETAD])], axis=1)  # (K-1) x 2
-    spread = float(np.sum((measured - measured.mean(axis=0)) ** 2))
-    if spread <= 1e-12:
-        raise IdentificationError("no roll or pitch motion: nothing to identify")
 
     h = period_s / SUBSTEPS
     fine_t = np.arange(ticks * SUBSTEPS) * h  # sub-step starts over [0, K Ts)
     gyro = _gyroscopic_change(x, params, period_s)
+
+    # What the rotors did before the log began is unknown: the first ticks, within the
+    # longest delay plus three time constants, are not fitted.
+    warmup = math.ceil((max_delay_s + 3.0 * max_time_constant_s) / period_s)
+    if ticks - warmup < MIN_TICKS:
+        raise IdentificationError(
+            f"{ticks} commanded ticks: at least {MIN_TICKS + warmup} are needed"
+        )
+    fitted = measured[warmup:]
+    spread = float(np.sum((fitted - fitted.mean(axis=0)) ** 2))
+    if spread <= 1e-12:
+        raise IdentificationError("no roll or pitch motion: nothing to identify")
 
     def cost_of(delay: float, tau: float) -> tuple[float, tuple[float, float]]:
         index = np.floor((fine_t + 0.5 * h - delay) / period_s).astype(int)
         delayed = u[np.clip(index, 0, ticks - 1)]
         rotor = _lag(delayed, tau, h, u[0])
         predicted = _rate_change(rotor, params, h, ticks) + gyro
-        return _fit(measured, predicted[:-1])
+        return _fit(fitted, predicted[warmup:-1])
 
     coarse = [
         (cost_of(d, tau)[0], d, tau)

@@ -1,0 +1,1 @@
+"""Operator commands of ``offboard`` that work on what a flight left behind (its logs)."""
