@@ -34,6 +34,7 @@ mpc:
   max_shifted_ticks: 4                     # ticks of the last plan before the LQR fallback
   actuator_delay_s: 0.02                   # command sent -> rotors act (link, autopilot, ESC), s
   motor_time_constant_s: 0.03              # rotor lag tau, s; > 0: rotor speeds as MPC states
+  schedule_input_matrix: false             # B re-linearised at the rotor speeds (12-state only)
 
 solver:
   backend: daqp                            # daqp (persistent fast path) | any qpsolvers name

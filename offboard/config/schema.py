@@ -151,6 +151,9 @@ class MPCConfig(Section):
             age before each solve.
         motor_time_constant_s: estimated first-order rotor lag tau, s (0..0.5); > 0 makes
             rotor speeds states of the prediction model (16 states, ``derived`` model only).
+        schedule_input_matrix: re-linearise B at the last applied rotor speeds each tick (B
+            scaled column-wise by W / W_hover; the 12-state model only: with rotor states
+            the rotor-to-body coupling sits in A, which is not rescheduled).
     """
 
     period_s: float = field(default=0.05, metadata=bounds(0.001, 1.0, "s"))
@@ -173,9 +176,15 @@ class MPCConfig(Section):
     max_shifted_ticks: int = field(default=4, metadata=bounds(0, 1000, "ticks"))
     actuator_delay_s: float = field(default=0.02, metadata=bounds(0.0, 0.5, "s"))
     motor_time_constant_s: float = field(default=0.03, metadata=bounds(0.0, 0.5, "s"))
+    schedule_input_matrix: bool = False
 
     def check(self) -> None:
         """M <= N; one band per output; rotor states only on the derived model."""
+        require(
+            not self.schedule_input_matrix or self.motor_time_constant_s == 0.0,
+            "schedule_input_matrix",
+            "needs the 12-state model (motor_time_constant_s: 0)",
+        )
         require(
             self.prediction_model == "derived" or self.motor_time_constant_s == 0.0,
             "motor_time_constant_s",

@@ -133,6 +133,8 @@ class MPCPrediction:
         solved: whether ``increments_rad_s`` is a solved plan (optimal, relaxed) or only the
             applied command followed by no moves (shifted, fallback).
         condensed: the prediction matrices.
+        input_gain: per stacked increment, the factor the scheduled input matrix applied
+            (B scaled by W / W_hover), or None for the fixed model.
     """
 
     __slots__ = (
@@ -141,6 +143,7 @@ class MPCPrediction:
         "condensed",
         "free",
         "increments_rad_s",
+        "input_gain",
         "solved",
         "u_prev_rad_s",
     )
@@ -152,8 +155,10 @@ class MPCPrediction:
         free: FloatArray,
         solved: bool,
         condensed: CondensedPrediction,
+        input_gain: FloatArray | None = None,
     ):
         self.increments_rad_s = increments_rad_s
+        self.input_gain = input_gain
         self.u_prev_rad_s = u_prev_rad_s
         self.free = free
         self.solved = solved
@@ -166,7 +171,10 @@ class MPCPrediction:
         """N x 6 predicted outputs y(k+1..k+N) (m, rad)."""
         if self._outputs is None:
             n = self.condensed.s_dx.shape[1]
-            y_hat = self.condensed.predict(self.increments_rad_s, self.free[:n], self.free[n:])
+            du = self.increments_rad_s
+            if self.input_gain is not None:
+                du = du * self.input_gain
+            y_hat = self.condensed.predict(du, self.free[:n], self.free[n:])
             n_y = self.condensed.gamma.shape[1]
             self._outputs = y_hat.reshape(-1, n_y)[:, :N_OUTPUTS]
         return self._outputs
@@ -223,7 +231,9 @@ class MPC:
         wy = np.tile(np.asarray(weights, dtype=float), self.horizon)
         wu = np.tile(np.asarray(mpc.input_weights, dtype=float), self.control_horizon)
         gt_wy = g.T * wy  # G' Wy with Wy diagonal
-        self.hessian = 2.0 * (gt_wy @ g + np.diag(wu))
+        self._hessian_outputs = 2.0 * (gt_wy @ g)  # H without the input weights
+        self._hessian_inputs = 2.0 * np.diag(wu)
+        self.hessian = self._hessian_outputs + self._hessian_inputs
         k_ref = 2.0 * gt_wy
         # Per tick, z = [Delta x (n), y (q), R (N q)] and f = 2 G' Wy (F - R) = K z.
         self._k_all = np.hstack(
@@ -303,9 +313,12 @@ class MPC:
                 ]
             )
             self._relaxed.setup(h_rel, a_rel)
+            self._h_rel, self._a_rel = h_rel, a_rel
             self._slack_linear = mpc.slack_linear_weight
             self._inf_rows = np.full(n_out_rows, np.inf)
         self._preview_buffer = np.zeros((self.horizon, n_y))
+        self._schedule = mpc.schedule_input_matrix
+        self._input_gain = np.ones(nu)
         self.lqr = HoverLQR(self.model, self.u_min, self.u_max)
         self.n_states = self.model.n_states
         self._x_prev[:] = self.model.xi_bar
@@ -362,6 +375,10 @@ class MPC:
         f, lower, upper = self._f, self._lower, self._upper
         u_prev = self._u_prev.copy()
         free = self._free.copy()
+        gain: FloatArray | None = None
+        if self._schedule:
+            gain = self._scheduled(u_prev)
+            f = f * gain
 
         status = MPCStatus.OPTIMAL
         reason = ""
@@ -386,7 +403,7 @@ class MPC:
 
         plan = self._last_plan
         if du is not None:
-            prediction = MPCPrediction(du, u_prev, free, True, self.prediction)
+            prediction = MPCPrediction(du, u_prev, free, True, self.prediction, gain)
             self._last_plan = prediction
             self._ticks_since_plan = 0
             self._tick.commit(du)  # u(k) = clip(u(k-1) + du[:4]) over v[:4]
@@ -402,7 +419,7 @@ class MPC:
                 u = self.lqr.command(xi, self._ref[0, [0, 1, 2, YAW_OUTPUT]])
             applied = np.zeros(self.control_horizon * self.n_inputs)
             applied[: self.n_inputs] = u - u_prev
-            prediction = MPCPrediction(applied, u_prev, free, False, self.prediction)
+            prediction = MPCPrediction(applied, u_prev, free, False, self.prediction, gain)
             self._u_prev[:] = u
         return MPCResult(
             u=u,
@@ -413,6 +430,33 @@ class MPC:
             reason=reason,
             prediction=prediction,
         )
+
+    def _scheduled(self, u_prev: FloatArray) -> FloatArray:
+        """Re-linearise B at the rotor speeds last applied: the QP's matrices for this tick.
+
+        Thrust and torque go as W^2, so their derivatives go as W: B(W) is the hover B with
+        column i scaled by W_i / W_hover, and the condensed G by the same factor per stacked
+        increment (d). The Hessian becomes d H_y d + H_u and the output rows of A G_c d; the
+        linear term is scaled by d by the caller. The motor rows and the bounds are unchanged.
+
+        Returns:
+            d, one factor per stacked increment (M x 4), clipped to [0.2, 5].
+        """
+        per_input = np.clip(u_prev / self.model.u_bar, 0.2, 5.0)
+        gain: FloatArray = np.tile(per_input, self.control_horizon)
+        h = gain[:, None] * self._hessian_outputs * gain[None, :] + self._hessian_inputs
+        nu = self._nu
+        a = self.constraint_matrix.copy()
+        a[nu:] *= gain[None, :]
+        self._solver.update_matrices(h, a)
+        relaxed = self._relaxed
+        if relaxed is not None:
+            h_rel = self._h_rel.copy()
+            h_rel[:nu, :nu] = h
+            a_rel = self._a_rel.copy()
+            a_rel[nu:-1, :nu] *= gain[None, :]
+            relaxed.update_matrices(h_rel, a_rel)
+        return gain
 
     def _shifted_move(self, plan: MPCPrediction) -> FloatArray:
         """The move of the last solved ``plan`` that falls on this tick (held after M)."""

@@ -108,6 +108,18 @@ class QPSolver(abc.ABC):
     def _setup(self) -> None:  # noqa: B027 - optional hook
         """Backend-specific one-time setup."""
 
+    def update_matrices(self, h: FloatArray, a: FloatArray) -> None:
+        """Replace H and A (same shapes) between solves, keeping the workspace."""
+        if h.shape != self._h.shape or a.shape != self._a.shape:
+            raise SolverError("setup", "update_matrices needs the shapes given to setup")
+        self._h = np.ascontiguousarray(h, dtype=float)
+        self._a = np.ascontiguousarray(a, dtype=float)
+        self._residual = Residual(self._a)
+        self._update_matrices()
+
+    def _update_matrices(self) -> None:  # noqa: B027 - optional hook
+        """Backend-specific update after H and A changed (default: nothing persistent)."""
+
     def solve(self, f: FloatArray, lower: FloatArray, upper: FloatArray) -> QPSolution:
         """Solve with a new linear term and bounds; the result is checked.
 
@@ -150,6 +162,9 @@ class DaqpSolver(QPSolver):
         )
         if flag < 0:
             raise SolverError("setup", f"daqp setup failed with exit flag {flag}")
+
+    def _update_matrices(self) -> None:
+        self._model.update(H=self._h, A=self._a)
 
     def _solve(
         self, f: FloatArray, lower: FloatArray, upper: FloatArray
