@@ -88,6 +88,12 @@ safety:                                    # rung 5: stop commanding, vehicle fa
   geofence_radius_m: 200.0                 # horizontal, from the origin
   max_fallback_ticks: 40                   # consecutive LQR-fallback ticks (latched)
   max_consecutive_overruns: 10             # consecutive missed control periods (latched)
+  divergence_enabled: false                # MPC watchdog: measured vs one-step-predicted outputs
+  divergence_position_m: 0.5               # filtered |x, y, z innovation| that drops to the LQR
+  divergence_attitude_deg: 3.0             # filtered |roll, pitch, yaw innovation| that drops to the LQR
+  divergence_filter_ticks: 4.0             # moving-average time constant, control periods
+  divergence_hold_ticks: 10                # LQR at least this long after a trip
+  divergence_max_trips: 3                  # hand over at this many trips (latched)
 
 reference:                                 # flown until a mission is started
   kind: hold                               # hold | steps | helix

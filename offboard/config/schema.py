@@ -282,6 +282,21 @@ class SafetyConfig(Section):
             stops commanding and hands over to the vehicle's failsafe (1..1 000 000).
         max_consecutive_overruns: consecutive control ticks that miss their period before the
             daemon hands over (1..1 000 000).
+        divergence_enabled: run the MPC's divergence watchdog
+            (:mod:`offboard.core.control.divergence`); off by default: a strong torque gust
+            trips it too, and the LQR recovers from that worse than the relaxed MPC does.
+        divergence_position_m: the MPC drops to its LQR rung when the filtered position
+            innovation (measured minus one-step-predicted x, y, z: Euclidean norm) passes this,
+            m ((0, 1000]).
+        divergence_attitude_deg: the same for roll, pitch, yaw (norm of the innovation), deg
+            ((0, 180]).
+        divergence_filter_ticks: time constant of the innovation's moving average, control
+            periods (1..1000; 1: no filtering).
+        divergence_hold_ticks: after a trip the LQR flies at least this many ticks, and until
+            both filtered innovations are below half their bounds (1..1 000 000; at or above
+            ``max_fallback_ticks`` every trip hands over).
+        divergence_max_trips: the daemon hands over at this many divergence trips since the
+            latches were last cleared (latched; 1..1000).
     """
 
     stale_state_periods: float = field(default=3.0, metadata=positive(1000.0, "periods"))
@@ -293,6 +308,12 @@ class SafetyConfig(Section):
     geofence_radius_m: float = field(default=200.0, metadata=positive(MAX_DISTANCE_M, "m"))
     max_fallback_ticks: int = field(default=40, metadata=bounds(1, 1_000_000, "ticks"))
     max_consecutive_overruns: int = field(default=10, metadata=bounds(1, 1_000_000, "ticks"))
+    divergence_enabled: bool = False
+    divergence_position_m: float = field(default=0.5, metadata=positive(1000.0, "m"))
+    divergence_attitude_deg: float = field(default=3.0, metadata=positive(180.0, "deg"))
+    divergence_filter_ticks: float = field(default=4.0, metadata=bounds(1.0, 1000.0, "ticks"))
+    divergence_hold_ticks: int = field(default=10, metadata=bounds(1, 1_000_000, "ticks"))
+    divergence_max_trips: int = field(default=3, metadata=bounds(1, 1000, "trips"))
 
     def check(self) -> None:
         """The altitude band is not empty."""
