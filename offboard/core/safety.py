@@ -7,9 +7,11 @@ or stops and hands it to the vehicle's own failsafe (which levels and lands it):
 * the state is stale (no complete ATTITUDE + LOCAL_POSITION_NED for ``stale_state_periods``
   control periods), non-finite, or outside the envelope (tilt, altitude, geofence);
 * the vehicle's HEARTBEAT has not been seen for ``heartbeat_timeout_s``;
-* the controller sat on its LQR fallback for ``max_fallback_ticks`` ticks in a row, or the
-  control loop missed its period ``max_consecutive_overruns`` times in a row (both latch
-  until :meth:`SafetyMonitor.clear_latched`).
+* the controller sat on its LQR fallback for ``max_fallback_ticks`` ticks in a row, the MPC's
+  divergence watchdog (:mod:`offboard.core.control.divergence`) sent it to the LQR for the
+  ``divergence_max_trips``-th time, or the control loop missed its period
+  ``max_consecutive_overruns`` times in a row (all latch until
+  :meth:`SafetyMonitor.clear_latched`).
 
 Every change of verdict and of ladder rung is returned as a :class:`SafetyEvent` (for the
 log and a STATUSTEXT) and counted in :attr:`SafetyMonitor.counters`.
@@ -26,6 +28,7 @@ import numpy as np
 
 from offboard.config.schema import SafetyConfig
 from offboard.core.control.base import ControlStatus
+from offboard.core.control.divergence import DIVERGENCE_REASON
 from offboard.core.model import PHI, THETA, FloatArray, X, Y, Z
 
 
@@ -50,11 +53,14 @@ class Fault(str, enum.Enum):
     GEOFENCE = "geofence"
     HEARTBEAT_LOST = "heartbeat_lost"
     CONTROLLER_FALLBACK = "controller_fallback"
+    DIVERGENCE = "divergence"
     OVERRUNS = "overruns"
     CONTROLLER_ERROR = "controller_error"
 
 
-LATCHED_FAULTS = frozenset({Fault.CONTROLLER_FALLBACK, Fault.OVERRUNS, Fault.CONTROLLER_ERROR})
+LATCHED_FAULTS = frozenset(
+    {Fault.CONTROLLER_FALLBACK, Fault.DIVERGENCE, Fault.OVERRUNS, Fault.CONTROLLER_ERROR}
+)
 """Faults that stay until cleared on purpose (the others clear when the cause goes away)."""
 
 
@@ -139,6 +145,8 @@ class SafetyMonitor:
         self._latched: set[Fault] = set()
         self._fallback_streak = 0
         self._overrun_streak = 0
+        self.divergence_trips = 0
+        """Divergence trips (rung changes to ``fallback`` for a divergence) since the last clear."""
 
     @property
     def latched(self) -> frozenset[Fault]:
@@ -153,6 +161,7 @@ class SafetyMonitor:
         self._latched.clear()
         self._fallback_streak = 0
         self._overrun_streak = 0
+        self.divergence_trips = 0
         self.counters["latched_cleared"] += 1
         return (SafetyEvent(now_s, "latch", names, "cleared", "cleared", Severity.NOTICE),)
 
@@ -234,7 +243,8 @@ class SafetyMonitor:
             now_s: current time, s.
             status: ``ControlResult.status`` of the tick.
             overran: the tick missed its control period.
-            reason: ``ControlResult.reason`` (why it left the optimal rung).
+            reason: ``ControlResult.reason`` (why it left the optimal rung; a change to
+                ``fallback`` whose reason starts with ``divergence`` is a divergence trip).
 
         Returns:
             The rung transition and latch events of this tick, if any.
@@ -250,6 +260,12 @@ class SafetyMonitor:
             )
             self.counters[f"rung_{status.value}"] += 1
             self.rung = status
+            if status is ControlStatus.FALLBACK and reason.startswith(DIVERGENCE_REASON):
+                self.divergence_trips += 1
+                self.counters["divergence_trips"] += 1
+                if self.divergence_trips >= self.config.divergence_max_trips:
+                    trips = f"{self.divergence_trips} divergence trips"
+                    events.extend(self._latch(now_s, Fault.DIVERGENCE, trips))
         self._fallback_streak = self._fallback_streak + 1 if status is ControlStatus.FALLBACK else 0
         self._overrun_streak = self._overrun_streak + 1 if overran else 0
         if overran:

@@ -18,7 +18,9 @@ The MPC also owns rungs 2-4 of the fallback ladder (README, 'The controller'): a
 re-solved with one slack on the output constraints (``relaxed``); a solver failure, a
 rejected solution or a deadline overrun replays the next move of the last plan
 (``shifted``) for a bounded number of ticks; after that a saturated hover LQR
-(``fallback``) flies until a solve succeeds again.
+(``fallback``) flies until a solve succeeds again. The divergence watchdog
+(:mod:`~offboard.core.control.divergence`, ``safety.divergence_*``) also sends it to the LQR
+when the measured outputs leave the one-step prediction of the previous tick.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from offboard.config.schema import Config
 from offboard.core.control import _tick
 from offboard.core.control.base import Clock, ControlInputError, ControlResult, ControlStatus
 from offboard.core.control.checks import checked_state
+from offboard.core.control.divergence import DivergenceVerdict, DivergenceWatchdog
 from offboard.core.control.lqr import HoverLQR
 from offboard.core.control.qp import QPSolver, make_solver
 from offboard.core.model import (
@@ -312,6 +315,22 @@ class MPC:
         self._u_prev[:] = self.model.u_bar
         self._last_plan: MPCPrediction | None = None
         self._ticks_since_plan = 0
+        # The divergence watchdog compares y(k) - y(k-1) (the output rows of Delta x(k), yaw
+        # wrapped) with the one-step increment C A Delta x(k-1) + C B du(k-1) of the applied
+        # command, its input term on squared speeds, du ~ (u^2 - u_prev^2) / (2 u_bar): thrust
+        # and torques are linear in W^2, so large moves away from hover do not read as a
+        # divergence (to first order it is predicted_outputs[0]).
+        self.watchdog = (
+            DivergenceWatchdog(config.safety) if config.safety.divergence_enabled else None
+        )
+        self.divergence: DivergenceVerdict | None = None
+        """The watchdog's verdict of the last tick (None: disabled, or no prediction yet)."""
+        self._dx_outputs = np.asarray(output_state[:N_OUTPUTS], dtype=np.intp)
+        self._one_step_dx = np.ascontiguousarray(self.prediction.s_dx[:N_OUTPUTS])
+        self._one_step_squared = np.ascontiguousarray(
+            g[:N_OUTPUTS, :n_in] / (2.0 * self.model.u_bar)
+        )
+        self._predicted_dy: FloatArray | None = None
 
     @property
     def u_prev(self) -> FloatArray:
@@ -332,6 +351,10 @@ class MPC:
         self._u_prev[:] = u_prev
         self._last_plan = None
         self._ticks_since_plan = 0
+        self._predicted_dy = None
+        self.divergence = None
+        if self.watchdog is not None:
+            self.watchdog.reset()
 
     def step(self, state: FloatArray, preview: FloatArray) -> MPCResult:
         """One receding-horizon tick.
@@ -362,6 +385,11 @@ class MPC:
         f, lower, upper = self._f, self._lower, self._upper
         u_prev = self._u_prev.copy()
         free = self._free.copy()
+        divergence = ""
+        if self.watchdog is not None and self._predicted_dy is not None:
+            verdict = self.watchdog.update(self._predicted_dy, free[self._dx_outputs])
+            self.divergence = verdict
+            divergence = verdict.reason  # non-empty exactly when the LQR must fly
 
         status = MPCStatus.OPTIMAL
         reason = ""
@@ -385,6 +413,8 @@ class MPC:
             du = None
 
         plan = self._last_plan
+        if divergence:
+            du, plan, reason = None, None, divergence
         if du is not None:
             prediction = MPCPrediction(du, u_prev, free, True, self.prediction)
             self._last_plan = prediction
@@ -404,6 +434,11 @@ class MPC:
             applied[: self.n_inputs] = u - u_prev
             prediction = MPCPrediction(applied, u_prev, free, False, self.prediction)
             self._u_prev[:] = u
+        if self.watchdog is not None:
+            squared_move = u * u - u_prev * u_prev
+            self._predicted_dy = (
+                self._one_step_dx @ free[: self.n_states] + self._one_step_squared @ squared_move
+            )
         return MPCResult(
             u=u,
             status=status,
