@@ -1,7 +1,8 @@
 """``offboard-sim experiment NAME --out DIR`` and ``python -m sim.experiments NAME --out DIR``.
 
 Progress goes to the terminal (stderr), one line per flight; the exit code is 0 when the run
-completed (whatever the verdicts), 2 for a bad experiment name.
+completed (whatever the verdicts or target checks), 2 for a bad experiment name or a study
+asked of the MAVLink backend (``margins`` flies in process only).
 """
 
 from __future__ import annotations
@@ -20,9 +21,10 @@ EXIT_USAGE = 2
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The experiment command's arguments."""
-    from sim.experiments.runner import ALL, EXPERIMENTS
+    from sim.experiments.parallel import DEFAULT_PROCESSES
+    from sim.experiments.runner import ALL, EXPERIMENTS, STUDIES
 
-    parser.add_argument("name", choices=[*EXPERIMENTS, ALL], help="experiment to run")
+    parser.add_argument("name", choices=[*EXPERIMENTS, ALL, *STUDIES], help="experiment to run")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument(
         "--config",
@@ -39,16 +41,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="fly over the real loop (emulator + daemon over UDP) instead of in-process",
     )
+    parser.add_argument(
+        "--processes",
+        type=int,
+        default=DEFAULT_PROCESSES,
+        help=f"worker processes of the margins study (default {DEFAULT_PROCESSES})",
+    )
 
 
 def _progress(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
+def run_study(args: argparse.Namespace) -> int:
+    """Run the ``margins`` study; prints the target checks; returns the exit code."""
+    from sim.experiments.margins_run import run_margins
+
+    if args.mavlink:
+        _progress(f"{args.name} flies in process only (hundreds of flights); drop --mavlink")
+        return EXIT_USAGE
+    result = run_margins(
+        args.out,
+        flight=None if args.config is None else load_config(args.config),
+        progress=_progress,
+        plots=not args.no_plots,
+        processes=max(1, args.processes),
+    )
+    for check in result.checks:
+        verdict = "pass" if check.passed else "FAIL"
+        _progress(f"{verdict:4s} {check.name}: {check.measured}")
+    _progress(f"info {result.defaults.name}: {result.defaults.measured}")
+    passed = sum(c.passed for c in result.checks)
+    _progress(
+        f"{passed} of {len(result.checks)} targets pass; {len(result.metrics)} flights in "
+        f"{result.wall_time_s:.1f} s; report: {args.out / 'report.md'}"
+    )
+    return EXIT_OK
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the experiment the parsed ``args`` name; returns the exit code."""
     from sim.experiments.backend import FlightBackend, InProcessBackend
-    from sim.experiments.runner import run_experiment
+    from sim.experiments.runner import STUDIES, run_experiment
+
+    if args.name in STUDIES:
+        return run_study(args)
 
     backend: FlightBackend = InProcessBackend()
     if args.mavlink:
@@ -93,4 +130,4 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run_cli(parser, argv, "experiment")
 
 
-__all__ = ["add_arguments", "main", "register", "run"]
+__all__ = ["add_arguments", "main", "register", "run", "run_study"]

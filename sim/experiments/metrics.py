@@ -65,6 +65,7 @@ class FlightMetrics:
         steps: step responses (see :class:`StepMetrics`).
         final_position_error_m: |position - reference| at the end, per axis x, y, z, m.
         tracking_rms_m: RMS 3-D position error for t >= spec.rms_after_s, m.
+        steady_position_error_m: mean 3-D position error over the last second flown, m.
         z_rms_m: RMS altitude error over the same window, m.
         peak_roll_deg, peak_pitch_deg: largest |roll| and |pitch|, deg.
         band_violation_deg: largest excess of |roll| or |pitch| over 5 deg, deg.
@@ -87,6 +88,7 @@ class FlightMetrics:
     steps: tuple[StepMetrics, ...]
     final_position_error_m: tuple[float, float, float]
     tracking_rms_m: float
+    steady_position_error_m: float
     z_rms_m: float
     peak_roll_deg: float
     peak_pitch_deg: float
@@ -113,6 +115,11 @@ class FlightMetrics:
             if s.output == output and math.isclose(s.at_s, at_s, abs_tol=1e-9):
                 return s
         raise KeyError(f"{self.key}: no {output} step at {at_s} s")
+
+    @property
+    def peak_tilt_deg(self) -> float:
+        """Largest |roll| or |pitch| of the flight, deg."""
+        return max(self.peak_roll_deg, self.peak_pitch_deg)
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (None stays null)."""
@@ -187,6 +194,8 @@ def flight_metrics(record: FlightRecord) -> FlightMetrics:
         window = np.ones_like(t, dtype=bool)
     rms = float(np.sqrt(np.mean(np.sum(err[window] ** 2, axis=1))))
     z_rms = float(np.sqrt(np.mean(err[window, 2] ** 2)))
+    last_second = t >= t[-1] - 1.0 if len(t) else np.ones_like(t, dtype=bool)
+    steady = float(np.mean(np.linalg.norm(err[last_second], axis=1))) if len(t) else 0.0
     roll_deg = np.degrees(np.abs(y[:, 3]))
     pitch_deg = np.degrees(np.abs(y[:, 4]))
     peak_roll = float(np.max(roll_deg))
@@ -206,6 +215,7 @@ def flight_metrics(record: FlightRecord) -> FlightMetrics:
         steps=steps,
         final_position_error_m=(float(err[-1, 0]), float(err[-1, 1]), float(err[-1, 2])),
         tracking_rms_m=rms,
+        steady_position_error_m=steady,
         z_rms_m=z_rms,
         peak_roll_deg=peak_roll,
         peak_pitch_deg=peak_pitch,

@@ -29,7 +29,7 @@ ANGLE_PANELS = (
 Records = dict[str, FlightRecord]
 
 
-def _pyplot() -> Any | None:
+def pyplot() -> Any | None:
     """matplotlib.pyplot with the Agg backend, or None if matplotlib is not installed."""
     try:
         matplotlib = importlib.import_module("matplotlib")
@@ -226,7 +226,7 @@ def draw(names: Sequence[str], records: Records, out_dir: Path) -> tuple[list[Pa
     Returns:
         (files written, a one-line note for the terminal and the report).
     """
-    plt = _pyplot()
+    plt = pyplot()
     if plt is None:
         return [], "matplotlib is not installed: figures skipped (pip install 'offboard[plots]')"
     written: list[Path] = []
@@ -241,4 +241,4 @@ def draw(names: Sequence[str], records: Records, out_dir: Path) -> tuple[list[Pa
     return written, f"{len(written)} figures drawn"
 
 
-__all__ = ["FIGURES", "draw"]
+__all__ = ["FIGURES", "draw", "pyplot"]

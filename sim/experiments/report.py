@@ -54,14 +54,14 @@ def robustness_rows(metrics: dict[str, FlightMetrics]) -> list[dict[str, Any]]:
     return rows
 
 
-def _finite_or_none(value: Any) -> Any:
+def finite_or_none(value: Any) -> Any:
     """The tree with every non-finite float replaced by None (strict JSON has no NaN)."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _finite_or_none(v) for k, v in value.items()}
+        return {k: finite_or_none(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_finite_or_none(v) for v in value]
+        return [finite_or_none(v) for v in value]
     return value
 
 
@@ -70,7 +70,7 @@ def metrics_document(result: ExperimentResult) -> dict[str, Any]:
 
     Non-finite numbers (a flight lost with a non-finite state) are written as null.
     """
-    document: dict[str, Any] = _finite_or_none(
+    document: dict[str, Any] = finite_or_none(
         {
             "experiment": result.name,
             "experiments": list(result.experiments),
@@ -86,7 +86,8 @@ def metrics_document(result: ExperimentResult) -> dict[str, Any]:
     return document
 
 
-def _cell(value: float | None, digits: int = 2) -> str:
+def format_number(value: float | None, digits: int = 2) -> str:
+    """``value`` with ``digits`` decimals; ``-`` for None, ``inf`` for infinity."""
     if value is None:
         return "-"
     if math.isinf(value):
@@ -94,7 +95,8 @@ def _cell(value: float | None, digits: int = 2) -> str:
     return f"{value:.{digits}f}"
 
 
-def _md_escape(text: str) -> str:
+def md_escape(text: str) -> str:
+    """``text`` safe inside a markdown table cell."""
     return text.replace("|", "\\|").replace("\n", " ")
 
 
@@ -106,8 +108,8 @@ def claims_table(result: ExperimentResult) -> list[str]:
     ]
     for i, c in enumerate(result.claims, start=1):
         lines.append(
-            f"| {i} | {c.section} | {_md_escape(c.paper)} | {_md_escape(c.paper_value)} | "
-            f"{_md_escape(c.ours)} | {VERDICT_MARK.get(c.verdict, c.verdict)} |"
+            f"| {i} | {c.section} | {md_escape(c.paper)} | {md_escape(c.paper_value)} | "
+            f"{md_escape(c.ours)} | {VERDICT_MARK.get(c.verdict, c.verdict)} |"
         )
     notes = [(i, c) for i, c in enumerate(result.claims, start=1) if c.note]
     if notes:
@@ -125,8 +127,8 @@ def flights_table(metrics: list[FlightMetrics]) -> list[str]:
     for m in metrics:
         for s in m.steps:
             lines.append(
-                f"| {m.label} | {s.output} @ {s.at_s:g} s | {_cell(s.rise_time_s)} | "
-                f"{_cell(s.settling_time_s)} | {_cell(s.overshoot_pct, 1)} | "
+                f"| {m.label} | {s.output} @ {s.at_s:g} s | {format_number(s.rise_time_s)} | "
+                f"{format_number(s.settling_time_s)} | {format_number(s.overshoot_pct, 1)} | "
                 f"{s.steady_state_error:.3g} |"
             )
     lines += [
@@ -139,7 +141,7 @@ def flights_table(metrics: list[FlightMetrics]) -> list[str]:
     for m in metrics:
         statuses = ", ".join(f"{k} {v}" for k, v in m.status_counts.items())
         lines.append(
-            f"| {m.label} | {_cell(m.lost_at_s)} | {m.peak_roll_deg:.1f} / "
+            f"| {m.label} | {format_number(m.lost_at_s)} | {m.peak_roll_deg:.1f} / "
             f"{m.peak_pitch_deg:.1f} | {m.band_violation_deg:.2f} | "
             f"{max(m.motor_max_rad_s):.0f} | {m.motor_rate_peak_rad_s2:.0f} / "
             f"{m.motor_rate_rms_rad_s2:.0f} | {statuses} | {m.solve_time_p50_ms:.3f} / "
@@ -282,7 +284,10 @@ def robustness_findings(metrics: dict[str, FlightMetrics]) -> list[str]:
 
 
 __all__ = [
+    "finite_or_none",
+    "format_number",
     "markdown",
+    "md_escape",
     "metrics_document",
     "robustness_explanations",
     "robustness_findings",

@@ -1,7 +1,10 @@
 """Experiments by name: fly their flights once each, measure, judge the claims, write outputs.
 
-``paper`` is every experiment. Flights shared by several experiments (the MPC x, y, z step
-of ``backstepping`` and ``motors``) are flown once. Outputs in ``out_dir``:
+``paper`` is every experiment of the paper's section 5 (:data:`EXPERIMENTS`). Studies beyond
+the paper, with their own flights, report and figures, are in :data:`STUDIES` (``margins``:
+the flight profile's robustness, :mod:`sim.experiments.margins_run`). Flights shared by
+several experiments (the MPC x, y, z step of ``backstepping`` and ``motors``) are flown once.
+Outputs in ``out_dir``:
 
 * ``metrics.json``: per-flight metrics, the claims with verdicts, the robustness table;
 * ``fig3_horizons.png`` .. ``fig9_asymmetric.png`` (if matplotlib is installed);
@@ -19,7 +22,7 @@ from pathlib import Path
 
 from offboard.config import Config, profile_config
 from offboard.errors import OffboardError
-from sim.experiments import scenarios
+from sim.experiments import margins_run, scenarios
 from sim.experiments.backend import FlightBackend, InProcessBackend, UnsupportedFlightError
 from sim.experiments.claims import (
     Claim,
@@ -121,6 +124,23 @@ EXPERIMENTS: dict[str, Experiment] = {
     )
 }
 ALL = "paper"
+
+
+@dataclass(frozen=True)
+class Study:
+    """A named study beyond the paper: its own flights, targets, report and figures.
+
+    Attributes:
+        name: what the command line calls it.
+        title: one line for the terminal and the report.
+    """
+
+    name: str
+    title: str
+
+
+STUDIES: dict[str, Study] = {margins_run.NAME: Study(margins_run.NAME, margins_run.TITLE)}
+"""Studies by name (run by :func:`sim.experiments.margins_run.run_margins`)."""
 
 
 def experiment_names(name: str) -> tuple[str, ...]:
@@ -280,8 +300,10 @@ def run_experiment(
 __all__ = [
     "ALL",
     "EXPERIMENTS",
+    "STUDIES",
     "Experiment",
     "ExperimentResult",
+    "Study",
     "UnknownExperimentError",
     "UnsupportedFlightError",
     "experiment_names",
