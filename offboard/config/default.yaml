@@ -21,7 +21,7 @@ mpc:
   period_s: 0.05                           # Ts
   prediction_horizon: 90                   # N
   control_horizon: 5                       # M
-  output_weights: [1, 1, 100, 0, 0, 10]    # mu for [x, y, z, roll, pitch, yaw]
+  output_weights: [10, 10, 3000, 0, 0, 10] # mu for [x, y, z, roll, pitch, yaw]
   rate_weights: [0.0, 0.0]                 # mu on roll and pitch rates (outputs when > 0)
   input_weights: [1000, 1000, 1000, 1000]  # rho
   output_constraints:                      # the "fictitious" bands (deg for angles, m for x/y/z)
@@ -32,8 +32,8 @@ mpc:
   slack_weight: 10000.0                    # relaxed QP: quadratic weight on the slack
   slack_linear_weight: 1000.0              # relaxed QP: linear (exact-penalty) weight
   max_shifted_ticks: 4                     # ticks of the last plan before the LQR fallback
-  actuator_delay_s: 0.02                   # command sent -> rotors act (link, autopilot, ESC), s
-  motor_time_constant_s: 0.03              # rotor lag tau, s; > 0: rotor speeds as MPC states
+  actuator_delay_s: 0.01                   # command sent -> rotors act (link, autopilot, ESC), s
+  motor_time_constant_s: 0.01              # rotor lag tau, s; > 0: rotor speeds as MPC states
 
 solver:
   backend: daqp                            # daqp (persistent fast path) | any qpsolvers name

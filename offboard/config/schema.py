@@ -123,11 +123,26 @@ def _default_output_constraints() -> tuple[OutputConstraint, ...]:
 class MPCConfig(Section):
     """The condensed incremental MPC of paper eqs. 5-12.
 
-    The defaults are the flight profile (README, 'Flight profile'): the paper's structure
-    with a heavier input weight, a longer horizon, a weight on altitude and the delay and
-    rotor-lag estimates of a small quadrotor, chosen by the robustness study
-    (``offboard-sim experiment robustness``). The paper's own values are the ``paper``
-    profile (:data:`PROFILES`).
+    The defaults are the flight profile (README, 'Flight profile'), chosen by the robustness
+    study ``offboard-sim experiment margins`` (survival first, then the tracking targets):
+
+    * rho = 1000 with mu_x = mu_y = 10: what matters is their ratio rho / mu_xy = 100.
+      Lower ratios settle faster but lose cases (67: the 60 + 60 ms step at 0.7 x estimates;
+      33: also the noisy 20 + 30 ms step; the paper's 0.01: 5 ms of delay); a higher one
+      (1000, mu_xy = 1) lets sensor noise through to 15 cm of helix RMS and 17 s of settling
+      in the 20 + 30 ms + noise + mass 1.1 x example.
+    * mu_z = 3000: the helix's climb is tracked to 3 mm RMS (5 mm at mu_z = 100).
+    * no roll/pitch-rate outputs (rate_weights 0): every rate weight tried (10, 100)
+      slowed the step and raised the helix RMS without saving any case.
+    * N = 90, M = 5: N = 120 doubles the helix error; M = 10 settles sooner (8.3 s) but
+      loses the 60 + 60 ms combination.
+    * actuator_delay_s = motor_time_constant_s = 0.01: small on purpose. The study flies
+      every perturbation with the estimates at 0.7..1.3 x the truth; with the fixed
+      estimates whatever the truth, over-estimating hurts more than under-estimating
+      (at this tuning, 20 ms + 30 ms lost 25 of the study's 64 flights, 10 + 10 ms lost 6).
+      Set them to your vehicle's figures.
+
+    The paper's own values are the ``paper`` profile (:data:`PROFILES`).
 
     Attributes:
         period_s: control period Ts, s (1 ms .. 1 s: 1 kHz down to 1 Hz).
@@ -157,7 +172,7 @@ class MPCConfig(Section):
     prediction_horizon: int = field(default=90, metadata=bounds(1, 1000, "steps"))
     control_horizon: int = field(default=5, metadata=bounds(1, 1000, "steps"))
     output_weights: tuple[float, float, float, float, float, float] = field(
-        default=(1, 1, 100, 0, 0, 10), metadata=bounds(0.0, 1e6)
+        default=(10, 10, 3000, 0, 0, 10), metadata=bounds(0.0, 1e6)
     )
     rate_weights: tuple[float, float] = field(default=(0.0, 0.0), metadata=bounds(0.0, 1e6))
     input_weights: tuple[float, float, float, float] = field(
@@ -171,8 +186,8 @@ class MPCConfig(Section):
     slack_weight: float = field(default=1.0e4, metadata=positive(1e12))
     slack_linear_weight: float = field(default=1.0e3, metadata=bounds(0.0, 1e12))
     max_shifted_ticks: int = field(default=4, metadata=bounds(0, 1000, "ticks"))
-    actuator_delay_s: float = field(default=0.02, metadata=bounds(0.0, 0.5, "s"))
-    motor_time_constant_s: float = field(default=0.03, metadata=bounds(0.0, 0.5, "s"))
+    actuator_delay_s: float = field(default=0.01, metadata=bounds(0.0, 0.5, "s"))
+    motor_time_constant_s: float = field(default=0.01, metadata=bounds(0.0, 0.5, "s"))
 
     def check(self) -> None:
         """M <= N; one band per output; rotor states only on the derived model."""
