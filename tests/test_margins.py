@@ -77,10 +77,10 @@ def test_nominal_step_and_helix_meet_the_nominal_rules(flown: dict[str, FlightMe
     assert step.overshoot_pct <= targets.NOMINAL_OVERSHOOT_PCT
     assert step.peak_tilt_deg <= targets.NOMINAL_PEAK_TILT_DEG
     assert step.settling_s is not None
-    # The settling (<= 9 s) and helix RMS (<= 5 mm) targets are not met by the chosen
-    # profile (README, 'Flight profile'): asserted here only within the combination's bounds.
+    # The chosen profile settles in 9.45 s, over the 9 s target (README, 'Flight profile'):
+    # asserted here only within the combination's bound.
     assert step.settling_s <= targets.COMBINATION_SETTLING_S
-    assert helix.rms_m <= 2 * targets.NOMINAL_HELIX_RMS_M
+    assert helix.rms_m <= targets.NOMINAL_HELIX_RMS_M
 
 
 def test_combination_example_meets_its_rules_at_both_ends_of_the_estimates(
