@@ -26,6 +26,13 @@ PARAMS = VehicleParams.from_config(Config().vehicle)
 TS = 0.05
 
 
+def estimating(delay_s: float, lag_s: float) -> Config:
+    """The flight profile with its estimates at the truth (what identification is for)."""
+    base = Config()
+    mpc = dataclasses.replace(base.mpc, actuator_delay_s=delay_s, motor_time_constant_s=lag_s)
+    return base.replace(mpc=mpc)
+
+
 def fly(delay_s: float, lag_s: float, noise: bool) -> tuple[FloatArray, FloatArray]:
     """States and commands of 30 s of x and y steps on the RK4 plant (flight profile)."""
     xi, u0 = hover_trim(PARAMS, 10.0)
@@ -33,7 +40,7 @@ def fly(delay_s: float, lag_s: float, noise: bool) -> tuple[FloatArray, FloatArr
         delay_s=delay_s, motor_lag_s=lag_s, noise=default_noise(3) if noise else None
     )
     plant = Plant(PARAMS, xi, options, omega_rad_s=u0)
-    controller = make_flight_controller(Config(), time.perf_counter)
+    controller = make_flight_controller(estimating(delay_s, lag_s), time.perf_counter)
     controller.reset(plant.state, u0, 0.0)
     reference = Steps((0.0, 0.0, 10.0), (Step(0.0, 0, 10.0), Step(15.0, 1, -5.0)))
     states, commands = [], []
@@ -85,7 +92,7 @@ def test_a_log_without_motion_or_too_short_is_refused() -> None:
 
 @pytest.mark.slow
 def test_offboard_identify_reads_a_sitl_flight_log(tmp_path: Path) -> None:
-    config = Config()
+    config = estimating(0.03, 0.04)
     steps = (StepConfig(at_s=1.0, output="x", value=10.0), StepConfig(15.0, "y", -5.0))
     config = config.replace(
         reference=dataclasses.replace(config.reference, kind="steps", steps=steps)
@@ -112,6 +119,13 @@ def test_offboard_identify_reads_a_sitl_flight_log(tmp_path: Path) -> None:
     suggested = found["suggested_config"]["mpc"]
     assert suggested["actuator_delay_s"] <= found["delay_s"]
     assert identify_log(Path(result.flight_log), None)["ticks"] == found["ticks"]
+
+
+def test_rate_changes_the_commands_do_not_explain_are_refused() -> None:
+    states, commands = fly(0.03, 0.04, noise=False)
+    shuffled = np.random.default_rng(1).permutation(commands)
+    with pytest.raises(IdentificationError, match="explains only"):
+        identify_timing(states, shuffled, TS, PARAMS)
 
 
 def test_a_file_that_is_not_a_flight_log_is_refused(tmp_path: Path) -> None:

@@ -32,6 +32,8 @@ SUBSTEPS = 20
 """Fine-grid sub-steps per control period for rebuilding the rotor speeds (2.5 ms at 20 Hz)."""
 MIN_TICKS = 40
 """Fewer commanded ticks than this cannot pin the timing down (2 s at 20 Hz)."""
+MIN_EXPLAINED = 0.3
+"""A best fit explaining less of the rate changes than this is refused, not reported."""
 
 
 class IdentificationError(OffboardError):
@@ -143,6 +145,12 @@ def identify_timing(
             cost, gains = cost_of(d, tau)
             fine.append((cost, d, tau, gains))
     best_cost, best_delay, best_tau, best_gains = min(fine, key=lambda row: row[0])
+    if 1.0 - best_cost / spread < MIN_EXPLAINED or min(best_gains) <= 0.0:
+        raise IdentificationError(
+            f"the rotor model explains only {100.0 * (1.0 - best_cost / spread):.0f} % of the "
+            "roll and pitch rate changes: the log does not show a vehicle flying on its "
+            "commands (lost, on the ground, or too noisy)"
+        )
     near = [(d, tau) for cost, d, tau, _ in fine if cost <= best_cost * 1.05]
     return TimingEstimate(
         delay_s=best_delay,
