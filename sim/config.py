@@ -32,6 +32,10 @@ DELAY_S = bounds(0.0, 1.0, "s")
 """Range of an actuator delay or time constant: a second is already far beyond any motor."""
 GUST_LIMIT = bounds(-10_000.0, 10_000.0, "s, N or N m")
 """Range of every value of a gust row (times, forces, torques); the row is checked further."""
+LOSS = bounds(0.0, 0.9)
+"""Range of a datagram loss fraction: beyond 0.9 nothing flies, only the failsafe is tested."""
+JITTER_S = bounds(0.0, 0.5, "s")
+"""Range of a datagram delay jitter: up to ten control periods."""
 MAX_GUST_TIME_S = 86_400.0
 """Latest start and longest duration of a scheduled gust, s: one day."""
 
@@ -86,6 +90,14 @@ class EmulatorConfig(Section):
             noise standard deviations on the reported state (0..10 m, 0..10 m/s, 0..30 deg,
             0..360 deg/s: beyond these the state is noise).
         seed: seed of the gust and noise generators (0..2^32 - 1).
+        link_loss: real time and lockstep: probability that a datagram the emulator sends
+            (downlink: telemetry to the daemon) is dropped (0..0.9).
+        link_jitter_max_s: real time only: a downlink datagram not dropped is delayed by a
+            uniform random 0..this, s (0..0.5); order is kept (no reordering). Lockstep has
+            no wall-clock timing to disturb and refuses a jitter > 0.
+        uplink_loss, uplink_jitter_max_s: the same for datagrams received (commands in).
+        link_seed: seed of the link-fault draws (0..2^32 - 1; the uplink draws from
+            ``link_seed + 1``).
     """
 
     listen_url: str = "udpin:127.0.0.1:14560"
@@ -125,9 +137,15 @@ class EmulatorConfig(Section):
     noise_angle_deg: float = field(default=0.0, metadata=bounds(0.0, 30.0, "deg"))
     noise_rate_deg_s: float = field(default=0.0, metadata=bounds(0.0, 360.0, "deg/s"))
     seed: int = field(default=0, metadata=bounds(0, 2**32 - 1))
+    link_loss: float = field(default=0.0, metadata=LOSS)
+    link_jitter_max_s: float = field(default=0.0, metadata=JITTER_S)
+    uplink_loss: float = field(default=0.0, metadata=LOSS)
+    uplink_jitter_max_s: float = field(default=0.0, metadata=JITTER_S)
+    link_seed: int = field(default=0, metadata=bounds(0, 2**32 - 1))
 
     def check(self) -> None:
-        """The URL's direction, a start attitude short of vertical, the gust rows' shape."""
+        """The URL's direction, a start attitude short of vertical, the gust rows' shape,
+        no link jitter in lockstep."""
         require(
             self.listen_url.startswith(("udpin:", "udpout:")),
             "listen_url",
@@ -138,6 +156,12 @@ class EmulatorConfig(Section):
             "initial_attitude_deg",
             "roll and pitch must be within +-90 deg",
         )
+        for key in ("link_jitter_max_s", "uplink_jitter_max_s"):
+            require(
+                self.clock == "realtime" or getattr(self, key) == 0.0,
+                key,
+                "must be 0 in lockstep (no wall-clock timing to disturb; loss works there)",
+            )
         for i, gust in enumerate(self.gusts):
             require(
                 2 <= len(gust) <= 8

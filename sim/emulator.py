@@ -26,6 +26,16 @@ Clocks:
   wall. If no matching command comes within ``lockstep_timeout_s`` of wall time it advances
   one step as if none came (so command loss shows in sim time and the failsafe engages).
 
+Link faults (``link_loss``, ``link_jitter_max_s``, ``uplink_*``, :mod:`sim.linkfaults`): every
+datagram the emulator sends passes a downlink :class:`~sim.linkfaults.FaultyQueue` (dropped, or
+due a random 0..jitter later, order kept) and every datagram it receives an uplink one, before
+the vehicle sees it. The queues are flushed when the loop wakes; their next due time bounds the
+``select`` timeout, so a delayed datagram leaves on time without any sleep in the loop. In
+lockstep only loss applies (the config refuses jitter there): a dropped state or command costs
+the re-send after ``lockstep_resend_s`` of wall time, or past ``lockstep_timeout_s`` a step
+without a command (the failsafe counts it), so a lockstep run with loss is still deterministic
+in sim time only as long as no timeout fires.
+
 No busy waiting: the loop sleeps in ``select`` on the socket and a wake-up socket that
 :meth:`Emulator.stop` writes to (safe from a signal handler or another thread).
 """
@@ -40,10 +50,11 @@ import time
 from collections.abc import Callable
 
 from offboard.config import Config
-from offboard.errors import LinkError
+from offboard.errors import ConfigError, LinkError
 from offboard.io.udp import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
 from offboard.mavlink.codec import VEHICLE_INPUTS, Encoder, decode_datagram
 from sim.config import EmulatorConfig
+from sim.linkfaults import FaultyQueue, LinkFaults
 from sim.plant_setup import plant_setup
 from sim.vehicle import StepRecord, Vehicle, VehicleSettings
 
@@ -172,6 +183,18 @@ class Emulator:
         self._wake_w.setblocking(False)
         self.overruns = 0
         """Real time: stalls longer than MAX_CATCH_UP_S that were skipped."""
+        if self.settings.lockstep and (emu.link_jitter_max_s > 0 or emu.uplink_jitter_max_s > 0):
+            raise ConfigError(
+                "link jitter needs the real-time clock (lockstep has no wall-clock timing to"
+                " disturb; loss works there)",
+                key="link_jitter_max_s",
+            )
+        self.downlink = FaultyQueue(LinkFaults(emu.link_loss, emu.link_jitter_max_s, emu.link_seed))
+        """Datagrams to peers on their way through the downlink's faults."""
+        self.uplink = FaultyQueue(
+            LinkFaults(emu.uplink_loss, emu.uplink_jitter_max_s, emu.link_seed + 1)
+        )
+        """Datagrams from peers on their way through the uplink's faults."""
 
     @property
     def port(self) -> int:
@@ -218,6 +241,9 @@ class Emulator:
             out.append(f"wind NED {wind} m/s gust std {emu.gust_std_m_s:g}")
         if emu.gusts:
             out.append(f"{len(emu.gusts)} scheduled gusts")
+        for name, faults in (("link", self.downlink.faults), ("uplink", self.uplink.faults)):
+            if faults.active:
+                out.append(f"{name} loss {faults.loss:g} jitter {faults.jitter_max_s * 1e3:g} ms")
         noise = (emu.noise_position_m, emu.noise_velocity_m_s, emu.noise_angle_deg)
         if any(v > 0 for v in (*noise, emu.noise_rate_deg_s)):
             out.append("sensor noise")
@@ -249,22 +275,47 @@ class Emulator:
 
     # ------------------------------------------------------------------ plumbing
     def _flush(self) -> None:
+        """Send what the vehicle has to say, through the downlink's faults."""
+        downlink = self.downlink
+        if not downlink.faults.active:
+            for message in self.vehicle.drain():
+                self.link.send(self.encoder.pack(message))
+            return
+        now = time.monotonic()
         for message in self.vehicle.drain():
-            self.link.send(self.encoder.pack(message))
+            downlink.offer(self.encoder.pack(message), now)
+        for frame in downlink.due(now):
+            self.link.send(frame)
 
     def _wait(self, timeout_s: float) -> bool:
-        """Sleep until a datagram, a stop request or the timeout; True if data is waiting."""
+        """Sleep until a datagram, a stop request, a faulty link's next due datagram or the
+        timeout; True if data is waiting (or a delayed datagram is due)."""
         link_fd, wake_fd = self.link.fileno(), self._wake_r.fileno()
+        dues = [q.next_due_s() for q in (self.downlink, self.uplink)]
+        due_s = min((d for d in dues if d is not None), default=None)
+        if due_s is not None:
+            timeout_s = min(timeout_s, due_s - time.monotonic())
         readable, _, _ = select.select([link_fd, wake_fd], [], [], max(0.0, timeout_s))
         if wake_fd in readable:
             with contextlib.suppress(BlockingIOError):  # drained already: the flag counts
                 self._wake_r.recv(64)
-        return link_fd in readable
+        return link_fd in readable or due_s is not None
+
+    def _received(self) -> list[bytes]:
+        """The datagrams that reach the vehicle now: waiting ones through the uplink's faults."""
+        uplink = self.uplink
+        if not uplink.faults.active:
+            return self.link.receive()
+        now = time.monotonic()
+        for datagram in self.link.receive():
+            uplink.offer(datagram, now)
+        return uplink.due(now)
 
     def _receive(self) -> bool:
-        """Handle every waiting datagram; True if one carried the lockstep command."""
+        """Handle every datagram that reaches the vehicle now (and send what is due); True if
+        one carried the lockstep command."""
         matched = False
-        for datagram in self.link.receive():
+        for datagram in self._received():
             for message in decode_datagram(datagram, VEHICLE_INPUTS):
                 matched = self.vehicle.handle(message) or matched
         self._flush()

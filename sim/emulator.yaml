@@ -35,3 +35,8 @@ noise_velocity_m_s: 0.0
 noise_angle_deg: 0.0
 noise_rate_deg_s: 0.0
 seed: 0
+link_loss: 0.0                           # downlink (telemetry out): datagram drop probability
+link_jitter_max_s: 0.0                   # downlink: uniform 0..this extra delay, order kept (real time only)
+uplink_loss: 0.0                         # uplink (commands in): the same
+uplink_jitter_max_s: 0.0
+link_seed: 0                             # seed of the link-fault draws (uplink: link_seed + 1)

@@ -102,6 +102,21 @@ def register(subparsers: Any) -> None:
     p.add_argument("--command-timeout-s", type=float, help="command-loss failsafe delay, s")
     p.add_argument("--lockstep-timeout-s", type=float, help="lockstep: advance alone after, s")
     p.add_argument("--telemetry-rate-hz", type=float, help="ATTITUDE/LOCAL_POSITION_NED rate")
+    p.add_argument(
+        "--link-loss",
+        type=float,
+        metavar="FRACTION",
+        help="drop each datagram sent to the daemon with this probability (0..0.9)",
+    )
+    p.add_argument(
+        "--link-jitter-ms",
+        type=float,
+        metavar="MAX",
+        help="delay each datagram sent by a uniform 0..MAX ms, order kept (real time only)",
+    )
+    p.add_argument("--uplink-loss", type=float, metavar="FRACTION", help="the same, commands in")
+    p.add_argument("--uplink-jitter-ms", type=float, metavar="MAX", help="the same, commands in")
+    p.add_argument("--link-seed", type=int, help="seed of the link-fault draws")
     p.add_argument("--log", type=Path, help="CSV log of true state and commands")
     p.add_argument("--port-file", type=Path, help="write the actual UDP port here")
     p.set_defaults(func=run)
@@ -136,11 +151,21 @@ def emulator_config(args: argparse.Namespace) -> EmulatorConfig:
         "command_timeout_s": "command_timeout_s",
         "lockstep_timeout_s": "lockstep_timeout_s",
         "telemetry_rate_hz": "telemetry_rate_hz",
+        "link_loss": "link_loss",
+        "uplink_loss": "uplink_loss",
+        "link_seed": "link_seed",
     }
     for arg, key in simple.items():
         value = getattr(args, arg)
         if value is not None:
             changes[key] = value
+    for arg, key in (
+        ("link_jitter_ms", "link_jitter_max_s"),
+        ("uplink_jitter_ms", "uplink_jitter_max_s"),
+    ):
+        value = getattr(args, arg)
+        if value is not None:
+            changes[key] = value / 1000.0
     if args.gust:
         changes["gusts"] = tuple(args.gust)
     if args.noise:
@@ -193,7 +218,9 @@ def _serve(emulator: Emulator, port_file: Path | None) -> int:
         f"offboard-sim: stopped at sim time {vehicle.time_us / 1e6:.2f} s; commands accepted "
         f"{c.accepted}, refused invalid {c.refused_invalid} / disarmed {c.refused_disarmed} / "
         f"failsafe {c.refused_failsafe}; not addressed {c.not_addressed}, stale {c.stale}, "
-        f"bad frames {c.bad_frames}",
+        f"bad frames {c.bad_frames}; link faults dropped {emulator.downlink.dropped} of "
+        f"{emulator.downlink.offered} sent, {emulator.uplink.dropped} of "
+        f"{emulator.uplink.offered} received",
         file=sys.stderr,
         flush=True,
     )
