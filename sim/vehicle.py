@@ -351,7 +351,11 @@ class Vehicle:
             )
         if msg_id == MSG_ESC_STATUS:
             omega = np.zeros(N_INPUTS) if self.frozen else self.plant.omega_rad_s
-            rpm = [round(float(w) * RAD_S_TO_RPM) for w in omega]
+            # slot j is the ESC on output j: motor i+1's speed goes to its channel's slot
+            rpm = [0, 0, 0, 0]
+            for w, channel in zip(omega, self.settings.motor_channels, strict=True):
+                if channel < len(rpm):
+                    rpm[channel] = round(float(w) * RAD_S_TO_RPM)
             return EscStatus(time_usec=self.time_us, rpm=(rpm[0], rpm[1], rpm[2], rpm[3]))
         attitude, position = mavlink_from_state(self.measured_state())
         if msg_id == MSG_ATTITUDE:

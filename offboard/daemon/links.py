@@ -3,11 +3,19 @@
 Both speak only :mod:`offboard.mavlink.messages` values; :mod:`offboard.mavlink.codec` decodes
 (validating) and encodes. A message with an invalid field is counted and dropped, never
 handed on.
+
+The vehicle link also types ESC_STATUS into :class:`MeasuredRotors`: rotor speeds of motors
+1..4 in rad/s, read from the ESC slots ``daemon.motor_channels`` names (slot
+``channel - index`` of the ESC_STATUS whose ``index`` block holds the channels; the four
+channels must lie in one block of four), each checked finite and within 0..2x the motor's
+maximum speed, else the message is counted in ``rejected``.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import cast
 
 from offboard.errors import MessageError
@@ -17,7 +25,9 @@ from offboard.mavlink.codec import (
     VEHICLE_TELEMETRY,
     Encodable,
     decode_message,
+    decode_unknown_esc_status,
     raw_frame,
+    sender_ids,
 )
 from offboard.mavlink.messages import (
     ActuatorTarget,
@@ -25,6 +35,7 @@ from offboard.mavlink.messages import (
     CommandInt,
     CommandLong,
     DebugVect,
+    EscStatus,
     Heartbeat,
     NamedValueFloat,
     Peer,
@@ -62,7 +73,28 @@ FORWARDED_TO_GCS = frozenset(
 GCS_ROUTED_TYPES = GCS_REQUESTS
 """GCS message types handed to the daemon's GCS handler."""
 
-VehicleMessage = Heartbeat | StampedAttitude | StampedPosition | CommandAck | StatusText
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+"""One revolution a minute in rad/s."""
+ESC_LIMIT_FACTOR = 2.0
+"""A measured rotor speed above this many times the motor's maximum is refused."""
+
+
+@dataclass(frozen=True)
+class MeasuredRotors:
+    """Rotor speeds the vehicle measured (ESC_STATUS), in the model's motor order.
+
+    Attributes:
+        time_usec: the vehicle's stamp of the measurement, us.
+        rad_s: motors 1..4 (front, right, rear, left), rad/s.
+    """
+
+    time_usec: int
+    rad_s: tuple[float, float, float, float]
+
+
+VehicleMessage = (
+    Heartbeat | StampedAttitude | StampedPosition | CommandAck | StatusText | MeasuredRotors
+)
 """What the daemon types from its vehicle."""
 GcsRequest = CommandLong | CommandInt | Incoming
 """What the daemon's GCS handler receives."""
@@ -81,6 +113,8 @@ class VehicleLink:
     Args:
         endpoint: the UDP endpoint (our ids set on it).
         vehicle_system_id, vehicle_component_id: the vehicle we accept from and command.
+
+    ESC_STATUS is relayed only until :meth:`measure_rotors` says where the motors are.
     """
 
     def __init__(self, endpoint: UdpEndpoint, vehicle_system_id: int, vehicle_component_id: int):
@@ -93,6 +127,33 @@ class VehicleLink:
         self.last_rejection = ""
         self._unacknowledged: dict[tuple[int, tuple[float, ...]], int] = {}
         """Sends of each (command, params) since the command's last COMMAND_ACK."""
+        self._esc_index = 0
+        self._esc_slots: tuple[int, ...] = (0, 1, 2, 3)
+        self._esc_limits_rad_s: tuple[float, ...] | None = None
+        """Refusal limit per motor, rad/s; None: ESC_STATUS is not typed."""
+
+    def measure_rotors(
+        self, motor_channels: Sequence[int], motor_max_rad_s: Sequence[float]
+    ) -> bool:
+        """Type ESC_STATUS into :class:`MeasuredRotors` from now on.
+
+        Args:
+            motor_channels: actuator output of motors 1..4 (``daemon.motor_channels``).
+            motor_max_rad_s: maximum speed of motors 1..4, rad/s (twice it is refused).
+
+        Returns:
+            False (and ESC_STATUS stays relayed only) if the channels do not lie in one
+            ESC_STATUS block of four.
+        """
+        channels = [int(c) for c in motor_channels]
+        block = min(channels) // 4 * 4
+        slots = tuple(c - block for c in channels)
+        if max(slots) >= 4:
+            self._esc_limits_rad_s = None
+            return False
+        self._esc_index, self._esc_slots = block, slots
+        self._esc_limits_rad_s = tuple(ESC_LIMIT_FACTOR * float(m) for m in motor_max_rad_s)
+        return True
 
     def fileno(self) -> int:
         """Descriptor for ``select``."""
@@ -106,15 +167,14 @@ class VehicleLink:
         """
         out: list[tuple[RawFrame, VehicleMessage | None, int, int]] = []
         for msg, arrival_ns, read_ns in self.endpoint.receive_timed():
-            if (
-                msg.get_srcSystem() != self.vehicle_system_id
-                or msg.get_srcComponent() != self.vehicle_component_id
-            ):
+            if sender_ids(msg) != (self.vehicle_system_id, self.vehicle_component_id):
                 self.foreign += 1
                 continue
             try:
                 # VEHICLE_TELEMETRY decodes to nothing else (no isinstance: the latency path)
                 value = cast("VehicleMessage | None", decode_message(msg, VEHICLE_TELEMETRY))
+                if value is None and self._esc_limits_rad_s is not None:
+                    value = self._rotors(decode_unknown_esc_status(msg))
             except MessageError as err:
                 self.rejected += 1
                 self.last_rejection = str(err)
@@ -124,6 +184,23 @@ class VehicleLink:
                     del self._unacknowledged[key]
             out.append((raw_frame(msg), value, arrival_ns, read_ns))
         return out
+
+    def _rotors(self, esc: EscStatus | None) -> MeasuredRotors | None:
+        """Motor speeds from an ESC_STATUS of our channels' block (None: not one).
+
+        Raises:
+            MessageError: a speed is not finite or outside 0..2x the motor's maximum.
+        """
+        limits = self._esc_limits_rad_s
+        if esc is None or limits is None or esc.index != self._esc_index:
+            return None
+        w = [esc.rpm[slot] * RPM_TO_RAD_S for slot in self._esc_slots]
+        for motor, (value, limit) in enumerate(zip(w, limits, strict=True)):
+            if not (math.isfinite(value) and 0.0 <= value <= limit):
+                raise MessageError(
+                    f"ESC_STATUS motor {motor + 1}: {value:g} rad/s outside [0, {limit:g}]"
+                )
+        return MeasuredRotors(esc.time_usec, (w[0], w[1], w[2], w[3]))
 
     def _send(self, value: Encodable) -> bool:
         return self.endpoint.send(value)
@@ -244,6 +321,7 @@ __all__ = [
     "GCS_ROUTED_TYPES",
     "GcsLink",
     "GcsRequest",
+    "MeasuredRotors",
     "VehicleLink",
     "VehicleMessage",
 ]

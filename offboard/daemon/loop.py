@@ -12,6 +12,12 @@ One thread and one ``select`` over the vehicle link, the GCS link and a wake-up 
 Every tick: the safety monitor decides (command / hand over), the GCS handler may replace
 the reference, the controller steps, the command goes out, then - off the latency path -
 the systemd watchdog ping, solver telemetry, the CSV row and any transition's STATUSTEXT.
+Measured rotor speeds (ESC_STATUS, typed by the vehicle link) reach the controller when its
+model has rotor states: in real time the latest one younger than :data:`ROTOR_FRESH_PERIODS`
+periods (age from its arrival, as the state's); in lockstep the newest one stamped before the
+state answered (it went out before that state, so it is always in hand: the run stays
+deterministic), its age the stamp difference.
+
 Between state arrivals a staleness deadline wakes the loop, so a lost vehicle is reported
 ``stale_state_periods`` periods after its last state, and the watchdog ping keeps going
 while the loop is healthy even with no vehicle.
@@ -29,13 +35,15 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
 from offboard.config import Config
 from offboard.core.control.base import ControlInputError, ControlResult, ControlStatus
 from offboard.core.control.flight import FlightController
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
 from offboard.core.safety import Assessment, SafetyEvent, SafetyMonitor, Severity, Verdict
 from offboard.core.state import CompleteState, StateAssembler
-from offboard.daemon.links import GcsLink, VehicleLink
+from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
 from offboard.daemon.seams import (
     BasicGcsHandler,
     GcsHandler,
@@ -78,6 +86,8 @@ ACK_TRUST_S = 1.5
 STREAM_REQUEST_TRIES = 3
 VEHICLE_RESTART_MS = 1000
 """A state stamp this far behind the last one means the vehicle restarted."""
+ROTOR_FRESH_PERIODS = 2.0
+"""Measured rotor speeds older than this many control periods are not used."""
 
 EVENTS_KEPT = 1000
 """Latest transitions kept in memory (all of them are logged and counted)."""
@@ -105,6 +115,9 @@ class RunSummary:
     latency_max_ms: float = math.nan
     processing_p50_ms: float = math.nan
     processing_p99_ms: float = math.nan
+    state_age_p50_ms: float = math.nan
+    state_age_p99_ms: float = math.nan
+    rotor_measurements_used: int = 0
     jitter_p50_ms: float = math.nan
     jitter_p99_ms: float = math.nan
     jitter_max_ms: float = math.nan
@@ -206,6 +219,15 @@ class Daemon:
         self._first_command_s: float | None = None
         self._next_rejection_log_s = 0.0
         self._to_relay: list[RawFrame] = []
+        self.vehicle.measure_rotors(self._channels, self._motor_max)
+        self._use_rotors = controller.compensator.rotor_states
+        self._rotors: MeasuredRotors | None = None
+        self._rotors_s = -math.inf
+        """Monotonic arrival of ``_rotors``, s."""
+        self._rotors_before: MeasuredRotors | None = None
+        """Lockstep: the measurement stamped before ``_rotors``."""
+        self.rotor_measurements_used = 0
+        self.state_age = LatencyStats()
         self.handler: GcsHandler = (handler_factory or BasicGcsHandler)(self)
 
     # ------------------------------------------------------------------ DaemonPort
@@ -359,6 +381,8 @@ class Daemon:
                 if state is not None:
                     fresh = state
                     self.latest = state
+            elif isinstance(value, MeasuredRotors):
+                self._on_rotors(now, value)
             elif isinstance(value, Heartbeat):
                 self._on_heartbeat(now, value)
             elif isinstance(value, CommandAck):
@@ -381,7 +405,37 @@ class Daemon:
             )
         return fresh
 
+    def _on_rotors(self, now: float, rotors: MeasuredRotors) -> None:
+        latest = self._rotors
+        if latest is not None and rotors.time_usec < latest.time_usec:
+            return  # old, reordered
+        if latest is not None and rotors.time_usec > latest.time_usec:
+            self._rotors_before = latest
+        self._rotors, self._rotors_s = rotors, now
+
+    def _measured_rotors(
+        self, now: float, current: CompleteState, age_s: float
+    ) -> tuple[FloatArray | None, float]:
+        """The rotor speeds to hand the controller with ``current`` and their age, s."""
+        if not self._use_rotors:
+            return None, 0.0
+        fresh_s = ROTOR_FRESH_PERIODS * self.period_s
+        if not self.lockstep:
+            rotors = self._rotors
+            if rotors is None or now - self._rotors_s >= fresh_s:
+                return None, 0.0
+            return np.array(rotors.rad_s), now - self._rotors_s
+        state_us = current.time_boot_ms * 1000
+        for rotors in (self._rotors, self._rotors_before):
+            if rotors is not None and rotors.time_usec < state_us:
+                behind_s = (state_us - rotors.time_usec) * 1e-6
+                if behind_s >= fresh_s:
+                    break
+                return np.array(rotors.rad_s), age_s + behind_s
+        return None, 0.0
+
     def _on_vehicle_restart(self, now: float, last_ms: int, new_ms: int) -> None:
+        self._rotors = self._rotors_before = None
         self.assembler.reset()
         if self.flight_time_s_value is not None:
             self._time_offset_s = self.flight_time_s_value
@@ -536,7 +590,14 @@ class Daemon:
                 age_s = 0.0 if self.lockstep else max(now - current.received_s, 0.0)
                 lead_s = self.controller.lead_s(age_s)
                 pv = source.preview(t_s + lead_s, self.period_s, self.controller.horizon)
-                result = self.controller.step(current.state, pv, age_s, tick_time_s)
+                rotor_rad_s, rotor_age_s = self._measured_rotors(now, current, age_s)
+                result = self.controller.step(
+                    current.state, pv, age_s, tick_time_s, rotor_rad_s, rotor_age_s
+                )
+                if rotor_rad_s is not None:
+                    self.rotor_measurements_used += 1
+                if not self.lockstep:
+                    self.state_age.add_ns(round(age_s * 1e9))
             except ControlInputError as err:
                 events.extend(self.safety.record_controller_error(now, str(err)))
                 result = None
@@ -650,6 +711,9 @@ class Daemon:
         summary.latency_max_ms = lat.max_ms
         proc = self.processing.report()
         summary.processing_p50_ms, summary.processing_p99_ms = proc.p50_ms, proc.p99_ms
+        age = self.state_age.report()
+        summary.state_age_p50_ms, summary.state_age_p99_ms = age.p50_ms, age.p99_ms
+        summary.rotor_measurements_used = self.rotor_measurements_used
         if self.limiter is not None:
             timing = self.limiter.report()
             summary.jitter_p50_ms, summary.jitter_p99_ms = (

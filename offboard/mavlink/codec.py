@@ -516,7 +516,35 @@ def decode_esc_status(frame: bytes) -> EscStatus | None:
         return None
     padded = payload[: _ESC_STATUS_PAYLOAD.size].ljust(_ESC_STATUS_PAYLOAD.size, b"\x00")
     fields = _ESC_STATUS_PAYLOAD.unpack(padded)
-    return EscStatus(time_usec=int(fields[0]), rpm=(fields[1], fields[2], fields[3], fields[4]))
+    return EscStatus(
+        time_usec=int(fields[0]),
+        rpm=(fields[1], fields[2], fields[3], fields[4]),
+        index=int(fields[13]),
+    )
+
+
+def sender_ids(msg: MavlinkMessage) -> tuple[int, int]:
+    """(system id, component id) of a received message's sender.
+
+    pymavlink leaves both 0 on a ``MAVLink_unknown`` (ESC_STATUS among them); they are read
+    from its frame header then.
+    """
+    if isinstance(msg, mavlink2.MAVLink_unknown):
+        frame = bytes(msg.get_msgbuf())
+        if len(frame) >= _V2_HEADER.size and frame[0] == mavlink2.PROTOCOL_MARKER_V2:
+            return int(frame[5]), int(frame[6])
+        if len(frame) > 4:
+            return int(frame[3]), int(frame[4])
+        return 0, 0
+    return int(msg.get_srcSystem()), int(msg.get_srcComponent())
+
+
+def decode_unknown_esc_status(msg: MavlinkMessage) -> EscStatus | None:
+    """ESC_STATUS from a received pymavlink message (pymavlink yields it as
+    ``MAVLink_unknown``), or None if ``msg`` is anything else or not a valid ESC_STATUS."""
+    if not isinstance(msg, mavlink2.MAVLink_unknown):
+        return None
+    return decode_esc_status(bytes(msg.get_msgbuf()))
 
 
 # ---------------------------------------------------------------------------- extensions
@@ -774,7 +802,7 @@ class Encoder:
         return frame
 
     def _esc_status(self, value: EscStatus) -> bytes:
-        payload = _ESC_STATUS_PAYLOAD.pack(value.time_usec, *value.rpm, *([0.0] * 8), 0)
+        payload = _ESC_STATUS_PAYLOAD.pack(value.time_usec, *value.rpm, *([0.0] * 8), value.index)
         return _frame_v2(self.mav, MSG_ID_ESC_STATUS, ESC_STATUS_CRC_EXTRA, payload)
 
 
@@ -804,6 +832,7 @@ __all__ = [
     "decode_message",
     "decode_mission_reply",
     "decode_statustext",
+    "decode_unknown_esc_status",
     "encode",
     "new_mavlink",
     "parse_datagram",
@@ -811,6 +840,7 @@ __all__ = [
     "raw_from_float_item",
     "raw_from_int_item",
     "read_extensions",
+    "sender_ids",
     "source_of",
     "with_extensions",
 ]

@@ -31,10 +31,16 @@ class StampedPosition:
 
 @dataclass(frozen=True)
 class EscStatus:
-    """ESC_STATUS (#291): rotor speeds of motors 1..4, RPM, at ``time_usec`` (us)."""
+    """ESC_STATUS (#291): rotor speeds of ESCs ``index`` .. ``index + 3``, RPM, at
+    ``time_usec`` (us).
+
+    Slot j is the ESC on actuator output ``index + j``: with ``daemon.motor_channels`` the
+    speed of motor i+1 is in slot ``motor_channels[i] - index``.
+    """
 
     time_usec: int
     rpm: tuple[int, int, int, int]
+    index: int = 0
 
 
 @dataclass(frozen=True)
