@@ -12,10 +12,14 @@ which also takes ``udp:`` for ``udpin:``):
 Clocks:
 
 * **Real time**: sim time follows ``time.monotonic``; the plant advances in
-  ``emulator.physics_step_s`` steps; ATTITUDE and LOCAL_POSITION_NED stream at
-  ``telemetry_rate_hz`` (MAV_CMD_SET_MESSAGE_INTERVAL changes it), ESC_STATUS at
-  ``esc_rate_hz``, HEARTBEAT and SYS_STATUS at 1 Hz, all stamped with sim time. Messages
-  go out after physics steps, so rates above ``1 / physics_step_s`` (100 Hz) are capped.
+  ``emulator.physics_step_s`` steps. Datagrams are read at step boundaries, after the step
+  that ends there has been integrated, as an autopilot's control loop reads its link: a motor
+  command acts from the first boundary after its arrival (0..one physics step late, never
+  early), which is what ``mpc.actuator_delay_s`` of about half a physics step models.
+  ATTITUDE and LOCAL_POSITION_NED stream at ``telemetry_rate_hz``
+  (MAV_CMD_SET_MESSAGE_INTERVAL changes it), ESC_STATUS at ``esc_rate_hz``, HEARTBEAT and
+  SYS_STATUS at 1 Hz, all stamped with sim time. Messages go out after physics steps, so
+  rates above ``1 / physics_step_s`` (100 Hz) are capped.
 * **Lockstep**: at sim time t_k the emulator sends ATTITUDE then LOCAL_POSITION_NED, both
   with ``time_boot_ms = round(t_k * 1000)``, then ESC_STATUS (``time_usec`` = t_k in us);
   it then waits for a SET_ACTUATOR_CONTROL_TARGET addressed to it whose ``time_usec`` equals
@@ -287,15 +291,17 @@ class Emulator:
         for frame in downlink.due(now):
             self.link.send(frame)
 
-    def _wait(self, timeout_s: float) -> bool:
-        """Sleep until a datagram, a stop request, a faulty link's next due datagram or the
-        timeout; True if data is waiting (or a delayed datagram is due)."""
+    def _wait(self, timeout_s: float, watch_link: bool = True) -> bool:
+        """Sleep until a datagram (if ``watch_link``), a stop request, a faulty link's next
+        due datagram or the timeout, s; True if data is waiting (or a delayed datagram is
+        due)."""
         link_fd, wake_fd = self.link.fileno(), self._wake_r.fileno()
         dues = [q.next_due_s() for q in (self.downlink, self.uplink)]
         due_s = min((d for d in dues if d is not None), default=None)
         if due_s is not None:
             timeout_s = min(timeout_s, due_s - time.monotonic())
-        readable, _, _ = select.select([link_fd, wake_fd], [], [], max(0.0, timeout_s))
+        fds = [link_fd, wake_fd] if watch_link else [wake_fd]
+        readable, _, _ = select.select(fds, [], [], max(0.0, timeout_s))
         if wake_fd in readable:
             with contextlib.suppress(BlockingIOError):  # drained already: the flag counts
                 self._wake_r.recv(64)
@@ -334,16 +340,22 @@ class Emulator:
                 self.overruns += 1
                 start += (target_us - vehicle.time_us) * 1e-6
                 target_us = vehicle.time_us
+            stepped = False
             while vehicle.time_us + step_us <= target_us:
                 vehicle.step(step_us)
                 vehicle.periodic(vehicle.time_us)
-            self._flush()
+                stepped = True
+            if stepped:
+                # At a step boundary, after the step it ends: a command read now acts from
+                # here on, never over the step during which it arrived.
+                self._receive()
+            else:
+                self._flush()
             wake_us = vehicle.time_us + step_us
             due_us = vehicle.next_due_us()
             if due_us is not None:
                 wake_us = min(wake_us, due_us)
-            if self._wait(start + wake_us * 1e-6 - time.monotonic()):
-                self._receive()
+            self._wait(start + wake_us * 1e-6 - time.monotonic(), watch_link=False)
 
     def _run_lockstep(self) -> None:
         vehicle = self.vehicle
