@@ -12,9 +12,13 @@ One thread and one ``select`` over the vehicle link, the GCS link and a wake-up 
 Every tick: the safety monitor decides (command / hand over), the GCS handler may replace
 the reference, the controller steps, the command goes out, then - off the latency path -
 the systemd watchdog ping, solver telemetry, the CSV row and any transition's STATUSTEXT.
+In real time the state's age handed to the controller is its age from the vehicle's stamp
+(:mod:`offboard.daemon.stamp_age`: the wait since arrival plus the time it spent on the link
+beyond the quickest datagram), so link jitter is compensated as well as the tick's phase.
+
 Measured rotor speeds (ESC_STATUS, typed by the vehicle link) reach the controller when its
 model has rotor states: in real time the latest one younger than :data:`ROTOR_FRESH_PERIODS`
-periods (age from its arrival, as the state's); in lockstep the newest one stamped before the
+periods (aged from its stamp as the state); in lockstep the newest one stamped before the
 state answered (it went out before that state, so it is always in hand: the run stays
 deterministic), its age the stamp difference.
 
@@ -53,6 +57,7 @@ from offboard.daemon.seams import (
     TickView,
     reference_from_config,
 )
+from offboard.daemon.stamp_age import StampAge
 from offboard.daemon.timing import LatencyStats, RateLimiter
 from offboard.io.flightlog import FlightLog
 from offboard.io.notify import Notifier
@@ -73,6 +78,7 @@ from offboard.mavlink.messages.enums import (
     MAV_STATE_CRITICAL,
     MAV_STATE_STANDBY,
     MSG_ID_ATTITUDE,
+    MSG_ID_ESC_STATUS,
     MSG_ID_LOCAL_POSITION_NED,
 )
 from offboard.mavlink.motors import encode_controls, group_for_mode
@@ -81,6 +87,10 @@ _LOG = logging.getLogger("offboard.daemon.loop")
 
 HEARTBEAT_PERIOD_S = 1.0
 ARM_RETRY_S = 1.0
+ARM_UNANSWERED_RETRY_S = 0.1
+"""An arm request without any COMMAND_ACK yet is re-sent this soon, s: on a lossy link a lost
+ACK must not keep the daemon silent past the vehicle's command-loss timeout (0.5 s on the
+emulator) after it armed. Once the vehicle has answered (even refusing), ARM_RETRY_S."""
 ACK_TRUST_S = 1.5
 """After an accepted arm ACK, a disarmed HEARTBEAT older than this is not believed."""
 STREAM_REQUEST_TRIES = 3
@@ -198,6 +208,8 @@ class Daemon:
         self.armed = False
         self._ack_armed_s: float | None = None
         self._next_arm_s = 0.0
+        self._arm_answered = False
+        """Whether the vehicle acknowledged an arm/disarm request since ``want_armed`` changed."""
         self._refused_autopilots: set[int] = set()
         self._next_heartbeat_s = 0.0
         self._stream_tries = 0
@@ -228,6 +240,8 @@ class Daemon:
         """Lockstep: the measurement stamped before ``_rotors``."""
         self.rotor_measurements_used = 0
         self.state_age = LatencyStats()
+        self.stamp_age = StampAge()
+        """Real time: ages from the vehicle's stamps, the link's delay included."""
         self.handler: GcsHandler = (handler_factory or BasicGcsHandler)(self)
 
     # ------------------------------------------------------------------ DaemonPort
@@ -254,6 +268,7 @@ class Daemon:
         """
         self.want_armed = arm
         self._next_arm_s = 0.0
+        self._arm_answered = False
         if arm:
             self._report(self.safety.clear_latched(self.clock()), self.clock())
         # ``armed`` stays what the vehicle reports: a disarm the vehicle refuses (in flight)
@@ -377,6 +392,8 @@ class Daemon:
                     self._on_vehicle_restart(now, last, value.time_boot_ms)
                 if last is not None and last - VEHICLE_RESTART_MS <= value.time_boot_ms < last:
                     continue  # old, reordered
+                if not self.lockstep:
+                    self.stamp_age.observe(value.time_boot_ms * 1e-3, now)
                 state = self.assembler.add(value, arrival_ns, now, read_ns)
                 if state is not None:
                     fresh = state
@@ -422,9 +439,12 @@ class Daemon:
         fresh_s = ROTOR_FRESH_PERIODS * self.period_s
         if not self.lockstep:
             rotors = self._rotors
-            if rotors is None or now - self._rotors_s >= fresh_s:
+            if rotors is None:
                 return None, 0.0
-            return np.array(rotors.rad_s), now - self._rotors_s
+            rotor_age_s = self.stamp_age.age_s(rotors.time_usec * 1e-6, now, self._rotors_s)
+            if rotor_age_s >= fresh_s:
+                return None, 0.0
+            return np.array(rotors.rad_s), rotor_age_s
         state_us = current.time_boot_ms * 1000
         for rotors in (self._rotors, self._rotors_before):
             if rotors is not None and rotors.time_usec < state_us:
@@ -436,6 +456,7 @@ class Daemon:
 
     def _on_vehicle_restart(self, now: float, last_ms: int, new_ms: int) -> None:
         self._rotors = self._rotors_before = None
+        self.stamp_age.reset()
         self.assembler.reset()
         if self.flight_time_s_value is not None:
             self._time_offset_s = self.flight_time_s_value
@@ -495,6 +516,8 @@ class Daemon:
     def _on_ack(self, now: float, ack: CommandAck) -> None:
         _LOG.info("command ack", extra={"fields": {"command": ack.command, "result": ack.result}})
         refused = ack.result != MAV_RESULT_ACCEPTED
+        if ack.command == MAV_CMD_COMPONENT_ARM_DISARM:
+            self._arm_answered = True
         if ack.command == MAV_CMD_COMPONENT_ARM_DISARM and refused and not self.want_armed:
             # A disarm the vehicle refuses (in flight): stay armed and keep flying it. A
             # refused arm is retried every ARM_RETRY_S as before.
@@ -528,11 +551,13 @@ class Daemon:
             rate = self.config.daemon.stream_rate_hz
             self.vehicle.request_message_interval(MSG_ID_ATTITUDE, rate)
             self.vehicle.request_message_interval(MSG_ID_LOCAL_POSITION_NED, rate)
+            if self._use_rotors:  # measured rotor speeds as fresh as the state
+                self.vehicle.request_message_interval(MSG_ID_ESC_STATUS, rate)
             self._stream_tries += 1
             self._next_stream_s = now + ARM_RETRY_S
         if self.want_armed != self.armed and now >= self._next_arm_s:
             self.vehicle.send_arm(self.want_armed)
-            self._next_arm_s = now + ARM_RETRY_S
+            self._next_arm_s = now + (ARM_RETRY_S if self._arm_answered else ARM_UNANSWERED_RETRY_S)
             _LOG.info("arming" if self.want_armed else "disarming")
 
     def _system_status(self) -> int:
@@ -587,7 +612,11 @@ class Daemon:
             view = TickView(t_s, now, current.state, True, self.armed)
             source = self.handler.on_tick(view) or self.static_reference
             try:
-                age_s = 0.0 if self.lockstep else max(now - current.received_s, 0.0)
+                age_s = (
+                    0.0
+                    if self.lockstep
+                    else self.stamp_age.age_s(current.time_boot_ms * 1e-3, now, current.received_s)
+                )
                 lead_s = self.controller.lead_s(age_s)
                 pv = source.preview(t_s + lead_s, self.period_s, self.controller.horizon)
                 rotor_rad_s, rotor_age_s = self._measured_rotors(now, current, age_s)
