@@ -4,6 +4,8 @@ By default the full loop flies over UDP loopback: ``offboard-sim`` (the vehicle 
 and ``offboard run`` (the daemon) start as separate processes, in lockstep, and the daemon
 flies the helix from the emulator's hover at 10 m. ``--realtime`` flies the same on the
 wall clock; ``--in-process`` flies the MPC against the RK4 plant without sockets.
+``--link-loss`` / ``--link-jitter-ms`` / ``--link-seed`` pass through to ``offboard-sim
+serve`` (faults on the datagrams the emulator sends; jitter in real time only).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import Any
 from offboard.config import Config, load_config
 from offboard.core.model import VehicleParams, hover_trim
 from offboard.core.reference import Helix
+from offboard.errors import OffboardError
 
 HELIX = "helix r = 2 m, w = 0.2 rad/s, climb 0.2 m/s (paper section 5.1)"
 
@@ -55,7 +58,22 @@ def _in_process(config: Config, duration_s: float) -> dict[str, Any]:
     }
 
 
-def _over_mavlink(config: Config, duration_s: float, lockstep: bool) -> dict[str, Any]:
+def _link_fault_args(args: argparse.Namespace) -> tuple[str, ...]:
+    """The ``offboard-sim serve`` link-fault options the demo was given."""
+    out: list[str] = []
+    for option, value in (
+        ("--link-loss", args.link_loss),
+        ("--link-jitter-ms", args.link_jitter_ms),
+        ("--link-seed", args.link_seed),
+    ):
+        if value is not None:
+            out += [option, str(value)]
+    return tuple(out)
+
+
+def _over_mavlink(
+    config: Config, duration_s: float, lockstep: bool, emulator_args: tuple[str, ...] = ()
+) -> dict[str, Any]:
     from offboard_tools.sitl import fly_sitl
 
     helix_config = config.replace(reference=dataclasses.replace(config.reference, kind="helix"))
@@ -64,11 +82,18 @@ def _over_mavlink(config: Config, duration_s: float, lockstep: bool) -> dict[str
         f"({'lockstep' if lockstep else 'real time'}), flying {duration_s:g} s ...",
         file=sys.stderr,
     )
-    result = fly_sitl(helix_config, duration_s, lockstep=lockstep, timeout_s=duration_s * 3 + 60)
+    result = fly_sitl(
+        helix_config,
+        duration_s,
+        lockstep=lockstep,
+        emulator_args=emulator_args,
+        timeout_s=duration_s * 3 + 60,
+    )
     summary = result.summary
     metrics = result.metrics
     return {
         "mode": "mavlink-lockstep" if lockstep else "mavlink-realtime",
+        "emulator_args": list(emulator_args),
         "position_rms_after_10s_m": metrics.get("tracking_rms_m"),
         "max_tilt_deg": metrics.get("max_tilt_deg"),
         "statuses": {k[6:]: v for k, v in metrics.items() if k.startswith("ticks_")},
@@ -82,10 +107,15 @@ def _over_mavlink(config: Config, duration_s: float, lockstep: bool) -> dict[str
 def run_demo(args: argparse.Namespace) -> int:
     """Fly the helix and print JSON metrics on stdout."""
     config = load_config(args.config)
+    faults = _link_fault_args(args)
+    if args.in_process and faults:
+        raise OffboardError("--link-loss / --link-jitter-ms need a flight over MAVLink")
+    if args.link_jitter_ms and not args.realtime:
+        raise OffboardError("--link-jitter-ms needs --realtime (lockstep has no wall clock)")
     if args.in_process:
         metrics = _in_process(config, args.duration)
     else:
-        metrics = _over_mavlink(config, args.duration, lockstep=not args.realtime)
+        metrics = _over_mavlink(config, args.duration, not args.realtime, faults)
     print(json.dumps({"reference": HELIX, "duration_s": args.duration, **metrics}, indent=1))
     return 0
 
@@ -98,4 +128,14 @@ def register(subparsers: Any) -> None:
     mode = demo.add_mutually_exclusive_group()
     mode.add_argument("--realtime", action="store_true", help="over MAVLink on the wall clock")
     mode.add_argument("--in-process", action="store_true", help="no sockets: MPC + RK4 plant")
+    demo.add_argument(
+        "--link-loss",
+        type=float,
+        metavar="FRACTION",
+        help="emulator drops this share of its datagrams",
+    )
+    demo.add_argument(
+        "--link-jitter-ms", type=float, metavar="MAX", help="and delays the rest 0..MAX ms"
+    )
+    demo.add_argument("--link-seed", type=int, help="seed of the link faults")
     demo.set_defaults(func=run_demo)

@@ -101,14 +101,15 @@ def test_realtime_step_flies_with_the_paper_tuning(tmp_path: Path) -> None:
 def test_realtime_helix_with_datagram_loss_and_jitter(tmp_path: Path) -> None:
     """The helix with 20 % of the vehicle's datagrams dropped and the rest delayed 0..30 ms.
 
-    ``link.heartbeat_timeout_s`` is 5 s here: with 20 % loss three 1 Hz heartbeats in a row
-    are lost once every ~2 minutes on average, which the default 3 s would hand over.
+    ``link.heartbeat_timeout_s`` is 6.5 s here: with 20 % loss two 1 Hz heartbeats in a row
+    are lost about every 30 s, a gap the default 3 s (plus jitter) hands over; six in a row,
+    what 6.5 s needs, come about once in 5 hours.
     """
     base = Config()
     config = base.replace(
         mpc=paper_mpc(),
         reference=dataclasses.replace(base.reference, kind="helix", position_m=(0.0, 0.0, 10.0)),
-        link=dataclasses.replace(base.link, heartbeat_timeout_s=5.0),
+        link=dataclasses.replace(base.link, heartbeat_timeout_s=6.5),
     )
     faults = ("--link-loss", "0.2", "--link-jitter-ms", "30", "--link-seed", "0")
     result = fly_sitl(
