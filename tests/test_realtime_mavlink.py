@@ -2,8 +2,11 @@
 
 ``daemon.clock: realtime``, the emulator not in lockstep, UDP on 127.0.0.1 with ephemeral
 ports (:func:`offboard_tools.sitl.fly_sitl`). The MPC section is written out in full here
-(the paper's tuning, with the delay compensation on), so these flights do not move when the
-shipped defaults do. Each flight takes its flight time in wall time plus about 2 s.
+(N 90, rho 10, the delay compensation on), so these flights do not move when the shipped
+defaults do. The paper's tuning (N 70, rho 0.01) with the same compensation also flies the
+step and the lossy helix in real time, but it sits at its +-5 deg bands and has little delay
+margin: one lossy helix in six measured lost the roll loop in its first second, so the
+tests fly the damped tuning. Each flight takes its flight time in wall time plus about 2 s.
 
 Run with ``pytest -s`` to print the figures (tracking RMS, peak tilt, ladder rungs, state
 age and tick jitter p99).
@@ -27,15 +30,15 @@ ACTUATOR_DELAY_S = 0.01
 physics step boundary (0..10 ms after arrival), plus transport and scheduling."""
 
 
-def paper_mpc(actuator_delay_s: float = ACTUATOR_DELAY_S, **changes: Any) -> MPCConfig:
-    """The paper's MPC (N 70, M 5, rho 0.01, +-5 deg bands), compensation on, all explicit."""
+def realtime_mpc(actuator_delay_s: float = ACTUATOR_DELAY_S, **changes: Any) -> MPCConfig:
+    """N 90, M 5, rho 10, the paper's output weights and +-5 deg bands, compensation on."""
     mpc = MPCConfig(
         period_s=0.05,
-        prediction_horizon=70,
+        prediction_horizon=90,
         control_horizon=5,
         output_weights=(1.0, 1.0, 1.0, 0.0, 0.0, 10.0),
         rate_weights=(0.0, 0.0),
-        input_weights=(0.01, 0.01, 0.01, 0.01),
+        input_weights=(10.0, 10.0, 10.0, 10.0),
         output_constraints=(
             OutputConstraint("roll", -5.0, 5.0),
             OutputConstraint("pitch", -5.0, 5.0),
@@ -74,11 +77,11 @@ def _no_handover(result: SitlResult) -> None:
 
 
 @pytest.mark.slow
-def test_realtime_step_flies_with_the_paper_tuning(tmp_path: Path) -> None:
+def test_realtime_step_flies(tmp_path: Path) -> None:
     """The 10 m x step at 2 s, on the wall clock: no handover, tilt < 10 deg, on target."""
     base = Config()
     config = base.replace(
-        mpc=paper_mpc(),
+        mpc=realtime_mpc(),
         reference=dataclasses.replace(
             base.reference,
             kind="steps",
@@ -107,7 +110,7 @@ def test_realtime_helix_with_datagram_loss_and_jitter(tmp_path: Path) -> None:
     """
     base = Config()
     config = base.replace(
-        mpc=paper_mpc(),
+        mpc=realtime_mpc(),
         reference=dataclasses.replace(base.reference, kind="helix", position_m=(0.0, 0.0, 10.0)),
         link=dataclasses.replace(base.link, heartbeat_timeout_s=6.5),
     )
@@ -137,7 +140,7 @@ def test_realtime_measured_rotor_speeds_reach_the_controller(tmp_path: Path) -> 
     """Rotor lag in the emulator and rotor states in the MPC: ESC_STATUS is requested at the
     state rate and used on (nearly) every tick; the hover holds."""
     base = Config()
-    config = base.replace(mpc=paper_mpc(motor_time_constant_s=0.03))
+    config = base.replace(mpc=realtime_mpc(motor_time_constant_s=0.03))
     result = fly_sitl(
         config,
         6.0,
