@@ -12,10 +12,14 @@ which also takes ``udp:`` for ``udpin:``):
 Clocks:
 
 * **Real time**: sim time follows ``time.monotonic``; the plant advances in
-  ``emulator.physics_step_s`` steps; ATTITUDE and LOCAL_POSITION_NED stream at
-  ``telemetry_rate_hz`` (MAV_CMD_SET_MESSAGE_INTERVAL changes it), ESC_STATUS at
-  ``esc_rate_hz``, HEARTBEAT and SYS_STATUS at 1 Hz, all stamped with sim time. Messages
-  go out after physics steps, so rates above ``1 / physics_step_s`` (100 Hz) are capped.
+  ``emulator.physics_step_s`` steps. Datagrams are read at step boundaries, after the step
+  that ends there has been integrated, as an autopilot's control loop reads its link: a motor
+  command acts from the first boundary after its arrival (0..one physics step late, never
+  early), which is what ``mpc.actuator_delay_s`` of about half a physics step models.
+  ATTITUDE and LOCAL_POSITION_NED stream at ``telemetry_rate_hz``
+  (MAV_CMD_SET_MESSAGE_INTERVAL changes it), ESC_STATUS at ``esc_rate_hz``, HEARTBEAT and
+  SYS_STATUS at 1 Hz, all stamped with sim time. Messages go out after physics steps, so
+  rates above ``1 / physics_step_s`` (100 Hz) are capped.
 * **Lockstep**: at sim time t_k the emulator sends ATTITUDE then LOCAL_POSITION_NED, both
   with ``time_boot_ms = round(t_k * 1000)``, then ESC_STATUS (``time_usec`` = t_k in us);
   it then waits for a SET_ACTUATOR_CONTROL_TARGET addressed to it whose ``time_usec`` equals
@@ -25,6 +29,16 @@ Clocks:
   state every ``lockstep_resend_s`` of wall time and sends HEARTBEAT / SYS_STATUS at 1 Hz
   wall. If no matching command comes within ``lockstep_timeout_s`` of wall time it advances
   one step as if none came (so command loss shows in sim time and the failsafe engages).
+
+Link faults (``link_loss``, ``link_jitter_max_s``, ``uplink_*``, :mod:`sim.linkfaults`): every
+datagram the emulator sends passes a downlink :class:`~sim.linkfaults.FaultyQueue` (dropped, or
+due a random 0..jitter later, order kept) and every datagram it receives an uplink one, before
+the vehicle sees it. The queues are flushed when the loop wakes; their next due time bounds the
+``select`` timeout, so a delayed datagram leaves on time without any sleep in the loop. In
+lockstep only loss applies (the config refuses jitter there): a dropped state or command costs
+the re-send after ``lockstep_resend_s`` of wall time, or past ``lockstep_timeout_s`` a step
+without a command (the failsafe counts it), so a lockstep run with loss is still deterministic
+in sim time only as long as no timeout fires.
 
 No busy waiting: the loop sleeps in ``select`` on the socket and a wake-up socket that
 :meth:`Emulator.stop` writes to (safe from a signal handler or another thread).
@@ -40,10 +54,11 @@ import time
 from collections.abc import Callable
 
 from offboard.config import Config
-from offboard.errors import LinkError
+from offboard.errors import ConfigError, LinkError
 from offboard.io.udp import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
 from offboard.mavlink.codec import VEHICLE_INPUTS, Encoder, decode_datagram
 from sim.config import EmulatorConfig
+from sim.linkfaults import FaultyQueue, LinkFaults
 from sim.plant_setup import plant_setup
 from sim.vehicle import StepRecord, Vehicle, VehicleSettings
 
@@ -172,6 +187,18 @@ class Emulator:
         self._wake_w.setblocking(False)
         self.overruns = 0
         """Real time: stalls longer than MAX_CATCH_UP_S that were skipped."""
+        if self.settings.lockstep and (emu.link_jitter_max_s > 0 or emu.uplink_jitter_max_s > 0):
+            raise ConfigError(
+                "link jitter needs the real-time clock (lockstep has no wall-clock timing to"
+                " disturb; loss works there)",
+                key="link_jitter_max_s",
+            )
+        self.downlink = FaultyQueue(LinkFaults(emu.link_loss, emu.link_jitter_max_s, emu.link_seed))
+        """Datagrams to peers on their way through the downlink's faults."""
+        self.uplink = FaultyQueue(
+            LinkFaults(emu.uplink_loss, emu.uplink_jitter_max_s, emu.link_seed + 1)
+        )
+        """Datagrams from peers on their way through the uplink's faults."""
 
     @property
     def port(self) -> int:
@@ -218,6 +245,9 @@ class Emulator:
             out.append(f"wind NED {wind} m/s gust std {emu.gust_std_m_s:g}")
         if emu.gusts:
             out.append(f"{len(emu.gusts)} scheduled gusts")
+        for name, faults in (("link", self.downlink.faults), ("uplink", self.uplink.faults)):
+            if faults.active:
+                out.append(f"{name} loss {faults.loss:g} jitter {faults.jitter_max_s * 1e3:g} ms")
         noise = (emu.noise_position_m, emu.noise_velocity_m_s, emu.noise_angle_deg)
         if any(v > 0 for v in (*noise, emu.noise_rate_deg_s)):
             out.append("sensor noise")
@@ -249,22 +279,49 @@ class Emulator:
 
     # ------------------------------------------------------------------ plumbing
     def _flush(self) -> None:
+        """Send what the vehicle has to say, through the downlink's faults."""
+        downlink = self.downlink
+        if not downlink.faults.active:
+            for message in self.vehicle.drain():
+                self.link.send(self.encoder.pack(message))
+            return
+        now = time.monotonic()
         for message in self.vehicle.drain():
-            self.link.send(self.encoder.pack(message))
+            downlink.offer(self.encoder.pack(message), now)
+        for frame in downlink.due(now):
+            self.link.send(frame)
 
-    def _wait(self, timeout_s: float) -> bool:
-        """Sleep until a datagram, a stop request or the timeout; True if data is waiting."""
+    def _wait(self, timeout_s: float, watch_link: bool = True) -> bool:
+        """Sleep until a datagram (if ``watch_link``), a stop request, a faulty link's next
+        due datagram or the timeout, s; True if data is waiting (or a delayed datagram is
+        due)."""
         link_fd, wake_fd = self.link.fileno(), self._wake_r.fileno()
-        readable, _, _ = select.select([link_fd, wake_fd], [], [], max(0.0, timeout_s))
+        dues = [q.next_due_s() for q in (self.downlink, self.uplink)]
+        due_s = min((d for d in dues if d is not None), default=None)
+        if due_s is not None:
+            timeout_s = min(timeout_s, due_s - time.monotonic())
+        fds = [link_fd, wake_fd] if watch_link else [wake_fd]
+        readable, _, _ = select.select(fds, [], [], max(0.0, timeout_s))
         if wake_fd in readable:
             with contextlib.suppress(BlockingIOError):  # drained already: the flag counts
                 self._wake_r.recv(64)
-        return link_fd in readable
+        return link_fd in readable or due_s is not None
+
+    def _received(self) -> list[bytes]:
+        """The datagrams that reach the vehicle now: waiting ones through the uplink's faults."""
+        uplink = self.uplink
+        if not uplink.faults.active:
+            return self.link.receive()
+        now = time.monotonic()
+        for datagram in self.link.receive():
+            uplink.offer(datagram, now)
+        return uplink.due(now)
 
     def _receive(self) -> bool:
-        """Handle every waiting datagram; True if one carried the lockstep command."""
+        """Handle every datagram that reaches the vehicle now (and send what is due); True if
+        one carried the lockstep command."""
         matched = False
-        for datagram in self.link.receive():
+        for datagram in self._received():
             for message in decode_datagram(datagram, VEHICLE_INPUTS):
                 matched = self.vehicle.handle(message) or matched
         self._flush()
@@ -283,16 +340,22 @@ class Emulator:
                 self.overruns += 1
                 start += (target_us - vehicle.time_us) * 1e-6
                 target_us = vehicle.time_us
+            stepped = False
             while vehicle.time_us + step_us <= target_us:
                 vehicle.step(step_us)
                 vehicle.periodic(vehicle.time_us)
-            self._flush()
+                stepped = True
+            if stepped:
+                # At a step boundary, after the step it ends: a command read now acts from
+                # here on, never over the step during which it arrived.
+                self._receive()
+            else:
+                self._flush()
             wake_us = vehicle.time_us + step_us
             due_us = vehicle.next_due_us()
             if due_us is not None:
                 wake_us = min(wake_us, due_us)
-            if self._wait(start + wake_us * 1e-6 - time.monotonic()):
-                self._receive()
+            self._wait(start + wake_us * 1e-6 - time.monotonic(), watch_link=False)
 
     def _run_lockstep(self) -> None:
         vehicle = self.vehicle

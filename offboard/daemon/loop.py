@@ -12,6 +12,16 @@ One thread and one ``select`` over the vehicle link, the GCS link and a wake-up 
 Every tick: the safety monitor decides (command / hand over), the GCS handler may replace
 the reference, the controller steps, the command goes out, then - off the latency path -
 the systemd watchdog ping, solver telemetry, the CSV row and any transition's STATUSTEXT.
+In real time the state's age handed to the controller is its age from the vehicle's stamp
+(:mod:`offboard.daemon.stamp_age`: the wait since arrival plus the time it spent on the link
+beyond the quickest datagram), so link jitter is compensated as well as the tick's phase.
+
+Measured rotor speeds (ESC_STATUS, typed by the vehicle link) reach the controller when its
+model has rotor states: in real time the latest one younger than :data:`ROTOR_FRESH_PERIODS`
+periods (aged from its stamp as the state); in lockstep the newest one stamped before the
+state answered (it went out before that state, so it is always in hand: the run stays
+deterministic), its age the stamp difference.
+
 Between state arrivals a staleness deadline wakes the loop, so a lost vehicle is reported
 ``stale_state_periods`` periods after its last state, and the watchdog ping keeps going
 while the loop is healthy even with no vehicle.
@@ -29,13 +39,15 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
 from offboard.config import Config
 from offboard.core.control.base import ControlInputError, ControlResult, ControlStatus
 from offboard.core.control.flight import FlightController
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
 from offboard.core.safety import Assessment, SafetyEvent, SafetyMonitor, Severity, Verdict
 from offboard.core.state import CompleteState, StateAssembler
-from offboard.daemon.links import GcsLink, VehicleLink
+from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
 from offboard.daemon.seams import (
     BasicGcsHandler,
     GcsHandler,
@@ -45,6 +57,7 @@ from offboard.daemon.seams import (
     TickView,
     reference_from_config,
 )
+from offboard.daemon.stamp_age import StampAge
 from offboard.daemon.timing import LatencyStats, RateLimiter
 from offboard.io.flightlog import FlightLog
 from offboard.io.notify import Notifier
@@ -65,6 +78,7 @@ from offboard.mavlink.messages.enums import (
     MAV_STATE_CRITICAL,
     MAV_STATE_STANDBY,
     MSG_ID_ATTITUDE,
+    MSG_ID_ESC_STATUS,
     MSG_ID_LOCAL_POSITION_NED,
 )
 from offboard.mavlink.motors import encode_controls, group_for_mode
@@ -73,11 +87,17 @@ _LOG = logging.getLogger("offboard.daemon.loop")
 
 HEARTBEAT_PERIOD_S = 1.0
 ARM_RETRY_S = 1.0
+ARM_UNANSWERED_RETRY_S = 0.1
+"""An arm request without any COMMAND_ACK yet is re-sent this soon, s: on a lossy link a lost
+ACK must not keep the daemon silent past the vehicle's command-loss timeout (0.5 s on the
+emulator) after it armed. Once the vehicle has answered (even refusing), ARM_RETRY_S."""
 ACK_TRUST_S = 1.5
 """After an accepted arm ACK, a disarmed HEARTBEAT older than this is not believed."""
 STREAM_REQUEST_TRIES = 3
 VEHICLE_RESTART_MS = 1000
 """A state stamp this far behind the last one means the vehicle restarted."""
+ROTOR_FRESH_PERIODS = 2.0
+"""Measured rotor speeds older than this many control periods are not used."""
 
 EVENTS_KEPT = 1000
 """Latest transitions kept in memory (all of them are logged and counted)."""
@@ -105,6 +125,9 @@ class RunSummary:
     latency_max_ms: float = math.nan
     processing_p50_ms: float = math.nan
     processing_p99_ms: float = math.nan
+    state_age_p50_ms: float = math.nan
+    state_age_p99_ms: float = math.nan
+    rotor_measurements_used: int = 0
     jitter_p50_ms: float = math.nan
     jitter_p99_ms: float = math.nan
     jitter_max_ms: float = math.nan
@@ -185,6 +208,8 @@ class Daemon:
         self.armed = False
         self._ack_armed_s: float | None = None
         self._next_arm_s = 0.0
+        self._arm_answered = False
+        """Whether the vehicle acknowledged an arm/disarm request since ``want_armed`` changed."""
         self._refused_autopilots: set[int] = set()
         self._next_heartbeat_s = 0.0
         self._stream_tries = 0
@@ -206,6 +231,17 @@ class Daemon:
         self._first_command_s: float | None = None
         self._next_rejection_log_s = 0.0
         self._to_relay: list[RawFrame] = []
+        self.vehicle.measure_rotors(self._channels, self._motor_max)
+        self._use_rotors = controller.compensator.rotor_states
+        self._rotors: MeasuredRotors | None = None
+        self._rotors_s = -math.inf
+        """Monotonic arrival of ``_rotors``, s."""
+        self._rotors_before: MeasuredRotors | None = None
+        """Lockstep: the measurement stamped before ``_rotors``."""
+        self.rotor_measurements_used = 0
+        self.state_age = LatencyStats()
+        self.stamp_age = StampAge()
+        """Real time: ages from the vehicle's stamps, the link's delay included."""
         self.handler: GcsHandler = (handler_factory or BasicGcsHandler)(self)
 
     # ------------------------------------------------------------------ DaemonPort
@@ -232,6 +268,7 @@ class Daemon:
         """
         self.want_armed = arm
         self._next_arm_s = 0.0
+        self._arm_answered = False
         if arm:
             self._report(self.safety.clear_latched(self.clock()), self.clock())
         # ``armed`` stays what the vehicle reports: a disarm the vehicle refuses (in flight)
@@ -355,10 +392,14 @@ class Daemon:
                     self._on_vehicle_restart(now, last, value.time_boot_ms)
                 if last is not None and last - VEHICLE_RESTART_MS <= value.time_boot_ms < last:
                     continue  # old, reordered
+                if not self.lockstep:
+                    self.stamp_age.observe(value.time_boot_ms * 1e-3, now)
                 state = self.assembler.add(value, arrival_ns, now, read_ns)
                 if state is not None:
                     fresh = state
                     self.latest = state
+            elif isinstance(value, MeasuredRotors):
+                self._on_rotors(now, value)
             elif isinstance(value, Heartbeat):
                 self._on_heartbeat(now, value)
             elif isinstance(value, CommandAck):
@@ -381,7 +422,41 @@ class Daemon:
             )
         return fresh
 
+    def _on_rotors(self, now: float, rotors: MeasuredRotors) -> None:
+        latest = self._rotors
+        if latest is not None and rotors.time_usec < latest.time_usec:
+            return  # old, reordered
+        if latest is not None and rotors.time_usec > latest.time_usec:
+            self._rotors_before = latest
+        self._rotors, self._rotors_s = rotors, now
+
+    def _measured_rotors(
+        self, now: float, current: CompleteState, age_s: float
+    ) -> tuple[FloatArray | None, float]:
+        """The rotor speeds to hand the controller with ``current`` and their age, s."""
+        if not self._use_rotors:
+            return None, 0.0
+        fresh_s = ROTOR_FRESH_PERIODS * self.period_s
+        if not self.lockstep:
+            rotors = self._rotors
+            if rotors is None:
+                return None, 0.0
+            rotor_age_s = self.stamp_age.age_s(rotors.time_usec * 1e-6, now, self._rotors_s)
+            if rotor_age_s >= fresh_s:
+                return None, 0.0
+            return np.array(rotors.rad_s), rotor_age_s
+        state_us = current.time_boot_ms * 1000
+        for rotors in (self._rotors, self._rotors_before):
+            if rotors is not None and rotors.time_usec < state_us:
+                behind_s = (state_us - rotors.time_usec) * 1e-6
+                if behind_s >= fresh_s:
+                    break
+                return np.array(rotors.rad_s), age_s + behind_s
+        return None, 0.0
+
     def _on_vehicle_restart(self, now: float, last_ms: int, new_ms: int) -> None:
+        self._rotors = self._rotors_before = None
+        self.stamp_age.reset()
         self.assembler.reset()
         if self.flight_time_s_value is not None:
             self._time_offset_s = self.flight_time_s_value
@@ -441,6 +516,8 @@ class Daemon:
     def _on_ack(self, now: float, ack: CommandAck) -> None:
         _LOG.info("command ack", extra={"fields": {"command": ack.command, "result": ack.result}})
         refused = ack.result != MAV_RESULT_ACCEPTED
+        if ack.command == MAV_CMD_COMPONENT_ARM_DISARM:
+            self._arm_answered = True
         if ack.command == MAV_CMD_COMPONENT_ARM_DISARM and refused and not self.want_armed:
             # A disarm the vehicle refuses (in flight): stay armed and keep flying it. A
             # refused arm is retried every ARM_RETRY_S as before.
@@ -474,11 +551,13 @@ class Daemon:
             rate = self.config.daemon.stream_rate_hz
             self.vehicle.request_message_interval(MSG_ID_ATTITUDE, rate)
             self.vehicle.request_message_interval(MSG_ID_LOCAL_POSITION_NED, rate)
+            if self._use_rotors:  # measured rotor speeds as fresh as the state
+                self.vehicle.request_message_interval(MSG_ID_ESC_STATUS, rate)
             self._stream_tries += 1
             self._next_stream_s = now + ARM_RETRY_S
         if self.want_armed != self.armed and now >= self._next_arm_s:
             self.vehicle.send_arm(self.want_armed)
-            self._next_arm_s = now + ARM_RETRY_S
+            self._next_arm_s = now + (ARM_RETRY_S if self._arm_answered else ARM_UNANSWERED_RETRY_S)
             _LOG.info("arming" if self.want_armed else "disarming")
 
     def _system_status(self) -> int:
@@ -533,10 +612,21 @@ class Daemon:
             view = TickView(t_s, now, current.state, True, self.armed)
             source = self.handler.on_tick(view) or self.static_reference
             try:
-                age_s = 0.0 if self.lockstep else max(now - current.received_s, 0.0)
+                age_s = (
+                    0.0
+                    if self.lockstep
+                    else self.stamp_age.age_s(current.time_boot_ms * 1e-3, now, current.received_s)
+                )
                 lead_s = self.controller.lead_s(age_s)
                 pv = source.preview(t_s + lead_s, self.period_s, self.controller.horizon)
-                result = self.controller.step(current.state, pv, age_s, tick_time_s)
+                rotor_rad_s, rotor_age_s = self._measured_rotors(now, current, age_s)
+                result = self.controller.step(
+                    current.state, pv, age_s, tick_time_s, rotor_rad_s, rotor_age_s
+                )
+                if rotor_rad_s is not None:
+                    self.rotor_measurements_used += 1
+                if not self.lockstep:
+                    self.state_age.add_ns(round(age_s * 1e9))
             except ControlInputError as err:
                 events.extend(self.safety.record_controller_error(now, str(err)))
                 result = None
@@ -650,6 +740,9 @@ class Daemon:
         summary.latency_max_ms = lat.max_ms
         proc = self.processing.report()
         summary.processing_p50_ms, summary.processing_p99_ms = proc.p50_ms, proc.p99_ms
+        age = self.state_age.report()
+        summary.state_age_p50_ms, summary.state_age_p99_ms = age.p50_ms, age.p99_ms
+        summary.rotor_measurements_used = self.rotor_measurements_used
         if self.limiter is not None:
             timing = self.limiter.report()
             summary.jitter_p50_ms, summary.jitter_p99_ms = (
