@@ -23,8 +23,10 @@ RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
 def _rotor_config(config: Config) -> Config:
-    """The MPC with rotor speeds as states (the only case measured rotors are used)."""
-    return config.replace(mpc=dataclasses.replace(config.mpc, motor_time_constant_s=0.03))
+    """The MPC with rotor speeds as states (the only case measured rotors are used), and no
+    actuator delay (so a command recorded at t acts from t)."""
+    mpc = dataclasses.replace(config.mpc, motor_time_constant_s=0.03, actuator_delay_s=0.0)
+    return config.replace(mpc=mpc)
 
 
 def test_measured_rotors_replace_the_open_loop_estimate() -> None:
@@ -50,7 +52,10 @@ def test_measured_rotors_replace_the_open_loop_estimate() -> None:
     decayed = u_hover + 5.0 * math.exp(-0.02 / 0.03)
     assert fresh.compensator._rotor_time_s == pytest.approx(0.1)
     assert fresh.compensator._rotor_rad_s == pytest.approx(decayed, abs=1e-6)
-    plain = make_flight_controller(Config(), clock=lambda: 0.0).compensator
+    no_rotor_states = Config().replace(
+        mpc=dataclasses.replace(Config().mpc, motor_time_constant_s=0.0)
+    )
+    plain = make_flight_controller(no_rotor_states, clock=lambda: 0.0).compensator
     plain.measured_rotors(measured, 1.0)  # no rotor states: nothing to replace
     assert plain.carry(state, 1.0, 1.0).shape == (12,)
 

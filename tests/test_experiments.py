@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offboard.config import Config, config_from_mapping
+from offboard.config import Config, config_from_mapping, profile_config
 from offboard_tools.sitl import SitlError, config_to_mapping, sitl_processes
 from sim.config import emulator_config_from_mapping
 from sim.experiments.backend import InProcessBackend, UnsupportedFlightError
@@ -252,7 +252,7 @@ def test_loop_config_round_trips_through_the_yaml_loader(tmp_path: Path) -> None
 
 
 def test_mavlink_backend_flies_the_same_flight_as_in_process() -> None:
-    spec = dataclasses.replace(horizon_flights(Config())[3], duration_s=4.0)
+    spec = dataclasses.replace(horizon_flights(profile_config("paper"))[3], duration_s=4.0)
     local = InProcessBackend().fly(spec)
     remote = MavlinkBackend(timeout_s=60.0).fly(spec)
     assert remote.backend == "mavlink"
