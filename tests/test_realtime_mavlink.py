@@ -78,10 +78,10 @@ def _no_handover(result: SitlResult) -> None:
 
 @pytest.mark.slow
 def test_realtime_step_flies(tmp_path: Path) -> None:
-    """The 10 m x step at 2 s, on the wall clock: no handover, tilt < 10 deg, on target."""
+    """The 10 m x step at 2 s, on the wall clock, flown by the shipped flight profile: no
+    handover, tilt < 10 deg, on target."""
     base = Config()
     config = base.replace(
-        mpc=realtime_mpc(),
         reference=dataclasses.replace(
             base.reference,
             kind="steps",
@@ -102,17 +102,13 @@ def test_realtime_step_flies(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_realtime_helix_with_datagram_loss_and_jitter(tmp_path: Path) -> None:
-    """The helix with 20 % of the vehicle's datagrams dropped and the rest delayed 0..30 ms.
-
-    ``link.heartbeat_timeout_s`` is 6.5 s here: with 20 % loss two 1 Hz heartbeats in a row
-    are lost about every 30 s, a gap the default 3 s (plus jitter) hands over; six in a row,
-    what 6.5 s needs, come about once in 5 hours.
-    """
+    """The helix with 20 % of the vehicle's datagrams dropped and the rest delayed 0..30 ms,
+    flown by the shipped flight profile with the shipped link settings (the 5 s heartbeat
+    timeout is five missed 1 Hz heartbeats, the MAVLink heartbeat protocol's RF-link rule:
+    at 20 % loss five in a row are lost about once in 15 minutes)."""
     base = Config()
     config = base.replace(
-        mpc=realtime_mpc(),
         reference=dataclasses.replace(base.reference, kind="helix", position_m=(0.0, 0.0, 10.0)),
-        link=dataclasses.replace(base.link, heartbeat_timeout_s=6.5),
     )
     faults = ("--link-loss", "0.2", "--link-jitter-ms", "30", "--link-seed", "0")
     result = fly_sitl(

@@ -72,7 +72,7 @@ link:                                      # the daemon's MAVLink endpoints (off
   component_id: 191                        # MAV_COMP_ID_ONBOARD_COMPUTER
   vehicle_system_id: 1
   vehicle_component_id: 1
-  heartbeat_timeout_s: 3.0                 # vehicle lost after this long without HEARTBEAT
+  heartbeat_timeout_s: 5.0                 # vehicle lost after this long without HEARTBEAT (5 beats)
   motor_command_autopilots: [0]            # MAV_AUTOPILOT of vehicles that take per-motor commands
 
 daemon:

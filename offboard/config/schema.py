@@ -246,7 +246,8 @@ class LinkConfig(Section):
         system_id, component_id: the daemon's own ids (same sysid as the vehicle, compid 191).
         vehicle_system_id, vehicle_component_id: the vehicle it commands.
         heartbeat_timeout_s: a peer is lost after this long without a HEARTBEAT, s
-            (0.01..600: MAVLink heartbeats are 1 Hz, tests use fractions of a second).
+            (0.01..600; default 5: five missed 1 Hz heartbeats, the MAVLink heartbeat
+            protocol's RF-link rule; the state stream's staleness catches a dead link first).
         motor_command_autopilots: HEARTBEAT ``autopilot`` values (MAV_AUTOPILOT, 0..255) of
             vehicles that take the per-motor SET_ACTUATOR_CONTROL_TARGET convention of
             offboard/mavlink/motors.py; 0 (GENERIC) is what offboard-sim reports. The daemon never
@@ -260,7 +261,7 @@ class LinkConfig(Section):
     component_id: int = field(default=DAEMON_COMPONENT_ID, metadata=COMPONENT_IDS)
     vehicle_system_id: int = field(default=1, metadata=IDS)
     vehicle_component_id: int = field(default=1, metadata=COMPONENT_IDS)
-    heartbeat_timeout_s: float = field(default=3.0, metadata=bounds(0.01, 600.0, "s"))
+    heartbeat_timeout_s: float = field(default=5.0, metadata=bounds(0.01, 600.0, "s"))
     motor_command_autopilots: tuple[int, ...] = field(default=(0,), metadata=bounds(0, 255))
 
 
