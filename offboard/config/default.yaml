@@ -21,7 +21,7 @@ mpc:
   period_s: 0.05                           # Ts
   prediction_horizon: 90                   # N
   control_horizon: 5                       # M
-  output_weights: [10, 10, 3000, 0, 0, 10] # mu for [x, y, z, roll, pitch, yaw]
+  output_weights: [9.5, 9.5, 3000, 0, 0, 10] # mu for [x, y, z, roll, pitch, yaw]
   rate_weights: [0.0, 0.0]                 # mu on roll and pitch rates (outputs when > 0)
   input_weights: [1000, 1000, 1000, 1000]  # rho
   output_constraints:                      # the "fictitious" bands (deg for angles, m for x/y/z)

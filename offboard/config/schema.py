@@ -126,11 +126,11 @@ class MPCConfig(Section):
     The defaults are the flight profile (README, 'Flight profile'), chosen by the robustness
     study ``offboard-sim experiment margins`` (survival first, then the tracking targets):
 
-    * rho = 1000 with mu_x = mu_y = 10: what matters is their ratio rho / mu_xy = 100.
-      Lower ratios settle faster but lose cases (67: the 60 + 60 ms step at 0.7 x estimates;
-      33: also the noisy 20 + 30 ms step; the paper's 0.01: 5 ms of delay); a higher one
-      (1000, mu_xy = 1) lets sensor noise through to 15 cm of helix RMS and 17 s of settling
-      in the 20 + 30 ms + noise + mass 1.1 x example.
+    * rho = 1000 with mu_x = mu_y = 9.5: what matters is their ratio rho / mu_xy = 105.
+      Lower ratios settle faster but lose cases (100: the 60 + 60 ms step at 0.7 x
+      estimates; 33: also the noisy 20 + 30 ms step; the paper's 0.01: 5 ms of delay);
+      higher ones settle slower (111: the noisy 20 + 30 ms + mass 1.1 x step in 12.05 s,
+      125: 12.3 s, 1000: 17 s with 15 cm of helix RMS).
     * mu_z = 3000: the helix's climb is tracked to 3 mm RMS (5 mm at mu_z = 100).
     * no roll/pitch-rate outputs (rate_weights 0): every rate weight tried (10, 100)
       slowed the step and raised the helix RMS without saving any case.
@@ -175,7 +175,7 @@ class MPCConfig(Section):
     prediction_horizon: int = field(default=90, metadata=bounds(1, 1000, "steps"))
     control_horizon: int = field(default=5, metadata=bounds(1, 1000, "steps"))
     output_weights: tuple[float, float, float, float, float, float] = field(
-        default=(10, 10, 3000, 0, 0, 10), metadata=bounds(0.0, 1e6)
+        default=(9.5, 9.5, 3000, 0, 0, 10), metadata=bounds(0.0, 1e6)
     )
     rate_weights: tuple[float, float] = field(default=(0.0, 0.0), metadata=bounds(0.0, 1e6))
     input_weights: tuple[float, float, float, float] = field(
