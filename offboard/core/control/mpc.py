@@ -414,16 +414,17 @@ class MPC:
         iterations = 0
         du: FloatArray | None = None
         start = self._clock()
-        try:
-            sol = self._solver.solve(f, lower, upper)
-            du, iterations = sol.x, sol.iterations
-        except InfeasibleError as err:
-            reason = str(err)
-            if self._relaxed is not None:
-                du, slack, iterations, reason = self._solve_relaxed(f, lower, upper)
-                status = MPCStatus.RELAXED
-        except SolverError as err:
-            reason = str(err)
+        if not divergence:  # a diverging plan is not worth solving: the LQR flies
+            try:
+                sol = self._solver.solve(f, lower, upper)
+                du, iterations = sol.x, sol.iterations
+            except InfeasibleError as err:
+                reason = str(err)
+                if self._relaxed is not None:
+                    du, slack, iterations, reason = self._solve_relaxed(f, lower, upper)
+                    status = MPCStatus.RELAXED
+            except SolverError as err:
+                reason = str(err)
         solve_time_s = self._clock() - start
         if du is not None and solve_time_s > self._deadline_s:
             reason = f"deadline overrun: solve took {solve_time_s * 1e3:.2f} ms"
@@ -431,7 +432,7 @@ class MPC:
 
         plan = self._last_plan
         if divergence:
-            du, plan, reason = None, None, divergence
+            plan, reason = None, divergence
         if du is not None:
             prediction = MPCPrediction(du, u_prev, free, True, self.prediction, gain)
             self._last_plan = prediction
