@@ -3,6 +3,7 @@ reference (numerical integration of the same model, the nonlinear RK4 plant), th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -13,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from offboard.config import Config
+from offboard.config import Config, profile_config
 from offboard.config.schema import MPCConfig, OutputConstraint
 from offboard.core.control.base import ControlResult
 from offboard.core.control.compensation import QUANTUM_S, DelayCompensator
@@ -605,3 +606,29 @@ def test_compensation_is_inert_on_a_plant_without_delay_or_lag() -> None:
         u = mpc.step(plant.measure(), preview(X_STEP, k * TS, TS, 70)).u
         np.testing.assert_array_equal(u, command)
         plant.advance(u, TS)
+
+
+def test_the_first_tick_after_a_reset_spans_one_period_whatever_the_states_age() -> None:
+    """Reset and step carry the state over the same window, so the first state increment
+    the MPC sees is one period of motion, not one period plus the lead."""
+    base = profile_config("paper")
+    config = base.replace(mpc=dataclasses.replace(base.mpc, actuator_delay_s=0.02))
+    params = VehicleParams.from_config(config.vehicle)
+    xi, u0 = hover_trim(params, 10.0)
+    xi[1] = 2.0  # flying north at 2 m/s
+    for age_s in (0.0, 0.03):
+        controller = make_flight_controller(config, time.perf_counter)
+        # The daemon resets on the state of the tick it then steps on.
+        controller.reset(xi, u0, 0.0, age_s)
+        preview = np.zeros((controller.horizon, 6))
+        preview[:, 2] = 10.0
+        result = controller.step(xi, preview, age_s, 0.0)
+        assert result.prediction is not None
+        dx_north = float(result.prediction.free[0])
+        assert dx_north == pytest.approx(2.0 * 0.05, rel=1e-6), age_s
+
+
+def test_the_baselines_fly_the_measured_state_even_in_real_time() -> None:
+    for kind in ("pid", "backstepping"):
+        controller = make_flight_controller(Config().replace(controller=kind), time.perf_counter)
+        assert controller.lead_s(0.04) == 0.0

@@ -605,18 +605,18 @@ class Daemon:
                 self._origin_ms = current.time_boot_ms
             t_s = self._time_offset_s + (current.time_boot_ms - self._origin_ms) / 1000.0
             tick_time_s = t_s if self.lockstep else now
+            age_s = (
+                0.0
+                if self.lockstep
+                else self.stamp_age.age_s(current.time_boot_ms * 1e-3, now, current.received_s)
+            )
             if not self.commanding:
                 u0 = self._u_last if self._u_last is not None else self._u_hover
-                self.controller.reset(current.state, u0, tick_time_s)
+                self.controller.reset(current.state, u0, tick_time_s, age_s)
             self.flight_time_s_value = t_s
             view = TickView(t_s, now, current.state, True, self.armed)
             source = self.handler.on_tick(view) or self.static_reference
             try:
-                age_s = (
-                    0.0
-                    if self.lockstep
-                    else self.stamp_age.age_s(current.time_boot_ms * 1e-3, now, current.received_s)
-                )
                 lead_s = self.controller.lead_s(age_s)
                 pv = source.preview(t_s + lead_s, self.period_s, self.controller.horizon)
                 rotor_rad_s, rotor_age_s = self._measured_rotors(now, current, age_s)

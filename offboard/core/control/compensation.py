@@ -34,7 +34,8 @@ from offboard.errors import ConfigError
 QUANTUM_S = 1.0e-4
 """Segment lengths are rounded to this for the transition-matrix cache, s (0.1 ms)."""
 MAX_LEAD_S = 0.5
-"""Longest time a state is carried forward, s; a longer lead is clipped (and reported)."""
+"""Longest time a state is carried forward, s; a longer lead is clipped (a state that old
+is already stale for the safety monitor, which hands over after 3 periods)."""
 
 
 class DelayCompensator:

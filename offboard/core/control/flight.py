@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from offboard.config.schema import Config
 from offboard.core.control.base import Clock, Controller, ControlResult
-from offboard.core.control.compensation import DelayCompensator
+from offboard.core.control.compensation import MAX_LEAD_S, DelayCompensator
 from offboard.core.control.factory import make_controller
 from offboard.core.model import FloatArray, VehicleParams, hover_model
 
@@ -42,10 +42,24 @@ class FlightController:
         """How far after the state's time the next command acts, s (age + actuator delay)."""
         return self.compensator.lead_s(state_age_s)
 
-    def reset(self, state: FloatArray, u_prev_rad_s: FloatArray, now_s: float) -> None:
-        """Start from the measured 12-state ``state`` with ``u_prev_rad_s`` in force."""
+    def reset(
+        self,
+        state: FloatArray,
+        u_prev_rad_s: FloatArray,
+        now_s: float,
+        state_age_s: float = 0.0,
+    ) -> None:
+        """Start from the measured 12-state ``state`` (``state_age_s`` old at ``now_s``) with
+        ``u_prev_rad_s`` in force.
+
+        The controller is reset on the state carried over the same window :meth:`step` uses,
+        so the first tick's state increment spans one period, not one period plus the lead.
+        """
         self.compensator.reset(u_prev_rad_s, now_s)
-        self.controller.reset(self.compensator.carry(state, now_s, now_s), u_prev_rad_s)
+        state_time_s = now_s - max(state_age_s, 0.0)
+        effect_time_s = state_time_s + self.compensator.lead_s(state_age_s)
+        carried = self.compensator.carry(state, state_time_s, effect_time_s)
+        self.controller.reset(carried, u_prev_rad_s)
 
     def step(
         self,
@@ -96,7 +110,9 @@ def make_flight_controller(
     lag_s = mpc.motor_time_constant_s if is_mpc else 0.0
     delay_s = mpc.actuator_delay_s if is_mpc else 0.0
     model = hover_model(params, mpc.hover_altitude_m, lag_s)
-    compensator = DelayCompensator(model, delay_s, mpc.period_s)
+    # The baselines are not carried at all (not even over the state's age): lead 0.
+    max_lead_s = MAX_LEAD_S if is_mpc else 0.0
+    compensator = DelayCompensator(model, delay_s, mpc.period_s, max_lead_s)
     law = controller if controller is not None else make_controller(config, clock)
     return FlightController(law, compensator)
 
