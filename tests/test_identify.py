@@ -117,7 +117,9 @@ def test_offboard_identify_reads_a_sitl_flight_log(tmp_path: Path) -> None:
     assert found["delay_s"] == pytest.approx(0.03, abs=0.006)
     assert found["motor_time_constant_s"] == pytest.approx(0.04, abs=0.006)
     suggested = found["suggested_config"]["mpc"]
-    assert suggested["actuator_delay_s"] <= found["delay_s"]
+    # Lockstep: the daemon compensated no age, so the whole delay is the actuator's.
+    assert found["median_state_age_s"] == 0.0
+    assert suggested["actuator_delay_s"] == pytest.approx(found["delay_s"], abs=1e-4)
     assert identify_log(Path(result.flight_log), None)["ticks"] == found["ticks"]
 
 

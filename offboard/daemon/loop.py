@@ -600,6 +600,7 @@ class Daemon:
         source = self.static_reference
         latency_ns = 0
         t_s = math.nan
+        age_s = 0.0
         if current is not None and assessment.verdict is Verdict.COMMAND:
             if self._origin_ms is None:
                 self._origin_ms = current.time_boot_ms
@@ -684,6 +685,7 @@ class Daemon:
                 slack=0.0 if result is None else result.slack,
                 iterations=0 if result is None else result.iterations,
                 latency_us=latency_ns / 1e3 if latency_ns else (now - current.received_s) * 1e6,
+                state_age_s=age_s,
             )
         self._report(tuple(events), now)
 

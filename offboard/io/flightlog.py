@@ -2,8 +2,10 @@
 
 Columns: flight time (s), vehicle stamp (ms), monotonic time (s), verdict, ladder rung, the
 12 model-frame states, the reference (x, y, z in m, yaw in rad), the four commanded rotor
-speeds (rad/s; empty when not commanding), solve time (ms), slack, QP iterations and the
-state-to-command latency (us). Units are in the column names.
+speeds (rad/s; empty when not commanding), solve time (ms), slack, QP iterations, the
+state-to-command latency (us: from the state's arrival to the command leaving) and the state's
+age the delay compensation carried it over (ms: 0 in lockstep; in real time the wait since
+arrival plus the link time beyond the quickest). Units are in the column names.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ COLUMNS = (
     "slack",
     "iterations",
     "latency_us",
+    "state_age_ms",
 )
 
 
@@ -86,6 +89,7 @@ class FlightLog:
         slack: float,
         iterations: int,
         latency_us: float,
+        state_age_s: float = 0.0,
     ) -> None:
         """Append one tick (``reference`` is the 6-vector y_ref; roll/pitch are not logged)."""
         u = ",".join(f"{v:.3f}" for v in u_rad_s) if u_rad_s is not None else ",,,"
@@ -93,7 +97,8 @@ class FlightLog:
         ref = f"{reference[0]:.6g},{reference[1]:.6g},{reference[2]:.6g},{reference[5]:.6g}"
         self._file.write(
             f"{t_s:.3f},{stamp_ms},{monotonic_s:.6f},{verdict},{status},{states},{ref},{u},"
-            f"{solve_time_s * 1e3:.4f},{slack:.6g},{iterations},{latency_us:.1f}\n"
+            f"{solve_time_s * 1e3:.4f},{slack:.6g},{iterations},{latency_us:.1f},"
+            f"{state_age_s * 1e3:.3f}\n"
         )
         self.rows += 1
 

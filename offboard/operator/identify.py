@@ -4,8 +4,9 @@ Reads a daemon flight log (``offboard.io.flightlog``), takes its longest run of 
 commanded ticks, fits the timing with :func:`offboard.core.identify.identify_timing`, and
 prints JSON: the estimates, their rough ranges, how much of the rate changes the fit explains,
 and the ``mpc:`` keys to put in the vehicle's config. The delay found is from the state's time
-to the rotors; the daemon measures the state's age itself, so the suggested
-``actuator_delay_s`` is the delay less the log's median state age (``latency_us``).
+to the rotors; the daemon compensates the state's age itself, so the suggested
+``actuator_delay_s`` is the delay less the median age it compensated (``state_age_ms``: 0 in
+lockstep).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def commanded_run(
     best = max(runs, key=len)
     states = np.array([[float(r[c]) for c in STATE_COLUMNS] for r in best])
     commands = np.array([[float(r[c]) for c in COMMAND_COLUMNS] for r in best])
-    ages = [float(r["latency_us"]) * 1e-6 for r in best if r.get("latency_us")]
+    ages = [float(r["state_age_ms"]) * 1e-3 for r in best if r.get("state_age_ms")]
     return states, commands, ages
 
 
