@@ -340,3 +340,17 @@ def test_noisy_nominal_flight_never_trips(reference: Reference, start: tuple[flo
     safety = config.safety
     assert max(t.error_position_m for t in ticks) < 0.5 * safety.divergence_position_m
     assert max(t.error_attitude_deg for t in ticks) < 0.6 * safety.divergence_attitude_deg
+
+
+def test_a_trip_while_the_lqr_already_flies_counts_and_a_hold_counts_once() -> None:
+    monitor = SafetyMonitor(SafetyConfig(divergence_max_trips=3), PERIOD_S, 1.0)
+    reason = divergence_reason(0.01, 5.23)
+    monitor.record_control(1.0, ControlStatus.FALLBACK, False, "solver failed")
+    monitor.record_control(1.05, ControlStatus.FALLBACK, False, reason)  # trip on the LQR
+    assert monitor.divergence_trips == 1
+    for k in range(5):  # the hold's later ticks are the same trip
+        monitor.record_control(1.1 + 0.05 * k, ControlStatus.FALLBACK, False, reason)
+    assert monitor.divergence_trips == 1
+    monitor.record_control(1.4, ControlStatus.OPTIMAL, False)
+    monitor.record_control(1.45, ControlStatus.FALLBACK, False, reason)
+    assert monitor.divergence_trips == 2

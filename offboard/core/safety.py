@@ -146,7 +146,9 @@ class SafetyMonitor:
         self._fallback_streak = 0
         self._overrun_streak = 0
         self.divergence_trips = 0
-        """Divergence trips (rung changes to ``fallback`` for a divergence) since the last clear."""
+        """Divergence trips (the first ``fallback`` tick of each divergence hold) since the last
+        clear."""
+        self._diverging = False
 
     @property
     def latched(self) -> frozenset[Fault]:
@@ -260,12 +262,16 @@ class SafetyMonitor:
             )
             self.counters[f"rung_{status.value}"] += 1
             self.rung = status
-            if status is ControlStatus.FALLBACK and reason.startswith(DIVERGENCE_REASON):
-                self.divergence_trips += 1
-                self.counters["divergence_trips"] += 1
-                if self.divergence_trips >= self.config.divergence_max_trips:
-                    trips = f"{self.divergence_trips} divergence trips"
-                    events.extend(self._latch(now_s, Fault.DIVERGENCE, trips))
+        # A trip is the first tick of a divergence hold, whatever the rung before it (the LQR
+        # may already fly for a solver failure); the hold's later ticks are the same trip.
+        diverging = status is ControlStatus.FALLBACK and reason.startswith(DIVERGENCE_REASON)
+        if diverging and not self._diverging:
+            self.divergence_trips += 1
+            self.counters["divergence_trips"] += 1
+            if self.divergence_trips >= self.config.divergence_max_trips:
+                trips = f"{self.divergence_trips} divergence trips"
+                events.extend(self._latch(now_s, Fault.DIVERGENCE, trips))
+        self._diverging = diverging
         self._fallback_streak = self._fallback_streak + 1 if status is ControlStatus.FALLBACK else 0
         self._overrun_streak = self._overrun_streak + 1 if overran else 0
         if overran:
