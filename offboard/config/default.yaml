@@ -79,7 +79,7 @@ daemon:
   clock: realtime                          # realtime (monotonic 20 Hz) | lockstep (per state)
   output_mode: actuator                    # actuator (0..1 of max speed) | motor_speed (rad/s)
   motor_channels: [0, 1, 2, 3]             # controls[] index of motors 1 front .. 4 left
-  arm_on_start: true
+  arm_on_start: false                      # SITL convenience only: arm once the link is up
   log_dir: /var/log/offboard               # per-run CSV flight log (and tlog)
   stream_rate_hz: 50.0                     # ATTITUDE / LOCAL_POSITION_NED rate requested
   telemetry_decimation: 1                  # solver DEBUG_VECT every this many ticks
@@ -99,6 +99,31 @@ safety:                                    # rung 5: stop commanding, vehicle fa
   divergence_filter_ticks: 4.0             # moving-average time constant, control periods
   divergence_hold_ticks: 10                # LQR at least this long after a trip
   divergence_max_trips: 3                  # hand over at this many trips (latched)
+
+session:                                   # the vehicle session: arming, takeoff, landing, stop
+  arm_stream_s: 0.6                        # idle commands stream this long before an arm
+  arm_timeout_s: 3.0                       # an unanswered arm / disarm fails after
+  arm_max_tilt_deg: 10.0                   # arming refused beyond this roll / pitch
+  takeoff_altitude_m: 10.0                 # above the ground, when a takeoff names none
+  climb_speed_m_s: 1.5                     # takeoff ramp
+  climb_accel_m_s2: 1.0
+  descent_speed_m_s: 1.0                   # landing ramp, down to land_slow_height_m
+  land_speed_m_s: 0.5                      # below land_slow_height_m
+  land_slow_height_m: 2.0
+  descent_accel_m_s2: 1.0
+  touchdown_height_m: 0.3                  # touchdown: below this height ...
+  touchdown_speed_m_s: 0.3                 # ... and this vertical speed ...
+  touchdown_time_s: 0.5                    # ... for this long, thrust below the fraction of hover
+  touchdown_thrust_fraction: 0.9
+  disarm_landed_s: 2.0                     # PX4's COM_DISARM_LAND
+  disarm_preflight_s: 10.0                 # armed on the ground without a takeoff (COM_DISARM_PRFLT)
+  crash_speed_m_s: 2.0                     # touchdown faster than this: crash (latched)
+  crash_tilt_deg: 60.0                     # tilt beyond this ...
+  crash_height_m: 1.0                      # ... below this height: crash (latched)
+  stop_action: land                        # on SIGTERM / SIGINT in flight: land | hold | handover
+  stop_ack_timeout_s: 1.0
+  restart_in_air: hold                     # vehicle armed in the air at start: hold | leave
+  ground_altitude_m: 0.0                   # model-frame z of the ground unless armed on it
 
 reference:                                 # flown until a mission is started
   kind: hold                               # hold | steps | helix
@@ -130,3 +155,4 @@ mission:                                   # the mission microservice (offboard 
   home_latitude_deg: null                  # set both to accept MAV_FRAME_GLOBAL* items
   home_longitude_deg: null
   home_altitude_m: 0.0
+  resume_on_restart: false                 # after a restart in the air: resume the interrupted mission

@@ -274,7 +274,10 @@ class DaemonConfig(Section):
         output_mode: ``actuator`` (controls normalised 0..1 of each motor's max speed) or
             ``motor_speed`` (controls in rad/s).
         motor_channels: controls[] index of motors 1..4 (four distinct indices 0..7).
-        arm_on_start: arm the vehicle once its link is up.
+        arm_on_start: arm the vehicle once its link is up and the idle command stream has
+            run ``session.arm_stream_s`` (SITL convenience: off by default and in the
+            service's configuration; an operator, a GCS or a mission start arms instead).
+            Once per run: never again after a disarm, a failsafe or a crash.
         log_dir: where the per-run flight logs go.
         stream_rate_hz: ATTITUDE / LOCAL_POSITION_NED rate requested from the vehicle, Hz
             (0.1..1000).
@@ -286,7 +289,7 @@ class DaemonConfig(Section):
     clock: Literal["realtime", "lockstep"] = "realtime"
     output_mode: Literal["actuator", "motor_speed"] = "actuator"
     motor_channels: tuple[int, int, int, int] = field(default=(0, 1, 2, 3), metadata=bounds(0, 7))
-    arm_on_start: bool = True
+    arm_on_start: bool = False
     log_dir: str = "/var/log/offboard"
     stream_rate_hz: float = field(default=50.0, metadata=bounds(0.1, 1000.0, "Hz"))
     telemetry_decimation: int = field(default=1, metadata=bounds(1, 100_000, "ticks"))
@@ -298,6 +301,80 @@ class DaemonConfig(Section):
             len(set(self.motor_channels)) == len(self.motor_channels),
             "motor_channels",
             "must be four distinct indices in 0..7",
+        )
+
+
+@dataclass(frozen=True)
+class SessionConfig(Section):
+    """The vehicle session (README, 'The vehicle session'): arming, takeoff, landing, stop.
+
+    Heights are above the ground: the model-frame z where the vehicle was armed on the
+    ground, else ``ground_altitude_m``.
+
+    Attributes:
+        arm_stream_s: idle commands stream this long before an arm goes to the vehicle, s
+            (the vehicle, like PX4 for offboard control, refuses to arm without a stream).
+        arm_timeout_s: an arm or disarm the vehicle does not answer in this long fails, s.
+        arm_max_tilt_deg: an arm is refused with roll or pitch beyond this, deg.
+        takeoff_altitude_m: takeoff height when a request names none, m.
+        climb_speed_m_s, climb_accel_m_s2: takeoff ramp limits, m/s and m/s^2.
+        descent_speed_m_s: landing ramp speed down to ``land_slow_height_m``, m/s.
+        land_speed_m_s: landing speed below ``land_slow_height_m``, m/s.
+        land_slow_height_m: height where the landing slows down, m.
+        descent_accel_m_s2: landing ramp acceleration limit, m/s^2.
+        touchdown_height_m, touchdown_speed_m_s, touchdown_time_s: touchdown is detected
+            after the vehicle stayed below this height and this vertical speed for this long
+            while landing with the commanded thrust below ``touchdown_thrust_fraction`` of
+            hover (m, m/s, s, fraction).
+        disarm_landed_s: disarm this long after touchdown (PX4's COM_DISARM_LAND), s.
+        disarm_preflight_s: disarm an armed vehicle left on the ground without a takeoff
+            after this long (PX4's COM_DISARM_PRFLT), s.
+        crash_speed_m_s: a touchdown faster than this is a crash, m/s.
+        crash_tilt_deg, crash_height_m: tilt beyond this below this height is a crash.
+        stop_action: what the vehicle is asked for when the daemon stops in flight (SIGTERM,
+            SIGINT): ``land`` or ``hold`` by itself, or ``handover`` (nothing: its
+            command-loss failsafe).
+        stop_ack_timeout_s: how long a stop waits for the vehicle's ACK, s.
+        restart_in_air: a vehicle found armed in the air when the link comes up (the daemon
+            restarted): ``hold`` takes it back and holds where it is; ``leave`` leaves it to
+            itself.
+        ground_altitude_m: model-frame z of the ground when it was not measured at arming, m.
+    """
+
+    arm_stream_s: float = field(default=0.6, metadata=bounds(0.0, 60.0, "s"))
+    arm_timeout_s: float = field(default=3.0, metadata=positive(60.0, "s"))
+    arm_max_tilt_deg: float = field(
+        default=10.0, metadata=bounds(0.0, 90.0, "deg", lo_open=True, hi_open=True)
+    )
+    takeoff_altitude_m: float = field(default=10.0, metadata=positive(1000.0, "m"))
+    climb_speed_m_s: float = field(default=1.5, metadata=positive(20.0, "m/s"))
+    climb_accel_m_s2: float = field(default=1.0, metadata=positive(20.0, "m/s^2"))
+    descent_speed_m_s: float = field(default=1.0, metadata=positive(20.0, "m/s"))
+    land_speed_m_s: float = field(default=0.5, metadata=positive(5.0, "m/s"))
+    land_slow_height_m: float = field(default=2.0, metadata=bounds(0.0, 1000.0, "m"))
+    descent_accel_m_s2: float = field(default=1.0, metadata=positive(20.0, "m/s^2"))
+    touchdown_height_m: float = field(default=0.3, metadata=positive(10.0, "m"))
+    touchdown_speed_m_s: float = field(default=0.3, metadata=positive(10.0, "m/s"))
+    touchdown_time_s: float = field(default=0.5, metadata=bounds(0.0, 60.0, "s"))
+    touchdown_thrust_fraction: float = field(default=0.9, metadata=positive(2.0))
+    disarm_landed_s: float = field(default=2.0, metadata=bounds(0.0, 600.0, "s"))
+    disarm_preflight_s: float = field(default=10.0, metadata=bounds(0.0, 3600.0, "s"))
+    crash_speed_m_s: float = field(default=2.0, metadata=positive(100.0, "m/s"))
+    crash_tilt_deg: float = field(
+        default=60.0, metadata=bounds(0.0, 180.0, "deg", lo_open=True, hi_open=True)
+    )
+    crash_height_m: float = field(default=1.0, metadata=positive(100.0, "m"))
+    stop_action: Literal["land", "hold", "handover"] = "land"
+    stop_ack_timeout_s: float = field(default=1.0, metadata=positive(10.0, "s"))
+    restart_in_air: Literal["hold", "leave"] = "hold"
+    ground_altitude_m: float = field(default=0.0, metadata=bounds(-1000.0, 20_000.0, "m"))
+
+    def check(self) -> None:
+        """Touchdown is below the slow-down height."""
+        require(
+            self.touchdown_height_m <= max(self.land_slow_height_m, self.touchdown_height_m),
+            "touchdown_height_m",
+            "above land_slow_height_m",
         )
 
 
@@ -446,6 +523,7 @@ class MissionConfig(Section):
     home_latitude_deg: float | None = field(default=None, metadata=bounds(-89.0, 89.0, "deg"))
     home_longitude_deg: float | None = field(default=None, metadata=bounds(-180.0, 180.0, "deg"))
     home_altitude_m: float = field(default=0.0, metadata=bounds(-500.0, 10_000.0, "m"))
+    resume_on_restart: bool = False
 
     def check(self) -> None:
         """Home is given whole or not at all; the cruise speed is within the maximum."""
@@ -557,6 +635,7 @@ class Config(Section):
     link: LinkConfig = field(default_factory=LinkConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    session: SessionConfig = field(default_factory=SessionConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     mission: MissionConfig = field(default_factory=MissionConfig)
 
