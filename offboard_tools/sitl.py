@@ -250,6 +250,7 @@ def sitl_processes(
                 str(duration_s),
                 "--max-wall",
                 str(max_wall_s),
+                *([] if "--no-arm" in daemon_args else ["--arm"]),  # SITL: arm on start
                 *daemon_args,
             ]
             daemon = subprocess.Popen(

@@ -147,7 +147,9 @@ def start_daemon(
     extra: Sequence[str] = (),
     env: dict[str, str] | None = None,
 ) -> Proc:
-    """``offboard run`` against the emulator on ``port``."""
+    """``offboard run`` against the emulator on ``port`` (armed on start unless ``extra``
+    says ``--no-arm``)."""
+    arm = [] if "--no-arm" in extra else ["--arm"]
     argv = [
         PYTHON,
         "-m",
@@ -158,6 +160,7 @@ def start_daemon(
         f"udpout:127.0.0.1:{port}",
         "--log-dir",
         str(log_dir),
+        *arm,
         *extra,
     ]
     full_env = dict(os.environ)

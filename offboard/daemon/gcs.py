@@ -14,6 +14,7 @@ tick and, while a mission flies, returns the reference source the tick must use.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 
@@ -28,7 +29,11 @@ from offboard.daemon.seams import DaemonPort, GcsHandler, ReferenceSource, TickV
 from offboard.io.mission_store import MissionStore
 from offboard.mavlink.codec import Encodable
 from offboard.mavlink.messages import Peer
-from offboard.mavlink.messages.enums import MAV_RESULT_ACCEPTED
+from offboard.mavlink.messages.enums import (
+    MAV_CMD_DO_PAUSE_CONTINUE,
+    MAV_CMD_MISSION_START,
+    MAV_RESULT_ACCEPTED,
+)
 
 _LOG = logging.getLogger(__name__)
 
@@ -111,7 +116,42 @@ class MissionGcsHandler:
         """Advance the mission; its reference while it flies."""
         self.endpoint.tick(view.t_s, view.state)
         self.endpoint.poll(view.now_s)
+        if self.service.landed_pending:
+            self.service.landed_pending = False
+            self._port.mission_landed()
         return self._reference if self.service.flying else None
+
+    def mission_count(self) -> int:
+        """Items of the mission loaded."""
+        return self.service.mission.count
+
+    def mission_flying(self) -> bool:
+        """Whether the mission gives the reference."""
+        return self.service.flying
+
+    def start_mission(self, now_s: float, t_s: float, state: FloatArray, resume: bool) -> bool:
+        """Start (or, after a restart, resume) the mission from ``state``."""
+        if resume:
+            started = self.service.resume_after_restart(t_s, state)
+        else:
+            outcome = self.service.command(
+                MAV_CMD_MISSION_START, (math.nan,), t_s, state, Peer(0, 0)
+            )
+            started = outcome is not None and outcome.result == MAV_RESULT_ACCEPTED
+            if outcome is not None:
+                for out in outcome.outgoing:
+                    self.endpoint.send_outgoing(out)
+        self.endpoint.poll(now_s)
+        return started and self.service.flying
+
+    def pause_mission(self, now_s: float, t_s: float) -> None:
+        """Pause the mission (DO_PAUSE_CONTINUE 0)."""
+        self.service.command(MAV_CMD_DO_PAUSE_CONTINUE, (0.0,), t_s, None, Peer(0, 0))
+        self.endpoint.poll(now_s)
+
+    def progress(self, t_s: float, state: FloatArray) -> tuple[float, float] | None:
+        """Distance and time to the current item."""
+        return self.service.progress(t_s, state)
 
     def on_idle(self, now_s: float) -> None:
         """Timeouts, retries, MISSION_CURRENT."""

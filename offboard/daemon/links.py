@@ -100,10 +100,18 @@ GcsRequest = CommandLong | CommandInt | Incoming
 """What the daemon's GCS handler receives."""
 
 
-def _our_heartbeat(source: Peer, system_status: int) -> Heartbeat:
-    """Our HEARTBEAT (onboard controller, no autopilot) with MAV_STATE ``system_status``."""
+def _our_heartbeat(
+    source: Peer, system_status: int, base_mode: int = 0, custom_mode: int = 0
+) -> Heartbeat:
+    """Our HEARTBEAT (onboard controller, no autopilot): MAV_STATE ``system_status``, the
+    session state in ``custom_mode`` and the vehicle's armed flag in ``base_mode``."""
     return Heartbeat(
-        source, MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, system_status
+        source,
+        MAV_TYPE_ONBOARD_CONTROLLER,
+        MAV_AUTOPILOT_INVALID,
+        base_mode,
+        custom_mode,
+        system_status,
     )
 
 
@@ -205,9 +213,10 @@ class VehicleLink:
     def _send(self, value: Encodable) -> bool:
         return self.endpoint.send(value)
 
-    def send_heartbeat(self, system_status: int) -> bool:
+    def send_heartbeat(self, system_status: int, base_mode: int = 0, custom_mode: int = 0) -> bool:
         """Our HEARTBEAT: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, a MAV_STATE."""
-        return self._send(_our_heartbeat(self.endpoint.identity, system_status))
+        heartbeat = _our_heartbeat(self.endpoint.identity, system_status, base_mode, custom_mode)
+        return self._send(heartbeat)
 
     def send_command_long(self, command: int, params: Sequence[float]) -> bool:
         """COMMAND_LONG to the vehicle with up to 7 params (zeros after).
@@ -293,9 +302,10 @@ class GcsLink:
             return False
         return self.endpoint.send(value, sender)
 
-    def send_heartbeat(self, system_status: int) -> bool:
+    def send_heartbeat(self, system_status: int, base_mode: int = 0, custom_mode: int = 0) -> bool:
         """Our HEARTBEAT on the GCS link."""
-        return self.send(_our_heartbeat(self.endpoint.identity, system_status))
+        heartbeat = _our_heartbeat(self.endpoint.identity, system_status, base_mode, custom_mode)
+        return self.send(heartbeat)
 
     def send_statustext(self, severity: int, text: str) -> bool:
         """STATUSTEXT to ground stations."""

@@ -9,9 +9,13 @@ One thread and one ``select`` over the vehicle link, the GCS link and a wake-up 
   with that state's time; a state re-sent with an already answered stamp gets the same
   command again (the emulator re-sends when a command was lost).
 
-Every tick: the safety monitor decides (command / hand over), the GCS handler may replace
-the reference, the controller steps, the command goes out, then - off the latency path -
-the systemd watchdog ping, solver telemetry, the CSV row and any transition's STATUSTEXT.
+Every tick: the vehicle session (:mod:`offboard.core.session`, pure) says what to send -
+nothing, idle or hover rotor speeds (a command stream before and through arming), or the
+controller's command on the session's, the mission's or the configured reference; when it
+commands, the safety monitor decides (command / hand over); the controller steps, the command
+goes out, then - off the latency path - the systemd watchdog ping, solver telemetry, the CSV
+row and any transition's STATUSTEXT. The session's actions (vehicle commands, answers to a
+GCS, texts, mission steps) are carried out by :meth:`Daemon._act`.
 In real time the state's age handed to the controller is its age from the vehicle's stamp
 (:mod:`offboard.daemon.stamp_age`: the wait since arrival plus the time it spent on the link
 beyond the quickest datagram), so link jitter is compensated as well as the tick's phase.
@@ -29,121 +33,132 @@ while the loop is healthy even with no vehicle.
 
 from __future__ import annotations
 
+import contextlib
 import gc
-import json
 import logging
 import math
+import os
 import select
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from offboard.config import Config
 from offboard.core.control.base import ControlInputError, ControlResult, ControlStatus
 from offboard.core.control.flight import FlightController
+from offboard.core.mission.trajectory import Pose
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
 from offboard.core.safety import Assessment, SafetyEvent, SafetyMonitor, Severity, Verdict
+from offboard.core.session.actions import (
+    Action,
+    ClearFaults,
+    MissionAction,
+    MissionStep,
+    Notice,
+    Output,
+    Reply,
+    Source,
+    Ticket,
+    TickPlan,
+    Transition,
+)
+from offboard.core.session.autopilot import VehicleCommand, VehicleStatus
+from offboard.core.session.commands import BadRequestError, session_request
+from offboard.core.session.machine import VehicleSession
+from offboard.core.session.modes import SESSION_MODE_NUMBERS, SessionState
+from offboard.core.session.ramps import hold_plan
+from offboard.core.session.transitions import COMMANDING
 from offboard.core.state import CompleteState, StateAssembler
-from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
+from offboard.daemon.links import GcsLink, GcsRequest, MeasuredRotors, VehicleLink
 from offboard.daemon.seams import (
     BasicGcsHandler,
     GcsHandler,
     GcsHandlerFactory,
     ReferenceSource,
+    ShiftedReference,
     StaticReference,
     TickView,
     reference_from_config,
 )
 from offboard.daemon.stamp_age import StampAge
+from offboard.daemon.summary import RunSummary
 from offboard.daemon.timing import LatencyStats, RateLimiter
 from offboard.io.flightlog import FlightLog
 from offboard.io.notify import Notifier
 from offboard.mavlink.messages import (
     CommandAck,
+    CommandInt,
+    CommandLong,
     Heartbeat,
+    Peer,
     RawFrame,
     StampedAttitude,
     StampedPosition,
     StatusText,
 )
 from offboard.mavlink.messages.enums import (
-    MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MAV_MODE_FLAG_SAFETY_ARMED,
     MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
     MAV_STATE_ACTIVE,
     MAV_STATE_BOOT,
     MAV_STATE_CRITICAL,
+    MAV_STATE_EMERGENCY,
     MAV_STATE_STANDBY,
     MSG_ID_ATTITUDE,
     MSG_ID_ESC_STATUS,
     MSG_ID_LOCAL_POSITION_NED,
+    command_name,
+    command_result_name,
+    system_status_name,
 )
 from offboard.mavlink.motors import encode_controls, group_for_mode
 
 _LOG = logging.getLogger("offboard.daemon.loop")
 
 HEARTBEAT_PERIOD_S = 1.0
-ARM_RETRY_S = 1.0
-ARM_UNANSWERED_RETRY_S = 0.1
-"""An arm request without any COMMAND_ACK yet is re-sent this soon, s: on a lossy link a lost
-ACK must not keep the daemon silent past the vehicle's command-loss timeout (0.5 s on the
-emulator) after it armed. Once the vehicle has answered (even refusing), ARM_RETRY_S."""
-ACK_TRUST_S = 1.5
-"""After an accepted arm ACK, a disarmed HEARTBEAT older than this is not believed."""
 STREAM_REQUEST_TRIES = 3
+STREAM_RETRY_S = 1.0
 VEHICLE_RESTART_MS = 1000
 """A state stamp this far behind the last one means the vehicle restarted."""
 ROTOR_FRESH_PERIODS = 2.0
 """Measured rotor speeds older than this many control periods are not used."""
+WAITING_REPORT_S = 3.0
+"""While no vehicle is heard, a 'waiting for the vehicle' line goes out this often, s."""
+STOP_LIMIT_S = 2.0
+"""A stop (SIGTERM, SIGINT) ends the run after at most this long, s."""
+PROGRESS_PERIOD_S = 1.0
+"""Mission progress (NAMED_VALUE_FLOAT wp_dist, wp_eta) goes to the GCS this often, s."""
 
 EVENTS_KEPT = 1000
 """Latest transitions kept in memory (all of them are logged and counted)."""
 STATUS_CODES = {s: i for i, s in enumerate(ControlStatus)}
 """Ladder rung as a number for telemetry (DEBUG_VECT z): optimal 0 .. direct 4."""
 
+_SYSTEM_STATUS = {
+    SessionState.DISCONNECTED: MAV_STATE_BOOT,
+    SessionState.STANDBY: MAV_STATE_STANDBY,
+    SessionState.ARMING: MAV_STATE_STANDBY,
+    SessionState.LANDED: MAV_STATE_ACTIVE,
+    SessionState.HANDOVER: MAV_STATE_CRITICAL,
+    SessionState.VEHICLE_FAILSAFE: MAV_STATE_CRITICAL,
+    SessionState.CRASHED: MAV_STATE_EMERGENCY,
+}
+"""Our HEARTBEAT's MAV_STATE in each session state (ACTIVE when commanding)."""
 
-@dataclass
-class RunSummary:
-    """What a run did, for the exit report (JSON) and the tests.
 
-    Times are s, latencies ms. ``counters`` are the safety monitor's.
-    """
+@dataclass(frozen=True)
+class _Requester:
+    """Who a session request's answer goes to: the GCS peer and the component it addressed."""
 
-    clock: str
-    ticks: int = 0
-    commanded_ticks: int = 0
-    flight_time_s: float = 0.0
-    wall_time_s: float = 0.0
-    flying_wall_s: float = 0.0
-    real_time_factor: float = math.nan
-    resent_commands: int = 0
-    latency_p50_ms: float = math.nan
-    latency_p99_ms: float = math.nan
-    latency_max_ms: float = math.nan
-    processing_p50_ms: float = math.nan
-    processing_p99_ms: float = math.nan
-    state_age_p50_ms: float = math.nan
-    state_age_p99_ms: float = math.nan
-    rotor_measurements_used: int = 0
-    jitter_p50_ms: float = math.nan
-    jitter_p99_ms: float = math.nan
-    jitter_max_ms: float = math.nan
-    overruns: int = 0
-    rx_rejected: int = 0
-    rx_bad: int = 0
-    counters: dict[str, int] = field(default_factory=dict)
-    log_path: str = ""
-
-    def to_json(self) -> str:
-        """One line of JSON (NaN as null)."""
-        data = {
-            k: (None if isinstance(v, float) and math.isnan(v) else v)
-            for k, v in asdict(self).items()
-        }
-        return json.dumps(data, sort_keys=True)
+    peer: Peer
+    component_id: int
+    command: int
 
 
 class Daemon:
@@ -154,13 +169,14 @@ class Daemon:
         vehicle: the vehicle link (opened).
         gcs: the GCS link, or None.
         controller: the control law behind its delay compensation (``make_flight_controller``);
-            the tick hands it the state's age (0 in lockstep) and the tick time (flight time
-            in lockstep, the monotonic clock in real time).
+            the tick hands it the state's age (0 in lockstep) and the tick time (session
+            clock in lockstep, the monotonic clock in real time).
         notifier: the systemd notifier (a no-op one without NOTIFY_SOCKET).
         flight_log: the CSV log, or None.
         handler_factory: builds the GCS handler (default :class:`BasicGcsHandler`).
         clock: monotonic seconds.
-        wakeup_fd: a descriptor made readable to wake the loop (signal wake-up), or None.
+        wakeup_fd: a descriptor made readable to wake the loop (signal wake-up), or None;
+            what is written to it is drained.
     """
 
     def __init__(
@@ -186,15 +202,31 @@ class Daemon:
         self.period_s = config.mpc.period_s
         self.lockstep = config.daemon.clock == "lockstep"
         self.safety = SafetyMonitor(config.safety, self.period_s, config.link.heartbeat_timeout_s)
-        self.static_reference: ReferenceSource = StaticReference(
-            reference_from_config(config.reference)
+        self.static_reference = StaticReference(reference_from_config(config.reference))
+        start_row = self.static_reference.reference_at(0.0)
+        self.session = VehicleSession(
+            config.session,
+            config.link.heartbeat_timeout_s,
+            auto_arm=config.daemon.arm_on_start,
+            brake_accel_m_s2=config.mission.horizontal_accel_m_s2,
+            configured_start=Pose(
+                (float(start_row[0]), float(start_row[1]), float(start_row[2])),
+                float(start_row[5]),
+            ),
         )
         params = VehicleParams.from_config(config.vehicle)
         self._u_hover = hover_trim(params, config.mpc.hover_altitude_m)[1]
+        self._hover_thrust = float(np.sum(np.square(self._u_hover)))
         self._motor_max = params.motor_max_rad_s
         self._mode = config.daemon.output_mode
         self._group = group_for_mode(self._mode)
         self._channels = config.daemon.motor_channels
+        self._idle_controls = encode_controls(
+            [0.0] * 4, self._mode, self._channels, self._motor_max
+        )
+        self._hover_controls = encode_controls(
+            self._u_hover.tolist(), self._mode, self._channels, self._motor_max
+        )
         self.latency = LatencyStats()
         self.processing = LatencyStats()
         self.limiter: RateLimiter | None = None
@@ -203,30 +235,29 @@ class Daemon:
         self.latest: CompleteState | None = None
         self.heartbeat: Heartbeat | None = None
         self.heartbeat_s: float | None = None
-        self.link_up = False
-        self.want_armed = config.daemon.arm_on_start
-        self.armed = False
-        self._ack_armed_s: float | None = None
-        self._next_arm_s = 0.0
-        self._arm_answered = False
-        """Whether the vehicle acknowledged an arm/disarm request since ``want_armed`` changed."""
         self._refused_autopilots: set[int] = set()
         self._next_heartbeat_s = 0.0
         self._stream_tries = 0
         self._next_stream_s = 0.0
         self._streams_acked = False
         self.commanding = False
+        """The last tick sent the controller's command."""
         self._answered_stamp_ms: int | None = None
         self._last_command: tuple[int, list[float]] | None = None
         self._u_last: FloatArray | None = None
         self._origin_ms: int | None = None
         self._time_offset_s = 0.0
+        self.session_time_s: float | None = None
+        """Session clock of the latest state: the vehicle's time since the first one, s."""
+        self._first_command_t_s: float | None = None
         self.flight_time_s_value: float | None = None
+        """Session clock since the first commanded tick, s."""
         self.ticks = 0
         self.commanded_ticks = 0
         self._start_s = clock()
         self._decimation = config.daemon.telemetry_decimation
         self.events: deque[SafetyEvent] = deque(maxlen=EVENTS_KEPT)
+        self.transitions: deque[Transition] = deque(maxlen=EVENTS_KEPT)
         self.resent_commands = 0
         self._first_command_s: float | None = None
         self._next_rejection_log_s = 0.0
@@ -242,6 +273,14 @@ class Daemon:
         self.state_age = LatencyStats()
         self.stamp_age = StampAge()
         """Real time: ages from the vehicle's stamps, the link's delay included."""
+        self._sources: dict[int, StaticReference] = {}
+        self._open_tickets: set[tuple[Peer, int]] = set()
+        self._last_text: StatusText | None = None
+        self._gcs_peers = 0
+        self._next_waiting_s = self._start_s + WAITING_REPORT_S
+        self._next_progress_s = 0.0
+        self._stop_limit_s = math.inf
+        self.vehicle_seen = False
         self.handler: GcsHandler = (handler_factory or BasicGcsHandler)(self)
 
     # ------------------------------------------------------------------ DaemonPort
@@ -252,31 +291,41 @@ class Daemon:
 
     @property
     def flight_time_s(self) -> float | None:
-        """Flight time of the latest tick, s."""
-        return self.flight_time_s_value
+        """Session clock of the latest state, s (None before the first state)."""
+        return self.session_time_s
 
     @property
     def latest_state(self) -> FloatArray | None:
         """The latest complete state."""
         return None if self.latest is None else self.latest.state
 
-    def request_arm(self, arm: bool) -> None:
-        """Arm or disarm; retried every second until the vehicle agrees.
+    @property
+    def armed(self) -> bool:
+        """Whether the vehicle is armed (as the session knows it)."""
+        return self.session.armed
 
-        An arm request is the operator taking responsibility again: it clears the latched
-        faults (persistent fallback, overruns, controller errors).
-        """
-        self.want_armed = arm
-        self._next_arm_s = 0.0
-        self._arm_answered = False
-        if arm:
-            self._report(self.safety.clear_latched(self.clock()), self.clock())
-        # ``armed`` stays what the vehicle reports: a disarm the vehicle refuses (in flight)
-        # must not stop the commands, or its command-loss failsafe would take over.
+    def request_arm(self, arm: bool) -> None:
+        """Arm or disarm as an operator request with nobody waiting for the answer."""
+        from offboard.core.session.actions import Kind, Request
+
+        now = self.clock()
+        kind = Kind.ARM if arm else Kind.DISARM
+        state = self._fresh_state(now)
+        request = Request(kind, Ticket(0, None))
+        self._act(self.session.request(now, self.session_time_s, request, state), now)
+
+    def mission_landed(self) -> None:
+        """The mission's land item touched down: the session lands from where it is."""
+        t_s, state = self.session_time_s, self.latest_state
+        if t_s is not None and state is not None:
+            now = self.clock()
+            self._act(self.session.mission_landed(now, t_s, state), now)
 
     def status_text(self, severity: int, text: str) -> None:
         """STATUSTEXT to ground stations and a log line."""
-        _LOG.info("statustext", extra={"fields": {"severity": severity, "text": text}})
+        level = logging.WARNING if severity <= Severity.WARNING else logging.INFO
+        _LOG.log(level, "statustext", extra={"fields": {"severity": severity, "text": text}})
+        self._last_text = StatusText(severity, text)
         if self._gcs is not None:
             self._gcs.send_statustext(severity, text)
 
@@ -286,9 +335,12 @@ class Daemon:
         should_stop: Callable[[], bool],
         max_flight_s: float | None = None,
         max_wall_s: float | None = None,
+        vehicle_timeout_s: float | None = None,
     ) -> RunSummary:
-        """Run until ``should_stop()`` or the flight / wall time limits (s)."""
+        """Run until ``should_stop()`` (then the stop action), the flight / wall time limits
+        (s), or no vehicle heard for ``vehicle_timeout_s`` since the start (s)."""
         self._start_s = self.clock()
+        self._next_waiting_s = self._start_s + WAITING_REPORT_S
         _LOG.info(
             "starting",
             extra={
@@ -297,6 +349,7 @@ class Daemon:
                     "vehicle": self.config.link.vehicle_url,
                     "vehicle_port": self.vehicle.endpoint.local_port,
                     "gcs_port": None if self._gcs is None else self._gcs.endpoint.local_port,
+                    "arm_on_start": self.config.daemon.arm_on_start,
                 }
             },
         )
@@ -312,15 +365,39 @@ class Daemon:
             fds.append(self.wakeup_fd)
         vehicle_fd = self.vehicle.fileno()
         gcs_fd = self._gcs.fileno() if self._gcs is not None else -1
-        while not should_stop():
+        reason = "stopped"
+        while True:
             now = self.clock()
+            if should_stop() and not self.session.stopping:
+                self._act(self.session.begin_stop(now), now)
+                self._stop_limit_s = now + STOP_LIMIT_S
+            if self.session.stopped or now >= self._stop_limit_s:
+                break
             if max_wall_s is not None and now - self._start_s >= max_wall_s:
+                reason = "limit"
                 break
             if (
                 max_flight_s is not None
                 and self.flight_time_s_value is not None
                 and self.flight_time_s_value >= max_flight_s
             ):
+                reason = "limit"
+                break
+            if (
+                vehicle_timeout_s is not None
+                and not self.vehicle_seen
+                and now - self._start_s >= vehicle_timeout_s
+            ):
+                _LOG.error(
+                    "no vehicle",
+                    extra={
+                        "fields": {
+                            "url": self.config.link.vehicle_url,
+                            "after_s": vehicle_timeout_s,
+                        }
+                    },
+                )
+                reason = "no_vehicle"
                 break
             readable, _, _ = select.select(fds, [], [], self._timeout(now))
             now = self.clock()
@@ -340,32 +417,32 @@ class Daemon:
                 self._to_relay.clear()
             if gcs_fd in readable and self._gcs is not None:
                 for msg in self._gcs.receive():
-                    self.handler.on_gcs_message(msg, now)
+                    self._on_gcs(msg, now)
+                self._greet_new_peers()
             self._housekeeping(now)
             if self.wakeup_fd is not None and self.wakeup_fd in readable:
-                break
-        return self._finish()
+                with contextlib.suppress(BlockingIOError):
+                    os.read(self.wakeup_fd, 512)
+        return self._finish(reason)
 
     def _timeout(self, now: float) -> float:
-        deadlines = [self._next_heartbeat_s, now + 0.5]
+        deadlines = [self._next_heartbeat_s, now + 0.5, self._stop_limit_s]
         if self.limiter is not None:
             deadlines.append(self.limiter.next_tick_s)
-        if self.latest is not None and self.safety.verdict is Verdict.COMMAND:
+        if self.latest is not None and self.commanding:
             deadlines.append(self.latest.received_s + self.safety.stale_after_s + 1e-4)
-        if self.lockstep and self.safety.verdict is Verdict.HANDOVER:
+        if self.lockstep and self.session.state is not SessionState.DISCONNECTED:
             deadlines.append(now + self.period_s)
-        if self.want_armed != self.armed and self.link_up:
-            deadlines.append(self._next_arm_s)
+        if self.session.stopping:
+            deadlines.append(now + 0.05)
         return max(0.0, min(deadlines) - now)
 
     def _lockstep_step(self, now: float, fresh: CompleteState | None) -> None:
         if fresh is None:
+            if self.latest is not None and self.session.state is not SessionState.DISCONNECTED:
+                self._tick_without_state(now)
             return
-        if (
-            fresh.time_boot_ms == self._answered_stamp_ms
-            and self._last_command is not None
-            and self.commanding
-        ):
+        if fresh.time_boot_ms == self._answered_stamp_ms and self._last_command is not None:
             # The emulator re-sent a state we answered: our command was lost, send it again.
             stamp_us, controls = self._last_command
             self.vehicle.send_actuator_controls(stamp_us, self._group, controls)
@@ -373,14 +450,25 @@ class Daemon:
             return
         self._tick(now, fresh, overran=False)
 
+    def _tick_without_state(self, now: float) -> None:
+        """Lockstep between states: the session's timers and the vehicle's answers still run."""
+        _, actions = self.session.tick(now, self.session_time_s, None)
+        self._act(actions, now)
+
     def _check_staleness(self, now: float) -> None:
         """Between ticks: report a vehicle whose state stopped coming (and keep pinging)."""
         latest = self.latest
-        if latest is None or self.safety.verdict is Verdict.WAITING:
+        if latest is None or not self.commanding:
             return
         if now - latest.received_s > self.safety.stale_after_s:
-            self._watchdog_check(now)
+            assessment = self._assess(now, latest)
+            self._report(assessment.events, now)
+            if assessment.verdict is Verdict.HANDOVER:
+                self.commanding = False
+                self._act(self.session.handover(now, self._reason(assessment)), now)
+            self.notifier.watchdog(now)
 
+    # ------------------------------------------------------------------ the vehicle
     def _on_vehicle(self, now: float) -> CompleteState | None:
         fresh: CompleteState | None = None
         rejected = self.vehicle.rejected
@@ -458,11 +546,14 @@ class Daemon:
         self._rotors = self._rotors_before = None
         self.stamp_age.reset()
         self.assembler.reset()
-        if self.flight_time_s_value is not None:
-            self._time_offset_s = self.flight_time_s_value
+        if self.session_time_s is not None:
+            self._time_offset_s = self.session_time_s
         self._origin_ms = None
         self._answered_stamp_ms = None
         self._last_command = None
+        self._streams_acked = False  # a restarted vehicle forgot the message intervals
+        self._stream_tries = 0
+        self._next_stream_s = now
         self.safety.counters["vehicle_restarts"] += 1
         self.status_text(Severity.NOTICE, f"vehicle restarted (t {last_ms}>{new_ms} ms)")
 
@@ -485,63 +576,235 @@ class Daemon:
             return
         previous = self.heartbeat
         if previous is not None and previous.system_status != beat.system_status:
-            # e.g. the vehicle's own failsafe engaged (it then refuses our commands)
-            self.safety.counters[f"vehicle_status_{beat.system_status}"] += 1
-            _LOG.warning(
+            critical = beat.system_status >= MAV_STATE_CRITICAL
+            _LOG.log(
+                logging.WARNING if critical else logging.INFO,
                 "vehicle status",
-                extra={"fields": {"from": previous.system_status, "to": beat.system_status}},
+                extra={
+                    "fields": {
+                        "from": system_status_name(previous.system_status),
+                        "to": system_status_name(beat.system_status),
+                        "mode": self.session.autopilot.mode_name(self._status(beat)),
+                    }
+                },
             )
+        if previous is not None and previous.armed != beat.armed:
+            _LOG.info("vehicle armed" if beat.armed else "vehicle disarmed")
         self.heartbeat = beat
         self.heartbeat_s = now
-        if not self.link_up:
-            self.link_up = True
+        if not self.vehicle_seen or self.session.state is SessionState.DISCONNECTED:
+            self.vehicle_seen = True
             self._stream_tries = 0
             self._streams_acked = False
             self._next_stream_s = now
-            self._next_arm_s = now
             if not self.lockstep and self.limiter is None:
                 self.limiter = RateLimiter(self.period_s, now)
             _LOG.info(
                 "vehicle link up",
-                extra={"fields": {"type": beat.mav_type, "armed": beat.armed}},
+                extra={
+                    "fields": {
+                        "type": beat.mav_type,
+                        "armed": beat.armed,
+                        "status": system_status_name(beat.system_status),
+                    }
+                },
             )
             self.notifier.ready("vehicle link up")
-        ack_recent = self._ack_armed_s is not None and now - self._ack_armed_s < ACK_TRUST_S
-        if beat.armed != self.armed and not (ack_recent and not beat.armed):
-            self.armed = beat.armed
-            _LOG.info("vehicle armed" if beat.armed else "vehicle disarmed")
-            if not beat.armed and self.want_armed:
-                self._next_arm_s = now
+        self._act(self.session.on_heartbeat(now, self._status(beat)), now)
+
+    @staticmethod
+    def _status(beat: Heartbeat) -> VehicleStatus:
+        return VehicleStatus(beat.armed, beat.custom_mode, beat.system_status)
 
     def _on_ack(self, now: float, ack: CommandAck) -> None:
-        _LOG.info("command ack", extra={"fields": {"command": ack.command, "result": ack.result}})
-        refused = ack.result != MAV_RESULT_ACCEPTED
-        if ack.command == MAV_CMD_COMPONENT_ARM_DISARM:
-            self._arm_answered = True
-        if ack.command == MAV_CMD_COMPONENT_ARM_DISARM and refused and not self.want_armed:
-            # A disarm the vehicle refuses (in flight): stay armed and keep flying it. A
-            # refused arm is retried every ARM_RETRY_S as before.
-            self.want_armed = self.armed
-            self.status_text(Severity.WARNING, "vehicle refused to disarm")
-        elif ack.command == MAV_CMD_COMPONENT_ARM_DISARM and not refused:
-            self.armed = self.want_armed
-            self._ack_armed_s = now if self.armed else None
-            # Lockstep: the emulator re-sends the state it waits on (every 0.25 s); the
-            # first commanded tick answers that, with a fresh arrival time.
-        elif ack.command == MAV_CMD_SET_MESSAGE_INTERVAL and ack.result == MAV_RESULT_ACCEPTED:
-            self._streams_acked = True
+        _LOG.info(
+            "vehicle command ack",
+            extra={
+                "fields": {
+                    "command": command_name(ack.command),
+                    "result": command_result_name(ack.result),
+                }
+            },
+        )
+        if ack.command == MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._streams_acked = self._streams_acked or ack.result == MAV_RESULT_ACCEPTED
+            return
+        self._act(self.session.on_ack(now, ack.command, ack.result), now)
 
+    # ------------------------------------------------------------------ ground stations
+    def _addressed_component(self, target: Peer) -> int | None:
+        """The component a GCS command addressed if it is ours (or the vehicle's autopilot,
+        as which we present on the GCS link), else None."""
+        link = self.config.link
+        if target.system_id not in (0, link.system_id):
+            return None
+        if target.component_id == 0:
+            return link.component_id
+        if target.component_id in (link.component_id, link.vehicle_component_id):
+            return target.component_id
+        return None
+
+    def _on_gcs(self, msg: GcsRequest, now: float) -> None:
+        """Session commands go to the session; everything else to the GCS handler."""
+        if isinstance(msg, CommandLong | CommandInt):
+            component = self._addressed_component(msg.target)
+            if component is not None and self._session_command(msg, component, now):
+                return
+        was_flying = self.handler.mission_flying()
+        self.handler.on_gcs_message(msg, now)
+        if not was_flying and self.handler.mission_flying():
+            self._act(self.session.mission_started(now), now)
+
+    def _session_command(self, msg: CommandLong | CommandInt, component: int, now: float) -> bool:
+        """Hand a GCS command to the session if it is a session request; True if it was."""
+        key = (msg.source, msg.command)
+        if key in self._open_tickets:
+            return True  # a re-send of a request still in progress: its answer will come
+        ticket = Ticket(msg.command, _Requester(msg.source, component, msg.command))
+        state = self._fresh_state(now)
+        ground = self.session.state in (SessionState.STANDBY, SessionState.LANDED)
+        try:
+            request = session_request(msg.command, msg.params, ticket, ground)
+        except BadRequestError as err:
+            self._act([Reply(ticket, MAV_RESULT_DENIED, str(err))], now)
+            return True
+        if request is None:
+            return False
+        if request.kind.value == "mission_start" and not self.handler.mission_count():
+            self._act([Reply(ticket, MAV_RESULT_DENIED, "mission start: no mission")], now)
+            return True
+        _LOG.info(
+            "operator request",
+            extra={
+                "fields": {
+                    "request": request.kind.value,
+                    "command": command_name(msg.command),
+                    "from": f"{msg.source.system_id}/{msg.source.component_id}",
+                    "session": self.session.state.value,
+                }
+            },
+        )
+        self._open_tickets.add(key)
+        self._act(self.session.request(now, self.session_time_s, request, state), now)
+        return True
+
+    def _greet_new_peers(self) -> None:
+        """Re-send the latest STATUSTEXT to a ground station heard for the first time."""
+        gcs = self._gcs
+        if gcs is None:
+            return
+        peers = len(gcs.endpoint.peers)
+        if peers > self._gcs_peers and self._last_text is not None:
+            gcs.send_statustext(self._last_text.severity, self._last_text.text)
+        self._gcs_peers = peers
+
+    # ------------------------------------------------------------------ session actions
+    def _act(self, actions: list[Action], now: float) -> None:
+        """Carry out what the session asked for."""
+        for action in actions:
+            if isinstance(action, VehicleCommand):
+                _LOG.info(
+                    "vehicle command",
+                    extra={
+                        "fields": {"command": command_name(action.command), "for": action.purpose}
+                    },
+                )
+                self.vehicle.send_command_long(action.command, action.params)
+            elif isinstance(action, Reply):
+                self._answer(action)
+            elif isinstance(action, Notice):
+                self.status_text(action.severity, action.text)
+            elif isinstance(action, Transition):
+                self._on_transition(action)
+            elif isinstance(action, MissionAction):
+                self._mission_step(action.step, now)
+            elif isinstance(action, ClearFaults):
+                self._report(self.safety.clear_latched(now), now)
+
+    def _answer(self, reply: Reply) -> None:
+        token = reply.ticket.token
+        _LOG.info(
+            "operator answer",
+            extra={
+                "fields": {
+                    "command": command_name(reply.ticket.command),
+                    "result": command_result_name(reply.result),
+                    "reason": reply.reason,
+                }
+            },
+        )
+        if not isinstance(token, _Requester):
+            return
+        self._open_tickets.discard((token.peer, token.command))
+        if self._gcs is not None:
+            sender = Peer(self.config.link.system_id, token.component_id)
+            self._gcs.send(CommandAck(sender, token.peer, token.command, reply.result), sender)
+
+    def _on_transition(self, transition: Transition) -> None:
+        self.transitions.append(transition)
+        self.safety.counters[f"session_{transition.current.value}"] += 1
+        severe = transition.current in (
+            SessionState.HANDOVER,
+            SessionState.VEHICLE_FAILSAFE,
+            SessionState.CRASHED,
+            SessionState.DISCONNECTED,
+        )
+        _LOG.log(
+            logging.WARNING if severe else logging.INFO,
+            "session",
+            extra={
+                "fields": {
+                    "from": transition.previous.value,
+                    "to": transition.current.value,
+                    "reason": transition.reason,
+                    "flight_time_s": self.session_time_s,
+                }
+            },
+        )
+        if transition.previous is SessionState.ARMING and transition.current is not (
+            SessionState.STANDBY
+        ):
+            self.safety.counters["vehicle_arms"] += 1
+        self.notifier.status(f"{transition.current.value}: {transition.reason}")
+
+    def _mission_step(self, step: MissionStep, now: float) -> None:
+        t_s, state = self.session_time_s, self.latest_state
+        if t_s is None or state is None:
+            return
+        if step is MissionStep.PAUSE:
+            self.handler.pause_mission(now, t_s)
+            return
+        if step is MissionStep.RESUME_AFTER_RESTART and not self.config.mission.resume_on_restart:
+            if self.handler.mission_count():
+                self.status_text(Severity.NOTICE, "mission kept, not resumed (resume_on_restart)")
+            return
+        resume = step is MissionStep.RESUME_AFTER_RESTART
+        if self.handler.start_mission(now, t_s, state, resume):
+            self._act(self.session.mission_started(now), now)
+
+    # ------------------------------------------------------------------ housekeeping
     def _housekeeping(self, now: float) -> None:
         if now >= self._next_heartbeat_s:
             self._next_heartbeat_s = now + HEARTBEAT_PERIOD_S
-            status = self._system_status()
-            self.vehicle.send_heartbeat(status)
+            status, base, custom = self._our_heartbeat()
+            self.vehicle.send_heartbeat(status, base, custom)
             if self._gcs is not None:
-                self._gcs.send_heartbeat(status)
+                self._gcs.send_heartbeat(status, base, custom)
             self.handler.on_idle(now)
         if not self.commanding:
             self.notifier.watchdog(now)  # rate-limited; the tick pings while flying
-        if not self.link_up:
+        if not self.vehicle_seen and now >= self._next_waiting_s:
+            self._next_waiting_s = now + WAITING_REPORT_S
+            waited = round(now - self._start_s)
+            url = self.config.link.vehicle_url
+            _LOG.warning(
+                f"waiting for the vehicle at {url} ({waited} s)",
+                extra={"fields": {"url": url, "waited_s": waited}},
+            )
+        if now >= self._next_progress_s and self._gcs is not None:
+            self._next_progress_s = now + PROGRESS_PERIOD_S
+            self._send_progress()
+        if self.session.state is SessionState.DISCONNECTED:
             return
         if (
             not self._streams_acked
@@ -554,28 +817,42 @@ class Daemon:
             if self._use_rotors:  # measured rotor speeds as fresh as the state
                 self.vehicle.request_message_interval(MSG_ID_ESC_STATUS, rate)
             self._stream_tries += 1
-            self._next_stream_s = now + ARM_RETRY_S
-        if self.want_armed != self.armed and now >= self._next_arm_s:
-            self.vehicle.send_arm(self.want_armed)
-            self._next_arm_s = now + (ARM_RETRY_S if self._arm_answered else ARM_UNANSWERED_RETRY_S)
-            _LOG.info("arming" if self.want_armed else "disarming")
+            self._next_stream_s = now + STREAM_RETRY_S
 
-    def _system_status(self) -> int:
-        if not self.link_up:
-            return int(MAV_STATE_BOOT)
-        if self.safety.verdict is Verdict.HANDOVER:
-            return int(MAV_STATE_CRITICAL)
-        if self.commanding:
-            return int(MAV_STATE_ACTIVE)
-        return int(MAV_STATE_STANDBY)
+    def _send_progress(self) -> None:
+        t_s, state = self.session_time_s, self.latest_state
+        if self._gcs is None or t_s is None or state is None:
+            return
+        progress = self.handler.progress(t_s, state)
+        if progress is None:
+            return
+        distance_m, eta_s = progress
+        stamp_ms = self.latest.time_boot_ms if self.latest is not None else 0
+        self._gcs.send_named_value(stamp_ms, "wp_dist", distance_m)
+        self._gcs.send_named_value(stamp_ms, "wp_eta", eta_s)
+
+    def _our_heartbeat(self) -> tuple[int, int, int]:
+        """(system_status, base_mode, custom_mode) of our HEARTBEAT, from the session."""
+        state = self.session.state
+        status = _SYSTEM_STATUS.get(state, MAV_STATE_ACTIVE)
+        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.session.armed:
+            base |= MAV_MODE_FLAG_SAFETY_ARMED
+        return int(status), base, SESSION_MODE_NUMBERS[state]
 
     # ------------------------------------------------------------------ ticks
+    def _session_t(self, current: CompleteState) -> float:
+        if self._origin_ms is None:
+            self._origin_ms = current.time_boot_ms
+        return self._time_offset_s + (current.time_boot_ms - self._origin_ms) / 1000.0
+
+    def _fresh_state(self, now: float) -> FloatArray | None:
+        latest = self.latest
+        if latest is None or now - latest.received_s > self.safety.stale_after_s:
+            return None
+        return latest.state
+
     def _assess(self, now: float, current: CompleteState | None) -> Assessment:
-        """The safety verdict; WAITING while the link is down or the vehicle disarmed."""
-        if not self.link_up:
-            return self.safety.standby(now, "no vehicle heartbeat yet")
-        if not self.armed:
-            return self.safety.standby(now, "vehicle disarmed")
         return self.safety.assess(
             now,
             None if current is None else current.state,
@@ -583,28 +860,67 @@ class Daemon:
             self.heartbeat_s,
         )
 
-    def _watchdog_check(self, now: float) -> None:
-        assessment = self._assess(now, self.latest)
-        if assessment.verdict is not Verdict.COMMAND:
-            self.commanding = False
-        self.notifier.watchdog(now)
-        self._report(assessment.events, now)
+    @staticmethod
+    def _reason(assessment: Assessment) -> str:
+        return ",".join(f.value for f in assessment.faults) or "watchdog"
+
+    def _thrust_fraction(self) -> float | None:
+        if self._u_last is None or not self.commanding:
+            return None
+        return float(np.sum(np.square(self._u_last))) / self._hover_thrust
+
+    def _source(self, plan: TickPlan, view: TickView) -> ReferenceSource:
+        """The reference the tick flies."""
+        mission = self.handler.on_tick(view)
+        if plan.source is Source.MISSION and mission is not None:
+            return mission
+        if plan.source is Source.CONFIGURED:
+            return ShiftedReference(self.static_reference, plan.configured_start_s)
+        reference = plan.plan
+        if reference is None:  # the mission is gone: hold where the vehicle is
+            reference = hold_plan(view.t_s, view.state, self.config.mission.horizontal_accel_m_s2)
+        source = self._sources.get(id(reference))
+        if source is None:
+            self._sources = {id(reference): StaticReference(reference)}
+            source = self._sources[id(reference)]
+        return source
 
     def _tick(self, now: float, current: CompleteState | None, overran: bool) -> None:
         """One control tick on ``current`` (the state to answer)."""
         tick_ns = time.time_ns()
         self.ticks += 1
-        assessment = self._assess(now, current)
-        events = list(assessment.events)
+        t_s = None if current is None else self._session_t(current)
+        if t_s is not None:
+            self.session_time_s = t_s
+        fresh = None
+        if current is not None and now - current.received_s <= self.safety.stale_after_s:
+            fresh = current
+        plan, actions = self.session.tick(
+            now, t_s, None if fresh is None else fresh.state, self._thrust_fraction()
+        )
+        self._act(actions, now)
+        events: list[SafetyEvent] = []
         result: ControlResult | None = None
-        source = self.static_reference
+        source: ReferenceSource = self.static_reference
         latency_ns = 0
-        t_s = math.nan
         age_s = 0.0
-        if current is not None and assessment.verdict is Verdict.COMMAND:
-            if self._origin_ms is None:
-                self._origin_ms = current.time_boot_ms
-            t_s = self._time_offset_s + (current.time_boot_ms - self._origin_ms) / 1000.0
+        verdict = "none"
+        if plan.output is Output.CONTROL or plan.assess:
+            assessment = self._assess(now, current)
+            events.extend(assessment.events)
+            verdict = assessment.verdict.value
+            if assessment.verdict is Verdict.HANDOVER:
+                self._act(self.session.handover(now, self._reason(assessment)), now)
+                plan = TickPlan(Output.SILENT)
+            elif plan.output is not Output.CONTROL:
+                self._act(self.session.recovered(now), now)
+        else:
+            events.extend(self.safety.standby(now, self.session.state.value).events)
+        commanding = False
+        if plan.output is Output.CONTROL and current is not None and t_s is not None:
+            if self._first_command_t_s is None:
+                self._first_command_t_s = t_s
+            self.flight_time_s_value = t_s - self._first_command_t_s
             tick_time_s = t_s if self.lockstep else now
             age_s = (
                 0.0
@@ -612,11 +928,9 @@ class Daemon:
                 else self.stamp_age.age_s(current.time_boot_ms * 1e-3, now, current.received_s)
             )
             if not self.commanding:
-                u0 = self._u_last if self._u_last is not None else self._u_hover
-                self.controller.reset(current.state, u0, tick_time_s, age_s)
-            self.flight_time_s_value = t_s
+                self.controller.reset(current.state, self._u_hover, tick_time_s, age_s)
             view = TickView(t_s, now, current.state, True, self.armed)
-            source = self.handler.on_tick(view) or self.static_reference
+            source = self._source(plan, view)
             try:
                 lead_s = self.controller.lead_s(age_s)
                 pv = source.preview(t_s + lead_s, self.period_s, self.controller.horizon)
@@ -635,14 +949,10 @@ class Daemon:
                 controls = encode_controls(
                     result.u.tolist(), self._mode, self._channels, self._motor_max
                 )
-                stamp_us = current.time_boot_ms * 1000
-                self.vehicle.send_actuator_controls(stamp_us, self._group, controls)
-                sent_ns = time.time_ns()
-                latency_ns = sent_ns - current.arrival_ns
-                self._answered_stamp_ms = current.time_boot_ms
-                self._last_command = (stamp_us, controls)
+                latency_ns = self._send(current, controls)
+                sent_ns = current.arrival_ns + latency_ns
                 self._u_last = result.u
-                self.commanding = True
+                commanding = True
                 self.commanded_ticks += 1
                 if self._first_command_s is None:
                     self._first_command_s = now
@@ -654,10 +964,10 @@ class Daemon:
                 events.extend(
                     self.safety.record_control(now, result.status, overran, result.reason)
                 )
-            else:
-                self.commanding = False
-        else:
-            self.commanding = False
+        elif plan.output in (Output.IDLE, Output.HOVER) and current is not None:
+            fixed = self._idle_controls if plan.output is Output.IDLE else self._hover_controls
+            self._send(current, fixed)
+        self.commanding = commanding
         self.notifier.watchdog(now)
         if current is None:
             self._report(tuple(events), now)
@@ -670,16 +980,15 @@ class Daemon:
                 STATUS_CODES[result.status],
             )
         if self.flight_log is not None:
-            ref_t = t_s if not math.isnan(t_s) else (self.flight_time_s_value or 0.0)
-            ref_row = source.reference_at(ref_t)
+            ref_t = t_s if t_s is not None else 0.0
             self.flight_log.write(
                 t_s=ref_t,
                 stamp_ms=current.time_boot_ms,
                 monotonic_s=now,
-                verdict=assessment.verdict.value,
+                verdict=verdict,
                 status=result.status.value if result is not None else "none",
                 state=current.state,
-                reference=ref_row,
+                reference=source.reference_at(ref_t),
                 u_rad_s=None if result is None else result.u,
                 solve_time_s=0.0 if result is None else result.solve_time_s,
                 slack=0.0 if result is None else result.slack,
@@ -688,6 +997,14 @@ class Daemon:
                 state_age_s=age_s,
             )
         self._report(tuple(events), now)
+
+    def _send(self, current: CompleteState, controls: list[float]) -> int:
+        """Send ``controls`` stamped with ``current``'s time; returns ns since its arrival."""
+        stamp_us = current.time_boot_ms * 1000
+        self.vehicle.send_actuator_controls(stamp_us, self._group, controls)
+        self._answered_stamp_ms = current.time_boot_ms
+        self._last_command = (stamp_us, controls)
+        return time.time_ns() - current.arrival_ns
 
     def _report(self, events: tuple[SafetyEvent, ...], now: float) -> None:
         for event in events:
@@ -710,10 +1027,8 @@ class Daemon:
                     }
                 },
             )
-            if self._gcs is not None:
+            if self._gcs is not None and event.kind != "verdict":
                 self._gcs.send_statustext(int(event.severity), event.text)
-            if event.kind == "verdict":
-                self.notifier.status(f"{event.current}: {event.reason}")
 
     def close(self) -> None:
         """Close the flight log, the links and the notify socket."""
@@ -724,9 +1039,11 @@ class Daemon:
             self._gcs.endpoint.close()
         self.notifier.close()
 
-    def _finish(self) -> RunSummary:
+    def _finish(self, reason: str) -> RunSummary:
         self.notifier.stopping()
         summary = RunSummary(clock=self.config.daemon.clock)
+        summary.session_state = self.session.state.value
+        summary.exit_reason = reason
         summary.ticks = self.ticks
         summary.commanded_ticks = self.commanded_ticks
         summary.flight_time_s = self.flight_time_s_value or 0.0
@@ -761,4 +1078,4 @@ class Daemon:
         return summary
 
 
-__all__ = ["Daemon", "RunSummary"]
+__all__ = ["COMMANDING", "Daemon", "RunSummary"]

@@ -147,6 +147,10 @@ class MissionEndpoint:
         self._send(outcome.outgoing, self._identity.component_id)
         return True
 
+    def send_outgoing(self, out: Outgoing) -> None:
+        """Send one of the service's messages as our own component."""
+        self._send((out,), self._identity.component_id)
+
     def send_command_ack(
         self, peer: Peer, command: int, result: int, component_id: int | None = None
     ) -> None:

@@ -6,7 +6,12 @@ object per line on stderr by default); the flight log is a CSV per run in ``--lo
 exit the run summary (ticks, latency, jitter, counters) is printed as one JSON line on
 stdout and, with ``--summary-file``, written there.
 
-Signals: SIGTERM and SIGINT stop the loop (STOPPING=1 is sent); the exit code is 0.
+While no vehicle is heard the daemon logs what it waits for every few seconds; with
+``--vehicle-timeout S`` it gives up after S seconds with exit code 3.
+
+Signals: SIGTERM and SIGINT stop the daemon: in flight it asks the vehicle for
+``session.stop_action`` (land or hold by itself, or hand over), waits at most
+``session.stop_ack_timeout_s`` for its answer, tells the GCS, and exits (within 2 s) with 0.
 """
 
 from __future__ import annotations
@@ -39,6 +44,9 @@ from offboard.io.notify import Notifier
 from offboard.io.udp import UdpEndpoint
 
 _LOG = logging.getLogger("offboard.daemon.run")
+
+EXIT_NO_VEHICLE = 3
+"""Exit code: no vehicle was heard within ``--vehicle-timeout``."""
 
 
 class JsonFormatter(logging.Formatter):
@@ -95,6 +103,8 @@ def apply_overrides(config: Config, args: argparse.Namespace) -> Config:
         daemon = dataclasses.replace(daemon, log_dir=args.log_dir)
     if args.no_arm:
         daemon = dataclasses.replace(daemon, arm_on_start=False)
+    if args.arm:
+        daemon = dataclasses.replace(daemon, arm_on_start=True)
     reference = config.reference
     if args.reference:
         reference = dataclasses.replace(reference, kind=args.reference)
@@ -162,7 +172,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--reference", choices=("hold", "steps", "helix"), help="override reference.kind"
     )
-    parser.add_argument("--no-arm", action="store_true", help="do not arm on start")
+    arming = parser.add_mutually_exclusive_group()
+    arming.add_argument(
+        "--arm",
+        action="store_true",
+        help="arm once the vehicle link is up (daemon.arm_on_start; SITL convenience)",
+    )
+    arming.add_argument("--no-arm", action="store_true", help="do not arm on start (default)")
+    parser.add_argument(
+        "--vehicle-timeout",
+        type=float,
+        metavar="S",
+        help="give up (exit code 3) if no vehicle HEARTBEAT is heard in this long, s",
+    )
     parser.add_argument("--duration", type=float, help="stop after this much flight time, s")
     parser.add_argument("--max-wall", type=float, help="stop after this much wall time, s")
     parser.add_argument("--summary-file", type=Path, help="write the run summary JSON here")
@@ -190,7 +212,9 @@ def command(args: argparse.Namespace) -> int:
     try:
         daemon = build_daemon(config, wakeup_fd=wake_r.fileno())
         try:
-            summary = daemon.run(lambda: stop_requested, args.duration, args.max_wall)
+            summary = daemon.run(
+                lambda: stop_requested, args.duration, args.max_wall, args.vehicle_timeout
+            )
         finally:
             daemon.close()  # flushes and closes the flight log and the tlog
     finally:
@@ -201,8 +225,11 @@ def command(args: argparse.Namespace) -> int:
     print(text, flush=True)
     if args.summary_file:
         args.summary_file.write_text(text + "\n", encoding="utf-8")
-    _LOG.info("stopped", extra={"fields": {"ticks": summary.ticks}})
-    return 0
+    _LOG.info(
+        "stopped",
+        extra={"fields": {"ticks": summary.ticks, "reason": summary.exit_reason}},
+    )
+    return EXIT_NO_VEHICLE if summary.exit_reason == "no_vehicle" else 0
 
 
 def register(subparsers: Any) -> None:

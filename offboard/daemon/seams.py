@@ -3,13 +3,14 @@
 * A :class:`ReferenceSource` gives the output reference at a flight time and its N-step
   preview. The daemon flies the YAML reference (:class:`StaticReference`) unless the GCS
   handler returns another one for the tick (an active mission).
-* A :class:`GcsHandler` receives the GCS-link requests (MISSION_*, COMMAND_LONG for mission
-  start / pause / land / arm) and is told about every control tick. It acts on the daemon only
-  through the :class:`DaemonPort` it is built with. The missions package provides one; the
-  daemon's own :class:`BasicGcsHandler` answers arming and refuses the rest.
+* A :class:`GcsHandler` receives the GCS-link requests that are not session requests
+  (:mod:`offboard.core.session.commands`: those go to the session) and is told about every
+  control tick; the session asks it to start, pause or resume the mission. It acts on the
+  daemon only through the :class:`DaemonPort` it is built with. The missions package provides
+  one; the daemon's own :class:`BasicGcsHandler` refuses what it is handed.
 
-Flight time ``t_s`` is seconds since the daemon started commanding (the vehicle's clock), and
-it keeps running across a vehicle restart.
+Flight time ``t_s`` is the session clock: seconds of the vehicle's clock since its first state,
+and it keeps running across a vehicle restart.
 """
 
 from __future__ import annotations
@@ -24,11 +25,7 @@ from offboard.config import ReferenceConfig
 from offboard.core.model import FloatArray
 from offboard.core.reference import Helix, Hold, Reference, Step, Steps, preview
 from offboard.mavlink.messages import CommandLong
-from offboard.mavlink.messages.enums import (
-    MAV_CMD_COMPONENT_ARM_DISARM,
-    MAV_RESULT_ACCEPTED,
-    MAV_RESULT_UNSUPPORTED,
-)
+from offboard.mavlink.messages.enums import MAV_RESULT_UNSUPPORTED
 
 if TYPE_CHECKING:
     from offboard.daemon.links import GcsRequest
@@ -62,6 +59,22 @@ class StaticReference:
         """The reference now."""
         row: FloatArray = self.reference.sample(np.array([t_s]))[0]
         return row
+
+
+@dataclass(frozen=True)
+class ShiftedReference:
+    """``source`` started at session-clock time ``start_s``: its t = 0 is ``start_s``."""
+
+    source: ReferenceSource
+    start_s: float
+
+    def preview(self, t_s: float, period_s: float, horizon: int) -> FloatArray:
+        """The N-step preview of ``source`` at ``t_s - start_s``."""
+        return self.source.preview(t_s - self.start_s, period_s, horizon)
+
+    def reference_at(self, t_s: float) -> FloatArray:
+        """``source`` at ``t_s - start_s``."""
+        return self.source.reference_at(t_s - self.start_s)
 
 
 def reference_from_config(config: ReferenceConfig) -> Reference:
@@ -134,7 +147,11 @@ class DaemonPort(Protocol):
         ...
 
     def request_arm(self, arm: bool) -> None:
-        """Arm (True) or disarm (False) the vehicle; retried until acknowledged."""
+        """Arm (True) or disarm (False) the vehicle as an operator request (no answer)."""
+        ...
+
+    def mission_landed(self) -> None:
+        """The mission's land item touched down: the session finishes the landing."""
         ...
 
     def status_text(self, severity: int, text: str) -> None:
@@ -157,15 +174,36 @@ class GcsHandler(Protocol):
         """Called at least once a second (protocol timeouts and retries), monotonic s."""
         ...
 
+    def mission_count(self) -> int:
+        """Items of the mission loaded (0: none)."""
+        ...
+
+    def mission_flying(self) -> bool:
+        """Whether the mission gives the reference (active, paused or complete)."""
+        ...
+
+    def start_mission(self, now_s: float, t_s: float, state: FloatArray, resume: bool) -> bool:
+        """Start the loaded mission from ``state`` (``resume``: the item it was on before a
+        restart, if it was flying); True if it flies now."""
+        ...
+
+    def pause_mission(self, now_s: float, t_s: float) -> None:
+        """Pause the mission (the session holds by itself)."""
+        ...
+
+    def progress(self, t_s: float, state: FloatArray) -> tuple[float, float] | None:
+        """Distance to the current item (m) and the time to reach it (s), while one flies."""
+        ...
+
 
 GcsHandlerFactory = Callable[[DaemonPort], GcsHandler]
 
 
 class BasicGcsHandler:
-    """The daemon's own handler: arms and disarms on request, refuses what it does not do.
+    """The daemon's own handler, without missions: refuses what the session does not take.
 
-    Mission messages get no answer (a GCS then times out), COMMAND_LONG other than
-    COMPONENT_ARM_DISARM gets MAV_RESULT_UNSUPPORTED.
+    Mission messages get no answer (a GCS then times out); a COMMAND_LONG that is not a
+    session request (those never reach a handler) gets MAV_RESULT_UNSUPPORTED.
     """
 
     def __init__(self, port: DaemonPort):
@@ -173,14 +211,27 @@ class BasicGcsHandler:
 
     def on_gcs_message(self, msg: GcsRequest, now_s: float) -> None:
         """Answer COMMAND_LONG."""
-        if not isinstance(msg, CommandLong):
-            return
-        if msg.command == MAV_CMD_COMPONENT_ARM_DISARM:
-            self.port.request_arm(msg.params[0] == 1.0)
-            result = MAV_RESULT_ACCEPTED
-        else:
-            result = MAV_RESULT_UNSUPPORTED
-        self.port.gcs.send_command_ack(msg.command, result, msg.source)
+        if isinstance(msg, CommandLong):
+            self.port.gcs.send_command_ack(msg.command, MAV_RESULT_UNSUPPORTED, msg.source)
+
+    def mission_count(self) -> int:
+        """No missions here."""
+        return 0
+
+    def mission_flying(self) -> bool:
+        """No missions here."""
+        return False
+
+    def start_mission(self, now_s: float, t_s: float, state: FloatArray, resume: bool) -> bool:
+        """No missions here."""
+        return False
+
+    def pause_mission(self, now_s: float, t_s: float) -> None:
+        """No missions here."""
+
+    def progress(self, t_s: float, state: FloatArray) -> tuple[float, float] | None:
+        """No missions here."""
+        return None
 
     def on_tick(self, view: TickView) -> ReferenceSource | None:
         """Never replaces the YAML reference."""
@@ -196,6 +247,7 @@ __all__ = [
     "GcsHandler",
     "GcsHandlerFactory",
     "ReferenceSource",
+    "ShiftedReference",
     "StaticReference",
     "TickView",
     "reference_from_config",

@@ -18,7 +18,7 @@ from typing import Any
 
 from offboard.config import Config
 from offboard.core.mission.items import MISSION_ERROR, RawItem
-from offboard.core.mission.persistence import MissionBuilder, Restored
+from offboard.core.mission.persistence import MissionBuilder, Progress, Restored
 from offboard.core.mission.validate import EMPTY_MISSION, Mission
 from offboard.errors import MissionError
 
@@ -99,6 +99,36 @@ class MissionStore:
             raise MissionError(
                 f"cannot store mission in {self.path}: {err}", result=MISSION_ERROR
             ) from err
+
+    @property
+    def progress_path(self) -> Path:
+        """Where the progress is kept: beside the mission file."""
+        return self.path.with_name(f"{self.path.name}.progress")
+
+    def save_progress(self, progress: Progress) -> None:
+        """Keep ``progress`` (written atomically; a failure only loses the resume point)."""
+        text = json.dumps(
+            {"opaque_id": progress.opaque_id, "seq": progress.seq, "active": progress.active}
+        )
+        tmp = self.progress_path.with_name(f".{self.progress_path.name}.tmp")
+        try:
+            tmp.write_text(text, encoding="utf-8")
+            os.replace(tmp, self.progress_path)
+        except OSError:
+            return
+
+    def load_progress(self) -> Progress | None:
+        """The progress kept, or None if there is none or it is unreadable."""
+        try:
+            data = json.loads(self.progress_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+        if not isinstance(data, dict):
+            return None
+        opaque_id, seq, active = data.get("opaque_id"), data.get("seq"), data.get("active")
+        if not (isinstance(opaque_id, int) and isinstance(seq, int) and isinstance(active, bool)):
+            return None
+        return Progress(opaque_id, seq, active)
 
     def load(self, build: MissionBuilder) -> Restored:
         """Read the stored mission and re-validate it with ``build``.

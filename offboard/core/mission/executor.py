@@ -191,6 +191,16 @@ class MissionExecutor:
         """Whether the mission is being executed (MISSION_CURRENT.mission_mode 1)."""
         return self._active is not None and self._landing is None
 
+    def progress(self, t_s: float, state: FloatArray) -> tuple[float, float] | None:
+        """Distance from ``state`` to the current item's target (m) and the time its motion
+        still takes (s), while an item is being flown; else None."""
+        current = self._active
+        if current is None or self._state != MissionState.ACTIVE:
+            return None
+        target = np.asarray(current.plan.target.position_m)
+        here = np.array([float(state[X]), float(state[Y]), float(state[Z])])
+        return float(np.linalg.norm(target - here)), max(0.0, current.plan.motion_end_s - t_s)
+
     # ------------------------------------------------------------------ commands
     def load(self, mission: Mission, now_s: float) -> None:
         """Make ``mission`` the loaded one; a running mission stops and its reference holds."""

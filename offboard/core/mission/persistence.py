@@ -53,6 +53,29 @@ class MissionPersistence(Protocol):
         """
         ...
 
+    def save_progress(self, progress: Progress) -> None:
+        """Keep where the mission is (best effort: a failure is not an error)."""
+        ...
+
+    def load_progress(self) -> Progress | None:
+        """The progress kept, or None (never raises)."""
+        ...
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Where the mission was: its ``opaque_id``, the current item and whether it flew.
+
+    Attributes:
+        opaque_id: the mission's id (progress of another mission is ignored).
+        seq: the current item.
+        active: the mission was being flown (not paused, complete or never started).
+    """
+
+    opaque_id: int
+    seq: int
+    active: bool
+
 
 class MemoryMissionStore:
     """A :class:`MissionPersistence` that keeps the raw items in memory (this process only).
@@ -64,6 +87,7 @@ class MemoryMissionStore:
     def __init__(self, raw: Sequence[RawItem] = ()) -> None:
         self.raw: tuple[RawItem, ...] = tuple(raw)
         """The items last saved, exactly as uploaded."""
+        self.progress: Progress | None = None
 
     def save(self, mission: Mission) -> None:
         """Keep ``mission``'s raw items."""
@@ -78,5 +102,13 @@ class MemoryMissionStore:
         except MissionError as err:
             return Restored(EMPTY_MISSION, f"kept mission no longer valid: {err}")
 
+    def save_progress(self, progress: Progress) -> None:
+        """Keep ``progress``."""
+        self.progress = progress
 
-__all__ = ["MemoryMissionStore", "MissionBuilder", "MissionPersistence", "Restored"]
+    def load_progress(self) -> Progress | None:
+        """The progress kept."""
+        return self.progress
+
+
+__all__ = ["MemoryMissionStore", "MissionBuilder", "MissionPersistence", "Progress", "Restored"]

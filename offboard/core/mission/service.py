@@ -25,7 +25,7 @@ from offboard.core.mission.executor import (
     MissionState,
 )
 from offboard.core.mission.items import Home, RawItem, SpeedLimits, decode_item
-from offboard.core.mission.persistence import MissionPersistence
+from offboard.core.mission.persistence import MissionPersistence, Progress
 from offboard.core.mission.protocol import MissionProtocol, TransferSettings
 from offboard.core.mission.trajectory import MotionLimits
 from offboard.core.mission.validate import Geofence, Mission, build_mission, check_geofence
@@ -174,6 +174,18 @@ class MissionService:
             self.check_item,
         )
         self._next_current_s = now_s
+        progress = self._store.load_progress()
+        self.restored_progress = (
+            progress
+            if progress is not None
+            and progress.opaque_id == restored.mission.opaque_id
+            and 0 <= progress.seq < restored.mission.count
+            else None
+        )
+        """Where the restored mission was before the restart (None: unknown or not it)."""
+        self._kept_progress = self.restored_progress
+        self.landed_pending = False
+        """A land has touched down since the daemon last looked (it clears it)."""
 
     # ------------------------------------------------------------------ seam
     @property
@@ -215,7 +227,38 @@ class MissionService:
         """Each control tick at flight time ``t_s`` (s) with the vehicle state (model frame):
         advance the executor; returns MISSION_ITEM_REACHED, MISSION_CURRENT... to send."""
         self._t_s = t_s
-        return self._events(self.executor.update(t_s, state))
+        out = self._events(self.executor.update(t_s, state))
+        self.keep_progress()
+        return out
+
+    def keep_progress(self) -> None:
+        """Persist the current item and whether the mission flies, when they change."""
+        ex = self.executor
+        progress = Progress(self.mission.opaque_id, ex.current_seq, ex.state == MissionState.ACTIVE)
+        if progress != self._kept_progress and self.mission.count:
+            self._kept_progress = progress
+            self._store.save_progress(progress)
+
+    def resume_after_restart(self, t_s: float, state: FloatArray) -> bool:
+        """Start the restored mission at the item it flew before the restart, from ``state``;
+        False (nothing changes) if it was not flying then or cannot start."""
+        progress = self.restored_progress
+        self.restored_progress = None
+        if progress is None or not progress.active:
+            return False
+        try:
+            self.executor.start(t_s, state, progress.seq)
+        except MissionError:
+            return False
+        self._t_s = t_s
+        self._pending.append(
+            StatusTextOut(SEVERITY_INFO, f"Mission resumed at item {progress.seq}")
+        )
+        return True
+
+    def progress(self, t_s: float, state: FloatArray) -> tuple[float, float] | None:
+        """Distance (m) and time (s) to the current item's target while the mission flies."""
+        return self.executor.progress(t_s, state)
 
     def preview(self, t_s: float, horizon: int, period_s: float) -> FloatArray | None:
         """N x 6 reference rows (model frame) while :attr:`flying`, else None."""
@@ -319,7 +362,8 @@ class MissionService:
                 out.append(StatusTextOut(SEVERITY_INFO, "Mission complete"))
                 out.append(self.current_message())
             elif isinstance(event, Landed):
-                out.append(StatusTextOut(SEVERITY_INFO, "Landed"))
+                self.landed_pending = True
+                out.append(StatusTextOut(SEVERITY_INFO, "Mission landed"))
         return out
 
     def _start(self, p: Sequence[float], now_s: float, state: FloatArray | None) -> CommandOutcome:
