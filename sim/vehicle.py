@@ -480,8 +480,7 @@ class Vehicle:
             return MAV_RESULT_ACCEPTED  # also while the failsafe lands it: nothing changes
         self.armed = True
         if self.frozen:
-            self.frozen = False
-            self.plant.time_s = self.time_us * 1e-6
+            self.frozen = False  # its physics (gust schedules included) start now
         airborne = not self.plant.landed
         self._held_rad_s = hover_trim(self.nominal)[1] if airborne else np.zeros(N_INPUTS)
         self._last_valid_us = self.time_us

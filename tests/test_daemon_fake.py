@@ -68,7 +68,13 @@ class FakeVehicle:
         mode = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
         self.send(
             mavlink2.MAVLink_heartbeat_message(
-                mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC, mode, 0, 4, 3
+                # custom_mode 1: the generic autopilot's OFFBOARD mode
+                mavlink2.MAV_TYPE_QUADROTOR,
+                mavlink2.MAV_AUTOPILOT_GENERIC,
+                mode,
+                1,
+                4,
+                3,
             )
         )
 
@@ -119,6 +125,7 @@ def commands_within(vehicle: FakeVehicle, timeout_s: float) -> list[Any]:
 
 def make_config(tmp_path: Path, **daemon: Any) -> Config:
     c = Config()
+    daemon.setdefault("arm_on_start", True)
     return c.replace(
         daemon=dataclasses.replace(c.daemon, clock="lockstep", log_dir=str(tmp_path), **daemon),
         link=dataclasses.replace(c.link, gcs_url="none"),
@@ -130,6 +137,36 @@ def vehicle() -> Iterator[FakeVehicle]:
     v = FakeVehicle()
     yield v
     v.close()
+
+
+def stream_until_arm(vehicle: FakeVehicle, first_ms: int = 0) -> tuple[Any, int, int]:
+    """Send states 50 ms apart from ``first_ms`` until the daemon asks to arm; returns the
+    arm request, the idle commands seen meanwhile and the next free stamp (ms)."""
+    arm = None
+    idle = 0
+    t_ms = first_ms
+    for _ in range(40):
+        vehicle.state(t_ms)
+        t_ms += 50
+        for msg in vehicle.recv():
+            if msg.get_type() == "SET_ACTUATOR_CONTROL_TARGET":
+                assert list(msg.controls[:4]) == [0.0, 0.0, 0.0, 0.0]
+                idle += 1
+            elif msg.get_type() == "COMMAND_LONG" and msg.command == 400:
+                arm = msg
+        if arm is not None:
+            break
+    assert arm is not None, "no arm request"
+    return arm, idle, t_ms
+
+
+def arm_fake(vehicle: FakeVehicle, first_ms: int = 0) -> int:
+    """Stream until the daemon arms (arm_on_start), accept it; returns the next stamp, ms."""
+    arm, _, t_ms = stream_until_arm(vehicle, first_ms)
+    assert arm.param1 == 1.0
+    vehicle.ack(400)
+    vehicle.heartbeat(armed=True)
+    return t_ms
 
 
 def start(vehicle: FakeVehicle, config: Config) -> Running:
@@ -145,7 +182,10 @@ def start(vehicle: FakeVehicle, config: Config) -> Running:
         int(vehicle.expect("COMMAND_LONG", lambda m: m.command == 511).param1) for _ in range(2)
     }
     assert intervals == {30, 32}
-    arm = vehicle.expect("COMMAND_LONG", lambda m: m.command == 400)
+    # Idle commands answer each state until the stream has run session.arm_stream_s; then
+    # (arm_on_start) the arm request goes out.
+    arm, idle, _ = stream_until_arm(vehicle)
+    assert idle >= round(config.session.arm_stream_s / 0.05) - 2  # datagrams read so far
     assert (arm.target_system, arm.target_component, arm.param1) == (1, 1, 1.0)
     vehicle.ack(400)
     vehicle.heartbeat(armed=True)
@@ -358,12 +398,8 @@ def test_gcs_sees_vehicle_telemetry_transitions_and_solver(
         assert relayed.type == mavlink2.MAV_TYPE_QUADROTOR
         ours = ground.expect("HEARTBEAT", lambda m: m.get_srcComponent() == 191)
         assert ours.type == mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
-        # Arm through the GCS: the daemon acknowledges and asks the vehicle.
-        ground.send(mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
-        ack = ground.expect("COMMAND_ACK")
-        assert (ack.command, ack.result) == (400, 0)
-        vehicle.expect("COMMAND_LONG", lambda m: m.command == 400)
-        vehicle.ack(400)
+        # The daemon (arm_on_start) streams idle commands and arms; then it flies.
+        arm_fake(vehicle)
         # Unsupported commands are refused, not ignored.
         ground.send(mavlink2.MAVLink_command_long_message(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0))
         ack = ground.expect("COMMAND_ACK", lambda m: m.command == 31000)
@@ -374,8 +410,9 @@ def test_gcs_sees_vehicle_telemetry_transitions_and_solver(
         assert att.time_boot_ms == 5000
         pos = ground.expect("LOCAL_POSITION_NED")
         assert pos.z == pytest.approx(-10.0)
-        text = ground.expect("STATUSTEXT")
-        assert "command" in text.text
+        texts = [m.text for m in ground.seen if m.get_type() == "STATUSTEXT"]
+        if not any(t.startswith("arming") for t in texts):
+            ground.expect("STATUSTEXT", lambda m: m.text.startswith("arming"))
         debug = [m for m in ground.seen if m.get_type() == "DEBUG_VECT"]
         dbg = debug[0] if debug else ground.expect("DEBUG_VECT")
         assert dbg.name == "mpc"
@@ -401,8 +438,8 @@ def test_vehicle_heartbeat_loss_hands_over(tmp_path: Path, vehicle: FakeVehicle)
         assert 4 <= sent < 40
     finally:
         summary = running.finish()
-    assert summary.counters["fault_heartbeat_lost"] == 1
-    assert running.daemon.events[-1].reason == "heartbeat_lost"
+    assert summary.counters["session_disconnected"] == 1
+    assert running.daemon.transitions[-1].reason == "vehicle heartbeat lost"
 
 
 class ScriptedController:
@@ -439,8 +476,7 @@ def start_scripted(
     running = Running(daemon)
     vehicle.expect("HEARTBEAT")
     vehicle.heartbeat(armed=False)
-    vehicle.expect("COMMAND_LONG", lambda m: m.command == 400)
-    vehicle.ack(400)
+    arm_fake(vehicle)
     return running
 
 
@@ -509,7 +545,9 @@ def test_a_stuck_tick_stops_the_watchdog_pings(tmp_path: Path, vehicle: FakeVehi
     assert len(pings) >= 10  # before and after it, the tick pinged
 
 
-def test_an_arm_request_clears_latched_faults(tmp_path: Path, vehicle: FakeVehicle) -> None:
+def test_an_arm_request_without_a_vehicle_clears_nothing(
+    tmp_path: Path, vehicle: FakeVehicle
+) -> None:
     cfg = make_config(tmp_path)
     cfg = cfg.replace(
         link=dataclasses.replace(cfg.link, vehicle_url=f"udpout:127.0.0.1:{vehicle.port}")
@@ -518,10 +556,9 @@ def test_an_arm_request_clears_latched_faults(tmp_path: Path, vehicle: FakeVehic
     try:
         daemon.safety.record_controller_error(0.0, "boom")
         assert daemon.safety.latched
-        daemon.request_arm(True)
-        assert not daemon.safety.latched
-        assert daemon.events[-1].kind == "latch"
-        assert daemon.events[-1].current == "cleared"
+        daemon.request_arm(True)  # no vehicle yet: refused, and nothing is cleared
+        assert daemon.safety.latched
+        assert daemon.session.state.value == "disconnected"
     finally:
         daemon.close()
 
@@ -533,21 +570,17 @@ def test_a_disarm_the_vehicle_refuses_in_flight_keeps_the_commands_flowing(
     try:
         vehicle.expect("HEARTBEAT")
         vehicle.heartbeat(armed=False)
-        vehicle.expect("COMMAND_LONG", lambda m: m.command == 400 and m.param1 == 1.0)
-        vehicle.ack(400)
-        vehicle.heartbeat(armed=True)
+        arm_fake(vehicle)
         vehicle.state(7000)
         vehicle.expect("SET_ACTUATOR_CONTROL_TARGET")
-        # The GCS asks for a disarm; the flying vehicle refuses it (MAV_RESULT_DENIED).
+        # The GCS asks for a disarm in flight without the force value: refused, with why.
         ground.send(mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0))
-        disarm = vehicle.expect("COMMAND_LONG", lambda m: m.command == 400 and m.param1 == 0.0)
-        assert (disarm.target_system, disarm.target_component) == (1, 1)
-        # Before the vehicle answers, the daemon still flies it (no command gap).
-        vehicle.state(7050)
-        assert vehicle.expect("SET_ACTUATOR_CONTROL_TARGET").time_usec == 7_050_000
-        vehicle.send(mavlink2.MAVLink_command_ack_message(400, 4, 0, 0, 1, 191))
+        ack = ground.expect("COMMAND_ACK", lambda m: m.command == 400)
+        assert ack.result == mavlink2.MAV_RESULT_DENIED
         text = ground.expect("STATUSTEXT", lambda m: "refused" in m.text)
         assert "disarm" in text.text
+        vehicle.state(7050)
+        assert vehicle.expect("SET_ACTUATOR_CONTROL_TARGET").time_usec == 7_050_000
         for k in range(2, 5):
             vehicle.state(7000 + 50 * k)
             assert vehicle.expect("SET_ACTUATOR_CONTROL_TARGET").time_usec == (7000 + 50 * k) * 1000
@@ -555,7 +588,8 @@ def test_a_disarm_the_vehicle_refuses_in_flight_keeps_the_commands_flowing(
         running.finish()
         ground.sock.close()
     assert running.daemon.armed
-    assert running.daemon.want_armed
+    disarms = [m for m in vehicle.seen if m.get_type() == "COMMAND_LONG" and m.param1 == 0.0]
+    assert not disarms  # never asked of the vehicle
 
 
 def test_a_px4_or_ardupilot_vehicle_is_never_armed_or_commanded(

@@ -235,20 +235,24 @@ def test_emulator_killed_mid_flight_and_back(tmp_path: Path, procs: list[Proc]) 
     assert state_age_s <= 3 * 0.05 + 0.03
     assert detect_after_kill_s <= 3 * 0.05 + 0.03
     assert daemon.popen.poll() is None  # keeps running
-    # The vehicle comes back on the same port: the daemon re-arms and commands again.
-    restarted_s = time.monotonic()
+    # The vehicle comes back on the same port, disarmed: the daemon sees it (standby, idle
+    # commands streaming) and does not arm it by itself: only once per run (arm_on_start).
     back, _ = start_emulator(port=port, lockstep=False)
     procs.append(back)
-    line = daemon.stderr.wait_for(
-        lambda s: is_transition("command")(s) and float(json_event(s)["monotonic_s"]) > restarted_s,
+    daemon.stderr.wait_for(
+        lambda s: (
+            (json_event(s) or {}).get("msg") == "session"
+            and (json_event(s) or {}).get("to") == "standby"
+        ),
         timeout_s=10.0,
     )
-    resumed_after_s = float((json_event(line) or {})["monotonic_s"]) - restarted_s
-    print(f"resumed {resumed_after_s:.2f} s after the emulator came back")
+    with pytest.raises(TimeoutError):
+        daemon.stderr.wait_for(lambda s: (json_event(s) or {}).get("to") == "arming", timeout_s=3.0)
     assert daemon.stop(10.0) == 0
     summary = summary_of(daemon, timeout_s=5.0)
     assert summary["counters"]["fault_stale_state"] >= 1
-    assert summary["counters"]["verdict_command"] >= 2
+    assert summary["counters"]["session_arming"] == 1
+    assert summary["session_state"] == "standby"
 
 
 def test_notify_socket_sees_ready_watchdog_stopping(tmp_path: Path, procs: list[Proc]) -> None:
@@ -281,7 +285,7 @@ def test_notify_socket_sees_ready_watchdog_stopping(tmp_path: Path, procs: list[
             seen += sock.recv(4096).decode().split("\n")
         statuses = [s for s in seen if s.startswith("STATUS=")]
         print(f"\nnotify: {len(seen)} assignments, statuses {statuses}")
-        assert any("command" in s for s in statuses)
+        assert any(s.startswith("STATUS=standby") for s in statuses)  # the session state
     finally:
         sock.close()
 

@@ -43,6 +43,9 @@ class FakePort:
         self.arm_requests: list[bool] = []
         self.texts: list[str] = []
 
+    def mission_landed(self) -> None:
+        self.landed = True
+
     def request_arm(self, arm: bool) -> None:
         self.arm_requests.append(arm)
 

@@ -203,7 +203,8 @@ class Daemon:
         self.lockstep = config.daemon.clock == "lockstep"
         self.safety = SafetyMonitor(config.safety, self.period_s, config.link.heartbeat_timeout_s)
         self.static_reference = StaticReference(reference_from_config(config.reference))
-        start_row = self.static_reference.reference_at(0.0)
+        # where the configured reference starts: just before t = 0 (a step at 0 is its point)
+        start_row = self.static_reference.reference_at(-1e-6)
         self.session = VehicleSession(
             config.session,
             config.link.heartbeat_timeout_s,
@@ -914,6 +915,7 @@ class Daemon:
                 plan = TickPlan(Output.SILENT)
             elif plan.output is not Output.CONTROL:
                 self._act(self.session.recovered(now), now)
+                plan = self.session.plan(t_s, None if fresh is None else fresh.state)
         else:
             events.extend(self.safety.standby(now, self.session.state.value).events)
         commanding = False
@@ -964,7 +966,13 @@ class Daemon:
                 events.extend(
                     self.safety.record_control(now, result.status, overran, result.reason)
                 )
-        elif plan.output in (Output.IDLE, Output.HOVER) and current is not None:
+        elif (
+            plan.output in (Output.IDLE, Output.HOVER)
+            and current is not None
+            and not (self.lockstep and self.session.state is SessionState.ARMING)
+        ):
+            # (In lockstep the emulator waits for the first command after the arm: its
+            # command-loss timer cannot run meanwhile, and the flight starts on that command.)
             fixed = self._idle_controls if plan.output is Output.IDLE else self._hover_controls
             self._send(current, fixed)
         self.commanding = commanding
@@ -982,7 +990,7 @@ class Daemon:
         if self.flight_log is not None:
             ref_t = t_s if t_s is not None else 0.0
             self.flight_log.write(
-                t_s=ref_t,
+                t_s=self.flight_time_s_value or 0.0,  # since the first commanded tick
                 stamp_ms=current.time_boot_ms,
                 monotonic_s=now,
                 verdict=verdict,

@@ -364,11 +364,18 @@ class MavlinkBackend:
         recorder = RecordBuilder(spec, self.name)
         lost_at: float | None = None
         last_command = hover
-        for row in _one_row_per_stamp(daemon_rows):
-            t = float(row["stamp_ms"]) / 1000.0
+        rows = _one_row_per_stamp(daemon_rows)
+        # The flight starts at the first commanded tick (the emulator's clock ran while the
+        # daemon streamed idle commands and armed the frozen vehicle); its physics, gusts
+        # included, start there too.
+        first = next((i for i, r in enumerate(rows) if r["verdict"] == "command"), len(rows))
+        origin_ms = int(rows[first]["stamp_ms"]) if first < len(rows) else 0
+        for row in rows[first:]:
+            stamp_ms = int(row["stamp_ms"])
+            t = (stamp_ms - origin_ms) / 1000.0
             if t >= spec.duration_s - 1e-9:
                 break
-            found = true_by_ms.get(round(t * 1000.0))
+            found = true_by_ms.get(stamp_ms)
             if found is None:
                 # t = 0 is not in the emulator's log (it logs after each physics step).
                 found = initial if t == 0 else (_floats(row, STATE_COLUMNS) - shift, last_command)

@@ -363,7 +363,7 @@ class MissionService:
                 out.append(self.current_message())
             elif isinstance(event, Landed):
                 self.landed_pending = True
-                out.append(StatusTextOut(SEVERITY_INFO, "Mission landed"))
+                out.append(StatusTextOut(SEVERITY_INFO, "Landed"))
         return out
 
     def _start(self, p: Sequence[float], now_s: float, state: FloatArray | None) -> CommandOutcome:

@@ -490,6 +490,10 @@ class VehicleSession:
             self._stream_since_t = None
         return plan, self._drain()
 
+    def plan(self, t_s: float | None, state: FloatArray | None) -> TickPlan:
+        """What a tick sends in the current state (after :meth:`recovered`, say)."""
+        return self._plan(t_s, state)
+
     def handover(self, now_s: float, reason: str) -> list[Action]:
         """The safety watchdogs stopped the commands (a fault): the vehicle's failsafe has
         it until they clear."""
