@@ -321,6 +321,9 @@ class VehicleSession:
         state: FloatArray | None,
         then: Kind | None = None,
     ) -> None:
+        if self.state is S.CRASHED:
+            self._refuse(request, MAV_RESULT_DENIED, "arm refused: crash latched (offboard clear)")
+            return
         if self.state is S.HANDOVER and self.armed:
             self._out.append(ClearFaults())
             self._reply(request.ticket, MAV_RESULT_ACCEPTED)

@@ -1,0 +1,243 @@
+"""The vehicle session, pure: events in, actions out (offboard.core.session)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from offboard.config.schema import SessionConfig
+from offboard.core.session.actions import (
+    Kind,
+    MissionAction,
+    Notice,
+    Output,
+    Reply,
+    Request,
+    Ticket,
+    Transition,
+)
+from offboard.core.session.autopilot import VehicleCommand, VehicleStatus
+from offboard.core.session.machine import VehicleSession
+from offboard.core.session.modes import SessionState as S
+from offboard.core.session.transitions import TRANSITIONS
+from offboard.mavlink.generic_autopilot import GenericMode
+from offboard.mavlink.messages.enums import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_NAV_LAND,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+    MAV_STATE_ACTIVE,
+    MAV_STATE_CRITICAL,
+    MAV_STATE_STANDBY,
+)
+
+PERIOD_S = 0.05
+
+
+def state(z_m: float = 0.0, zd_m_s: float = 0.0, roll_rad: float = 0.0) -> np.ndarray:
+    xi = np.zeros(12)
+    xi[4], xi[5], xi[6] = z_m, zd_m_s, roll_rad
+    return xi
+
+
+class Clock:
+    """Drives a session: both clocks advance one period per tick."""
+
+    def __init__(self, session: VehicleSession) -> None:
+        self.s = session
+        self.now = 0.0
+        self.t = 0.0
+        self.actions: list[object] = []
+
+    def beat(self, armed: bool, mode: int = GenericMode.OFFBOARD, status: int = 0) -> None:
+        status = status or (MAV_STATE_ACTIVE if armed else MAV_STATE_STANDBY)
+        self.actions += self.s.on_heartbeat(self.now, VehicleStatus(armed, mode, status))
+
+    def tick(self, xi: np.ndarray | None, thrust: float | None = None) -> Output:
+        self.now += PERIOD_S
+        self.t += PERIOD_S
+        plan, actions = self.s.tick(self.now, self.t, xi, thrust)
+        self.actions += actions
+        return plan.output
+
+    def run(self, seconds: float, xi: np.ndarray, armed: bool | None = None) -> None:
+        for k in range(round(seconds / PERIOD_S)):
+            if armed is not None and k % 20 == 0:
+                self.beat(armed)
+            self.tick(xi)
+
+    def request(self, kind: Kind, xi: np.ndarray | None, **kw: object) -> list[object]:
+        out = self.s.request(self.now, self.t, Request(kind, Ticket(1, "gcs"), **kw), xi)  # type: ignore[arg-type]
+        self.actions += out
+        return out
+
+    def sent(self, command: int) -> list[VehicleCommand]:
+        return [a for a in self.actions if isinstance(a, VehicleCommand) and a.command == command]
+
+    def ack(self, command: int, result: int = MAV_RESULT_ACCEPTED) -> None:
+        self.actions += self.s.on_ack(self.now, command, result)
+
+    def states(self) -> list[S]:
+        return [a.current for a in self.actions if isinstance(a, Transition)]
+
+
+def replies(actions: list[object]) -> list[Reply]:
+    return [a for a in actions if isinstance(a, Reply)]
+
+
+@pytest.fixture
+def c() -> Clock:
+    return Clock(VehicleSession(SessionConfig(), heartbeat_timeout_s=3.0))
+
+
+def test_every_transition_taken_is_in_the_table(c: Clock) -> None:
+    ground_start_to_standby(c)
+    pairs = list(zip([S.DISCONNECTED, *c.states()], c.states(), strict=False))
+    assert all(pair in TRANSITIONS for pair in pairs)
+
+
+def ground_start_to_standby(c: Clock) -> None:
+    c.beat(armed=False)
+    assert c.s.state is S.STANDBY
+    assert c.tick(state()) is Output.IDLE  # the stream runs before any arm
+    early = c.request(Kind.ARM, state())
+    assert replies(early)[0].result == MAV_RESULT_TEMPORARILY_REJECTED
+    c.run(1.0, state())
+    c.request(Kind.ARM, state())
+    assert c.s.state is S.ARMING
+    assert c.sent(MAV_CMD_COMPONENT_ARM_DISARM)
+    assert c.tick(state()) is Output.IDLE  # streams through arming
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM)
+    assert replies(c.actions)[-1].result == MAV_RESULT_ACCEPTED  # after the vehicle said so
+    c.beat(armed=True)
+    c.tick(state())
+    assert c.s.state is S.LANDED
+    c.request(Kind.TAKEOFF, state(), altitude_m=10.0)
+    assert c.s.state is S.TAKEOFF
+    # the takeoff reference is a ramp, never a step
+    plan = c.s.plan(c.t, state())
+    assert plan.output is Output.CONTROL
+    assert plan.plan is not None
+    z = plan.plan.sample(np.array([c.t, c.t + 1.0, c.t + 30.0]))[:, 2]
+    assert z[0] == pytest.approx(0.0, abs=1e-6)
+    assert 0.0 < z[1] < 1.5
+    assert z[2] == pytest.approx(10.0)
+    c.run(15.0, state(10.0), armed=True)
+    assert c.s.state is S.HOLD
+    c.request(Kind.LAND, state(10.0))
+    assert c.s.state is S.LANDING
+    c.run(3.0, state(5.0, -1.0), armed=True)
+    for _ in range(15):  # on the ground, thrust low: touchdown
+        c.tick(state(0.0), thrust=0.5)
+    assert c.s.state is S.LANDED
+    c.run(2.5, state(), armed=True)
+    assert c.sent(MAV_CMD_COMPONENT_ARM_DISARM)[-1].params[0] == 0.0  # disarm after touchdown
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM)
+    assert c.s.state is S.STANDBY
+
+
+def test_ground_start_arm_takeoff_hold_land_disarm(c: Clock) -> None:
+    ground_start_to_standby(c)
+    assert c.states() == [
+        S.STANDBY,
+        S.ARMING,
+        S.LANDED,
+        S.TAKEOFF,
+        S.HOLD,
+        S.LANDING,
+        S.LANDED,
+        S.STANDBY,
+    ]
+
+
+def test_arm_refusals_say_why(c: Clock) -> None:
+    assert "no vehicle" in replies(c.request(Kind.ARM, state()))[0].reason
+    c.beat(armed=False)
+    c.run(1.0, state())
+    tilted = replies(c.request(Kind.ARM, state(roll_rad=0.3)))[0]
+    assert tilted.result == MAV_RESULT_DENIED
+    assert "not level" in tilted.reason
+    stale = replies(c.request(Kind.ARM, None))[0]
+    assert "stale" in stale.reason
+
+
+def test_a_refused_arm_returns_to_standby_with_the_vehicle_result(c: Clock) -> None:
+    c.beat(armed=False)
+    c.run(1.0, state())
+    c.request(Kind.ARM, state())
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_DENIED)
+    assert c.s.state is S.STANDBY
+    assert replies(c.actions)[-1].result == MAV_RESULT_DENIED
+
+
+def test_vehicle_failsafe_is_respected_and_never_rearmed() -> None:
+    c = Clock(VehicleSession(SessionConfig(), 3.0, auto_arm=True))
+    c.beat(armed=False)
+    c.run(1.0, state(10.0))
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM)
+    c.beat(armed=True)
+    c.run(2.0, state(10.0))
+    assert c.s.state in (S.HOLD, S.REFERENCE)
+    c.beat(armed=True, mode=GenericMode.FAILSAFE_LAND, status=MAV_STATE_CRITICAL)
+    assert c.tick(state(10.0)) is Output.SILENT
+    assert c.s.state is S.VEHICLE_FAILSAFE
+    assert any(isinstance(a, Notice) and "failsafe" in a.text for a in c.actions)
+    c.beat(armed=False)
+    c.tick(state())
+    assert c.s.state is S.STANDBY
+    arms_before = len(c.sent(MAV_CMD_COMPONENT_ARM_DISARM))
+    c.run(60.0, state(), armed=False)
+    assert len(c.sent(MAV_CMD_COMPONENT_ARM_DISARM)) == arms_before  # zero automatic arms
+
+
+def test_a_hard_touchdown_latches_a_crash_until_cleared(c: Clock) -> None:
+    c.beat(armed=False)
+    c.run(1.0, state(10.0))
+    c.request(Kind.ARM, state(10.0))
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM)
+    c.tick(state(10.0))
+    assert c.s.state is S.HOLD
+    c.tick(state(0.5, -6.0))
+    c.tick(state(0.0, 0.0))
+    assert c.s.state is S.CRASHED
+    c.run(3.0, state(), armed=False)  # (a disarmed beat just after the arm ACK is not believed)
+    refused = replies(c.request(Kind.ARM, state()))[0]
+    assert refused.result == MAV_RESULT_DENIED
+    assert "crash" in refused.reason
+    c.request(Kind.CLEAR, state())
+    assert c.s.state is S.STANDBY
+
+
+def test_heartbeat_loss_disconnects(c: Clock) -> None:
+    c.beat(armed=False)
+    c.run(4.0, state())
+    assert c.s.state is S.DISCONNECTED
+
+
+def test_restart_in_air_takes_the_vehicle_back_holding() -> None:
+    c = Clock(VehicleSession(SessionConfig(), 3.0))
+    c.beat(armed=True, mode=GenericMode.FAILSAFE_LAND, status=MAV_STATE_CRITICAL)
+    out = c.tick(state(8.0, -0.7))
+    assert c.s.state is S.HOLD
+    assert out is Output.CONTROL
+    assert c.sent(MAV_CMD_DO_SET_MODE)  # asks it back to offboard
+    assert any(isinstance(a, MissionAction) for a in c.actions)
+    plan = c.s.plan(c.t, state(8.0, -0.7))
+    assert plan.plan is not None
+    z = plan.plan.sample(np.array([c.t]))[0, 2]
+    assert 7.0 < z < 8.0  # where it stops, not a jump
+
+
+def test_stop_in_flight_asks_the_vehicle_to_land(c: Clock) -> None:
+    c.beat(armed=False)
+    c.run(1.0, state(10.0))
+    c.request(Kind.ARM, state(10.0))
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM)
+    c.tick(state(10.0))
+    c.actions += c.s.begin_stop(c.now)
+    assert c.sent(MAV_CMD_NAV_LAND)
+    assert not c.s.stopped
+    c.ack(MAV_CMD_NAV_LAND)
+    assert c.s.stopped
