@@ -90,7 +90,7 @@ def test_frozen_in_the_air_until_armed() -> None:
     assert vehicle.plant.state[4] == 10.0
     assert command(vehicle, 400, 1.0) == MAV_RESULT_ACCEPTED
     assert not vehicle.frozen
-    assert vehicle.plant.time_s == pytest.approx(1.0)
+    assert vehicle.plant.time_s == 0.0  # its physics (gust schedules) start at the arm
 
 
 def test_arm_disarm_results_and_heartbeat() -> None:
