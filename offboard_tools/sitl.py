@@ -14,7 +14,6 @@ from the summary line it prints, starts the daemon against it, and stops both on
 from __future__ import annotations
 
 import contextlib
-import csv
 import dataclasses
 import itertools
 import json
@@ -30,10 +29,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 import yaml
 
 from offboard.config import Config
+from offboard.core.model import X, Y, Z
 from offboard.errors import OffboardError
+from offboard.io.flightlog import model_reference, model_state, read_flight_log
 from offboard.threads import single_threaded_environment
 
 
@@ -90,26 +92,37 @@ def _port_of(summary_line: str) -> int:
 
 
 def flight_metrics(log_path: Path, after_s: float) -> dict[str, Any]:
-    """Figures of a daemon CSV flight log (commanded ticks only)."""
-    with log_path.open(encoding="utf-8") as f:
-        rows = [r for r in csv.DictReader(f) if r["verdict"] == "command" and r["status"] != "none"]
+    """Figures of a daemon CSV flight log (commanded ticks only).
+
+    ``final_position_m`` is the last commanded state's position in the model frame
+    (x north, y west, z up, m), as ``offboard demo --in-process`` reports it; the log's own
+    columns are NED.
+
+    Raises:
+        FlightLogError: the file is not a flight log.
+    """
+    rows = [
+        r
+        for r in read_flight_log(log_path, allow_empty=True)
+        if r["verdict"] == "command" and r["rung"] != "none"
+    ]
     if not rows:
         return {"ticks": 0}
     sq = [
-        sum((float(r[f"{a}_m"]) - float(r[f"ref_{a}_m"])) ** 2 for a in "xyz")
+        float(np.sum((model_state(r)[[X, Y, Z]] - model_reference(r)[0:3]) ** 2))
         for r in rows
         if float(r["t_s"]) >= after_s
     ]
-    tilt = max(max(abs(float(r["phi_rad"])), abs(float(r["theta_rad"]))) for r in rows)
-    statuses = [r["status"] for r in rows]
-    last = rows[-1]
+    tilt_deg = max(max(abs(float(r["roll_deg"])), abs(float(r["pitch_deg"]))) for r in rows)
+    rungs = [r["rung"] for r in rows]
+    last = model_state(rows[-1])
     return {
         "ticks": len(rows),
         "tracking_after_s": after_s,
         "tracking_rms_m": math.sqrt(sum(sq) / len(sq)) if sq else math.nan,
-        "max_tilt_deg": math.degrees(tilt),
-        **{f"ticks_{s}": statuses.count(s) for s in sorted(set(statuses))},
-        "final_position_m": [float(last["x_m"]), float(last["y_m"]), float(last["z_m"])],
+        "max_tilt_deg": tilt_deg,
+        **{f"ticks_{s}": rungs.count(s) for s in sorted(set(rungs))},
+        "final_position_m": [float(last[X]), float(last[Y]), float(last[Z])],
     }
 
 

@@ -13,14 +13,30 @@ from pathlib import Path
 from types import TracebackType
 
 from offboard.errors import OffboardError
-from offboard.io.flightlog import STATE_COLUMNS
 from sim.vehicle import StepRecord
 
+MODEL_STATE_COLUMNS = (
+    # The plant's 12 states in N_STATES order (world NWU m, m/s; body FLU rad, Euler rad/s):
+    # the emulator's truth log stays in the plant's frame (the daemon's flight log,
+    # offboard.io.flightlog, is in MAVLink's NED/FRD).
+    "x_m",
+    "xd_m_s",
+    "y_m",
+    "yd_m_s",
+    "z_m",
+    "zd_m_s",
+    "phi_rad",
+    "phid_rad_s",
+    "theta_rad",
+    "thetad_rad_s",
+    "psi_rad",
+    "psid_rad_s",
+)
 COLUMNS = (
     "time_s",
     "armed",
     "failsafe",
-    *STATE_COLUMNS,
+    *MODEL_STATE_COLUMNS,
     *(f"cmd{i}_rad_s" for i in range(1, 5)),
     *(f"omega{i}_rad_s" for i in range(1, 5)),
 )

@@ -21,6 +21,8 @@ from typing import IO, Any
 
 import yaml
 
+from offboard.io import flightlog
+
 PYTHON = sys.executable
 
 
@@ -167,11 +169,10 @@ def start_daemon(
 
 
 def read_flight_log(log_dir: Path) -> list[dict[str, str]]:
-    """The rows of the (single) CSV flight log in ``log_dir``."""
+    """The rows of the (single) CSV flight log in ``log_dir`` (NED/FRD columns)."""
     paths = sorted(log_dir.glob("flight-*.csv"))
     assert paths, f"no flight log in {log_dir}"
-    with paths[-1].open(encoding="utf-8") as f:
-        return list(csv.DictReader(f))
+    return flightlog.read_flight_log(paths[-1], allow_empty=True)
 
 
 def wait_for_commanded_ticks(log_dir: Path, ticks: int, timeout_s: float) -> None:

@@ -74,9 +74,11 @@ def test_flight_log_rows_are_on_disk_at_once(tmp_path: Path) -> None:
         rows = list(csv.DictReader(f))
     log.close()
     assert list(rows[0]) == list(COLUMNS)
-    assert rows[0]["u3_rad_s"] == "192.800"
-    assert rows[0]["ref_yaw_rad"] == "0.5"
+    assert rows[0]["motor3_rad_s"] == "192.800"
+    assert float(rows[0]["ref_yaw_deg"]) == pytest.approx(-28.6479, abs=1e-4)  # psi 0.5 rad
     assert rows[0]["solve_ms"] == "0.1000"
-    assert rows[1]["u1_rad_s"] == ""
+    assert rows[0]["command_latency_ms"] == "0.2500"  # the deprecated latency_us, 250 us
+    assert rows[1]["motor1_rad_s"] == ""
     assert rows[1]["verdict"] == "handover"
-    assert float(rows[1]["z_m"]) == 4.0
+    assert rows[1]["command_latency_ms"] == ""  # no command went out
+    assert float(rows[1]["down_m"]) == -4.0  # model z = 4 m up

@@ -58,14 +58,17 @@ def floats(rows: list[dict[str, str]], key: str) -> list[float]:
     return [float(r[key]) for r in rows]
 
 
+def altitude_m(row: dict[str, str]) -> float:
+    """Height above the origin, m (the log is NED: down_m is minus it)."""
+    return -float(row["down_m"])
+
+
 def commanded(rows: list[dict[str, str]]) -> list[dict[str, str]]:
-    return [r for r in rows if r["verdict"] == "command" and r["status"] != "none"]
+    return [r for r in rows if r["verdict"] == "command" and r["rung"] != "none"]
 
 
 def max_tilt_deg(rows: list[dict[str, str]]) -> float:
-    return max(
-        math.degrees(max(abs(float(r["phi_rad"])), abs(float(r["theta_rad"])))) for r in rows
-    )
+    return max(max(abs(float(r["roll_deg"])), abs(float(r["pitch_deg"]))) for r in rows)
 
 
 def fly_lockstep(
@@ -101,7 +104,7 @@ def test_lockstep_x_step(tmp_path: Path, procs: list[Proc]) -> None:
     flown = commanded(rows)
     assert summary["flight_time_s"] == pytest.approx(25.0, abs=0.06)
     assert len(flown) >= 490
-    x = floats(flown, "x_m")
+    x = floats(flown, "north_m")
     overshoot = (max(x) - 10.0) / 10.0
     tail = [r for r in flown if float(r["t_s"]) >= 20.0]
     tilt = max_tilt_deg(flown)
@@ -110,8 +113,8 @@ def test_lockstep_x_step(tmp_path: Path, procs: list[Proc]) -> None:
         f"max tilt {tilt:.2f} deg, RTF {summary['real_time_factor']:.1f}, "
         f"latency p50 {summary['latency_p50_ms']:.3f} ms p99 {summary['latency_p99_ms']:.3f} ms"
     )
-    assert all(abs(float(r["x_m"]) - 10.0) < 0.1 for r in tail)
-    assert all(abs(float(r["z_m"]) - 10.0) < 0.1 for r in flown)
+    assert all(abs(float(r["north_m"]) - 10.0) < 0.1 for r in tail)
+    assert all(abs(altitude_m(r) - 10.0) < 0.1 for r in flown)
     assert overshoot < 0.10
     assert tilt <= TILT_LIMIT_DEG + TILT_TOLERANCE_DEG
 
@@ -128,7 +131,8 @@ def test_lockstep_helix(tmp_path: Path, procs: list[Proc]) -> None:
     flown = commanded(rows)
     after = [r for r in flown if float(r["t_s"]) >= 10.0]
     assert len(after) >= 390
-    sq = [sum((float(r[f"{a}_m"]) - float(r[f"ref_{a}_m"])) ** 2 for a in "xyz") for r in after]
+    axes = ("north", "east", "down")
+    sq = [sum((float(r[f"{a}_m"]) - float(r[f"ref_{a}_m"])) ** 2 for a in axes) for r in after]
     rms_m = math.sqrt(sum(sq) / len(sq))
     tilt = max_tilt_deg(flown)
     print(
@@ -138,7 +142,7 @@ def test_lockstep_helix(tmp_path: Path, procs: list[Proc]) -> None:
     assert rms_m <= 0.02
     assert tilt <= TILT_LIMIT_DEG + TILT_TOLERANCE_DEG
     # It climbed: the helix rises 0.2 m/s.
-    assert float(flown[-1]["z_m"]) == pytest.approx(10.0 + 0.2 * 30.0, abs=0.1)
+    assert altitude_m(flown[-1]) == pytest.approx(10.0 + 0.2 * 30.0, abs=0.1)
 
 
 def test_lockstep_gust_relaxed_qp_takes_over(tmp_path: Path, procs: list[Proc]) -> None:
@@ -147,9 +151,9 @@ def test_lockstep_gust_relaxed_qp_takes_over(tmp_path: Path, procs: list[Proc]) 
     # The paper's tuning: its hard QP goes infeasible under the gust (the ladder's rung 2).
     rows, summary = fly_lockstep(tmp_path, procs, reference, 12.0, ("--gust", gust), "paper")
     flown = commanded(rows)
-    statuses = [r["status"] for r in flown]
+    statuses = [r["rung"] for r in flown]
     relaxed = statuses.count("relaxed")
-    peak_roll_deg = max(abs(math.degrees(float(r["phi_rad"]))) for r in flown)
+    peak_roll_deg = max(abs(float(r["roll_deg"])) for r in flown)
     print(
         f"\ngust: peak roll {peak_roll_deg:.2f} deg, relaxed ticks {relaxed}, "
         f"shifted {statuses.count('shifted')}, fallback {statuses.count('fallback')}, "
@@ -162,9 +166,9 @@ def test_lockstep_gust_relaxed_qp_takes_over(tmp_path: Path, procs: list[Proc]) 
     # No crash: it flew to the end and came back to hover, level.
     assert float(flown[-1]["t_s"]) == pytest.approx(12.0, abs=0.06)
     end = flown[-1]
-    assert abs(math.degrees(float(end["phi_rad"]))) < 1.0
-    assert abs(float(end["z_m"]) - 10.0) < 0.3
-    assert abs(float(end["y_m"])) < 1.0
+    assert abs(float(end["roll_deg"])) < 1.0
+    assert abs(altitude_m(end) - 10.0) < 0.3
+    assert abs(float(end["east_m"])) < 1.0
     assert statuses[-1] == "optimal"
 
 
@@ -190,9 +194,9 @@ def test_realtime_hover_and_jitter(tmp_path: Path, procs: list[Proc]) -> None:
     summary = summary_of(daemon, timeout_s=40.0)
     assert daemon.wait(10.0) == 0
     rows = commanded(read_flight_log(log_dir))
-    z = floats(rows, "z_m")
+    z = [altitude_m(r) for r in rows]
     drift_m = max(abs(v - 10.0) for v in z)
-    horizontal_m = max(math.hypot(float(r["x_m"]), float(r["y_m"])) for r in rows)
+    horizontal_m = max(math.hypot(float(r["north_m"]), float(r["east_m"])) for r in rows)
     print(
         f"\nrealtime hover: {len(rows)} ticks, max |z - 10| {drift_m * 100:.2f} cm, "
         f"horizontal {horizontal_m * 100:.2f} cm, jitter p50 {summary['jitter_p50_ms']:.2f} "

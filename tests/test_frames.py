@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -15,6 +16,8 @@ from offboard.core.frames import (
     euler_rates_from_body_rates,
     mavlink_from_state,
     model_from_ned_position,
+    model_yaw_from_ned,
+    ned_yaw_from_model,
     state_from_mavlink,
 )
 
@@ -76,3 +79,18 @@ def test_level_body_rates_equal_euler_rates_but_tilted_ones_do_not() -> None:
 def test_positions_are_their_own_inverse() -> None:
     p = np.array([3.0, -4.0, 5.0])
     np.testing.assert_allclose(model_from_ned_position(model_from_ned_position(p)), p)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-20.0, 20.0))
+def test_yaw_round_trips_unwrapped(psi_rad: float) -> None:
+    # A reference may turn more than once: the conversion keeps the turns (no wrap).
+    assert model_yaw_from_ned(ned_yaw_from_model(psi_rad)) == psi_rad
+    assert ned_yaw_from_model(model_yaw_from_ned(psi_rad)) == psi_rad
+
+
+def test_a_heading_west_of_north_is_a_negative_ned_yaw() -> None:
+    # psi > 0 turns the nose counter-clockwise seen from above (NWU z up), i.e. towards west.
+    assert ned_yaw_from_model(math.radians(30.0)) == -math.radians(30.0)
+    attitude, _ = mavlink_from_state(np.array([0.0] * 10 + [math.radians(30.0), 0.0]))
+    assert attitude.yaw_rad == pytest.approx(ned_yaw_from_model(math.radians(30.0)), abs=1e-15)

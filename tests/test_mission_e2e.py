@@ -112,38 +112,37 @@ def test_square_and_helix_missions_are_flown(tmp_path: Path, procs: list[Proc]) 
     rows = [r for r in read_flight_log(log_dir) if r["verdict"] == "command"]
 
     def error_m(r: dict[str, str]) -> float:
-        return math.sqrt(sum((float(r[f"{a}_m"]) - float(r[f"ref_{a}_m"])) ** 2 for a in "xyz"))
+        axes = ("north", "east", "down")
+        return math.sqrt(sum((float(r[f"{a}_m"]) - float(r[f"ref_{a}_m"])) ** 2 for a in axes))
 
-    corners = [(5.0, 0.0), (5.0, -5.0), (0.0, -5.0), (0.0, 0.0)]  # model frame x, y
+    corners = [(5.0, 0.0), (5.0, 5.0), (0.0, 5.0), (0.0, 0.0)]  # north, east (model y = -east)
     corner_errors = []
-    for cx, cy in corners:
+    for cn, ce in corners:
         hold = [
             r
             for r in rows
-            if abs(float(r["ref_x_m"]) - cx) < 1e-6
-            and abs(float(r["ref_y_m"]) - cy) < 1e-6
-            and abs(float(r["ref_z_m"]) - 10.0) < 1e-6
+            if abs(float(r["ref_north_m"]) - cn) < 1e-6
+            and abs(float(r["ref_east_m"]) - ce) < 1e-6
+            and abs(float(r["ref_down_m"]) + 10.0) < 1e-6
         ]
-        assert hold, f"the reference never held corner {(cx, cy)}"
+        assert hold, f"the reference never held corner {(cn, ce)}"
         corner_errors.append(max(error_m(r) for r in hold[-5:]))
-    climbing = [i for i, r in enumerate(rows) if float(r["ref_z_m"]) > 10.001]
-    top = next(i for i in climbing if float(rows[i]["ref_z_m"]) >= 16.27)
+    climbing = [i for i, r in enumerate(rows) if -float(r["ref_down_m"]) > 10.001]
+    top = next(i for i in climbing if -float(rows[i]["ref_down_m"]) >= 16.27)
     on_helix = rows[climbing[0] : top]  # the helix climbs 10 -> 16.28 m; the land comes after
     assert len(on_helix) > 600
     t0 = float(on_helix[0]["t_s"])
     settled = [r for r in on_helix if float(r["t_s"]) >= t0 + 10.0]
     rms_all = math.sqrt(sum(error_m(r) ** 2 for r in on_helix) / len(on_helix))
     rms_settled = math.sqrt(sum(error_m(r) ** 2 for r in settled) / len(settled))
-    tilt = max(
-        math.degrees(max(abs(float(r["phi_rad"])), abs(float(r["theta_rad"])))) for r in rows
-    )
+    tilt = max(max(abs(float(r["roll_deg"])), abs(float(r["pitch_deg"]))) for r in rows)
     print(
         f"\nmission e2e: square upload {up.duration_s * 1000:.0f} ms, helix upload"
         f" {up_helix.duration_s * 1000:.0f} ms; error at the end of each corner hold"
         f" {', '.join(f'{e * 100:.1f}' for e in corner_errors)} cm; helix RMS"
         f" {rms_all * 100:.2f} cm (after 10 s {rms_settled * 100:.2f} cm); max tilt {tilt:.2f} deg"
     )
-    landed_z_m = float(rows[-1]["z_m"])
+    landed_z_m = -float(rows[-1]["down_m"])
     print(f"landed at z = {landed_z_m * 100:.1f} cm")
     assert abs(landed_z_m) < 0.15
     assert max(corner_errors) < 0.3

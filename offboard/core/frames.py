@@ -139,3 +139,14 @@ def ned_from_model_position(xyz_m: FloatArray) -> FloatArray:
 def model_from_ned_position(ned_m: FloatArray) -> FloatArray:
     """A NED position as model frame (NWU), m (the map is its own inverse)."""
     return ned_from_model_position(ned_m)
+
+
+def ned_yaw_from_model(psi_rad: float) -> float:
+    """The NED yaw (FRD heading, clockwise from north seen from above) of a model-frame psi
+    (counter-clockwise about z up), rad; not wrapped, so a reference's turns are kept."""
+    return -psi_rad
+
+
+def model_yaw_from_ned(yaw_rad: float) -> float:
+    """The model-frame psi of a NED yaw, rad (the inverse of :func:`ned_yaw_from_model`)."""
+    return -yaw_rad

@@ -1,6 +1,7 @@
 """``offboard identify LOG.csv``: the actuator delay and rotor time constant of a flight.
 
-Reads a daemon flight log (``offboard.io.flightlog``), takes its longest run of consecutive
+Reads a daemon flight log (``offboard.io.flightlog``: NED/FRD columns, turned back into the
+model frame the rotor model is written in), takes its longest run of consecutive
 commanded ticks, fits the timing with :func:`offboard.core.identify.identify_timing`, and
 prints JSON: the estimates, their rough ranges, how much of the rate changes the fit explains,
 and the ``mpc:`` keys to put in the vehicle's config. The delay found is from the state's time
@@ -12,7 +13,6 @@ lockstep).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import statistics
 from pathlib import Path
@@ -23,9 +23,13 @@ import numpy as np
 from offboard.config import load_config
 from offboard.core.identify import IdentificationError, identify_timing
 from offboard.core.model import FloatArray, VehicleParams
-from offboard.io.flightlog import STATE_COLUMNS
+from offboard.io.flightlog import (
+    FlightLogError,
+    model_state,
+    motor_speeds,
+    read_flight_log,
+)
 
-COMMAND_COLUMNS = ("u1_rad_s", "u2_rad_s", "u3_rad_s", "u4_rad_s")
 SPACING_TOLERANCE = 0.2
 """Ticks whose spacing differs from Ts by more than this fraction end a run."""
 
@@ -33,35 +37,44 @@ SPACING_TOLERANCE = 0.2
 def commanded_run(
     rows: list[dict[str, str]], period_s: float
 ) -> tuple[FloatArray, FloatArray, list[float]]:
-    """The longest run of consecutive commanded ticks: states, commands, state ages (s).
+    """The longest run of consecutive commanded ticks: model-frame states, commands (rad/s),
+    state ages (s).
+
+    Args:
+        rows: the rows of a flight log (:func:`offboard.io.flightlog.read_flight_log`).
+        period_s: the control period Ts, s.
 
     Raises:
-        IdentificationError: the log has no commanded tick or misses columns.
+        IdentificationError: the log has no commanded tick, or a cell is not a number.
     """
-    missing = [
-        c for c in (*STATE_COLUMNS, *COMMAND_COLUMNS, "t_s", "status") if rows and c not in rows[0]
-    ]
-    if missing:
-        raise IdentificationError(f"not a flight log: no column {missing[0]}")
-    runs: list[list[dict[str, str]]] = []
-    current: list[dict[str, str]] = []
-    for row in rows:
-        if row["status"] in ("", "none") or row[COMMAND_COLUMNS[0]] == "":
-            current = []
-            continue
-        if current:
-            spacing = float(row["t_s"]) - float(current[-1]["t_s"])
-            if abs(spacing - period_s) > SPACING_TOLERANCE * period_s:
+    runs: list[list[tuple[float, FloatArray, FloatArray, float | None]]] = []
+    current: list[tuple[float, FloatArray, FloatArray, float | None]] = []
+    try:
+        for row in rows:
+            command = motor_speeds(row)
+            if row["rung"] in ("", "none") or command is None:
                 current = []
-        if not current:
-            runs.append(current)
-        current.append(row)
+                continue
+            t_s = float(row["t_s"])
+            if current:
+                spacing = t_s - current[-1][0]
+                if abs(spacing - period_s) > SPACING_TOLERANCE * period_s:
+                    current = []
+            if not current:
+                runs.append(current)
+            age_ms = row["state_age_ms"]
+            age_s = float(age_ms) * 1e-3 if age_ms else None
+            current.append((t_s, model_state(row), command, age_s))
+    except KeyError as err:
+        raise IdentificationError(f"not a flight log: no column {err.args[0]}") from err
+    except (FlightLogError, ValueError) as err:
+        raise IdentificationError(f"not a flight log: {err}") from err
     if not runs:
         raise IdentificationError("the log has no commanded ticks")
     best = max(runs, key=len)
-    states = np.array([[float(r[c]) for c in STATE_COLUMNS] for r in best])
-    commands = np.array([[float(r[c]) for c in COMMAND_COLUMNS] for r in best])
-    ages = [float(r["state_age_ms"]) * 1e-3 for r in best if r.get("state_age_ms")]
+    states = np.array([state for _, state, _, _ in best])
+    commands = np.array([command for _, _, command, _ in best])
+    ages = [age for _, _, _, age in best if age is not None]
     return states, commands, ages
 
 
@@ -74,10 +87,9 @@ def identify_log(path: Path, config_path: Path | None) -> dict[str, Any]:
     """
     config = load_config(config_path)
     try:
-        with path.open(encoding="utf-8", newline="") as handle:
-            rows = list(csv.DictReader(handle))
-    except OSError as err:
-        raise IdentificationError(f"{path}: cannot read: {err.strerror}") from err
+        rows = read_flight_log(path)
+    except FlightLogError as err:
+        raise IdentificationError(str(err)) from err
     period_s = config.mpc.period_s
     states, commands, ages = commanded_run(rows, period_s)
     estimate = identify_timing(

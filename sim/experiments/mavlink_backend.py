@@ -50,9 +50,10 @@ from offboard.core.model import (
 )
 from offboard.core.reference import Helix, Reference, Step, Steps
 from offboard.errors import OffboardError
-from offboard.io.flightlog import STATE_COLUMNS
+from offboard.io.flightlog import model_reference, model_state, motor_speeds, read_flight_log
 from offboard_tools.sitl import SitlError, config_to_mapping, sitl_processes, write_config
 from sim.config import EmulatorConfig
+from sim.csvlog import MODEL_STATE_COLUMNS
 from sim.experiments.backend import UnsupportedFlightError
 from sim.experiments.flights import (
     LOST_TILT_DEG,
@@ -322,7 +323,8 @@ class MavlinkBackend:
             logs = sorted((work / "logs").glob("flight-*.csv"))
             if not logs:
                 raise LoopError(f"{spec.key}: the daemon wrote no flight log")
-            record = self._record(spec, _read_csv(logs[-1]), _read_csv(emu_csv), offset)
+            daemon_rows = read_flight_log(logs[-1], allow_empty=True)
+            record = self._record(spec, daemon_rows, _read_csv(emu_csv), offset)
         return dataclasses.replace(record, wall_time_s=self._clock() - started)
 
     def _watch(self, daemon: subprocess.Popen[str], emulator_log: Path) -> int:
@@ -357,7 +359,7 @@ class MavlinkBackend:
         for row in emulator_rows:
             ms = round(float(row["time_s"]) * 1000.0)
             omega = _floats(row, tuple(f"omega{i}_rad_s" for i in range(1, 5)))
-            true_by_ms[ms] = (_floats(row, STATE_COLUMNS) - shift, omega)
+            true_by_ms[ms] = (_floats(row, MODEL_STATE_COLUMNS) - shift, omega)
         nominal = VehicleParams.from_config(spec.config.vehicle)
         hover = np.full(4, nominal.hover_speed_rad_s)
         initial = (np.asarray(spec.initial_state, dtype=float), hover)
@@ -371,13 +373,12 @@ class MavlinkBackend:
             found = true_by_ms.get(round(t * 1000.0))
             if found is None:
                 # t = 0 is not in the emulator's log (it logs after each physics step).
-                found = initial if t == 0 else (_floats(row, STATE_COLUMNS) - shift, last_command)
+                found = initial if t == 0 else (model_state(row) - shift, last_command)
             state, omega = found
-            ref = np.zeros(6)
-            ref[0:3] = _floats(row, ("ref_x_m", "ref_y_m", "ref_z_m")) - offset
-            ref[5] = float(row["ref_yaw_rad"])
-            command = _floats(row, tuple(f"u{i}_rad_s" for i in range(1, 5)))
-            if np.any(np.isnan(command)):
+            ref = model_reference(row)
+            ref[0:3] -= offset
+            command = motor_speeds(row)
+            if command is None or np.any(np.isnan(command)):
                 command = last_command
             last_command = command
             recorder.add(
@@ -386,9 +387,9 @@ class MavlinkBackend:
                 ref,
                 command,
                 omega,
-                row["status"] if row["verdict"] == "command" else row["verdict"],
+                row["rung"] if row["verdict"] == "command" else row["verdict"],
                 float(row["solve_ms"] or 0.0) / 1000.0,
-                float(row["latency_us"] or 0.0) / 1e6,
+                float(row["command_latency_ms"] or 0.0) / 1000.0,
             )
             if is_lost(state, ref):
                 lost_at = t
