@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import logging
 import os
 import signal
@@ -35,41 +34,11 @@ from offboard.daemon.loop import Daemon
 from offboard.daemon.seams import DaemonPort, GcsHandler, GcsHandlerFactory
 from offboard.errors import LinkError
 from offboard.io.flightlog import FlightLog, run_stem
+from offboard.io.logsetup import setup_logging
 from offboard.io.notify import Notifier
 from offboard.io.udp import UdpEndpoint
 
 _LOG = logging.getLogger("offboard.daemon.run")
-
-
-class JsonFormatter(logging.Formatter):
-    """One JSON object per record: time, level, logger, message and the ``fields`` extra."""
-
-    def format(self, record: logging.LogRecord) -> str:
-        """The record as a JSON line."""
-        data: dict[str, Any] = {
-            "time": round(record.created, 6),
-            "level": record.levelname.lower(),
-            "logger": record.name,
-            "msg": record.getMessage(),
-        }
-        fields = getattr(record, "fields", None)
-        if isinstance(fields, dict):
-            data.update(fields)
-        if record.exc_info:
-            data["exc"] = self.formatException(record.exc_info)
-        return json.dumps(data, default=str)
-
-
-def setup_logging(level: str, fmt: str) -> None:
-    """Configure the root logger: JSON lines (``json``) or plain text (``text``) on stderr."""
-    handler = logging.StreamHandler(sys.stderr)
-    if fmt == "json":
-        handler.setFormatter(JsonFormatter())
-    else:
-        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s %(message)s"))
-    root = logging.getLogger()
-    root.handlers[:] = [handler]
-    root.setLevel(level.upper())
 
 
 def default_handler_factory(config: Config) -> GcsHandlerFactory:
