@@ -345,3 +345,26 @@ def test_no_parser_state_outlives_a_datagram() -> None:
     assert [m.get_type() for m in whole.messages] == ["ATTITUDE"]
     assert whole.bad == ()
     assert [m.get_type() for m in parser.parse(frame + frame).messages] == ["ATTITUDE"] * 2
+
+
+def test_the_name_helpers_spell_the_dialects_names() -> None:
+    tables = {
+        "MAV_CMD": enums.MAV_CMD_NAMES,
+        "MAV_RESULT": enums.MAV_RESULT_NAMES,
+        "MAV_STATE": enums.MAV_STATE_NAMES,
+        "MAV_AUTOPILOT": enums.MAV_AUTOPILOT_NAMES,
+        "MAV_TYPE": enums.MAV_TYPE_NAMES,
+        "MAV_SEVERITY": enums.MAV_SEVERITY_NAMES,
+    }
+    for enum_name, table in tables.items():
+        for value, name in table.items():
+            if name in NEWER_THAN_THE_DIALECT:
+                continue
+            assert mavlink2.enums[enum_name][value].name == name, (enum_name, value)
+    assert enums.autopilot_name(12) == "MAV_AUTOPILOT_PX4"
+    assert enums.autopilot_name(99) == "MAV_AUTOPILOT_99"
+    assert enums.mav_type_name(2) == "MAV_TYPE_QUADROTOR"
+    assert enums.severity_name(3) == "MAV_SEVERITY_ERROR"
+    assert enums.severity_name(9) == "MAV_SEVERITY_9"
+    assert enums.command_name(300) == "MAV_CMD_MISSION_START"
+    assert enums.command_result_name(4) == "MAV_RESULT_FAILED"

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.config import Config, MissionConfig
@@ -119,3 +121,27 @@ def test_the_mission_takes_over_the_reference_once_started(tmp_path: Path) -> No
     rows = source.preview(1.05, 0.05, 70)
     assert rows.shape == (70, 6)
     assert rows[-1, 0] > rows[0, 0]  # heading north to the first corner
+
+
+def test_command_acks_are_logged_by_name(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    gcs_handler, _ = handler(tmp_path)
+    caplog.set_level(logging.INFO, logger="offboard.daemon.mission_endpoint")
+    arm = GCS.command_long_encode(1, 191, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    gcs_handler.on_gcs_message(incoming(arm), 0.0)
+    unknown = GCS.command_long_encode(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0)
+    gcs_handler.on_gcs_message(incoming(unknown), 0.0)
+    acks = [r.fields for r in caplog.records if r.getMessage() == "command ack"]  # type: ignore[attr-defined]
+    assert acks == [
+        {
+            "command": "MAV_CMD_COMPONENT_ARM_DISARM",
+            "result": "MAV_RESULT_ACCEPTED",
+            "to_system": 255,
+            "to_component": 190,
+        },
+        {
+            "command": "MAV_CMD_512",
+            "result": "MAV_RESULT_UNSUPPORTED",
+            "to_system": 255,
+            "to_component": 190,
+        },
+    ]

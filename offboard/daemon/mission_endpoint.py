@@ -21,9 +21,11 @@ import threading
 import time
 from collections.abc import Callable, Iterable
 
+from offboard.core.mission.items import mission_result_name
 from offboard.core.mission.service import ArmRequest, MissionService
 from offboard.core.model import FloatArray
 from offboard.errors import MessageError
+from offboard.io.logsetup import log_fields
 from offboard.io.udp import UdpEndpoint
 from offboard.mavlink.codec import GCS_REQUESTS, Encodable, decode_message
 from offboard.mavlink.messages import CommandAck, CommandInt, CommandLong, Heartbeat, Peer
@@ -33,8 +35,17 @@ from offboard.mavlink.messages.enums import (
     MAV_RESULT_UNSUPPORTED,
     MAV_STATE_ACTIVE,
     MAV_TYPE_ONBOARD_CONTROLLER,
+    command_name,
+    command_result_name,
+    severity_name,
 )
-from offboard.mavlink.messages.mission import Incoming, Outgoing, ReachedOut, StatusTextOut
+from offboard.mavlink.messages.mission import (
+    AckOut,
+    Incoming,
+    Outgoing,
+    ReachedOut,
+    StatusTextOut,
+)
 from offboard.mavlink.motors import DAEMON_COMPONENT_ID
 
 _log = logging.getLogger(__name__)
@@ -97,9 +108,21 @@ class MissionEndpoint:
         sender = self._as(component_id)
         for out in outgoing:
             if isinstance(out, StatusTextOut):
-                _log.info("mission: %s", out.text)
+                _log.info(
+                    "mission statustext",
+                    extra=log_fields(severity=severity_name(out.severity), text=out.text),
+                )
             elif isinstance(out, ReachedOut):
-                _log.info("mission: item %d reached", out.seq)
+                _log.info("mission item reached", extra=log_fields(seq=out.seq))
+            elif isinstance(out, AckOut):
+                _log.info(
+                    "mission ack",
+                    extra=log_fields(
+                        result=mission_result_name(out.result),
+                        to_system=out.target.system_id,
+                        to_component=out.target.component_id,
+                    ),
+                )
             self._send_value(out, sender)
 
     def handle_message(
@@ -152,6 +175,15 @@ class MissionEndpoint:
     ) -> None:
         """COMMAND_ACK to ``peer`` (e.g. once a forwarded ARM has been answered)."""
         sender = self._as(component_id or self._identity.component_id)
+        _log.info(
+            "command ack",
+            extra=log_fields(
+                command=command_name(command),
+                result=command_result_name(result),
+                to_system=peer.system_id,
+                to_component=peer.component_id,
+            ),
+        )
         self._send_value(CommandAck(sender, peer, command, result), sender)
 
     def poll(self, now_s: float) -> None:
@@ -255,7 +287,9 @@ class MissionServer:
             try:
                 value = decode_message(msg, GCS_REQUESTS)
             except MessageError as err:
-                _log.warning("mission: refused %s: %s", msg.get_type(), err)
+                _log.warning(
+                    "refused gcs message", extra=log_fields(message=msg.get_type(), reason=str(err))
+                )
                 continue
             if isinstance(value, Request):
                 out.append(value)

@@ -31,6 +31,7 @@ from offboard.mavlink.messages.enums import (
     MAV_AUTOPILOT_INVALID,
     MAV_STATE_ACTIVE,
     MAV_TYPE_GCS,
+    command_name,
     command_result_name,
 )
 from offboard.mavlink.messages.mission import (
@@ -76,7 +77,9 @@ class CommandFailedError(OffboardError):
         self.command = command
         self.result = result
         because = f" ({reason})" if reason else ""
-        super().__init__(f"command {command} answered {command_result_name(result)}{because}")
+        super().__init__(
+            f"command {command_name(command)} answered {command_result_name(result)}{because}"
+        )
 
 
 @dataclass(frozen=True)
@@ -343,7 +346,9 @@ class MissionClient:
                         command, int(ack.result), self._last_reason(texts_before)
                     )
                 return 0
-        raise TransferTimeoutError(f"command {command}: no COMMAND_ACK from the daemon")
+        raise TransferTimeoutError(
+            f"command {command_name(command)}: no COMMAND_ACK from the daemon"
+        )
 
     def status(self, wait_s: float = 2.5) -> MissionStatus:
         """The next MISSION_CURRENT sent after this call (streamed at 1 Hz).

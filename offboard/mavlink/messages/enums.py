@@ -119,3 +119,47 @@ MAV_SEVERITY_INFO = 6
 
 STATUSTEXT_MAX_CHARS = 50
 """STATUSTEXT carries at most this many bytes of text (longer text is cut on encoding)."""
+
+
+# Names for logs (a log line carries MAV_AUTOPILOT_PX4, not 12).
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_AUTOPILOT_PX4 = 12
+MAV_AUTOPILOT_NAMES = {
+    MAV_AUTOPILOT_GENERIC: "MAV_AUTOPILOT_GENERIC",
+    MAV_AUTOPILOT_ARDUPILOTMEGA: "MAV_AUTOPILOT_ARDUPILOTMEGA",
+    MAV_AUTOPILOT_INVALID: "MAV_AUTOPILOT_INVALID",
+    MAV_AUTOPILOT_PX4: "MAV_AUTOPILOT_PX4",
+}
+MAV_TYPE_NAMES = {
+    MAV_TYPE_QUADROTOR: "MAV_TYPE_QUADROTOR",
+    MAV_TYPE_GCS: "MAV_TYPE_GCS",
+    MAV_TYPE_ONBOARD_CONTROLLER: "MAV_TYPE_ONBOARD_CONTROLLER",
+}
+MAV_SEVERITY_EMERGENCY = 0
+MAV_SEVERITY_ALERT = 1
+MAV_SEVERITY_DEBUG = 7
+MAV_SEVERITY_NAMES = {
+    MAV_SEVERITY_EMERGENCY: "MAV_SEVERITY_EMERGENCY",
+    MAV_SEVERITY_ALERT: "MAV_SEVERITY_ALERT",
+    MAV_SEVERITY_CRITICAL: "MAV_SEVERITY_CRITICAL",
+    MAV_SEVERITY_ERROR: "MAV_SEVERITY_ERROR",
+    MAV_SEVERITY_WARNING: "MAV_SEVERITY_WARNING",
+    MAV_SEVERITY_NOTICE: "MAV_SEVERITY_NOTICE",
+    MAV_SEVERITY_INFO: "MAV_SEVERITY_INFO",
+    MAV_SEVERITY_DEBUG: "MAV_SEVERITY_DEBUG",
+}
+
+
+def autopilot_name(autopilot: int) -> str:
+    """The MAV_AUTOPILOT name of a HEARTBEAT.autopilot (``MAV_AUTOPILOT_<n>`` if not listed)."""
+    return MAV_AUTOPILOT_NAMES.get(autopilot, f"MAV_AUTOPILOT_{autopilot}")
+
+
+def mav_type_name(mav_type: int) -> str:
+    """The MAV_TYPE name of a HEARTBEAT.type (``MAV_TYPE_<n>`` if not one the project uses)."""
+    return MAV_TYPE_NAMES.get(mav_type, f"MAV_TYPE_{mav_type}")
+
+
+def severity_name(severity: int) -> str:
+    """The MAV_SEVERITY name of a STATUSTEXT.severity (``MAV_SEVERITY_<n>`` if out of 0..7)."""
+    return MAV_SEVERITY_NAMES.get(severity, f"MAV_SEVERITY_{severity}")
