@@ -27,12 +27,18 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     from offboard.daemon import run
     from offboard.mission import cli as mission
-    from offboard.operator import identify
+    from offboard.operator import identify, plot
 
     parser = argparse.ArgumentParser(prog="offboard", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"offboard {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for register in (*plugin_registrars(), run.register, mission.register, identify.register):
+    for register in (
+        *plugin_registrars(),
+        run.register,
+        mission.register,
+        identify.register,
+        plot.register,
+    ):
         register(sub)
     return parser
 
