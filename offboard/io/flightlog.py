@@ -121,6 +121,10 @@ MODEL_FRAME_COLUMNS = ("x_m", "y_m", "z_m", "phi_rad", "theta_rad", "psi_rad")
 _QUOTED = frozenset(',"\r\n')
 _PSI_OUTPUT = 5
 """Index of psi in the 6-vector y = [x, y, z, phi, theta, psi] (a reference row)."""
+_DEG_PER_RAD = 180.0 / math.pi
+_PHYSICAL = ",".join(["{:.6g}"] * (len(STATE_COLUMNS) + len(REFERENCE_COLUMNS)))
+"""The state and reference cells: 6 significant digits."""
+_MOTORS = ",".join(["{:.3f}"] * len(MOTOR_COLUMNS))
 
 
 class FlightLogError(OffboardError):
@@ -138,10 +142,6 @@ def _cell(text: str) -> str:
     if _QUOTED.isdisjoint(text):
         return text
     return '"' + text.replace('"', '""') + '"'
-
-
-def _g(value: float) -> str:
-    return f"{value + 0.0:.6g}"  # + 0.0: no "-0"
 
 
 class FlightLog:
@@ -203,39 +203,36 @@ class FlightLog:
         if command_latency_s is None and latency_us is not None and u_rad_s is not None:
             command_latency_s = latency_us * 1e-6
         attitude, position = mavlink_from_state(state)
-        motors = ("", "", "", "") if u_rad_s is None else tuple(f"{v:.3f}" for v in u_rad_s)
         ref_ned = ned_from_model_position(reference[0:3])
-        cells = [
-            f"{t_s:.3f}",
-            str(stamp_ms),
-            f"{monotonic_s:.6f}",
-            _cell(session),
-            _cell(verdict),
-            _cell(status),
-            _g(position.x_m),
-            _g(position.y_m),
-            _g(position.z_m),
-            _g(position.vx_m_s),
-            _g(position.vy_m_s),
-            _g(position.vz_m_s),
-            _g(math.degrees(attitude.roll_rad)),
-            _g(math.degrees(attitude.pitch_rad)),
-            _g(math.degrees(attitude.yaw_rad)),
-            _g(math.degrees(attitude.rollspeed_rad_s)),
-            _g(math.degrees(attitude.pitchspeed_rad_s)),
-            _g(math.degrees(attitude.yawspeed_rad_s)),
-            _g(ref_ned[0]),
-            _g(ref_ned[1]),
-            _g(ref_ned[2]),
-            _g(math.degrees(ned_yaw_from_model(float(reference[_PSI_OUTPUT])))),
-            *motors,
-            f"{solve_time_s * 1e3:.4f}",
-            _g(slack),
-            str(iterations),
-            "" if command_latency_s is None else f"{command_latency_s * 1e3:.4f}",
-            f"{state_age_s * 1e3:.3f}",
-        ]
-        self._file.write(",".join(cells) + "\n")
+        deg = _DEG_PER_RAD
+        # Python floats (numpy scalars format three times slower); + 0.0: no "-0" cells.
+        physical = (
+            position.x_m,
+            position.y_m,
+            position.z_m,
+            position.vx_m_s,
+            position.vy_m_s,
+            position.vz_m_s,
+            attitude.roll_rad * deg,
+            attitude.pitch_rad * deg,
+            attitude.yaw_rad * deg,
+            attitude.rollspeed_rad_s * deg,
+            attitude.pitchspeed_rad_s * deg,
+            attitude.yawspeed_rad_s * deg,
+            float(ref_ned[0]),
+            float(ref_ned[1]),
+            float(ref_ned[2]),
+            ned_yaw_from_model(float(reference[_PSI_OUTPUT])) * deg,
+        )
+        motors = ",,," if u_rad_s is None else _MOTORS.format(*u_rad_s.tolist())
+        latency = "" if command_latency_s is None else f"{command_latency_s * 1e3:.4f}"
+        self._file.write(
+            f"{t_s:.3f},{stamp_ms},{monotonic_s:.6f},"
+            f"{_cell(session)},{_cell(verdict)},{_cell(status)},"
+            + _PHYSICAL.format(*(v + 0.0 for v in physical))
+            + f",{motors},{solve_time_s * 1e3:.4f},{slack + 0.0:.6g},{iterations},{latency},"
+            f"{state_age_s * 1e3:.3f}\n"
+        )
         self.rows += 1
 
     def close(self) -> None:
