@@ -5,55 +5,55 @@ the log converts them once, with :mod:`offboard.core.frames`, to what the vehicl
 messages say: world NED, body FRD, angles in degrees. Every column name ends with its unit.
 The first line is the header; there is no comment line, so any CSV reader takes the file.
 
-=====================  ======================================================================
-column                 meaning
-=====================  ======================================================================
-``t_s``                flight time of the state (s: from the first commanded state's vehicle
-                       stamp; it stands still while the daemon waits or has handed over)
-``stamp_ms``           the vehicle's ``time_boot_ms`` of the state (ms)
-``monotonic_s``        the daemon's monotonic clock at the tick (s)
-``session``            the vehicle session's state name (``takeoff``, ``hold``, ...: the
-                       values of :class:`offboard.core.session.modes.SessionState`; empty
-                       when the daemon gave none)
-``verdict``            the safety verdict: ``waiting``, ``command`` or ``handover`` (rung 5)
-``rung``               how the command was obtained: ``optimal``, ``relaxed``, ``shifted``,
-                       ``fallback`` (rungs 1-4 of the fallback ladder), ``direct`` (a
-                       controller that solves no QP), ``none`` (no command computed)
-``north_m``            position north of the origin, NED (m); LOCAL_POSITION_NED.x
-``east_m``             position east, NED (m); LOCAL_POSITION_NED.y (5 m east reads 5.0)
-``down_m``             position down, NED (m); LOCAL_POSITION_NED.z (10 m up reads -10.0)
-``vn_m_s``             velocity north, NED (m/s); LOCAL_POSITION_NED.vx
-``ve_m_s``             velocity east, NED (m/s); LOCAL_POSITION_NED.vy
-``vd_m_s``             velocity down, NED (m/s); LOCAL_POSITION_NED.vz (climbing is < 0)
-``roll_deg``           roll of FRD in NED, ZYX Euler (deg; right side down > 0); ATTITUDE.roll
-``pitch_deg``          pitch (deg; nose up > 0, so a nose-down pitch, which accelerates the
-                       vehicle north at yaw 0, reads < 0); ATTITUDE.pitch
-``yaw_deg``            yaw (deg, [-180, 180), clockwise from north seen from above, so a
-                       heading east reads 90); ATTITUDE.yaw
-``p_frd_deg_s``        body rate about the FRD x axis (forward), deg/s; ATTITUDE.rollspeed
-``q_frd_deg_s``        body rate about the FRD y axis (right), deg/s; ATTITUDE.pitchspeed
-``r_frd_deg_s``        body rate about the FRD z axis (down), deg/s; ATTITUDE.yawspeed.
-                       These are body rates, not Euler-angle rates: the model's Euler rates
-                       come back through the ZYX kinematic matrix
-                       (:func:`model_state`, :func:`offboard.core.frames.state_from_mavlink`)
-``ref_north_m``        the reference position at ``t_s``, NED (m)
-``ref_east_m``         ..., NED (m)
-``ref_down_m``         ..., NED (m)
-``ref_yaw_deg``        the reference yaw, NED (deg; not wrapped: a turning reference keeps
-                       its turns)
-``motor1_rad_s``       the commanded rotor speed of motor 1 (front; motors 2 right, 3 rear,
-``motor2_rad_s``       4 left; 1 and 3 spin clockwise seen from above: the design notes'
-``motor3_rad_s``       numbering, not an autopilot's output channels), rad/s; empty when no
-``motor4_rad_s``       command was computed
-``solve_ms``           the QP solve time (ms; 0 without a solve)
-``slack``              the output-constraint slack of a relaxed solve (rung 2; 0 otherwise)
-``iterations``         the QP solver's iterations (0 without a solve)
-``command_latency_ms`` from the arrival of the state's last datagram to the send of the
-                       command computed from it (ms); empty when no command went out
-``state_age_ms``       the state's age that the delay compensation carried it over (ms; 0 in
-                       lockstep; in real time the wait since arrival plus the link time beyond
-                       the quickest datagram, ``offboard.daemon.stamp_age``)
-=====================  ======================================================================
+Columns, in order::
+
+    t_s                 flight time of the state, s (from the first commanded state's
+                        vehicle stamp; it stands still while the daemon waits or has handed
+                        over)
+    stamp_ms            the vehicle's time_boot_ms of the state, ms
+    monotonic_s         the daemon's monotonic clock at the tick, s
+    session             the vehicle session state's name (takeoff, hold, ...: the values of
+                        offboard.core.session.modes.SessionState); empty when none was given
+    verdict             the safety verdict: waiting, command or handover (rung 5)
+    rung                how the command was obtained: optimal, relaxed, shifted, fallback
+                        (rungs 1-4 of the fallback ladder), direct (a controller that solves
+                        no QP), none (no command computed)
+    north_m             position north of the origin, NED, m (LOCAL_POSITION_NED.x)
+    east_m              position east, NED, m (.y; 5 m east reads 5.0)
+    down_m              position down, NED, m (.z; 10 m up reads -10.0)
+    vn_m_s              velocity north, NED, m/s (.vx)
+    ve_m_s              velocity east, NED, m/s (.vy)
+    vd_m_s              velocity down, NED, m/s (.vz; a climb reads < 0)
+    roll_deg            roll of FRD in NED, ZYX Euler, deg (right side down > 0;
+                        ATTITUDE.roll)
+    pitch_deg           pitch, deg (nose up > 0: a nose-down pitch, which accelerates the
+                        vehicle north at yaw 0, reads < 0; ATTITUDE.pitch)
+    yaw_deg             yaw, deg in [-180, 180) (clockwise from north seen from above: a
+                        heading east reads 90; ATTITUDE.yaw)
+    p_frd_deg_s         body rate about the FRD x axis (forward), deg/s (ATTITUDE.rollspeed)
+    q_frd_deg_s         body rate about the FRD y axis (right), deg/s (.pitchspeed)
+    r_frd_deg_s         body rate about the FRD z axis (down), deg/s (.yawspeed). Body
+                        rates, not Euler-angle rates: the model's Euler rates come back
+                        through the ZYX kinematic matrix (model_state)
+    ref_north_m         the reference position at t_s, NED, m
+    ref_east_m          ditto, east
+    ref_down_m          ditto, down
+    ref_yaw_deg         the reference yaw, NED, deg (not wrapped: a turning reference keeps
+                        its turns)
+    motor1_rad_s        the commanded rotor speeds, rad/s, of motors 1 front, 2 right,
+    ..motor4_rad_s      3 rear, 4 left (1 and 3 spin clockwise seen from above: the design
+                        notes' numbering, not an autopilot's output channels); empty when
+                        no command was computed
+    solve_ms            the QP solve time, ms (0 without a solve)
+    slack               the output-constraint slack of a relaxed solve (rung 2; else 0)
+    iterations          the QP solver's iterations (0 without a solve)
+    command_latency_ms  from the arrival of the state's last datagram to the send of the
+                        command computed from it, ms; empty when no command went out
+    state_age_ms        the state's age that the delay compensation carried it over, ms (0
+                        in lockstep; in real time the wait since arrival plus the link time
+                        beyond the quickest datagram, offboard.daemon.stamp_age)
+
+Values have 6 significant digits (motor speeds 3 decimals, times in ms 3-4 decimals).
 
 Readers: :func:`read_flight_log` checks the header (a log from before these columns, in the
 model frame with ``x_m``, ``phi_rad``, ... is refused by name) and returns the rows;
