@@ -222,6 +222,7 @@ class Daemon:
         self._mode = config.daemon.output_mode
         self._group = group_for_mode(self._mode)
         self._channels = config.daemon.motor_channels
+        self._idle_rad_s = np.zeros(4)
         self._idle_controls = encode_controls(
             [0.0] * 4, self._mode, self._channels, self._motor_max
         )
@@ -919,6 +920,7 @@ class Daemon:
         else:
             events.extend(self.safety.standby(now, self.session.state.value).events)
         commanding = False
+        sent_rad_s: FloatArray | None = None
         if plan.output is Output.CONTROL and current is not None and t_s is not None:
             if self._first_command_t_s is None:
                 self._first_command_t_s = t_s
@@ -973,8 +975,9 @@ class Daemon:
         ):
             # (In lockstep the emulator waits for the first command after the arm: its
             # command-loss timer cannot run meanwhile, and the flight starts on that command.)
-            fixed = self._idle_controls if plan.output is Output.IDLE else self._hover_controls
-            self._send(current, fixed)
+            idle = plan.output is Output.IDLE
+            latency_ns = self._send(current, self._idle_controls if idle else self._hover_controls)
+            sent_rad_s = self._idle_rad_s if idle else self._u_hover
         self.commanding = commanding
         self.notifier.watchdog(now)
         if current is None:
@@ -988,6 +991,8 @@ class Daemon:
                 STATUS_CODES[result.status],
             )
         if self.flight_log is not None:
+            if result is not None:
+                sent_rad_s = result.u
             ref_t = t_s if t_s is not None else 0.0
             self.flight_log.write(
                 t_s=self.flight_time_s_value or 0.0,  # since the first commanded tick
@@ -997,12 +1002,13 @@ class Daemon:
                 status=result.status.value if result is not None else "none",
                 state=current.state,
                 reference=source.reference_at(ref_t),
-                u_rad_s=None if result is None else result.u,
+                u_rad_s=sent_rad_s,
                 solve_time_s=0.0 if result is None else result.solve_time_s,
                 slack=0.0 if result is None else result.slack,
                 iterations=0 if result is None else result.iterations,
-                latency_us=latency_ns / 1e3 if latency_ns else (now - current.received_s) * 1e6,
                 state_age_s=age_s,
+                session=self.session.state.value,
+                command_latency_s=latency_ns * 1e-9 if sent_rad_s is not None else None,
             )
         self._report(tuple(events), now)
 
