@@ -42,7 +42,6 @@ import select
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -53,26 +52,19 @@ from offboard.core.mission.trajectory import Pose
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
 from offboard.core.safety import Assessment, SafetyEvent, SafetyMonitor, Severity, Verdict
 from offboard.core.session.actions import (
-    Action,
-    ClearFaults,
-    MissionAction,
-    MissionStep,
-    Notice,
     Output,
-    Reply,
     Source,
     Ticket,
     TickPlan,
     Transition,
 )
-from offboard.core.session.autopilot import VehicleCommand, VehicleStatus
-from offboard.core.session.commands import BadRequestError, session_request
+from offboard.core.session.autopilot import VehicleStatus
 from offboard.core.session.machine import VehicleSession
 from offboard.core.session.modes import SESSION_MODE_NUMBERS, SessionState
 from offboard.core.session.ramps import hold_plan
 from offboard.core.session.transitions import COMMANDING
 from offboard.core.state import CompleteState, StateAssembler
-from offboard.daemon.links import GcsLink, GcsRequest, MeasuredRotors, VehicleLink
+from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
 from offboard.daemon.seams import (
     BasicGcsHandler,
     GcsHandler,
@@ -83,6 +75,7 @@ from offboard.daemon.seams import (
     TickView,
     reference_from_config,
 )
+from offboard.daemon.session_driver import SessionDriver
 from offboard.daemon.stamp_age import StampAge
 from offboard.daemon.summary import RunSummary
 from offboard.daemon.timing import LatencyStats, RateLimiter
@@ -90,8 +83,6 @@ from offboard.io.flightlog import FlightLog
 from offboard.io.notify import Notifier
 from offboard.mavlink.messages import (
     CommandAck,
-    CommandInt,
-    CommandLong,
     Heartbeat,
     Peer,
     RawFrame,
@@ -104,7 +95,6 @@ from offboard.mavlink.messages.enums import (
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_MODE_FLAG_SAFETY_ARMED,
     MAV_RESULT_ACCEPTED,
-    MAV_RESULT_DENIED,
     MAV_STATE_ACTIVE,
     MAV_STATE_BOOT,
     MAV_STATE_CRITICAL,
@@ -150,15 +140,6 @@ _SYSTEM_STATUS = {
     SessionState.CRASHED: MAV_STATE_EMERGENCY,
 }
 """Our HEARTBEAT's MAV_STATE in each session state (ACTIVE when commanding)."""
-
-
-@dataclass(frozen=True)
-class _Requester:
-    """Who a session request's answer goes to: the GCS peer and the component it addressed."""
-
-    peer: Peer
-    component_id: int
-    command: int
 
 
 class Daemon:
@@ -283,6 +264,7 @@ class Daemon:
         self._next_progress_s = 0.0
         self._stop_limit_s = math.inf
         self.vehicle_seen = False
+        self.driver = SessionDriver(self)
         self.handler: GcsHandler = (handler_factory or BasicGcsHandler)(self)
 
     # ------------------------------------------------------------------ DaemonPort
@@ -312,16 +294,16 @@ class Daemon:
 
         now = self.clock()
         kind = Kind.ARM if arm else Kind.DISARM
-        state = self._fresh_state(now)
+        state = self.fresh_state(now)
         request = Request(kind, Ticket(0, None))
-        self._act(self.session.request(now, self.session_time_s, request, state), now)
+        self.driver.act(self.session.request(now, self.session_time_s, request, state), now)
 
     def mission_landed(self) -> None:
         """The mission's land item touched down: the session lands from where it is."""
         t_s, state = self.session_time_s, self.latest_state
         if t_s is not None and state is not None:
             now = self.clock()
-            self._act(self.session.mission_landed(now, t_s, state), now)
+            self.driver.act(self.session.mission_landed(now, t_s, state), now)
 
     def status_text(self, severity: int, text: str) -> None:
         """STATUSTEXT to ground stations and a log line."""
@@ -371,7 +353,7 @@ class Daemon:
         while True:
             now = self.clock()
             if should_stop() and not self.session.stopping:
-                self._act(self.session.begin_stop(now), now)
+                self.driver.act(self.session.begin_stop(now), now)
                 self._stop_limit_s = now + STOP_LIMIT_S
             if self.session.stopped or now >= self._stop_limit_s:
                 break
@@ -419,7 +401,7 @@ class Daemon:
                 self._to_relay.clear()
             if gcs_fd in readable and self._gcs is not None:
                 for msg in self._gcs.receive():
-                    self._on_gcs(msg, now)
+                    self.driver.on_gcs(msg, now)
                 self._greet_new_peers()
             self._housekeeping(now)
             if self.wakeup_fd is not None and self.wakeup_fd in readable:
@@ -455,7 +437,7 @@ class Daemon:
     def _tick_without_state(self, now: float) -> None:
         """Lockstep between states: the session's timers and the vehicle's answers still run."""
         _, actions = self.session.tick(now, self.session_time_s, None)
-        self._act(actions, now)
+        self.driver.act(actions, now)
 
     def _check_staleness(self, now: float) -> None:
         """Between ticks: report a vehicle whose state stopped coming (and keep pinging)."""
@@ -464,10 +446,10 @@ class Daemon:
             return
         if now - latest.received_s > self.safety.stale_after_s:
             assessment = self._assess(now, latest)
-            self._report(assessment.events, now)
+            self.report(assessment.events, now)
             if assessment.verdict is Verdict.HANDOVER:
                 self.commanding = False
-                self._act(self.session.handover(now, self._reason(assessment)), now)
+                self.driver.act(self.session.handover(now, self._reason(assessment)), now)
             self.notifier.watchdog(now)
 
     # ------------------------------------------------------------------ the vehicle
@@ -612,7 +594,7 @@ class Daemon:
                 },
             )
             self.notifier.ready("vehicle link up")
-        self._act(self.session.on_heartbeat(now, self._status(beat)), now)
+        self.driver.act(self.session.on_heartbeat(now, self._status(beat)), now)
 
     @staticmethod
     def _status(beat: Heartbeat) -> VehicleStatus:
@@ -631,65 +613,9 @@ class Daemon:
         if ack.command == MAV_CMD_SET_MESSAGE_INTERVAL:
             self._streams_acked = self._streams_acked or ack.result == MAV_RESULT_ACCEPTED
             return
-        self._act(self.session.on_ack(now, ack.command, ack.result), now)
+        self.driver.act(self.session.on_ack(now, ack.command, ack.result), now)
 
     # ------------------------------------------------------------------ ground stations
-    def _addressed_component(self, target: Peer) -> int | None:
-        """The component a GCS command addressed if it is ours (or the vehicle's autopilot,
-        as which we present on the GCS link), else None."""
-        link = self.config.link
-        if target.system_id not in (0, link.system_id):
-            return None
-        if target.component_id == 0:
-            return link.component_id
-        if target.component_id in (link.component_id, link.vehicle_component_id):
-            return target.component_id
-        return None
-
-    def _on_gcs(self, msg: GcsRequest, now: float) -> None:
-        """Session commands go to the session; everything else to the GCS handler."""
-        if isinstance(msg, CommandLong | CommandInt):
-            component = self._addressed_component(msg.target)
-            if component is not None and self._session_command(msg, component, now):
-                return
-        was_flying = self.handler.mission_flying()
-        self.handler.on_gcs_message(msg, now)
-        if not was_flying and self.handler.mission_flying():
-            self._act(self.session.mission_started(now), now)
-
-    def _session_command(self, msg: CommandLong | CommandInt, component: int, now: float) -> bool:
-        """Hand a GCS command to the session if it is a session request; True if it was."""
-        key = (msg.source, msg.command)
-        if key in self._open_tickets:
-            return True  # a re-send of a request still in progress: its answer will come
-        ticket = Ticket(msg.command, _Requester(msg.source, component, msg.command))
-        state = self._fresh_state(now)
-        ground = self.session.state in (SessionState.STANDBY, SessionState.LANDED)
-        try:
-            request = session_request(msg.command, msg.params, ticket, ground)
-        except BadRequestError as err:
-            self._act([Reply(ticket, MAV_RESULT_DENIED, str(err))], now)
-            return True
-        if request is None:
-            return False
-        if request.kind.value == "mission_start" and not self.handler.mission_count():
-            self._act([Reply(ticket, MAV_RESULT_DENIED, "mission start: no mission")], now)
-            return True
-        _LOG.info(
-            "operator request",
-            extra={
-                "fields": {
-                    "request": request.kind.value,
-                    "command": command_name(msg.command),
-                    "from": f"{msg.source.system_id}/{msg.source.component_id}",
-                    "session": self.session.state.value,
-                }
-            },
-        )
-        self._open_tickets.add(key)
-        self._act(self.session.request(now, self.session_time_s, request, state), now)
-        return True
-
     def _greet_new_peers(self) -> None:
         """Re-send the latest STATUSTEXT to a ground station heard for the first time."""
         gcs = self._gcs
@@ -699,90 +625,6 @@ class Daemon:
         if peers > self._gcs_peers and self._last_text is not None:
             gcs.send_statustext(self._last_text.severity, self._last_text.text)
         self._gcs_peers = peers
-
-    # ------------------------------------------------------------------ session actions
-    def _act(self, actions: list[Action], now: float) -> None:
-        """Carry out what the session asked for."""
-        for action in actions:
-            if isinstance(action, VehicleCommand):
-                _LOG.info(
-                    "vehicle command",
-                    extra={
-                        "fields": {"command": command_name(action.command), "for": action.purpose}
-                    },
-                )
-                self.vehicle.send_command_long(action.command, action.params)
-            elif isinstance(action, Reply):
-                self._answer(action)
-            elif isinstance(action, Notice):
-                self.status_text(action.severity, action.text)
-            elif isinstance(action, Transition):
-                self._on_transition(action)
-            elif isinstance(action, MissionAction):
-                self._mission_step(action.step, now)
-            elif isinstance(action, ClearFaults):
-                self._report(self.safety.clear_latched(now), now)
-
-    def _answer(self, reply: Reply) -> None:
-        token = reply.ticket.token
-        _LOG.info(
-            "operator answer",
-            extra={
-                "fields": {
-                    "command": command_name(reply.ticket.command),
-                    "result": command_result_name(reply.result),
-                    "reason": reply.reason,
-                }
-            },
-        )
-        if not isinstance(token, _Requester):
-            return
-        self._open_tickets.discard((token.peer, token.command))
-        if self._gcs is not None:
-            sender = Peer(self.config.link.system_id, token.component_id)
-            self._gcs.send(CommandAck(sender, token.peer, token.command, reply.result), sender)
-
-    def _on_transition(self, transition: Transition) -> None:
-        self.transitions.append(transition)
-        self.safety.counters[f"session_{transition.current.value}"] += 1
-        severe = transition.current in (
-            SessionState.HANDOVER,
-            SessionState.VEHICLE_FAILSAFE,
-            SessionState.CRASHED,
-            SessionState.DISCONNECTED,
-        )
-        _LOG.log(
-            logging.WARNING if severe else logging.INFO,
-            "session",
-            extra={
-                "fields": {
-                    "from": transition.previous.value,
-                    "to": transition.current.value,
-                    "reason": transition.reason,
-                    "flight_time_s": self.session_time_s,
-                }
-            },
-        )
-        if transition.previous is SessionState.ARMING and transition.current is not (
-            SessionState.STANDBY
-        ):
-            self.safety.counters["vehicle_arms"] += 1
-        self.notifier.status(f"{transition.current.value}: {transition.reason}")
-
-    def _mission_step(self, step: MissionStep, now: float) -> None:
-        t_s, state = self.session_time_s, self.latest_state
-        if t_s is None or state is None:
-            return
-        if step is MissionStep.PAUSE:
-            self.handler.pause_mission(now, t_s)
-            return
-        if step is MissionStep.RESUME_AFTER_RESTART and not self.config.mission.resume_on_restart:
-            if self.handler.mission_count():
-                self.status_text(Severity.NOTICE, "mission kept, not resumed (resume_on_restart)")
-            return
-        resume = step is MissionStep.RESUME_AFTER_RESTART
-        if self.handler.start_mission(now, t_s, state, resume):
-            self._act(self.session.mission_started(now), now)
 
     # ------------------------------------------------------------------ housekeeping
     def _housekeeping(self, now: float) -> None:
@@ -848,7 +690,7 @@ class Daemon:
             self._origin_ms = current.time_boot_ms
         return self._time_offset_s + (current.time_boot_ms - self._origin_ms) / 1000.0
 
-    def _fresh_state(self, now: float) -> FloatArray | None:
+    def fresh_state(self, now: float) -> FloatArray | None:
         latest = self.latest
         if latest is None or now - latest.received_s > self.safety.stale_after_s:
             return None
@@ -900,7 +742,7 @@ class Daemon:
         plan, actions = self.session.tick(
             now, t_s, None if fresh is None else fresh.state, self._thrust_fraction()
         )
-        self._act(actions, now)
+        self.driver.act(actions, now)
         events: list[SafetyEvent] = []
         result: ControlResult | None = None
         source: ReferenceSource = self.static_reference
@@ -912,10 +754,10 @@ class Daemon:
             events.extend(assessment.events)
             verdict = assessment.verdict.value
             if assessment.verdict is Verdict.HANDOVER:
-                self._act(self.session.handover(now, self._reason(assessment)), now)
+                self.driver.act(self.session.handover(now, self._reason(assessment)), now)
                 plan = TickPlan(Output.SILENT)
             elif plan.output is not Output.CONTROL:
-                self._act(self.session.recovered(now), now)
+                self.driver.act(self.session.recovered(now), now)
                 plan = self.session.plan(t_s, None if fresh is None else fresh.state)
         else:
             events.extend(self.safety.standby(now, self.session.state.value).events)
@@ -981,7 +823,7 @@ class Daemon:
         self.commanding = commanding
         self.notifier.watchdog(now)
         if current is None:
-            self._report(tuple(events), now)
+            self.report(tuple(events), now)
             return
         if result is not None and self._gcs is not None and self.ticks % self._decimation == 0:
             self._gcs.send_solver_telemetry(
@@ -1010,7 +852,7 @@ class Daemon:
                 session=self.session.state.value,
                 command_latency_s=latency_ns * 1e-9 if sent_rad_s is not None else None,
             )
-        self._report(tuple(events), now)
+        self.report(tuple(events), now)
 
     def _send(self, current: CompleteState, controls: list[float]) -> int:
         """Send ``controls`` stamped with ``current``'s time; returns ns since its arrival."""
@@ -1020,7 +862,7 @@ class Daemon:
         self._last_command = (stamp_us, controls)
         return time.time_ns() - current.arrival_ns
 
-    def _report(self, events: tuple[SafetyEvent, ...], now: float) -> None:
+    def report(self, events: tuple[SafetyEvent, ...], now: float) -> None:
         for event in events:
             self.events.append(event)
             state_age = None if self.latest is None else now - self.latest.received_s

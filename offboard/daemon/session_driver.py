@@ -1,0 +1,249 @@
+"""The session's shell in the daemon: ground-station requests in, the session's actions out.
+
+:class:`SessionDriver` hands the COMMAND_LONG / COMMAND_INT that are session requests
+(:mod:`offboard.core.session.commands`) to the session, keeps one open ticket per requester and
+command (a re-send while the answer is pending is dropped: the answer will come), answers each
+with the COMMAND_ACK the session decides (for ARM / DISARM: the vehicle's own answer), and
+carries out the session's actions: COMMAND_LONGs to the vehicle, STATUSTEXTs, mission steps,
+clearing the latched faults, and the log, counters and notify status of every transition.
+Everything else a ground station sends goes to the GCS handler (missions).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from dataclasses import dataclass
+from typing import Protocol
+
+from offboard.config import Config
+from offboard.core.model import FloatArray
+from offboard.core.safety import SafetyEvent, SafetyMonitor, Severity
+from offboard.core.session.actions import (
+    Action,
+    ClearFaults,
+    MissionAction,
+    MissionStep,
+    Notice,
+    Reply,
+    Ticket,
+    Transition,
+)
+from offboard.core.session.autopilot import VehicleCommand
+from offboard.core.session.commands import BadRequestError, session_request
+from offboard.core.session.machine import VehicleSession
+from offboard.core.session.modes import SessionState
+from offboard.daemon.links import GcsLink, GcsRequest, VehicleLink
+from offboard.daemon.seams import GcsHandler
+from offboard.io.notify import Notifier
+from offboard.mavlink.messages import CommandAck, CommandInt, CommandLong, Peer
+from offboard.mavlink.messages.enums import (
+    MAV_RESULT_DENIED,
+    command_name,
+    command_result_name,
+)
+
+_LOG = logging.getLogger("offboard.daemon.loop")
+
+
+@dataclass(frozen=True)
+class _Requester:
+    """Who a session request's answer goes to: the GCS peer and the component it addressed."""
+
+    peer: Peer
+    component_id: int
+    command: int
+
+
+class SessionHost(Protocol):
+    """What the driver needs of the daemon."""
+
+    config: Config
+    session: VehicleSession
+    vehicle: VehicleLink
+    safety: SafetyMonitor
+    notifier: Notifier
+    handler: GcsHandler
+    transitions: deque[Transition]
+
+    @property
+    def gcs(self) -> GcsLink | None:
+        """The GCS link, or None."""
+        ...
+
+    @property
+    def session_time_s(self) -> float | None:
+        """Session clock of the latest state, s."""
+        ...
+
+    @property
+    def latest_state(self) -> FloatArray | None:
+        """The latest complete state (model frame)."""
+        ...
+
+    def fresh_state(self, now: float) -> FloatArray | None:
+        """The latest state if it is not stale."""
+        ...
+
+    def status_text(self, severity: int, text: str) -> None:
+        """A STATUSTEXT to ground stations and a log line."""
+        ...
+
+    def report(self, events: tuple[SafetyEvent, ...], now: float) -> None:
+        """Log and count safety events."""
+        ...
+
+
+class SessionDriver:
+    """Ground-station requests to the session, the session's actions to the links.
+
+    Args:
+        host: the daemon.
+    """
+
+    def __init__(self, host: SessionHost) -> None:
+        self.host = host
+        self._open_tickets: set[tuple[Peer, int]] = set()
+
+    def _addressed_component(self, target: Peer) -> int | None:
+        """The component a GCS command addressed if it is ours (or the vehicle's autopilot,
+        as which we present on the GCS link), else None."""
+        link = self.host.config.link
+        if target.system_id not in (0, link.system_id):
+            return None
+        if target.component_id == 0:
+            return link.component_id
+        if target.component_id in (link.component_id, link.vehicle_component_id):
+            return target.component_id
+        return None
+
+    def on_gcs(self, msg: GcsRequest, now: float) -> None:
+        """Session commands go to the session; everything else to the GCS handler."""
+        if isinstance(msg, CommandLong | CommandInt):
+            component = self._addressed_component(msg.target)
+            if component is not None and self._session_command(msg, component, now):
+                return
+        was_flying = self.host.handler.mission_flying()
+        self.host.handler.on_gcs_message(msg, now)
+        if not was_flying and self.host.handler.mission_flying():
+            self.act(self.host.session.mission_started(now), now)
+
+    def _session_command(self, msg: CommandLong | CommandInt, component: int, now: float) -> bool:
+        """Hand a GCS command to the session if it is a session request; True if it was."""
+        key = (msg.source, msg.command)
+        if key in self._open_tickets:
+            return True  # a re-send of a request still in progress: its answer will come
+        ticket = Ticket(msg.command, _Requester(msg.source, component, msg.command))
+        state = self.host.fresh_state(now)
+        ground = self.host.session.state in (SessionState.STANDBY, SessionState.LANDED)
+        try:
+            request = session_request(msg.command, msg.params, ticket, ground)
+        except BadRequestError as err:
+            self.act([Reply(ticket, MAV_RESULT_DENIED, str(err))], now)
+            return True
+        if request is None:
+            return False
+        if request.kind.value == "mission_start" and not self.host.handler.mission_count():
+            self.act([Reply(ticket, MAV_RESULT_DENIED, "mission start: no mission")], now)
+            return True
+        _LOG.info(
+            "operator request",
+            extra={
+                "fields": {
+                    "request": request.kind.value,
+                    "command": command_name(msg.command),
+                    "from": f"{msg.source.system_id}/{msg.source.component_id}",
+                    "session": self.host.session.state.value,
+                }
+            },
+        )
+        self._open_tickets.add(key)
+        self.act(self.host.session.request(now, self.host.session_time_s, request, state), now)
+        return True
+
+    def act(self, actions: list[Action], now: float) -> None:
+        """Carry out what the session asked for."""
+        for action in actions:
+            if isinstance(action, VehicleCommand):
+                _LOG.info(
+                    "vehicle command",
+                    extra={
+                        "fields": {"command": command_name(action.command), "for": action.purpose}
+                    },
+                )
+                self.host.vehicle.send_command_long(action.command, action.params)
+            elif isinstance(action, Reply):
+                self._answer(action)
+            elif isinstance(action, Notice):
+                self.host.status_text(action.severity, action.text)
+            elif isinstance(action, Transition):
+                self._on_transition(action)
+            elif isinstance(action, MissionAction):
+                self._mission_step(action.step, now)
+            elif isinstance(action, ClearFaults):
+                self.host.report(self.host.safety.clear_latched(now), now)
+
+    def _answer(self, reply: Reply) -> None:
+        token = reply.ticket.token
+        _LOG.info(
+            "operator answer",
+            extra={
+                "fields": {
+                    "command": command_name(reply.ticket.command),
+                    "result": command_result_name(reply.result),
+                    "reason": reply.reason,
+                }
+            },
+        )
+        if not isinstance(token, _Requester):
+            return
+        self._open_tickets.discard((token.peer, token.command))
+        if self.host.gcs is not None:
+            sender = Peer(self.host.config.link.system_id, token.component_id)
+            self.host.gcs.send(CommandAck(sender, token.peer, token.command, reply.result), sender)
+
+    def _on_transition(self, transition: Transition) -> None:
+        self.host.transitions.append(transition)
+        self.host.safety.counters[f"session_{transition.current.value}"] += 1
+        severe = transition.current in (
+            SessionState.HANDOVER,
+            SessionState.VEHICLE_FAILSAFE,
+            SessionState.CRASHED,
+            SessionState.DISCONNECTED,
+        )
+        _LOG.log(
+            logging.WARNING if severe else logging.INFO,
+            "session",
+            extra={
+                "fields": {
+                    "from": transition.previous.value,
+                    "to": transition.current.value,
+                    "reason": transition.reason,
+                    "flight_time_s": self.host.session_time_s,
+                }
+            },
+        )
+        if transition.previous is SessionState.ARMING and transition.current is not (
+            SessionState.STANDBY
+        ):
+            self.host.safety.counters["vehicle_arms"] += 1
+        self.host.notifier.status(f"{transition.current.value}: {transition.reason}")
+
+    def _mission_step(self, step: MissionStep, now: float) -> None:
+        t_s, state = self.host.session_time_s, self.host.latest_state
+        if t_s is None or state is None:
+            return
+        if step is MissionStep.PAUSE:
+            self.host.handler.pause_mission(now, t_s)
+            return
+        resume = step is MissionStep.RESUME_AFTER_RESTART
+        if resume and not self.host.config.mission.resume_on_restart:
+            if self.host.handler.mission_count():
+                text = "mission kept, not resumed (resume_on_restart)"
+                self.host.status_text(Severity.NOTICE, text)
+            return
+        if self.host.handler.start_mission(now, t_s, state, resume):
+            self.act(self.host.session.mission_started(now), now)
+
+
+__all__ = ["SessionDriver", "SessionHost"]
