@@ -329,6 +329,11 @@ def test_the_vocabulary_numbers_are_the_dialects() -> None:
     assert set(enums.MAV_RESULT_NAMES.values()) == {
         name for name in dir(enums) if name.startswith("MAV_RESULT_") and name != "MAV_RESULT_NAMES"
     }
+    dialect = mavlink2.enums["MAV_SEVERITY"].items()
+    severities = {value: e.name for value, e in dialect if not e.name.endswith("_ENUM_END")}
+    assert severities == enums.MAV_SEVERITY_NAMES
+    assert enums.severity_name(4) == "MAV_SEVERITY_WARNING"
+    assert enums.severity_name(9) == "MAV_SEVERITY_9"
 
 
 def test_no_parser_state_outlives_a_datagram() -> None:

@@ -1,7 +1,8 @@
 """The ground-station side of the mission protocol, for ``offboard mission`` and tests.
 
 :class:`MissionClient` speaks to the daemon (sysid 1, compid 191 by default) from the CLI's
-ids (255 / 190) over an ``offboard.io.udp`` UDP endpoint. Every wait is bounded: a request not
+ids (255 / 190) through a :class:`~offboard.operator.link.GroundLink` (which also records the
+daemon's telemetry: :attr:`MissionClient.telemetry`). Every wait is bounded: a request not
 answered within ``timeout_s`` is re-sent up to ``retries`` times (the spec's GCS side), then
 :class:`TransferTimeoutError` is raised. A MISSION_ACK that is not ACCEPTED raises
 :class:`MissionRejectedError` naming the item being transferred, the MAV_MISSION_RESULT and the
@@ -10,9 +11,7 @@ daemon's STATUSTEXT reason.
 
 from __future__ import annotations
 
-import select
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -24,15 +23,9 @@ from offboard.core.mission.items import (
     mission_result_name,
 )
 from offboard.errors import OffboardError
-from offboard.io.udp import UdpEndpoint
 from offboard.mavlink.codec import Encodable, raw_from_int_item, read_extensions
-from offboard.mavlink.messages import CommandLong, Heartbeat, Peer
-from offboard.mavlink.messages.enums import (
-    MAV_AUTOPILOT_INVALID,
-    MAV_STATE_ACTIVE,
-    MAV_TYPE_GCS,
-    command_result_name,
-)
+from offboard.mavlink.messages import Peer
+from offboard.mavlink.messages.enums import command_result_name
 from offboard.mavlink.messages.mission import (
     AckIn,
     ClearAllIn,
@@ -41,7 +34,9 @@ from offboard.mavlink.messages.mission import (
     RequestIn,
     RequestListIn,
 )
-from offboard.mavlink.motors import CLI_COMPONENT_ID, CLI_SYSTEM_ID, DAEMON_COMPONENT_ID
+from offboard.mavlink.motors import DAEMON_COMPONENT_ID
+from offboard.operator.link import GroundLink
+from offboard.operator.telemetry import Telemetry
 
 Progress = Callable[[int, int], None]
 """Called with (items done, items total) during a transfer."""
@@ -119,24 +114,18 @@ class MissionClient:
         retries: int = 5,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        self._link = UdpEndpoint(url, CLI_SYSTEM_ID, CLI_COMPONENT_ID)
-        self._mav = self._link.mav
+        self._target = Peer(target_system, target_component)
+        self._ground = GroundLink(url, self._target, clock)
         self.target_system = target_system
         self.target_component = target_component
-        self._me = Peer(CLI_SYSTEM_ID, CLI_COMPONENT_ID)
-        self._target = Peer(target_system, target_component)
+        self._me = self._ground.me
         self.timeout_s = timeout_s
         self.retries = retries
         self._clock = clock
-        self._inbox: deque[Any] = deque()
-        self.statustexts: list[str] = []
-        """Every STATUSTEXT the daemon sent while we listened."""
-        self.reached: list[int] = []
-        """Every MISSION_ITEM_REACHED seq seen while we listened."""
 
     def close(self) -> None:
         """Close the socket."""
-        self._link.close()
+        self._ground.close()
 
     def __enter__(self) -> MissionClient:
         return self
@@ -145,62 +134,54 @@ class MissionClient:
         self.close()
 
     # ------------------------------------------------------------------ plumbing
+    @property
+    def link(self) -> GroundLink:
+        """The ground link underneath (its telemetry, its waits)."""
+        return self._ground
+
+    @property
+    def telemetry(self) -> Telemetry:
+        """Everything heard from the daemon and its vehicle so far."""
+        return self._ground.telemetry
+
+    @property
+    def statustexts(self) -> list[str]:
+        """Every STATUSTEXT the daemon sent while we listened."""
+        return [t.text for t in self.telemetry.texts if t.sender == "daemon"]
+
+    @property
+    def reached(self) -> list[int]:
+        """Every MISSION_ITEM_REACHED seq seen while we listened."""
+        return self.telemetry.reached
+
     def send(self, msg: Any) -> None:
         """Send a raw pymavlink message built with :attr:`mav` (tests of odd requests)."""
-        self._link.send_mavlink(msg)
+        self._ground.send_mavlink(msg)
 
     def _send(self, value: Encodable) -> None:
         """Send a typed value (encoded by :mod:`offboard.mavlink.codec`)."""
-        self._link.send(value)
+        self._ground.send(value)
 
     @property
     def mav(self) -> Any:
         """The pymavlink encoder with our ids (for :meth:`send`)."""
-        return self._mav
+        return self._ground.mav
 
     def heartbeat(self) -> None:
         """Announce ourselves (a GCS heartbeat), so a udpin peer learns our address."""
-        self._send(Heartbeat(self._me, MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE))
-
-    def _from_target(self, msg: Any) -> bool:
-        return bool(
-            msg.get_srcSystem() == self.target_system
-            and msg.get_srcComponent() == self.target_component
-        )
+        self._ground.heartbeat()
 
     def receive(self, types: Sequence[str], until_s: float) -> Any | None:
         """The next message of one of ``types`` from the target before ``until_s``, or None.
 
-        STATUSTEXT and MISSION_ITEM_REACHED from the target are recorded on the way.
+        Everything read on the way is recorded in :attr:`telemetry` (STATUSTEXT,
+        MISSION_ITEM_REACHED among it).
         """
-        while True:
-            while self._inbox:
-                msg = self._inbox.popleft()
-                if not self._from_target(msg):
-                    continue
-                kind = msg.get_type()
-                if kind == "STATUSTEXT":
-                    text = msg.text if isinstance(msg.text, str) else msg.text.decode()
-                    self.statustexts.append(text.rstrip("\0"))
-                elif kind == "MISSION_ITEM_REACHED":
-                    self.reached.append(int(msg.seq))
-                if kind in types:
-                    return msg
-            remaining = until_s - self._clock()
-            if remaining <= 0:
-                return None
-            readable, _, _ = select.select([self._link], [], [], remaining)
-            if readable:
-                self._inbox.extend(entry[0] for entry in self._link.receive())
+        return self._ground.receive(types, until_s)
 
     def flush(self) -> None:
         """Drop every message already received (STATUSTEXT / REACHED still recorded)."""
-        while True:
-            readable, _, _ = select.select([self._link], [], [], 0.0)
-            if not readable:
-                break
-            self._inbox.extend(entry[0] for entry in self._link.receive())
-        self.receive((), self._clock())
+        self._ground.flush()
 
     def _last_reason(self, since: int) -> str | None:
         texts = self.statustexts[since:]
@@ -319,31 +300,26 @@ class MissionClient:
             raise MissionRejectedError(ack.type, None, None)
 
     def command(self, command: int, params: Sequence[float] = ()) -> int:
-        """COMMAND_LONG, re-sent (confirmation counting up) until a COMMAND_ACK comes.
+        """COMMAND_LONG, re-sent every ``timeout_s`` (confirmation counting up) until a
+        COMMAND_ACK comes, at most ``retries`` times.
 
         Raises:
             CommandFailedError: answered with anything but MAV_RESULT_ACCEPTED.
             TransferTimeoutError: no COMMAND_ACK within the retries.
         """
-        self.heartbeat()
-        texts_before = len(self.statustexts)
-        p = [float(v) for v in params] + [0.0] * (7 - len(params))
-        seven = (p[0], p[1], p[2], p[3], p[4], p[5], p[6])
-        for confirmation in range(self.retries + 1):
-            self._send(CommandLong(self._me, self._target, command, seven, confirmation))
-            until = self._clock() + self.timeout_s
-            while True:
-                ack = self.receive(("COMMAND_ACK",), until)
-                if ack is None or int(ack.command) == command:
-                    break
-            if ack is not None:
-                self.receive(("STATUSTEXT",), self._clock() + 0.05)
-                if int(ack.result) != 0:
-                    raise CommandFailedError(
-                        command, int(ack.result), self._last_reason(texts_before)
-                    )
-                return 0
-        raise TransferTimeoutError(f"command {command}: no COMMAND_ACK from the daemon")
+        outcome = self._ground.command(
+            command,
+            params,
+            resend_s=self.timeout_s,
+            timeout_s=self.timeout_s * (self.retries + 1),
+        )
+        if outcome.result is None:
+            raise TransferTimeoutError(f"command {command}: no COMMAND_ACK from the daemon")
+        if not outcome.accepted:
+            daemon_texts = [t.text for t in outcome.texts if t.sender == "daemon"]
+            reason = daemon_texts[-1] if daemon_texts else None
+            raise CommandFailedError(command, outcome.result, reason)
+        return 0
 
     def status(self, wait_s: float = 2.5) -> MissionStatus:
         """The next MISSION_CURRENT sent after this call (streamed at 1 Hz).
@@ -352,13 +328,14 @@ class MissionClient:
             TransferTimeoutError: none within ``wait_s``.
         """
         self.heartbeat()
-        self.flush()
-        msg = self.receive(("MISSION_CURRENT",), self._clock() + wait_s)
-        if msg is None:
+        asked_s = self._clock()
+        came = self._ground.wait_for(
+            lambda t: t.mission is not None and t.mission.at_s >= asked_s, asked_s + wait_s
+        )
+        heard = self.telemetry.mission
+        if not came or heard is None:
             raise TransferTimeoutError("status: no MISSION_CURRENT from the daemon")
+        current = heard.value
         return MissionStatus(
-            int(msg.seq),
-            int(getattr(msg, "total", 0)),
-            int(getattr(msg, "mission_state", 0)),
-            int(getattr(msg, "mission_mode", 0)),
+            current.seq, current.total, current.mission_state, current.mission_mode
         )
