@@ -11,6 +11,7 @@ errors (``offboard mission``) lists them as :class:`Failure` values for :func:`r
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -21,6 +22,9 @@ EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_USAGE = 2
 """Bad arguments (what ``argparse`` exits with)."""
+EXIT_NO_ANSWER = 4
+"""The daemon did not answer in time (``offboard mission``, the operator commands, ``offboard
+status``)."""
 EXIT_INTERRUPTED = 130
 """Ctrl-C (128 + SIGINT, as a shell reports it)."""
 
@@ -47,6 +51,33 @@ class Failure:
 
 GENERIC_FAILURE = Failure((OffboardError,), "error", EXIT_ERROR)
 """Any other :class:`OffboardError`: ``PROG: error: MESSAGE``, exit 1."""
+
+
+def positive_number(text: str) -> float:
+    """An ``argparse`` type: a finite number > 0.
+
+    Raises:
+        argparse.ArgumentTypeError: anything else (argparse prints it and exits 2).
+    """
+    value = finite_number(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def finite_number(text: str) -> float:
+    """An ``argparse`` type: a finite number.
+
+    Raises:
+        argparse.ArgumentTypeError: anything else (argparse prints it and exits 2).
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return value
 
 
 def run_command(
@@ -85,11 +116,14 @@ def run_cli(parser: argparse.ArgumentParser, argv: Sequence[str] | None, prog: s
 __all__ = [
     "EXIT_ERROR",
     "EXIT_INTERRUPTED",
+    "EXIT_NO_ANSWER",
     "EXIT_OK",
     "EXIT_USAGE",
     "GENERIC_FAILURE",
     "Command",
     "Failure",
+    "finite_number",
+    "positive_number",
     "run_cli",
     "run_command",
 ]

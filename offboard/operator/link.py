@@ -59,7 +59,7 @@ HEARTBEAT_PERIOD_S = 1.0
 """Our GCS HEARTBEAT period while we wait (the heartbeat protocol's 1 Hz)."""
 SETTLE_GRACE_S = 0.05
 """After the daemon is first heard, how long :meth:`GroundLink.settle` listens on, s (for
-what the daemon sends a new peer: its latest STATUSTEXT)."""
+what the daemon sends a new peer, its latest STATUSTEXT, to arrive)."""
 REASON_WAIT_S = 0.05
 """After a refusal, how long we listen for a STATUSTEXT giving its reason, s."""
 TELEMETRY_TYPES = frozenset(
@@ -221,9 +221,10 @@ class GroundLink:
         return True
 
     def settle(self, until_s: float) -> bool:
-        """Listen until the daemon is first heard, then :data:`SETTLE_GRACE_S` more (what it
-        sends a new peer arrives), or until ``until_s``. True if the daemon was heard."""
-        heard = self.wait_for(lambda t: t.daemon_first_s is not None, until_s)
+        """Listen until the daemon is first heard (itself, or its vehicle relayed: either
+        means it has heard us), then :data:`SETTLE_GRACE_S` more (for what it sends a new
+        peer), or until ``until_s``. True if it was heard."""
+        heard = self.wait_for(lambda t: t.first_s is not None, until_s)
         if heard:
             self.listen(min(until_s, self._clock() + SETTLE_GRACE_S))
         return heard

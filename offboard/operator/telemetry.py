@@ -50,6 +50,11 @@ STREAM_STALE_S = 3.0
 """The daemon's 1 Hz streams (MISSION_CURRENT, ``wp_dist``, ``wp_eta``) and its DEBUG_VECT
 older than this are stale; a stale distance or ETA is not shown (they stop when the mission
 does not fly)."""
+STREAM_WAIT_S = 1.2
+"""How long to wait for the next of the daemon's 1 Hz streams, s (a period and a margin)."""
+BURST_S = 0.05
+"""How long the rest of a 1 Hz burst (MISSION_CURRENT, ``wp_dist``, ``wp_eta``, in any order)
+may take to arrive after its first message, s."""
 NO_MISSION_TOTAL = 65535
 """MISSION_CURRENT.total when the vehicle holds no mission (UINT16_MAX)."""
 SOLVER_VECTOR = "mpc"
@@ -139,6 +144,9 @@ class Telemetry:
         """Every COMMAND_ACK from the daemon, in arrival order."""
         self.reached: list[int] = []
         """Every MISSION_ITEM_REACHED seq from the daemon, in arrival order."""
+        self.first_s: float | None = None
+        """When the first message of any kind came from the daemon or its vehicle (the daemon
+        relays to us: it has heard us)."""
         self.daemon_first_s: float | None = None
         """When the first message of any kind came from the daemon."""
         self.daemon_last_s: float | None = None
@@ -150,6 +158,8 @@ class Telemetry:
         Values from other components, and kinds not listed in the module docstring, are
         ignored.
         """
+        if source in (self.daemon, self.vehicle) and self.first_s is None:
+            self.first_s = at_s
         if source == self.daemon:
             if self.daemon_first_s is None:
                 self.daemon_first_s = at_s
@@ -294,7 +304,9 @@ class StatusReport:
         """The report as one JSON-ready object (unknown values ``null``)."""
 
         def ned(v: tuple[float, float, float] | None) -> dict[str, float] | None:
-            return None if v is None else {"north": v[0], "east": v[1], "down": v[2]}
+            if v is None:
+                return None
+            return {"north": round(v[0], 3), "east": round(v[1], 3), "down": round(v[2], 3)}
 
         mission = self.mission
         text = self.last_text
@@ -312,8 +324,8 @@ class StatusReport:
             "slack": self.slack,
             "position_ned_m": ned(self.position_ned_m),
             "velocity_ned_m_s": ned(self.velocity_ned_m_s),
-            "tilt_deg": self.tilt_deg,
-            "heading_deg": self.heading_deg,
+            "tilt_deg": _rounded(self.tilt_deg, 2),
+            "heading_deg": _rounded(self.heading_deg, 2),
             "mission": None
             if mission is None
             else {
@@ -330,9 +342,13 @@ class StatusReport:
                 "severity": severity_name(text.severity),
                 "text": text.text,
             },
-            "age_s": dict(self.ages_s),
+            "age_s": {group: round(age, 3) for group, age in self.ages_s.items()},
             "stale": sorted(self.stale),
         }
+
+
+def _rounded(value: float | None, digits: int) -> float | None:
+    return None if value is None else round(value, digits)
 
 
 def tilt_deg(attitude: AttitudeFRD) -> float:
@@ -391,10 +407,12 @@ def status_report(telemetry: Telemetry, now_s: float, url: str) -> StatusReport:
 
 
 __all__ = [
+    "BURST_S",
     "HEARTBEAT_STALE_S",
     "NO_MISSION_TOTAL",
     "STATE_STALE_S",
     "STREAM_STALE_S",
+    "STREAM_WAIT_S",
     "Heard",
     "MissionProgress",
     "StatusReport",
