@@ -2,8 +2,8 @@
 
 Each subcommand lives in the module that owns its idea and registers itself here through a
 ``register(subparsers)`` function that sets ``func`` on its parser; ``func(args) -> int`` is
-the exit code. The flight software's own commands (``run``, ``mission``, the operator
-commands ``arm`` .. ``clear``, ``identify``) are imported here;
+the exit code. The flight software's own commands (``run``, ``mission``, ``status``, the
+operator commands ``arm`` .. ``clear``, ``identify``) are imported here;
 the development tools (``demo``, ``bench``, in ``offboard_tools``) join through the
 ``offboard.commands`` entry-point group, so the flight package never imports them and an
 install without them simply lacks those subcommands.
@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     from offboard.daemon import run
     from offboard.mission import cli as mission
-    from offboard.operator import commands, identify
+    from offboard.operator import commands, identify, status
 
     parser = argparse.ArgumentParser(prog="offboard", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"offboard {__version__}")
@@ -37,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
         *plugin_registrars(),
         run.register,
         mission.register,
+        status.register,
         commands.register,
         identify.register,
     )
