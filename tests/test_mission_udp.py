@@ -372,14 +372,31 @@ def test_cli_watch_follows_a_mission_to_completion(tmp_path: Path) -> None:
         short = [it.raw_waypoint(0, 0.0, 0.0, -10.0), it.raw_waypoint(1, 0.2, 0.0, -10.0)]
         with client(url) as gcs:
             gcs.upload(short)
-            gcs.command(300, [0, 0])
-        watch = run_cli("watch", "--connect", url, "--max-wait", "20")
+        # The mission takes ~1.7 s: start it once the watch is listening (its first line).
+        watch = subprocess.Popen(
+            [sys.executable, "-m", "offboard.mission.cli", "mission", "watch", "--connect", url],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+        )
+        try:
+            assert watch.stdout is not None
+            first = watch.stdout.readline()  # bounded: watch gives up after 10 s of silence
+            with client(url) as gcs:
+                gcs.command(300, [0, 0])
+            rest, err = watch.communicate(timeout=20.0)
+        finally:
+            watch.kill()
+            watch.wait()
     finally:
         server.stop()
-    assert watch.returncode == 0, watch.stderr
-    lines = watch.stdout.splitlines()
+    assert watch.returncode == 0, err
+    assert first == "item 0/2, not started\n"
+    lines = rest.splitlines()
     assert "item 1 reached" in lines
     assert lines[-1] == "mission complete"
+    assert lines[-2] == "item 1/2, complete"
 
 
 class WrongSeqDaemon:

@@ -96,6 +96,9 @@ def test_the_report_names_every_number_and_marks_streams_stale_by_their_bounds()
     assert old.stale == {"daemon", "vehicle", "controller", "position", "attitude", "mission"}
     assert old.mission == MissionProgress(1, 3, "active", None, None)
     assert old.ages_s["daemon"] == pytest.approx(4.0)
+    t.record(DAEMON, CurrentOut(1, 3, 4, 1, 0), 10.6)  # PAUSED
+    paused = status_report(t, 10.7, "udpout:x:1")
+    assert paused.mission == MissionProgress(1, 3, "paused", None, None)
 
 
 def test_values_from_other_components_are_ignored() -> None:

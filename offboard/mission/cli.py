@@ -15,8 +15,18 @@ import threading
 import time
 from typing import Any
 
-from offboard.cliutil import EXIT_OK, Command, Failure, run_cli, run_command
+from offboard.cliutil import (
+    EXIT_NO_ANSWER,
+    EXIT_OK,
+    Command,
+    Failure,
+    finite_number,
+    positive_number,
+    run_cli,
+    run_command,
+)
 from offboard.config import load_config
+from offboard.core.mission.executor import MissionState
 from offboard.core.mission.items import RawItem, raw_helix
 from offboard.mavlink.motors import DAEMON_COMPONENT_ID
 from offboard.mission.client import (
@@ -26,24 +36,17 @@ from offboard.mission.client import (
     TransferTimeoutError,
 )
 from offboard.mission.files import MissionFileError, load_items, wpl_text
+from offboard.operator.link import DEFAULT_URL
+from offboard.operator.telemetry import BURST_S, STREAM_WAIT_S, Telemetry
 
 PROG = "offboard mission"
 EXIT_REJECTED = 3
-EXIT_TIMEOUT = 4
+EXIT_TIMEOUT = EXIT_NO_ANSWER
 EXIT_BAD_FILE = 5
 
-DEFAULT_URL = "udpout:127.0.0.1:14551"
 CMD_NAV_LAND = 21
 CMD_DO_PAUSE_CONTINUE = 193
 CMD_MISSION_START = 300
-STATE_NAMES = {
-    0: "unknown",
-    1: "no mission",
-    2: "not started",
-    3: "active",
-    4: "paused",
-    5: "complete",
-}
 
 
 def _progress(verb: str) -> Any:
@@ -128,43 +131,74 @@ def _simple_command(command: int, params: list[float], done: str) -> Any:
 
 
 def _cmd_status(args: argparse.Namespace) -> int:
+    """Print the mission item, its state, the items, the mode and (while the mission flies)
+    the distance to the item and the ETA."""
     with _client(args) as client:
         status = client.status()
-    total = "none" if status.total == 65535 else str(status.total)
-    state = STATE_NAMES.get(status.mission_state, str(status.mission_state))
+        link = client.link
+        if status.mission_state == MissionState.ACTIVE:  # wp_dist / wp_eta stream then
+            link.wait_for(lambda t: _distance_known(t, link.now()), link.now() + STREAM_WAIT_S)
+        progress = client.telemetry.mission_progress(link.now())
+    if progress is None:  # client.status() returned: a MISSION_CURRENT was recorded
+        raise TransferTimeoutError("status: no MISSION_CURRENT from the daemon")
     mode = {1: "in mission mode", 2: "suspended"}.get(status.mission_mode, "mode unknown")
-    print(f"current item {status.seq}, items {total}, {state}, {mode}")
+    print(f"{progress.describe()} ({mode})")
     return EXIT_OK
 
 
+def _distance_known(telemetry: Telemetry, now_s: float) -> bool:
+    progress = telemetry.mission_progress(now_s)
+    return progress is not None and None not in (progress.distance_m, progress.eta_s)
+
+
 def _cmd_watch(args: argparse.Namespace) -> int:
-    """Print mission events (current item, items reached, STATUSTEXT) until it completes."""
-    deadline = time.monotonic() + args.max_wait
+    """Print mission progress (item, state, distance and ETA when known), items reached and
+    STATUSTEXT until the mission completes.
+
+    Raises:
+        TransferTimeoutError: nothing from the daemon for ``--timeout`` s, or the mission not
+            complete after ``--max-wait`` s.
+    """
     with _client(args) as client:
-        client.heartbeat()
-        last_current: int | None = None
-        texts_seen, reached_seen = 0, 0
-        next_heartbeat = time.monotonic() + 1.0
-        while time.monotonic() < deadline:
-            msg = client.receive(("MISSION_CURRENT",), min(deadline, next_heartbeat))
-            for text in client.statustexts[texts_seen:]:
-                print(f"daemon: {text}", flush=True)
-            for seq in client.reached[reached_seen:]:
+        link = client.link
+        t = link.telemetry
+        start_s = link.now()
+        give_up_s = start_s + args.max_wait
+        link.heartbeat()
+        texts_seen = reached_seen = 0
+        handled_s: float | None = None  # arrival of the last MISSION_CURRENT printed
+        last_line = ""
+        while True:
+            heard_s = t.daemon_last_s if t.daemon_last_s is not None else start_s
+            silent_until_s = heard_s + args.timeout
+            mission = t.mission
+            fresh = mission is not None and (handled_s is None or mission.at_s > handled_s)
+            print_at_s = mission.at_s + BURST_S if mission is not None and fresh else math.inf
+            now = link.now()
+            if now >= silent_until_s:
+                raise TransferTimeoutError(
+                    f"no message from the daemon at {args.connect} in {args.timeout:g} s"
+                )
+            if now >= give_up_s:
+                raise TransferTimeoutError(f"mission not complete after {args.max_wait:g} s")
+            if now < print_at_s:
+                link.poll(min(silent_until_s, give_up_s, print_at_s))
+            for text in t.texts[texts_seen:]:
+                print(text.describe(), flush=True)
+            for seq in t.reached[reached_seen:]:
                 print(f"item {seq} reached", flush=True)
-            texts_seen, reached_seen = len(client.statustexts), len(client.reached)
-            if time.monotonic() >= next_heartbeat:
-                client.heartbeat()  # keep the daemon sending to us
-                next_heartbeat = time.monotonic() + 1.0
-            if msg is None:
+            texts_seen, reached_seen = len(t.texts), len(t.reached)
+            if mission is None or link.now() < print_at_s:
                 continue
-            if msg.seq != last_current:
-                last_current = int(msg.seq)
-                print(f"current item {last_current}", flush=True)
-            if getattr(msg, "mission_state", 0) == 5:  # MISSION_STATE_COMPLETE
+            handled_s = mission.at_s
+            progress = t.mission_progress(link.now())
+            line = progress.describe() if progress is not None else ""
+            if line != last_line:
+                print(line, flush=True)
+                last_line = line
+            if mission.value.mission_state == MissionState.COMPLETE:
                 print("mission complete")
                 return EXIT_OK
-    print("offboard mission: timeout: mission not complete", file=sys.stderr)
-    return EXIT_TIMEOUT
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
@@ -214,20 +248,6 @@ def _run(func: Command) -> Command:
     return wrapped
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
-
-
-def _finite(text: str) -> float:
-    value = float(text)
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
-    return value
-
-
 def register(subparsers: Any) -> None:
     """Add ``offboard mission`` and its subcommands."""
     parser = subparsers.add_parser(
@@ -238,12 +258,21 @@ def register(subparsers: Any) -> None:
     )
     sub = parser.add_subparsers(dest="mission_command", required=True, metavar="ACTION")
 
-    def client_parser(name: str, help_text: str) -> argparse.ArgumentParser:
+    def client_parser(
+        name: str, help_text: str, timeout_s: float = 1.5, timeout_help: str = "per request, s"
+    ) -> argparse.ArgumentParser:
         p: argparse.ArgumentParser = sub.add_parser(name, help=help_text)
-        p.add_argument("--connect", default=DEFAULT_URL, help=f"daemon URL ({DEFAULT_URL})")
+        p.add_argument(
+            "--connect", "--url", default=DEFAULT_URL, help=f"daemon URL ({DEFAULT_URL})"
+        )
         p.add_argument("--target-system", type=int, default=1)
         p.add_argument("--target-component", type=int, default=DAEMON_COMPONENT_ID)
-        p.add_argument("--timeout", type=_positive, default=1.5, help="per request, s")
+        p.add_argument(
+            "--timeout",
+            type=positive_number,
+            default=timeout_s,
+            help=f"{timeout_help} ({timeout_s:g})",
+        )
         p.add_argument("--retries", type=int, default=5)
         return p
 
@@ -253,18 +282,20 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=_run(_cmd_upload))
 
     p = client_parser("helix", "upload a one-item helix mission (MAV_CMD_USER_1)")
-    p.add_argument("--radius", type=_positive, required=True, help="radius, m")
-    p.add_argument("--omega", type=_finite, required=True, help="angular rate, rad/s (>0 CCW)")
-    p.add_argument("--climb-rate", type=_finite, required=True, help="climb rate, m/s (up)")
-    p.add_argument("--duration", type=_positive, required=True, help="duration, s")
+    p.add_argument("--radius", type=positive_number, required=True, help="radius, m")
+    p.add_argument(
+        "--omega", type=finite_number, required=True, help="angular rate, rad/s (>0 CCW)"
+    )
+    p.add_argument("--climb-rate", type=finite_number, required=True, help="climb rate, m/s (up)")
+    p.add_argument("--duration", type=positive_number, required=True, help="duration, s")
     p.add_argument(
         "--centre-north",
-        type=_finite,
+        type=finite_number,
         default=-2.0,
         help="centre north, m (default -2: the first point, R north of it, is the origin)",
     )
-    p.add_argument("--centre-east", type=_finite, default=0.0, help="centre east, m")
-    p.add_argument("--altitude", type=_finite, default=10.0, help="start altitude, m (up)")
+    p.add_argument("--centre-east", type=finite_number, default=0.0, help="centre east, m")
+    p.add_argument("--altitude", type=finite_number, default=10.0, help="start altitude, m (up)")
     p.add_argument("--start", action="store_true", help="start the mission once accepted")
     p.set_defaults(func=_run(_cmd_helix))
 
@@ -285,9 +316,18 @@ def register(subparsers: Any) -> None:
     client_parser("land", "land where the vehicle is (NAV_LAND)").set_defaults(
         func=_run(_simple_command(CMD_NAV_LAND, [], "landing"))
     )
-    client_parser("status", "print MISSION_CURRENT").set_defaults(func=_run(_cmd_status))
-    p = client_parser("watch", "print mission events until the mission completes")
-    p.add_argument("--max-wait", type=_positive, default=600.0, help="give up after, s")
+    client_parser("status", "print the mission item, state, items, distance and ETA").set_defaults(
+        func=_run(_cmd_status)
+    )
+    p = client_parser(
+        "watch",
+        "print mission progress and events until the mission completes",
+        timeout_s=10.0,
+        timeout_help="give up after this long without a message from the daemon, s",
+    )
+    p.add_argument(
+        "--max-wait", type=positive_number, default=600.0, help="give up after, s in all (600)"
+    )
     p.set_defaults(func=_run(_cmd_watch))
 
     p = sub.add_parser("serve", help="the mission service alone (no vehicle), for clients")

@@ -197,16 +197,18 @@ class Telemetry:
             self.texts.append(Text("vehicle", value.severity, value.text, at_s))
 
     def mission_progress(self, now_s: float) -> MissionProgress | None:
-        """The mission item, its state and, when fresh, the distance to it and the ETA."""
+        """The mission item, its state and, while the mission is active and they are fresh,
+        the distance to the item and the ETA (the daemon streams them only then)."""
         if self.mission is None:
             return None
         current = self.mission.value
+        active = current.mission_state == MissionState.ACTIVE
         return MissionProgress(
             seq=current.seq,
             total=current.total,
             state=mission_state_name(current.mission_state),
-            distance_m=_fresh_number(self.wp_distance_m, now_s),
-            eta_s=_fresh_number(self.wp_eta_s, now_s),
+            distance_m=_fresh_number(self.wp_distance_m, now_s) if active else None,
+            eta_s=_fresh_number(self.wp_eta_s, now_s) if active else None,
         )
 
 
