@@ -7,16 +7,14 @@ Real UDP on 127.0.0.1 (ephemeral ports); the CLI runs in process through
 from __future__ import annotations
 
 import math
-import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from offboard.cli import build_parser, main
+from offboard.cli import main
 from offboard.cliutil import EXIT_ERROR, EXIT_NO_ANSWER, EXIT_OK
 from offboard.mavlink.messages import CommandAck, CommandLong, Peer, StatusText
 from offboard.mavlink.messages.enums import (
@@ -28,27 +26,14 @@ from offboard.mavlink.messages.enums import (
 from offboard.operator.commands import RESEND_S
 from tests.fake_daemon import DAEMON, VEHICLE, FakeDaemon, ack, text, vehicle_heartbeat
 
+pytestmark = pytest.mark.usefixtures("cli_imported")
+
 ROOT = Path(__file__).resolve().parents[1]
 GCS = Peer(255, 190)
 
 
 def accept_all(cmd: CommandLong, index: int) -> list[tuple[float, CommandAck]]:
     return [ack(cmd, MAV_RESULT_ACCEPTED)]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _cli_imported() -> None:
-    """Import every subcommand once, so that timings measure the command, not the imports."""
-    build_parser()
-
-
-@pytest.fixture
-def silent_url() -> Iterator[str]:
-    """A bound UDP port on which nobody answers."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    yield f"udpout:127.0.0.1:{sock.getsockname()[1]}"
-    sock.close()
 
 
 @pytest.mark.parametrize(

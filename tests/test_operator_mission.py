@@ -3,34 +3,21 @@ progress lines with the mission state, the distance and the ETA."""
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
 
 import pytest
 
-from offboard.cli import build_parser, main
+from offboard.cli import main
 from offboard.cliutil import EXIT_NO_ANSWER, EXIT_OK
 from offboard.mavlink.messages import NamedValueFloat, StatusText
 from offboard.mavlink.messages.mission import CurrentOut, ReachedOut
 from tests.fake_daemon import FakeDaemon, daemon_heartbeat
 
+pytestmark = pytest.mark.usefixtures("cli_imported")
+
 ACTIVE, COMPLETE = 3, 5  # MISSION_STATE
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _cli_imported() -> None:
-    """Import every subcommand once, so that timings measure the command, not the imports."""
-    build_parser()
-
-
-@pytest.fixture
-def silent_url() -> Iterator[str]:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    yield f"udpout:127.0.0.1:{sock.getsockname()[1]}"
-    sock.close()
 
 
 Later = Callable[[float, Callable[[], None]], None]
@@ -133,6 +120,7 @@ def test_status_shows_state_total_distance_and_eta(capsys: pytest.CaptureFixture
 def test_status_of_a_mission_not_flying_has_no_distance(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
+
     with FakeDaemon(period_s=0.2) as daemon:
         daemon.stream("mission", CurrentOut(0, 4, 2, 1, 0))  # NOT_STARTED: no wp_dist stream
         started = time.monotonic()

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import threading
 import time
 from collections.abc import Iterator
 
 import pytest
 
-from offboard.cli import build_parser, main
+from offboard.cli import main
 from offboard.cliutil import EXIT_NO_ANSWER, EXIT_OK
 from offboard.mavlink.messages import DebugVect, NamedValueFloat, StatusText
 from offboard.mavlink.messages.mission import CurrentOut
@@ -23,6 +22,8 @@ from tests.fake_daemon import (
     position,
     vehicle_heartbeat,
 )
+
+pytestmark = pytest.mark.usefixtures("cli_imported")
 
 HOLD = 5  # SESSION_MODE_NUMBERS[SessionState.HOLD]
 OFFBOARD = 1  # GenericMode.OFFBOARD
@@ -42,25 +43,11 @@ def script(daemon: FakeDaemon, mission: bool = True) -> None:
         daemon.stream("wp_eta", NamedValueFloat(0, "wp_eta", 4.5))
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _cli_imported() -> None:
-    """Import every subcommand once, so that timings measure the command, not the imports."""
-    build_parser()
-
-
 @pytest.fixture
 def daemon() -> Iterator[FakeDaemon]:
     with FakeDaemon(replay=StatusText(4, "gusts above 8 m/s")) as fake:
         script(fake)
         yield fake
-
-
-@pytest.fixture
-def silent_url() -> Iterator[str]:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    yield f"udpout:127.0.0.1:{sock.getsockname()[1]}"
-    sock.close()
 
 
 def test_status_once_prints_every_field_decoded(
@@ -191,6 +178,7 @@ def test_watch_as_text_marks_stale_lines(
 def test_watch_with_no_daemon_ends_non_zero(
     silent_url: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
+
     argv = ["status", "--url", silent_url, "--watch", "--interval", "0.3", "--duration", "1"]
     started = time.monotonic()
     assert main([*argv, "--timeout", "0.5"]) == EXIT_NO_ANSWER
