@@ -179,10 +179,6 @@ class MissionClient:
         """
         return self._ground.receive(types, until_s)
 
-    def flush(self) -> None:
-        """Drop every message already received (STATUSTEXT / REACHED still recorded)."""
-        self._ground.flush()
-
     def _last_reason(self, since: int) -> str | None:
         texts = self.statustexts[since:]
         return texts[-1] if texts else None

@@ -199,7 +199,8 @@ class GroundLink:
 
     def _record(self, msg: MavlinkMessage, at_s: float) -> None:
         try:
-            value = decode_message(msg, TELEMETRY_TYPES) or decode_mission_reply(msg)
+            typed = decode_message(msg, TELEMETRY_TYPES)
+            value = typed if typed is not None else decode_mission_reply(msg)
         except MessageError as err:
             self.rejected += 1
             self.last_rejection = str(err)
@@ -229,25 +230,17 @@ class GroundLink:
             self.listen(min(until_s, self._clock() + SETTLE_GRACE_S))
         return heard
 
-    def receive(
-        self, types: Sequence[str], until_s: float, source: Peer | None = None
-    ) -> MavlinkMessage | None:
-        """The next raw message of one of ``types`` from ``source`` (default: the daemon)
-        before ``until_s``, or None. Other messages are dropped (after being recorded)."""
-        wanted = self.daemon if source is None else source
+    def receive(self, types: Sequence[str], until_s: float) -> MavlinkMessage | None:
+        """The next raw message of one of ``types`` from the daemon before ``until_s``, or
+        None. Other messages are dropped (after being recorded in the telemetry)."""
         while True:
             while self._inbox:
                 msg = self._inbox.popleft()
-                if msg.get_type() in types and Peer(*sender_ids(msg)) == wanted:
+                if msg.get_type() in types and Peer(*sender_ids(msg)) == self.daemon:
                     return msg
             if self._clock() >= until_s:
                 return None
             self._inbox.extend(self.poll(until_s))
-
-    def flush(self) -> None:
-        """Drop every message received so far (they stay recorded in the telemetry)."""
-        self._inbox.clear()
-        self.poll(self._clock())
 
     # ------------------------------------------------------------------ commands
     def command(

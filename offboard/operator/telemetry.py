@@ -38,7 +38,7 @@ from offboard.mavlink.messages import (
     StatusText,
 )
 from offboard.mavlink.messages.enums import severity_name, system_status_name
-from offboard.mavlink.messages.mission import CurrentOut, ReachedOut, StatusTextOut
+from offboard.mavlink.messages.mission import CurrentOut, ReachedOut
 
 T = TypeVar("T")
 
@@ -171,7 +171,7 @@ class Telemetry:
     def _from_daemon(self, value: Any, at_s: float) -> None:
         if isinstance(value, Heartbeat):
             self.daemon_heartbeat = Heard(value, at_s)
-        elif isinstance(value, StatusText | StatusTextOut):
+        elif isinstance(value, StatusText):
             self.texts.append(Text("daemon", value.severity, value.text, at_s))
         elif isinstance(value, DebugVect) and value.name == SOLVER_VECTOR:
             self.solver = Heard(value, at_s)
