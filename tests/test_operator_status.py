@@ -108,6 +108,14 @@ def test_status_json_is_one_object_with_the_fields_decoded(
     assert all(0.0 <= age < 1.0 for age in report["age_s"].values())
 
 
+def test_a_position_at_the_origin_reads_without_negative_zeros(
+    daemon: FakeDaemon, capsys: pytest.CaptureFixture[str]
+) -> None:
+    daemon.stream("position", position(-0.0, -0.001, -10.0), VEHICLE)
+    assert main(["status", "--url", daemon.url]) == EXIT_OK
+    assert "position   north 0.00, east 0.00, down -10.00 m" in capsys.readouterr().out
+
+
 def test_no_daemon_exits_non_zero_within_the_timeout(
     silent_url: str, capsys: pytest.CaptureFixture[str]
 ) -> None:

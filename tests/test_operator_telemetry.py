@@ -124,6 +124,13 @@ def test_the_json_is_strict_even_when_the_daemon_sends_nan() -> None:
     assert (report["solve_ms"], report["slack"], report["mission"]["eta_s"]) == (None, None, None)
 
 
+def test_no_negative_zero_in_the_json() -> None:
+    t = Telemetry(DAEMON, VEHICLE)
+    t.record(VEHICLE, position(-0.0, -0.0004, -10.0), 0.0)
+    report = status_report(t, 0.0, "u").as_json()
+    assert json.dumps(report["position_ned_m"]) == '{"north": 0.0, "east": 0.0, "down": -10.0}'
+
+
 def test_mission_progress_lines() -> None:
     assert MissionProgress(2, 4, "active", 12.34, 4.56).describe() == (
         "item 2/4, active, 12.3 m to go, ETA 4.6 s"

@@ -63,9 +63,15 @@ def _age(report: StatusReport, group: str) -> str:
     return ""
 
 
+def _fixed(value: float, digits: int) -> str:
+    """``value`` with ``digits`` decimals, never ``-0.00``."""
+    text = f"{value:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0.0 else text
+
+
 def _ned(values: tuple[float, float, float], unit: str) -> str:
-    north, east, down = values
-    return f"north {north:.2f}, east {east:.2f}, down {down:.2f} {unit}"
+    north, east, down = (_fixed(v, 2) for v in values)
+    return f"north {north}, east {east}, down {down} {unit}"
 
 
 def _yes(flag: bool | None, word: str) -> str:

@@ -308,7 +308,8 @@ class StatusReport:
         def ned(v: tuple[float, float, float] | None) -> dict[str, float] | None:
             if v is None:
                 return None
-            return {"north": round(v[0], 3), "east": round(v[1], 3), "down": round(v[2], 3)}
+            north, east, down = (round(c, 3) + 0.0 for c in v)  # + 0.0: no negative zero
+            return {"north": north, "east": east, "down": down}
 
         mission = self.mission
         text = self.last_text
@@ -322,7 +323,7 @@ class StatusReport:
             "vehicle_mode": self.vehicle_mode,
             "vehicle_armed": self.vehicle_armed,
             "rung": self.rung,
-            "solve_ms": self.solve_ms,
+            "solve_ms": _rounded(self.solve_ms, 4),
             "slack": self.slack,
             "position_ned_m": ned(self.position_ned_m),
             "velocity_ned_m_s": ned(self.velocity_ned_m_s),
@@ -350,7 +351,8 @@ class StatusReport:
 
 
 def _rounded(value: float | None, digits: int) -> float | None:
-    return None if value is None else round(value, digits)
+    """``value`` to ``digits`` decimals, a negative zero made positive (None stays None)."""
+    return None if value is None else round(value, digits) + 0.0
 
 
 def tilt_deg(attitude: AttitudeFRD) -> float:
