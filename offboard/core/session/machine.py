@@ -375,6 +375,14 @@ class VehicleSession:
         if self.state is S.STANDBY and not self.armed:
             self._request_arm(now_s, t_s, request, state, then=then or Kind.TAKEOFF)
             return
+        if self.state is S.ARMING:
+            if not self._flight.just_armed:
+                self._refuse(request, MAV_RESULT_TEMPORARILY_REJECTED, "takeoff: still arming")
+                return
+            self._flight.then = then or Kind.TAKEOFF  # armed: it takes off once placed
+            self._flight.altitude_m = request.altitude_m
+            self._reply(request.ticket, MAV_RESULT_ACCEPTED)
+            return
         if self.state is S.LANDED and state is not None and t_s is not None:
             self._flight.then = then
             self._start_takeoff(now_s, t_s, state, request.altitude_m)

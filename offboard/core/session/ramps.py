@@ -24,6 +24,10 @@ from offboard.core.model import PSI, XD, YD, ZD, FloatArray, X, Y, Z
 
 LAND_BELOW_GROUND_M = 0.5
 """The landing reference ends this far below the ground, m."""
+RAMP_SPEED_FRACTION = 0.85
+"""The takeoff ramp climbs at this fraction of ``climb_speed_m_s``: the vehicle lags the ramp
+and then catches up a little faster than it (about 8 % at the flight tuning), and the limit is
+on the vehicle's climb rate, not the reference's."""
 
 
 def pose_of(state: FloatArray) -> Pose:
@@ -53,7 +57,8 @@ def takeoff_plan(config: SessionConfig, t_s: float, start: Pose, target_z_m: flo
     """
     x, y, _ = start.position_m
     end = Pose((x, y, target_z_m), start.yaw_rad)
-    limits = _vertical_limits(config.climb_speed_m_s, config.climb_accel_m_s2, math.radians(30))
+    speed = config.climb_speed_m_s * RAMP_SPEED_FRACTION
+    limits = _vertical_limits(speed, config.climb_accel_m_s2, math.radians(30))
     leg = Leg.between(t_s, start, end, limits)
     return chain((leg, HoldSegment(leg.end_s, end)))
 
@@ -103,4 +108,11 @@ def landing_plan(config: SessionConfig, t_s: float, start: Pose, ground_z_m: flo
     return chain((*segments, HoldSegment(last.end_s, bottom)))
 
 
-__all__ = ["LAND_BELOW_GROUND_M", "hold_plan", "landing_plan", "pose_of", "takeoff_plan"]
+__all__ = [
+    "LAND_BELOW_GROUND_M",
+    "RAMP_SPEED_FRACTION",
+    "hold_plan",
+    "landing_plan",
+    "pose_of",
+    "takeoff_plan",
+]
