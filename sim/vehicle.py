@@ -496,7 +496,7 @@ class Vehicle:
         self._text(MAV_SEVERITY_INFO, reason)
 
     def _set_interval(self, msg_id_param: float, interval_param: float) -> int:
-        msg_id = round(msg_id_param)
+        msg_id = round(msg_id_param) if math.isfinite(msg_id_param) else -1
         if msg_id not in self._schedule.default_us or not math.isfinite(interval_param):
             return MAV_RESULT_UNSUPPORTED if math.isfinite(interval_param) else MAV_RESULT_DENIED
         interval_us = round(interval_param)

@@ -228,6 +228,7 @@ def test_message_interval_results() -> None:
     assert command(vehicle, 511, 30.0, 500.0) == MAV_RESULT_DENIED  # above 1 kHz
     assert command(vehicle, 511, 30.0, math.nan) == MAV_RESULT_DENIED
     assert command(vehicle, 511, 147.0, 100_000.0) == MAV_RESULT_UNSUPPORTED
+    assert command(vehicle, 511, math.nan, 100_000.0) == MAV_RESULT_UNSUPPORTED  # no crash
     assert command(vehicle, 511, 32.0, -1.0) == MAV_RESULT_ACCEPTED  # off
     vehicle.drain()
     sent: list[type] = []
