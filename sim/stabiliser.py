@@ -1,12 +1,18 @@
-"""The emulated autopilot's own stabiliser, flown during the command-loss failsafe.
+"""The emulated autopilot's own stabiliser: the command-loss failsafe, LAND and HOLD.
 
-A deliberately simple, robust law on the nominal (config) vehicle: PD on roll and pitch
-towards small tilts that damp the horizontal velocity, yaw-rate damping, and a vertical
-speed loop (PI, so a heavier true vehicle still descends at the set speed) descending
-at a set speed; the demand is mixed into rotor speeds with the
-paper's motor layout (1 front, 2 right, 3 rear, 4 left) and saturated to the nominal limits.
-Pure: state, parameters and time step in, rotor speeds out (the only memory is the
-vertical integrator).
+A deliberately simple, robust cascade on the nominal (config) vehicle:
+
+* a velocity demand (world NWU, m/s): zero horizontally and a set descent for the failsafe
+  (:meth:`Stabiliser.command`); for HOLD (:meth:`Stabiliser.hold`) and LAND
+  (:meth:`Stabiliser.land`) the position error through :func:`hold_velocity`, a
+  proportional law bounded in horizontal speed and climb rate;
+* horizontal velocity loop: small tilts (bounded) that give the acceleration
+  ``velocity_per_s * (v_demand - v)``; PD on roll and pitch towards them; yaw-rate damping;
+* vertical speed loop (PI, so a heavier true vehicle still tracks the demanded speed);
+
+mixed into rotor speeds with the paper's motor layout (1 front, 2 right, 3 rear, 4 left) and
+saturated to the nominal limits. Pure: state, parameters and time step in, rotor speeds out
+(the only memory is the vertical integrator).
 """
 
 from __future__ import annotations
@@ -16,7 +22,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offboard.core.model import PHI, PHID, PSI, PSID, THETA, THETAD, XD, YD, ZD, FloatArray
+from offboard.core.model import (
+    PHI,
+    PHID,
+    PSI,
+    PSID,
+    THETA,
+    THETAD,
+    XD,
+    YD,
+    ZD,
+    FloatArray,
+    X,
+    Y,
+    Z,
+)
 from offboard.core.model import VehicleParams as _Params
 
 
@@ -32,6 +52,10 @@ class StabiliserGains:
         vertical_per_s: vertical speed loop gain (acceleration per m/s), 1/s.
         vertical_integral_per_s2: its integral gain, 1/s^2.
         max_tilt_rad: largest commanded roll or pitch, rad.
+        position_per_s: hold: horizontal velocity demand per m of position error, 1/s.
+        max_speed_m_s: hold: largest horizontal velocity demand (norm), m/s.
+        altitude_per_s: hold: climb-rate demand per m of altitude error, 1/s.
+        max_climb_m_s: hold: largest climb or descent rate demand, m/s.
     """
 
     attitude_rad_s2_per_rad: float = 40.0
@@ -41,10 +65,40 @@ class StabiliserGains:
     vertical_per_s: float = 2.0
     vertical_integral_per_s2: float = 1.5
     max_tilt_rad: float = math.radians(10.0)
+    position_per_s: float = 0.6
+    max_speed_m_s: float = 1.5
+    altitude_per_s: float = 1.0
+    max_climb_m_s: float = 1.0
+
+
+def hold_velocity(
+    xi: FloatArray, target_m: tuple[float, float, float], gains: StabiliserGains
+) -> tuple[float, float, float]:
+    """The bounded velocity demand that brings the vehicle to a point (world NWU).
+
+    Args:
+        xi: model-frame state.
+        target_m: the point to hold, (x, y, z) world NWU, m.
+        gains: ``position_per_s`` / ``max_speed_m_s`` (horizontal: the demand keeps the
+            error's direction, its norm is bounded) and ``altitude_per_s`` /
+            ``max_climb_m_s`` (vertical).
+
+    Returns:
+        (vx, vy, vz) demand, m/s.
+    """
+    ex = target_m[0] - float(xi[X])
+    ey = target_m[1] - float(xi[Y])
+    ez = target_m[2] - float(xi[Z])
+    vx, vy = gains.position_per_s * ex, gains.position_per_s * ey
+    speed = math.hypot(vx, vy)
+    if speed > gains.max_speed_m_s:
+        vx, vy = vx * gains.max_speed_m_s / speed, vy * gains.max_speed_m_s / speed
+    vz = min(max(gains.altitude_per_s * ez, -gains.max_climb_m_s), gains.max_climb_m_s)
+    return vx, vy, vz
 
 
 class Stabiliser:
-    """Levels the vehicle and descends at a set speed.
+    """Levels the vehicle and descends at a set speed, lands on a spot, or holds a point.
 
     Args:
         params: the nominal vehicle parameters (what the autopilot believes).
@@ -57,21 +111,58 @@ class Stabiliser:
         self._integral_m_s = 0.0
 
     def reset(self) -> None:
-        """Forget the vertical integrator (call when the failsafe engages)."""
+        """Forget the vertical integrator (call when the stabiliser takes over)."""
         self._integral_m_s = 0.0
 
     def command(self, xi: FloatArray, descent_m_s: float, dt_s: float) -> FloatArray:
-        """Rotor speeds (rad/s) to hold for the next ``dt_s`` seconds.
+        """Level and descend (the failsafe): rotor speeds (rad/s) for the next ``dt_s``.
 
         Args:
             xi: model-frame state.
             descent_m_s: wanted descent speed, m/s (> 0 is down).
             dt_s: time until the next call, s (integrator step).
         """
+        return self.fly(xi, (0.0, 0.0, -descent_m_s), dt_s)
+
+    def hold(self, xi: FloatArray, target_m: tuple[float, float, float], dt_s: float) -> FloatArray:
+        """Hold a point: rotor speeds (rad/s) for the next ``dt_s`` seconds.
+
+        Args:
+            xi: model-frame state.
+            target_m: the point to hold, (x, y, z) world NWU, m.
+            dt_s: time until the next call, s (integrator step).
+        """
+        return self.fly(xi, hold_velocity(xi, target_m, self.gains), dt_s)
+
+    def land(
+        self, xi: FloatArray, target_xy_m: tuple[float, float], descent_m_s: float, dt_s: float
+    ) -> FloatArray:
+        """Descend at a set speed over a spot: rotor speeds (rad/s) for the next ``dt_s``.
+
+        Args:
+            xi: model-frame state.
+            target_xy_m: the spot to land on, (x, y) world NWU, m.
+            descent_m_s: wanted descent speed, m/s (> 0 is down).
+            dt_s: time until the next call, s (integrator step).
+        """
+        target = (target_xy_m[0], target_xy_m[1], float(xi[Z]))
+        vx, vy, _ = hold_velocity(xi, target, self.gains)
+        return self.fly(xi, (vx, vy, -descent_m_s), dt_s)
+
+    def fly(
+        self, xi: FloatArray, velocity_m_s: tuple[float, float, float], dt_s: float
+    ) -> FloatArray:
+        """Follow a velocity demand: rotor speeds (rad/s) for the next ``dt_s`` seconds.
+
+        Args:
+            xi: model-frame state.
+            velocity_m_s: demanded (vx, vy, vz), world NWU, m/s (vz > 0 climbs).
+            dt_s: time until the next call, s (integrator step).
+        """
         g, p = self.gains, self.params
         psi = float(xi[PSI])
-        ax = -g.velocity_per_s * float(xi[XD])
-        ay = -g.velocity_per_s * float(xi[YD])
+        ax = g.velocity_per_s * (velocity_m_s[0] - float(xi[XD]))
+        ay = g.velocity_per_s * (velocity_m_s[1] - float(xi[YD]))
         # Small-angle inverse of xdd, ydd: theta and phi that give (ax, ay) at yaw psi.
         theta_ref = (ax * math.cos(psi) + ay * math.sin(psi)) / p.gravity_m_s2
         phi_ref = (ax * math.sin(psi) - ay * math.cos(psi)) / p.gravity_m_s2
@@ -82,7 +173,7 @@ class Stabiliser:
         alpha_theta = kp * (theta_ref - float(xi[THETA])) - kd * float(xi[THETAD])
         alpha_psi = -g.yaw_damping_per_s * float(xi[PSID])
         tilt = max(math.cos(float(xi[PHI])) * math.cos(float(xi[THETA])), 0.5)
-        error_m_s = -descent_m_s - float(xi[ZD])
+        error_m_s = velocity_m_s[2] - float(xi[ZD])
         self._integral_m_s += error_m_s * dt_s
         az = g.vertical_per_s * error_m_s + g.vertical_integral_per_s2 * self._integral_m_s
         thrust_n = p.mass_kg * (p.gravity_m_s2 + az) / tilt
