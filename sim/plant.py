@@ -14,6 +14,8 @@ differ from the controller's model is a :class:`PlantOptions` field:
   drag force ``F = c (v_wind - v)``, and scheduled :class:`GustEvent` force/torque pulses;
 * sensor noise (:class:`NoiseOptions`), applied only to :meth:`Plant.measure`, never to the
   true state;
+* injected motor failures (:class:`MotorFailure`): from a plant time on, a motor's speed
+  limit is 0 (it produces no thrust and no drag torque; its rotor stops at once);
 * ground contact at z = 0: nothing falls through, a touchdown records its vertical speed and
   a landed vehicle sits level until its thrust exceeds its weight.
 
@@ -175,6 +177,23 @@ class NoiseOptions:
 
 
 @dataclass(frozen=True)
+class MotorFailure:
+    """An injected fault: from plant time ``at_s`` on, one motor produces no thrust.
+
+    Attributes:
+        motor_index: the failed motor, 0..3 (motors 1 front, 2 right, 3 rear, 4 left).
+        at_s: when it fails, plant time, s.
+    """
+
+    motor_index: int
+    at_s: float
+
+    def active(self, time_s: float) -> bool:
+        """Whether the motor has failed at plant time ``time_s``."""
+        return time_s >= self.at_s
+
+
+@dataclass(frozen=True)
 class PlantOptions:
     """How the true vehicle differs from the ideal model, and how it is integrated.
 
@@ -187,6 +206,7 @@ class PlantOptions:
         gusts: scheduled force/torque pulses.
         noise: sensor noise on :meth:`Plant.measure`, or ``None``.
         ground: whether the ground at z = 0 holds the vehicle.
+        motor_failures: injected motor failures.
     """
 
     substeps: int = 10
@@ -196,6 +216,7 @@ class PlantOptions:
     gusts: tuple[GustEvent, ...] = ()
     noise: NoiseOptions | None = None
     ground: bool = True
+    motor_failures: tuple[MotorFailure, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -251,6 +272,8 @@ class Plant:
             raise ValueError(f"substeps must be >= 1, got {self.options.substeps}")
         if self.options.motor_time_constant_s < 0 or self.options.input_delay_s < 0:
             raise ValueError("motor_time_constant_s and input_delay_s must be >= 0")
+        if any(not 0 <= f.motor_index < N_INPUTS for f in self.options.motor_failures):
+            raise ValueError("a motor failure's motor_index must be 0..3")
         self.state = np.array(state, dtype=float).reshape(N_STATES)
         self.time_s = float(time_s)
         if omega_rad_s is None:
@@ -280,6 +303,10 @@ class Plant:
         """Clip a rotor-speed command to the true per-motor limits, rad/s."""
         return np.clip(omega_rad_s, self.params.u_min_rad_s, self.params.u_max_rad_s)
 
+    def failed_motors(self, time_s: float) -> list[int]:
+        """Indices (0..3) of the motors that have failed at plant time ``time_s``."""
+        return sorted({f.motor_index for f in self.options.motor_failures if f.active(time_s)})
+
     def measure(self) -> FloatArray:
         """The state as a sensor reports it: the true state plus the configured noise."""
         noise = self.options.noise
@@ -299,6 +326,13 @@ class Plant:
         dt = duration_s / steps
         for _ in range(steps):
             target = self._delayed_command(self.time_s + 0.5 * dt)
+            failed = self.failed_motors(self.time_s + 0.5 * dt)
+            if failed:
+                # A failed motor's speed limit is 0: no command reaches it, its rotor stops.
+                target = target.copy()
+                target[failed] = 0.0
+                self.omega_rad_s = self.omega_rad_s.copy()
+                self.omega_rad_s[failed] = 0.0
             disturbance = self._disturbance(self.time_s + 0.5 * dt, dt)
             self._substep(target, disturbance, dt)
             self.time_s += dt
@@ -438,6 +472,7 @@ def default_noise(seed: int = 1) -> NoiseOptions:
 
 __all__ = [
     "GustEvent",
+    "MotorFailure",
     "NoiseOptions",
     "ParamScales",
     "Plant",

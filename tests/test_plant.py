@@ -11,6 +11,7 @@ from offboard.config import VehicleConfig
 from offboard.core.model import PHI, THETA, XD, ZD, VehicleParams, X, Z, hover_trim
 from sim.plant import (
     GustEvent,
+    MotorFailure,
     NoiseOptions,
     ParamScales,
     Plant,
@@ -170,3 +171,28 @@ def test_landed_vehicle_sits_below_hover_and_lifts_off_above(nominal: VehiclePar
     fly(plant, 1.2 * u, 1.0)
     assert not plant.landed
     assert plant.state[Z] > 0.5
+
+
+@pytest.mark.parametrize("lag_s", [0.0, 0.03])
+def test_a_failed_motor_stops_at_once_and_the_vehicle_falls(
+    nominal: VehicleParams, lag_s: float
+) -> None:
+    xi, u = hover_trim(nominal)
+    options = PlantOptions(motor_time_constant_s=lag_s, motor_failures=(MotorFailure(2, 1.0),))
+    plant = Plant(nominal, xi, options)
+    fly(plant, u, 1.0)
+    np.testing.assert_allclose(plant.state, xi, atol=1e-9)  # before: a hover
+    assert plant.failed_motors(0.99) == []
+    assert plant.failed_motors(1.0) == [2]
+    plant.advance(u, TS)
+    assert plant.omega_rad_s[2] == 0.0  # its speed limit is 0, with a lag or without
+    assert plant.omega_rad_s[0] == pytest.approx(u[0])
+    fly(plant, u, 0.5)
+    assert plant.state[ZD] < -1.0  # a quarter of the thrust gone: it falls
+    assert abs(plant.state[THETA]) > math.radians(20)  # and the front motor pitches it over
+
+
+def test_motor_failure_index_is_checked(nominal: VehicleParams) -> None:
+    xi, _ = hover_trim(nominal)
+    with pytest.raises(ValueError, match="motor_index"):
+        Plant(nominal, xi, PlantOptions(motor_failures=(MotorFailure(4, 0.0),)))
