@@ -36,6 +36,9 @@ from sim.vehicle import Vehicle, VehicleSettings
 
 STARTUP_TIMEOUT_S = 20.0
 STEP_TIMEOUT_S = 2.0
+IDLE_STEPS = 11
+"""Idle commands answered before the arm request: the emulator arms only on a live command
+stream (``arm_stream_s``, 0.5 s by default: 10 periods of 50 ms, plus the one it waits in)."""
 
 
 def plant_rtf(steps: int) -> float:
@@ -52,12 +55,24 @@ def plant_rtf(steps: int) -> float:
 
 
 def vehicle_rtf(steps: int) -> float:
-    """Real-time factor of the emulator core: arm, then per step one hover command + Ts."""
+    """Real-time factor of the emulator core: idle stream, arm, then per step one hover
+    command + Ts.
+
+    Raises:
+        OffboardError: the vehicle refused to arm.
+    """
     config, emu = Config(), EmulatorConfig()
     settings = VehicleSettings.from_config(config, emu, lockstep=True)
     vehicle = Vehicle(settings, plant_setup(config, emu, emu.physics_step_s))
     source, target = Peer(1, 191), Peer(1, 1)
+    idle = (0.0,) * 8
+    for _ in range(IDLE_STEPS):
+        stamp = vehicle.expected_stamp_us
+        vehicle.handle(ActuatorTarget(source, target, stamp, GROUP_MOTOR_SPEED, idle))
+        vehicle.step(settings.period_us)
     vehicle.handle(CommandLong(source, target, 400, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
+    if not vehicle.armed:
+        raise OffboardError("bench: the emulated vehicle refused to arm")
     hover = hover_trim(VehicleParams.from_config(config.vehicle))[1]
     controls = (*(float(w) for w in hover), 0.0, 0.0, 0.0, 0.0)
     start = time.perf_counter()
@@ -149,11 +164,20 @@ def _drive(proc: subprocess.Popen[bytes], port_file: Path, steps: int) -> dict[s
     client = _BenchClient(int(port_file.read_text(encoding="utf-8")))
     try:
         client.send(client.mav.heartbeat_encode(18, 8, 0, 0, 0))
+        last_ms = client.state_ms(-1)
+        for _ in range(IDLE_STEPS):  # the live command stream arming needs
+            client.send(
+                client.mav.set_actuator_control_target_encode(
+                    last_ms * 1000, GROUP_MOTOR_SPEED, 1, 1, [0.0] * 8
+                )
+            )
+            last_ms = client.state_ms(last_ms)
         client.send(client.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
-        client.recv({"COMMAND_ACK"}, STEP_TIMEOUT_S)
+        ack = client.recv({"COMMAND_ACK"}, STEP_TIMEOUT_S)[-1]
+        if ack.result != 0:
+            raise OffboardError(f"bench: offboard-sim refused to arm (MAV_RESULT {ack.result})")
         hover = hover_trim(VehicleParams.from_config(Config().vehicle))[1]
         controls = [float(w) for w in hover] + [0.0] * 4
-        last_ms = client.state_ms(-1)
         round_trips: list[float] = []
         start = time.perf_counter()
         first_ms = last_ms

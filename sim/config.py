@@ -38,6 +38,10 @@ JITTER_S = bounds(0.0, 0.5, "s")
 """Range of a datagram delay jitter: up to ten control periods."""
 MAX_GUST_TIME_S = 86_400.0
 """Latest start and longest duration of a scheduled gust, s: one day."""
+FAILURE_LIMIT = bounds(0.0, MAX_GUST_TIME_S, "motor number or s")
+"""Range of every value of a motor-failure row (motor 1..4, at_s); the row is checked further."""
+MOTORS = (1, 2, 3, 4)
+"""The motor numbers a failure may name (1 front, 2 right, 3 rear, 4 left)."""
 
 
 @dataclass(frozen=True)
@@ -54,9 +58,15 @@ class EmulatorConfig(Section):
         telemetry_rate_hz: default ATTITUDE and LOCAL_POSITION_NED rate (real time), Hz
             (0.1..1000).
         esc_rate_hz: default ESC_STATUS rate (real time), Hz (0.1..1000).
-        command_timeout_s: while armed, no valid motor command for this long (sim time)
-            engages the command-loss failsafe, s (0.01..10: a failsafe that waits longer
-            than 10 s is no failsafe).
+        command_timeout_s: while armed and following offboard commands, no valid motor
+            command for this long (sim time) engages the command-loss failsafe; a longer
+            gap also ends the command stream that arming needs, s (0.01..10: a failsafe that
+            waits longer than 10 s is no failsafe).
+        arm_stream_s: arming (and switching back to offboard) needs a live offboard command
+            stream: valid motor commands addressed to the vehicle, disarmed ones included,
+            with no gap longer than ``command_timeout_s``, for at least this long (sim
+            time), as PX4 wants a setpoint stream before OFFBOARD, s (0..10; 0: one valid
+            command within ``command_timeout_s`` is enough).
         clock: ``realtime`` (wall clock) or ``lockstep`` (one state per mpc.period_s, waiting
             for the command stamped with it).
         lockstep_timeout_s: lockstep: advance without a command after this long (wall), s
@@ -71,12 +81,17 @@ class EmulatorConfig(Section):
         physics_step_s: real time: plant step (the failsafe stabiliser's period), s
             (0.0001..0.1: 10 kHz to 10 Hz).
         failsafe_descent_m_s: descent speed of the failsafe landing, m/s ((0, 10]).
-        max_touchdown_speed_m_s: a touchdown faster than this is reported as a crash, m/s
-            ((0, 20]).
+        land_descent_m_s: descent speed of a landing asked for with MAV_CMD_NAV_LAND, m/s
+            ((0, 10]).
+        max_touchdown_speed_m_s: a touchdown faster than this is a crash: reported, the
+            vehicle disarms and shows CRASHED until it is armed again, m/s ((0, 20]).
         mass_scale, inertia_scale, thrust_scale, drag_scale: true vehicle / config factors
             (0.1..10).
         motor_max_rpm: true per-motor limits (motors 1..4), RPM ((0, 100 000]); ``null``
             keeps the vehicle's.
+        motor_failures: injected faults, each ``[motor, at_s]``: from plant time ``at_s``
+            motor ``motor`` (1..4, an integer) produces no thrust (its speed limit drops to
+            0); at_s 0..1 day.
         motor_lag_s: first-order motor time constant, s (0: none; 0..1).
         input_delay_s: delay before a command acts, s (0..1).
         wind_ned_m_s: steady wind velocity, NED, m/s (+-50 each: a storm).
@@ -106,6 +121,7 @@ class EmulatorConfig(Section):
     telemetry_rate_hz: float = field(default=50.0, metadata=RATE_HZ)
     esc_rate_hz: float = field(default=10.0, metadata=RATE_HZ)
     command_timeout_s: float = field(default=0.5, metadata=bounds(0.01, 10.0, "s"))
+    arm_stream_s: float = field(default=0.5, metadata=bounds(0.0, 10.0, "s"))
     clock: Literal["realtime", "lockstep"] = "realtime"
     lockstep_timeout_s: float = field(default=1.0, metadata=bounds(0.001, 600.0, "s"))
     lockstep_resend_s: float = field(default=0.25, metadata=bounds(0.001, 60.0, "s"))
@@ -116,6 +132,7 @@ class EmulatorConfig(Section):
     )
     physics_step_s: float = field(default=0.01, metadata=bounds(0.0001, 0.1, "s"))
     failsafe_descent_m_s: float = field(default=0.7, metadata=positive(10.0, "m/s"))
+    land_descent_m_s: float = field(default=0.7, metadata=positive(10.0, "m/s"))
     max_touchdown_speed_m_s: float = field(default=1.0, metadata=positive(20.0, "m/s"))
     mass_scale: float = field(default=1.0, metadata=SCALE)
     inertia_scale: float = field(default=1.0, metadata=SCALE)
@@ -124,6 +141,7 @@ class EmulatorConfig(Section):
     motor_max_rpm: tuple[float, float, float, float] | None = field(
         default=None, metadata=positive(100_000.0, "RPM")
     )
+    motor_failures: tuple[tuple[int, float], ...] = field(default=(), metadata=FAILURE_LIMIT)
     motor_lag_s: float = field(default=0.0, metadata=DELAY_S)
     input_delay_s: float = field(default=0.0, metadata=DELAY_S)
     wind_ned_m_s: tuple[float, float, float] = field(
@@ -145,7 +163,7 @@ class EmulatorConfig(Section):
 
     def check(self) -> None:
         """The URL's direction, a start attitude short of vertical, the gust rows' shape,
-        no link jitter in lockstep."""
+        the motor-failure rows' motor numbers, no link jitter in lockstep."""
         require(
             self.listen_url.startswith(("udpin:", "udpout:")),
             "listen_url",
@@ -170,6 +188,12 @@ class EmulatorConfig(Section):
                 f"gusts[{i}]",
                 "must be [at_s in [0, 86400], duration_s in (0, 86400], up to 3 force (N)"
                 " and 3 torque (N m) values]",
+            )
+        for i, failure in enumerate(self.motor_failures):
+            require(
+                len(failure) == 2 and failure[0] in MOTORS and float(failure[0]).is_integer(),
+                f"motor_failures[{i}]",
+                "must be [motor 1..4, at_s in [0, 86400]]",
             )
 
 

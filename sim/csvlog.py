@@ -1,9 +1,11 @@
 """CSV log of the emulator: one row per physics step, true state and commands, flushed as it goes.
 
-Columns: ``time_s, armed, failsafe``, the true model-frame state (``x_m, xd_m_s, y_m, yd_m_s,
-z_m, zd_m_s, phi_rad, phid_rad_s, theta_rad, thetad_rad_s, psi_rad, psid_rad_s``; world NWU,
-body FLU), the rotor speeds requested of the plant ``cmd1_rad_s .. cmd4_rad_s`` and the
-actual ones ``omega1_rad_s .. omega4_rad_s`` (motors 1 front, 2 right, 3 rear, 4 left).
+Columns: ``time_s, armed, failsafe, mode`` (mode: HEARTBEAT.custom_mode, a
+:class:`~offboard.mavlink.generic_autopilot.GenericMode` number), the true model-frame state
+(``x_m, xd_m_s, y_m, yd_m_s, z_m, zd_m_s, phi_rad, phid_rad_s, theta_rad, thetad_rad_s,
+psi_rad, psid_rad_s``; world NWU, body FLU), the rotor speeds requested of the plant
+``cmd1_rad_s .. cmd4_rad_s`` and the actual ones ``omega1_rad_s .. omega4_rad_s`` (motors 1
+front, 2 right, 3 rear, 4 left).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ COLUMNS = (
     "time_s",
     "armed",
     "failsafe",
+    "mode",
     *STATE_COLUMNS,
     *(f"cmd{i}_rad_s" for i in range(1, 5)),
     *(f"omega{i}_rad_s" for i in range(1, 5)),
@@ -49,6 +52,7 @@ class CsvLog:
                 f"{record.time_s:.6f}",
                 int(record.armed),
                 int(record.failsafe),
+                record.mode,
                 *(f"{v:.6g}" for v in record.state),
                 *(f"{v:.6g}" for v in record.command_rad_s),
                 *(f"{v:.6g}" for v in record.omega_rad_s),

@@ -9,7 +9,11 @@ system_id: 1
 component_id: 1
 telemetry_rate_hz: 50.0                  # ATTITUDE, LOCAL_POSITION_NED (real time)
 esc_rate_hz: 10.0                        # ESC_STATUS (real time)
-command_timeout_s: 0.5                   # armed, no valid motor command this long: failsafe land
+command_timeout_s: 0.5                   # armed in offboard, no valid motor command this long:
+                                         # failsafe land (a longer gap also ends the stream below)
+arm_stream_s: 0.5                        # arming / DO_SET_MODE offboard need a live command stream:
+                                         # valid motor commands (idle zeros while disarmed count)
+                                         # with no gap > command_timeout_s for this long (PX4-like)
 clock: realtime                          # realtime | lockstep (one state per mpc.period_s)
 lockstep_timeout_s: 1.0                  # lockstep: advance without a command after (wall), s
 lockstep_resend_s: 0.25                  # lockstep: re-send the waiting state every (wall), s
@@ -17,13 +21,16 @@ initial: hover                           # hover (the paper's 10 m, frozen until
 initial_altitude_m: 10.0
 initial_attitude_deg: [0.0, 0.0, 0.0]     # roll, pitch, yaw (FRD in NED) of the start
 physics_step_s: 0.01                     # real time: plant / failsafe stabiliser step
-failsafe_descent_m_s: 0.7
-max_touchdown_speed_m_s: 1.0             # faster touchdowns are reported as crashes
+failsafe_descent_m_s: 0.7                # command-loss failsafe: level, descend, disarm at touchdown
+land_descent_m_s: 0.7                    # MAV_CMD_NAV_LAND: hold x/y, descend, disarm at touchdown
+max_touchdown_speed_m_s: 1.0             # faster touchdowns are crashes: disarmed, CRASHED (until
+                                         # the next accepted arm)
 mass_scale: 1.0                          # true vehicle / vehicle section
 inertia_scale: 1.0
 thrust_scale: 1.0
 drag_scale: 1.0
 motor_max_rpm: null                      # true limits, e.g. [4500, 4500, 2700, 4500] (Fig. 9)
+motor_failures: []                       # [motor 1..4, at_s]: from at_s that motor gives no thrust
 motor_lag_s: 0.0                         # first-order motor time constant
 input_delay_s: 0.0                       # e.g. 0.05: one control tick
 wind_ned_m_s: [0.0, 0.0, 0.0]            # steady wind, acting through linear drag

@@ -20,7 +20,15 @@ from offboard.core.frames import (
 )
 from offboard.core.model import FloatArray, VehicleParams
 from sim.config import EmulatorConfig
-from sim.plant import GustEvent, NoiseOptions, ParamScales, PlantOptions, WindOptions, true_params
+from sim.plant import (
+    GustEvent,
+    MotorFailure,
+    NoiseOptions,
+    ParamScales,
+    PlantOptions,
+    WindOptions,
+    true_params,
+)
 
 
 @dataclass(frozen=True)
@@ -92,6 +100,10 @@ def plant_options(emu: EmulatorConfig, substeps: int) -> PlantOptions:
         wind=wind,
         gusts=tuple(gust_from_row(row) for row in emu.gusts),
         noise=noise,
+        motor_failures=tuple(
+            MotorFailure(motor_index=int(motor) - 1, at_s=float(at_s))
+            for motor, at_s in emu.motor_failures
+        ),
     )
 
 

@@ -95,8 +95,22 @@ class Client:
         return self.recv("COMMAND_ACK", where=lambda m: m.command == command)
 
     def arm(self, arm: bool = True, force: bool = False) -> Any:
-        """Arm or disarm; returns the COMMAND_ACK."""
+        """Arm or disarm; returns the COMMAND_ACK (an arm needs a live command stream first:
+        :meth:`Lockstep.idle`, :meth:`stream_idle`)."""
         return self.command(ARM, 1.0 if arm else 0.0, 21196.0 if force else 0.0)
+
+    def stream_idle(self, sim_s: float = 0.6, timeout_s: float = 5.0) -> int:
+        """Real time: answer each ATTITUDE with an idle command stamped with it, for ``sim_s``
+        of sim time (the stream arming needs); returns the last stamp, us."""
+        first = self.recv("ATTITUDE", timeout_s)
+        stamp = first.time_boot_ms * 1000
+        while True:
+            self.motors([0.0] * 4, stamp)
+            attitude = self.recv("ATTITUDE", timeout_s)
+            stamp = max(stamp, attitude.time_boot_ms * 1000)
+            if attitude.time_boot_ms - first.time_boot_ms >= sim_s * 1000:
+                self.motors([0.0] * 4, stamp)
+                return stamp
 
     def motors(
         self,
@@ -155,6 +169,16 @@ class Lockstep:
     def __init__(self, client: Client):
         self.client = client
         self.last_ms = -1
+
+    def idle(self, steps: int = 11) -> tuple[Any, Any]:
+        """Answer ``steps`` states with idle commands (11: the 0.5 s stream arming needs, in
+        50 ms steps, and the state it is asked in); the last state answered."""
+        out = None
+        for _ in range(steps):
+            out = self.step([0.0] * 4)
+        if out is None:
+            raise ValueError("steps must be >= 1")
+        return out
 
     def step(self, omega_rad_s: list[float] | None, timeout_s: float = 2.0) -> tuple[Any, Any]:
         """Wait for the next new state; answer it with ``omega_rad_s`` (or stay silent)."""

@@ -17,6 +17,7 @@ import pytest
 from offboard.config import VehicleConfig
 from offboard.core.model import VehicleParams
 from offboard.mavlink.codec import decode_esc_status
+from offboard.mavlink.generic_autopilot import GenericMode
 from tests.emulator_client import Client, Lockstep, config_with, mavlink, mavutil, running
 
 P = VehicleParams.from_config(VehicleConfig())
@@ -77,8 +78,9 @@ def test_hover_at_trim_holds_altitude_actuator_convention() -> None:
     with running(config_with(clock="lockstep")) as emu:
         client = Client(emu.port)
         client.connect()
-        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
         loop = Lockstep(client)
+        loop.idle()
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
         trim = [HOVER / MAX] * 4
         for _ in range(100):  # 5 s of sim time
             attitude, position = loop.step(None)
@@ -99,8 +101,9 @@ def fly_differential(omega: list[float], steps: int = 20) -> tuple[list[Any], li
     with running(config_with(clock="lockstep")) as emu:
         client = Client(emu.port)
         client.connect()
-        client.arm()
         loop = Lockstep(client)
+        loop.idle()
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
         attitudes, positions = [], []
         for _ in range(steps):
             attitude, position = loop.step(omega)
@@ -157,8 +160,9 @@ def test_invalid_commands_refused_counted_and_not_applied() -> None:
     with running(config_with(clock="lockstep")) as emu:
         client = Client(emu.port)
         client.connect()
-        client.arm()
         loop = Lockstep(client)
+        loop.idle()
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
         for _ in range(3):
             loop.step([HOVER] * 4)
         bad = [
@@ -184,19 +188,22 @@ def test_invalid_commands_refused_counted_and_not_applied() -> None:
 
 
 def test_command_loss_failsafe_levels_and_lands_softly() -> None:
-    # A roll torque pulse at 1.5 s (after the failsafe engaged) tilts the vehicle; the
-    # failsafe must level it and land at its descent speed.
+    # A roll torque pulse at 3 s (after the failsafe engaged: armed after the 0.55 s idle
+    # stream, 0.5 s of hover commands, 0.5 s of silence) tilts the vehicle; the failsafe must
+    # level it and land at its descent speed.
     config = config_with(
-        clock="lockstep", lockstep_timeout_s=0.002, gusts=((1.5, 0.2, 0, 0, 0, 0.3, 0, 0),)
+        clock="lockstep", lockstep_timeout_s=0.01, gusts=((3.0, 0.2, 0, 0, 0, 0.3, 0, 0),)
     )
     with running(config) as emu:
         client = Client(emu.port)
         client.connect()
         client.command(SET_INTERVAL, 0, 50_000)  # heartbeats at 20 Hz to see the mode change
-        client.arm()
         loop = Lockstep(client)
+        loop.idle()
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
         for _ in range(10):  # hover commands for 0.5 s, then silence
-            loop.step([HOVER] * 4)
+            last, _ = loop.step([HOVER] * 4)
+        assert last.time_boot_ms < 2000  # the failsafe engages before the pulse
         engaged = client.text("FAILSAFE", 5.0)
         assert engaged.severity == mavlink.MAV_SEVERITY_CRITICAL
         hb = client.recv("HEARTBEAT", 5.0, lambda m: m.custom_mode == 2)
@@ -214,8 +221,8 @@ def test_command_loss_failsafe_levels_and_lands_softly() -> None:
         assert match is not None
         touchdown_m_s = float(match.group(1))
         assert 0.5 < touchdown_m_s <= 0.9  # about the 0.7 m/s failsafe descent
-        assert max(abs(r) for t, r in rolls if t > 1.5) > math.radians(3)  # the pulse hit
-        assert all(abs(r) < math.radians(1) for t, r in rolls if t > 4.0)  # levelled
+        assert max(abs(r) for t, r in rolls if t > 3.0) > math.radians(3)  # the pulse hit
+        assert all(abs(r) < math.radians(1) for t, r in rolls if t > 5.5)  # levelled
         assert all(0.6 < vz < 0.8 for z, vz in descent if 0.05 < z < 5.0)
         hb = client.recv("HEARTBEAT", 5.0, lambda m: m.custom_mode == 1)
         assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
@@ -237,8 +244,8 @@ def test_command_loss_failsafe_in_real_time() -> None:
     with running(config) as emu:
         client = Client(emu.port)
         client.connect()
-        client.arm()
-        stamp = 0
+        stamp = client.stream_idle()
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
         for _ in range(10):  # 20 Hz for half a second, stamped with the latest state
             attitude = client.recv("ATTITUDE")
             stamp = max(stamp, attitude.time_boot_ms * 1000)
@@ -289,7 +296,8 @@ def test_garbage_truncated_and_foreign_traffic_change_nothing() -> None:
         counters = emu.vehicle.counters
         assert counters.bad_frames >= 30
         assert counters.not_addressed == 3
-        # ... and it still answers a proper request.
+        # ... and it still answers a proper request (after the stream arming needs).
+        loop.idle()
         ack = client.arm()
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         assert ack.target_system == 1
@@ -305,9 +313,12 @@ def test_garbage_truncated_and_foreign_traffic_change_nothing() -> None:
 
 
 def test_arm_and_disarm_acks() -> None:
-    with running(config_with(clock="lockstep", lockstep_timeout_s=0.01)) as emu:
+    with running(config_with(clock="lockstep", lockstep_timeout_s=0.05)) as emu:
         client = Client(emu.port)
         client.connect()
+        assert client.arm().result == mavlink.MAV_RESULT_DENIED  # no command stream yet
+        client.text("Arming denied: no offboard command stream")
+        Lockstep(client).idle()
         assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
         assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED  # already armed
         assert client.arm(False).result == mavlink.MAV_RESULT_DENIED  # in flight
@@ -321,6 +332,8 @@ def test_arm_and_disarm_acks() -> None:
         crash = client.text("CRASH", 10.0)
         assert crash.severity == mavlink.MAV_SEVERITY_CRITICAL
         assert emu.vehicle.plant.landed
+        hb = client.recv("HEARTBEAT", 3.0, lambda m: m.custom_mode == GenericMode.CRASHED)
+        assert hb.system_status == mavlink.MAV_STATE_EMERGENCY
         client.close()
 
 
@@ -351,6 +364,62 @@ def test_connect_mode_sends_to_a_listening_peer() -> None:
             peer.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
             ack = peer.recv_match(type="COMMAND_ACK", blocking=True, timeout=3.0)
             assert ack is not None
-            assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+            assert ack.result == mavlink.MAV_RESULT_DENIED  # answered; no command stream
     finally:
         peer.close()
+
+
+def test_lockstep_idle_stream_while_disarmed_steps_once_per_answer_then_arms() -> None:
+    with running(config_with(clock="lockstep", initial="ground")) as emu:
+        client = Client(emu.port)
+        client.connect()
+        assert client.arm().result == mavlink.MAV_RESULT_DENIED  # nothing streamed yet
+        loop = Lockstep(client)
+        stamps = [loop.step([0.0] * 4)[0].time_boot_ms for _ in range(6)]
+        assert client.arm().result == mavlink.MAV_RESULT_DENIED  # 0.3 s of stream: too short
+        stamps += [loop.step([0.0] * 4)[0].time_boot_ms for _ in range(5)]
+        assert [b - a for a, b in itertools.pairwise(stamps)] == [50] * 10  # one step each
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
+        hb = client.recv("HEARTBEAT", 1.5, lambda m: m.base_mode & 128)
+        assert (hb.custom_mode, hb.system_status) == (1, mavlink.MAV_STATE_ACTIVE)
+        counters = emu.vehicle.counters
+        assert counters.lockstep_timeouts == 0
+        assert counters.idle_disarmed == 11
+        assert counters.refused_disarmed == 0
+        assert (counters.arms_refused, counters.arms_accepted) == (2, 1)
+        assert not any("disarmed" in m.text for m in client.texts)  # idle: quiet
+        denied = [m for m in client.texts if m.text == "Arming denied: no offboard command stream"]
+        assert len(denied) == 2  # each sent before its ACK
+        client.close()
+
+
+def test_modes_on_request_over_udp() -> None:
+    with running(config_with(clock="lockstep", initial_altitude_m=2.0)) as emu:
+        client = Client(emu.port)
+        client.connect()
+        client.command(SET_INTERVAL, 0, 50_000)  # heartbeats at 20 Hz (wall)
+        loop = Lockstep(client)
+        loop.idle()
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
+        loop.step([HOVER] * 4)
+        assert client.command(17).result == mavlink.MAV_RESULT_ACCEPTED  # NAV_LOITER_UNLIM
+        client.text("mode hold")
+        hb = client.recv("HEARTBEAT", 2.0, lambda m: m.custom_mode == GenericMode.HOLD)
+        assert hb.system_status == mavlink.MAV_STATE_ACTIVE
+        for _ in range(5):
+            loop.step([MAX] * 4)  # ignored in HOLD, but the stream stays live
+        client.text("cmd ignored, hold")
+        ack = client.command(176, 1, GenericMode.OFFBOARD)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        client.text("mode offboard")
+        assert client.command(176, 1, GenericMode.LAND).result == mavlink.MAV_RESULT_DENIED
+        loop.step([HOVER] * 4)
+        assert client.command(21).result == mavlink.MAV_RESULT_ACCEPTED  # NAV_LAND
+        client.recv("HEARTBEAT", 2.0, lambda m: m.custom_mode == GenericMode.LAND)
+        while not any("landed, disarmed" in m.text for m in client.texts):
+            loop.step([0.0] * 4, timeout_s=3.0)
+        hb = client.recv("HEARTBEAT", 2.0, lambda m: not m.base_mode & 128)
+        assert (hb.custom_mode, hb.system_status) == (1, mavlink.MAV_STATE_STANDBY)
+        assert emu.vehicle.touchdown_speeds_m_s[-1] == pytest.approx(0.7, abs=0.1)
+        assert emu.vehicle.counters.mode_changes == 4  # hold, offboard, land, offboard
+        client.close()

@@ -66,8 +66,9 @@ def test_lockstep_subprocess_is_20x_faster_than_real_time_and_logs(tmp_path: Pat
         assert "sysid 1 compid 1" in summary
         client = Client(port)
         client.connect()
-        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
         loop = Lockstep(client)
+        loop.idle()
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
         first, _ = loop.step([HOVER] * 4)
         start = time.perf_counter()
         steps = 200
