@@ -40,6 +40,10 @@ the re-send after ``lockstep_resend_s`` of wall time, or past ``lockstep_timeout
 without a command (the failsafe counts it), so a lockstep run with loss is still deterministic
 in sim time only as long as no timeout fires.
 
+Events: every STATUSTEXT the vehicle sends is also handed to ``on_text`` (with the sim time),
+which ``offboard-sim serve`` writes to stderr, so a log or a test sees "armed", "FAILSAFE ..."
+and "CRASH ..." without listening on the link.
+
 No busy waiting: the loop sleeps in ``select`` on the socket and a wake-up socket that
 :meth:`Emulator.stop` writes to (safe from a signal handler or another thread).
 """
@@ -57,10 +61,11 @@ from offboard.config import Config
 from offboard.errors import ConfigError, LinkError
 from offboard.io.udp import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
 from offboard.mavlink.codec import VEHICLE_INPUTS, Encoder, decode_datagram
+from offboard.mavlink.messages import StatusText
 from sim.config import EmulatorConfig
 from sim.linkfaults import FaultyQueue, LinkFaults
 from sim.plant_setup import plant_setup
-from sim.vehicle import StepRecord, Vehicle, VehicleSettings
+from sim.vehicle import Outbound, StepRecord, Vehicle, VehicleSettings
 
 PEER_TIMEOUT_S = 10.0
 """udpin: a peer not heard from for this long no longer receives telemetry, s."""
@@ -158,6 +163,8 @@ class Emulator:
         url: override of ``emulator.listen_url``.
         lockstep: override of ``emulator.clock``.
         recorder: called with every physics step (the CSV log).
+        on_text: called with the sim time (s) and every STATUSTEXT the vehicle sends (before
+            the link's faults: a dropped datagram is still reported here).
 
     Raises:
         LinkError: the URL is malformed or the socket cannot be bound.
@@ -171,8 +178,10 @@ class Emulator:
         url: str | None = None,
         lockstep: bool | None = None,
         recorder: Callable[[StepRecord], None] | None = None,
+        on_text: Callable[[float, StatusText], None] | None = None,
     ):
         self.config = config
+        self._on_text = on_text
         self.emulator_config = emu = EmulatorConfig() if emulator is None else emulator
         self.settings = VehicleSettings.from_config(config, emu, lockstep=lockstep)
         self.vehicle = Vehicle(
@@ -218,7 +227,8 @@ class Emulator:
         return (
             f"offboard-sim: MAV_TYPE_QUADROTOR sysid {s.system_id} compid {s.component_id} "
             f"on {self.url} port {self.port}, {clock}, start {start}, "
-            f"command timeout {emu.command_timeout_s:g} s, true vehicle: {self._differences()}"
+            f"command timeout {emu.command_timeout_s:g} s, arm stream {emu.arm_stream_s:g} s, "
+            f"true vehicle: {self._differences()}"
         )
 
     def _differences(self) -> str:
@@ -245,6 +255,8 @@ class Emulator:
             out.append(f"wind NED {wind} m/s gust std {emu.gust_std_m_s:g}")
         if emu.gusts:
             out.append(f"{len(emu.gusts)} scheduled gusts")
+        for motor, at_s in emu.motor_failures:
+            out.append(f"motor {motor} fails at {at_s:g} s")
         for name, faults in (("link", self.downlink.faults), ("uplink", self.uplink.faults)):
             if faults.active:
                 out.append(f"{name} loss {faults.loss:g} jitter {faults.jitter_max_s * 1e3:g} ms")
@@ -278,15 +290,25 @@ class Emulator:
             self._run_realtime()
 
     # ------------------------------------------------------------------ plumbing
+    def _drain(self) -> list[Outbound]:
+        """What the vehicle has to say; its STATUSTEXTs also go to ``on_text``."""
+        messages = self.vehicle.drain()
+        if self._on_text is not None:
+            time_s = self.vehicle.time_us * 1e-6
+            for message in messages:
+                if isinstance(message, StatusText):
+                    self._on_text(time_s, message)
+        return messages
+
     def _flush(self) -> None:
         """Send what the vehicle has to say, through the downlink's faults."""
         downlink = self.downlink
         if not downlink.faults.active:
-            for message in self.vehicle.drain():
+            for message in self._drain():
                 self.link.send(self.encoder.pack(message))
             return
         now = time.monotonic()
-        for message in self.vehicle.drain():
+        for message in self._drain():
             downlink.offer(self.encoder.pack(message), now)
         for frame in downlink.due(now):
             self.link.send(frame)

@@ -5,6 +5,9 @@ The flight config (``--config``) says what the vehicle is; the emulator config
 it. Command-line options override the emulator config; vectors are NED
 (world) and FRD (body), as on the wire. Prints one summary line on stdout (with the actual
 port, also written to ``--port-file`` if given), logs true state and commands to ``--log``.
+On stderr: every STATUSTEXT the vehicle sends, as it sends it
+(``offboard-sim: t 12.340 s INFO: armed``), and at exit one line of counters (commands,
+arms accepted and refused, failsafes, crashes, mode changes, touchdown speeds, link faults).
 """
 
 from __future__ import annotations
@@ -21,9 +24,26 @@ from typing import Any
 from offboard.config import load_config
 from offboard.config.declare import message_of
 from offboard.errors import ConfigError, OffboardError
+from offboard.mavlink.messages import StatusText
+from offboard.mavlink.messages.enums import (
+    MAV_SEVERITY_CRITICAL,
+    MAV_SEVERITY_ERROR,
+    MAV_SEVERITY_INFO,
+    MAV_SEVERITY_NOTICE,
+    MAV_SEVERITY_WARNING,
+)
 from sim.config import EmulatorConfig, load_emulator_config
 from sim.csvlog import CsvLog
 from sim.emulator import Emulator
+
+SEVERITY_NAMES = {
+    MAV_SEVERITY_CRITICAL: "CRITICAL",
+    MAV_SEVERITY_ERROR: "ERROR",
+    MAV_SEVERITY_WARNING: "WARNING",
+    MAV_SEVERITY_NOTICE: "NOTICE",
+    MAV_SEVERITY_INFO: "INFO",
+}
+"""MAV_SEVERITY names in the stderr event lines."""
 
 
 def _floats(count: int) -> Any:
@@ -56,6 +76,19 @@ def _gust(text: str) -> tuple[float, ...]:
     except ValueError as err:
         raise argparse.ArgumentTypeError(f"bad number in {text!r}") from err
     return tuple(row)
+
+
+def _motor_failure(text: str) -> tuple[int, float]:
+    """``MOTOR@T_S`` (motor 1..4, sim time s) as a config motor-failure row (the motor's
+    range is the config's to check)."""
+    motor, sep, at = text.partition("@")
+    try:
+        row = (int(motor), float(at)) if sep else None
+    except ValueError:
+        row = None
+    if row is None:
+        raise argparse.ArgumentTypeError(f"expected MOTOR@T_S (e.g. 3@2.5), got {text!r}")
+    return row
 
 
 def register(subparsers: Any) -> None:
@@ -100,6 +133,19 @@ def register(subparsers: Any) -> None:
     p.add_argument("--noise", action="store_true", help="sensor noise 2 cm, 0.2 deg ...")
     p.add_argument("--seed", type=int, help="seed of gusts and noise")
     p.add_argument("--command-timeout-s", type=float, help="command-loss failsafe delay, s")
+    p.add_argument(
+        "--arm-stream-s",
+        type=float,
+        help="arming needs a live motor-command stream for this long (sim time), s",
+    )
+    p.add_argument("--land-descent-m-s", type=float, help="MAV_CMD_NAV_LAND descent speed, m/s")
+    p.add_argument(
+        "--motor-failure",
+        type=_motor_failure,
+        action="append",
+        metavar="MOTOR@T_S",
+        help="from sim time T_S motor MOTOR (1..4) gives no thrust; repeatable",
+    )
     p.add_argument("--lockstep-timeout-s", type=float, help="lockstep: advance alone after, s")
     p.add_argument("--telemetry-rate-hz", type=float, help="ATTITUDE/LOCAL_POSITION_NED rate")
     p.add_argument(
@@ -149,6 +195,8 @@ def emulator_config(args: argparse.Namespace) -> EmulatorConfig:
         "gust_std": "gust_std_m_s",
         "seed": "seed",
         "command_timeout_s": "command_timeout_s",
+        "arm_stream_s": "arm_stream_s",
+        "land_descent_m_s": "land_descent_m_s",
         "lockstep_timeout_s": "lockstep_timeout_s",
         "telemetry_rate_hz": "telemetry_rate_hz",
         "link_loss": "link_loss",
@@ -168,6 +216,8 @@ def emulator_config(args: argparse.Namespace) -> EmulatorConfig:
             changes[key] = value / 1000.0
     if args.gust:
         changes["gusts"] = tuple(args.gust)
+    if args.motor_failure:
+        changes["motor_failures"] = tuple(args.motor_failure)
     if args.noise:
         changes.update(
             noise_position_m=0.02,
@@ -187,7 +237,7 @@ def run(args: argparse.Namespace) -> int:
     emu = emulator_config(args)
     log = CsvLog(args.log) if args.log else None
     try:
-        emulator = Emulator(config, emu, recorder=log)
+        emulator = Emulator(config, emu, recorder=log, on_text=log_text)
         try:
             return _serve(emulator, args.port_file)
         finally:
@@ -195,6 +245,30 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if log is not None:
             log.close()
+
+
+def log_text(time_s: float, message: StatusText) -> None:
+    """One vehicle STATUSTEXT on stderr: ``offboard-sim: t 12.340 s INFO: armed``."""
+    severity = SEVERITY_NAMES.get(message.severity, f"SEVERITY_{message.severity}")
+    print(f"offboard-sim: t {time_s:.3f} s {severity}: {message.text}", file=sys.stderr, flush=True)
+
+
+def exit_summary(emulator: Emulator) -> str:
+    """The line printed on stderr at exit: what the vehicle received and did."""
+    vehicle = emulator.vehicle
+    c = vehicle.counters
+    touchdowns = ", ".join(f"{v:.2f}" for v in vehicle.touchdown_speeds_m_s) or "none"
+    return (
+        f"offboard-sim: stopped at sim time {vehicle.time_us / 1e6:.2f} s; commands accepted "
+        f"{c.accepted}, refused invalid {c.refused_invalid} / disarmed {c.refused_disarmed} / "
+        f"failsafe {c.refused_failsafe} / own mode {c.refused_mode}, idle disarmed "
+        f"{c.idle_disarmed}; not addressed {c.not_addressed}, stale {c.stale}, "
+        f"bad frames {c.bad_frames}; arms accepted {c.arms_accepted} / refused "
+        f"{c.arms_refused}, failsafes {c.failsafes}, crashes {c.crashes}, mode changes "
+        f"{c.mode_changes}; touchdowns (m/s) {touchdowns}; link faults dropped "
+        f"{emulator.downlink.dropped} of {emulator.downlink.offered} sent, "
+        f"{emulator.uplink.dropped} of {emulator.uplink.offered} received"
+    )
 
 
 def _serve(emulator: Emulator, port_file: Path | None) -> int:
@@ -212,16 +286,5 @@ def _serve(emulator: Emulator, port_file: Path | None) -> int:
         signal.signal(signal.SIGTERM, on_signal)
     print(emulator.summary(), flush=True)
     emulator.run()
-    vehicle = emulator.vehicle
-    c = vehicle.counters
-    print(
-        f"offboard-sim: stopped at sim time {vehicle.time_us / 1e6:.2f} s; commands accepted "
-        f"{c.accepted}, refused invalid {c.refused_invalid} / disarmed {c.refused_disarmed} / "
-        f"failsafe {c.refused_failsafe}; not addressed {c.not_addressed}, stale {c.stale}, "
-        f"bad frames {c.bad_frames}; link faults dropped {emulator.downlink.dropped} of "
-        f"{emulator.downlink.offered} sent, {emulator.uplink.dropped} of "
-        f"{emulator.uplink.offered} received",
-        file=sys.stderr,
-        flush=True,
-    )
+    print(exit_summary(emulator), file=sys.stderr, flush=True)
     return 0

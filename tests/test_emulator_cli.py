@@ -18,7 +18,9 @@ import pytest
 
 from offboard.config import VehicleConfig
 from offboard.core.model import VehicleParams
-from sim.cli import main
+from offboard.errors import ConfigError
+from sim.cli import build_parser, main
+from sim.serve import emulator_config
 from tests.emulator_client import Client, Lockstep, mavlink
 
 HOVER = VehicleParams.from_config(VehicleConfig()).hover_speed_rad_s
@@ -103,6 +105,72 @@ def test_realtime_subprocess_serves_and_stops_on_sigint(tmp_path: Path) -> None:
         assert attitude.get_srcComponent() == 1
         client.close()
         assert _stop(proc, signal.SIGINT) == 0
+
+
+def test_motor_failure_at_hover_falls_crashes_and_is_logged_on_stderr(tmp_path: Path) -> None:
+    args = ("--lockstep", "--motor-failure", "3@1.0", "--arm-stream-s", "0.4")
+    with offboard_sim(tmp_path, *args) as (proc, port, summary):
+        assert "motor 3 fails at 1 s" in summary
+        assert "arm stream 0.4 s" in summary
+        client = Client(port)
+        client.connect()
+        client.command(511, 0, 50_000)  # heartbeats at 20 Hz (wall)
+        loop = Lockstep(client)
+        loop.idle(9)  # 0.45 s: enough for 0.4
+        assert client.arm().result == mavlink.MAV_RESULT_ACCEPTED
+        while not any("crashed, disarmed" in m.text for m in client.texts):
+            loop.step([HOVER] * 4, timeout_s=3.0)  # hover commands: it falls all the same
+        assert any(m.text.startswith("CRASH: touchdown") for m in client.texts)
+        hb = client.recv("HEARTBEAT", 2.0, lambda m: m.custom_mode == 5)  # CRASHED
+        assert hb.system_status == mavlink.MAV_STATE_EMERGENCY
+        assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        client.close()
+        assert _stop(proc, signal.SIGTERM) == 0
+        _, err = proc.communicate(timeout=10)
+    lines = err.splitlines()
+    events = [line for line in lines if line.startswith("offboard-sim: t ")]
+    assert any(line.endswith("INFO: armed") for line in events)
+    assert any("CRITICAL: CRASH: touchdown" in line for line in events)
+    assert any(line.endswith("CRITICAL: crashed, disarmed") for line in events)
+    assert lines[-1].startswith("offboard-sim: stopped at sim time")
+    assert "arms accepted 1 / refused 0" in lines[-1]
+    assert "crashes 1" in lines[-1]
+    assert "failsafes 0" in lines[-1]
+    assert "mode changes 1" in lines[-1]  # OFFBOARD -> CRASHED
+    speed = float(lines[-1].split("touchdowns (m/s) ")[1].split(";")[0])
+    assert speed > 5.0
+
+
+def test_mode_and_fault_options() -> None:
+    parser, _ = build_parser()
+    args = parser.parse_args(
+        [
+            "serve",
+            "--arm-stream-s",
+            "1.5",
+            "--land-descent-m-s",
+            "0.4",
+            "--motor-failure",
+            "3@2.5",
+            "--motor-failure",
+            "1@4",
+        ]
+    )
+    emu = emulator_config(args)
+    assert (emu.arm_stream_s, emu.land_descent_m_s) == (1.5, 0.4)
+    assert emu.motor_failures == ((3, 2.5), (1, 4.0))
+    with pytest.raises(ConfigError, match="motor_failures"):
+        emulator_config(parser.parse_args(["serve", "--motor-failure", "5@1"]))
+    with pytest.raises(ConfigError, match="arm_stream_s"):
+        emulator_config(parser.parse_args(["serve", "--arm-stream-s", "-1"]))
+
+
+def test_bad_motor_failure_syntax_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    for bad in ("3", "x@1", "3@soon"):
+        with pytest.raises(SystemExit) as exit_info:
+            main(["--motor-failure", bad, "--listen", "udpin:127.0.0.1:0"])
+        assert exit_info.value.code == 2
+        assert "expected MOTOR@T_S" in capsys.readouterr().err
 
 
 def test_bad_override_names_the_key(capsys: pytest.CaptureFixture[str]) -> None:
