@@ -180,6 +180,7 @@ def write_flight_config(path: Path, log_dir: Path, extra: dict[str, Any] | None 
     }
     for key, value in (extra or {}).items():
         sections.setdefault(key, {}).update(value)
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.safe_dump(sections), encoding="utf-8")
     return path
 

@@ -30,6 +30,7 @@ from offboard.mavlink.messages.enums import (
     MAV_RESULT_TEMPORARILY_REJECTED,
     MAV_STATE_ACTIVE,
     MAV_STATE_CRITICAL,
+    MAV_STATE_EMERGENCY,
     MAV_STATE_STANDBY,
 )
 
@@ -208,6 +209,19 @@ def test_a_hard_touchdown_latches_a_crash_until_cleared(c: Clock) -> None:
     assert "crash" in refused.reason
     c.request(Kind.CLEAR, state())
     assert c.s.state is S.STANDBY
+
+
+def test_a_crash_the_vehicle_goes_on_reporting_stays_cleared(c: Clock) -> None:
+    c.beat(armed=False)
+    c.run(1.0, state())
+    c.beat(armed=False, mode=GenericMode.CRASHED, status=MAV_STATE_EMERGENCY)
+    c.tick(state())
+    assert c.s.state is S.CRASHED
+    c.request(Kind.CLEAR, state())
+    c.run(3.0, state())
+    c.beat(armed=False, mode=GenericMode.CRASHED, status=MAV_STATE_EMERGENCY)
+    c.tick(state())
+    assert c.s.state is S.STANDBY  # the same report is not a new crash
 
 
 def test_heartbeat_loss_disconnects(c: Clock) -> None:

@@ -156,16 +156,26 @@ def _crash_then_watch(workdir: Path, out: dict[str, object]) -> None:
         out["crash_events"] = EmulatorEvents.read(sitl.emulator_err)
         out["arm_while_latched"] = command(link, MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
         out["clear"] = command(link, MAV_CMD_USER_2)
-        out["session_after_clear"] = session_state(link.telemetry)
+        out["standby_after_clear"] = watch_until(
+            link, watch, lambda t: session_state(t) is SessionState.STANDBY, 3.0
+        )
 
 
 def test_no_automatic_arm_after_a_vehicle_failsafe_or_a_crash(tmp_path: Path) -> None:
     out: dict[str, object] = {}
-    crash = threading.Thread(target=_crash_then_watch, args=(tmp_path / "crash", out))
+
+    def crash_case() -> None:
+        try:
+            _crash_then_watch(tmp_path / "crash", out)
+        except AssertionError as err:  # shown by the main thread
+            out["crash_error"] = err
+
+    crash = threading.Thread(target=crash_case)
     crash.start()
     _failsafe_then_watch(tmp_path / "failsafe", out)
     crash.join(200.0)
     print(f"\n{out}")
+    assert "crash_error" not in out, out["crash_error"]
     assert out["failsafe_state"] is True  # the daemon saw the vehicle's failsafe
     assert out["failsafe_landed"] is True
     assert out["failsafe_session"] is SessionState.STANDBY
@@ -181,4 +191,4 @@ def test_no_automatic_arm_after_a_vehicle_failsafe_or_a_crash(tmp_path: Path) ->
     assert crashed.arms == 1
     assert out["arm_while_latched"] == MAV_RESULT_DENIED
     assert out["clear"] == MAV_RESULT_ACCEPTED
-    assert out["session_after_clear"] is SessionState.STANDBY
+    assert out["standby_after_clear"] is True

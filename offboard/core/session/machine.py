@@ -162,6 +162,8 @@ class VehicleSession:
         self.stopped = False
         self._stop_deadline_s = math.inf
         self.crash_reason = ""
+        self._crash_cleared = False
+        """The operator cleared the crash the vehicle still reports."""
 
     # ------------------------------------------------------------------ views
     @property
@@ -433,6 +435,8 @@ class VehicleSession:
                 self._refuse(request, MAV_RESULT_TEMPORARILY_REJECTED, "clear: still armed")
                 return
             self.crash_reason = ""
+            # the vehicle may go on reporting that crash (until it is armed again): cleared
+            self._crash_cleared = True
             self._go(now_s, S.STANDBY, "crash cleared by the operator")
         self._reply(request.ticket, MAV_RESULT_ACCEPTED)
 
@@ -581,7 +585,9 @@ class VehicleSession:
         if vehicle is None:
             return
         ap = self.autopilot
-        if ap.crashed(vehicle) and self.state is not S.CRASHED:
+        if not ap.crashed(vehicle):
+            self._crash_cleared = False
+        elif self.state is not S.CRASHED and not self._crash_cleared:
             self._crash(now_s, "vehicle reports a crash")
             return
         if self.state is S.CRASHED:
