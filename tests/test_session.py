@@ -240,8 +240,10 @@ def test_restart_in_air_takes_the_vehicle_back_holding() -> None:
     assert any(isinstance(a, MissionAction) for a in c.actions)
     plan = c.s.plan(c.t, state(8.0, -0.7))
     assert plan.plan is not None
-    z = plan.plan.sample(np.array([c.t]))[0, 2]
-    assert 7.0 < z < 8.0  # where it stops, not a jump
+    z_now, z_then, z_end = plan.plan.sample(np.array([c.t, c.t + 0.1, c.t + 30.0]))[:, 2]
+    assert z_now == pytest.approx(8.0)  # no jump: it starts where the vehicle is ...
+    assert (z_then - z_now) / 0.1 == pytest.approx(-0.7, abs=0.06)  # ... moving as it moves
+    assert z_end == pytest.approx(8.0 - 0.7**2 / 2.0, abs=1e-6)  # and stops braking at 1 m/s^2
 
 
 def test_stop_in_flight_asks_the_vehicle_to_land(c: Clock) -> None:
@@ -255,3 +257,22 @@ def test_stop_in_flight_asks_the_vehicle_to_land(c: Clock) -> None:
     assert not c.s.stopped
     c.ack(MAV_CMD_NAV_LAND)
     assert c.s.stopped
+
+
+def test_the_landing_ramp_brakes_then_descends_within_its_speeds() -> None:
+    from offboard.core.session.ramps import LAND_BELOW_GROUND_M, landing_plan
+
+    config = SessionConfig()
+    moving = state(10.0)
+    moving[1] = 2.0  # 2 m/s north
+    plan = landing_plan(config, 0.0, moving, 0.0, brake_m_s2=0.5)
+    times = np.arange(0.0, 60.0, 0.01)
+    rows = plan.sample(times)
+    velocity = np.diff(rows[:, 0:3], axis=0) / 0.01
+    assert rows[0, 0] == pytest.approx(0.0)  # starts where the vehicle is
+    assert velocity[0, 0] == pytest.approx(2.0, abs=0.01)  # at its speed
+    assert rows[-1, 0] == pytest.approx(2.0**2 / (2 * 0.5), abs=1e-3)  # stops braking at 0.5
+    assert rows[-1, 2] == pytest.approx(-LAND_BELOW_GROUND_M)  # presses below the ground
+    assert -velocity[:, 2].min() <= config.descent_speed_m_s + 1e-6
+    low = rows[1:, 2] < config.land_slow_height_m - 1e-6
+    assert -velocity[low, 2].min() <= config.land_speed_m_s + 1e-6

@@ -103,8 +103,11 @@ from offboard.mavlink.messages.enums import (
     MSG_ID_ATTITUDE,
     MSG_ID_ESC_STATUS,
     MSG_ID_LOCAL_POSITION_NED,
+    autopilot_name,
     command_name,
     command_result_name,
+    mav_type_name,
+    severity_name,
     system_status_name,
 )
 from offboard.mavlink.motors import encode_controls, group_for_mode
@@ -308,7 +311,8 @@ class Daemon:
     def status_text(self, severity: int, text: str) -> None:
         """STATUSTEXT to ground stations and a log line."""
         level = logging.WARNING if severity <= Severity.WARNING else logging.INFO
-        _LOG.log(level, "statustext", extra={"fields": {"severity": severity, "text": text}})
+        fields = {"severity": severity_name(severity), "text": text}
+        _LOG.log(level, "statustext", extra={"fields": fields})
         self._last_text = StatusText(severity, text)
         if self._gcs is not None:
             self._gcs.send_statustext(severity, text)
@@ -479,7 +483,9 @@ class Daemon:
             elif isinstance(value, StatusText):
                 _LOG.info(
                     "vehicle statustext",
-                    extra={"fields": {"severity": value.severity, "text": value.text}},
+                    extra={
+                        "fields": {"severity": severity_name(value.severity), "text": value.text}
+                    },
                 )
         if self.vehicle.rejected != rejected and now >= self._next_rejection_log_s:
             self._next_rejection_log_s = now + 1.0  # at most one line a second
@@ -551,11 +557,12 @@ class Daemon:
                 self.safety.counters["vehicle_autopilot_refused"] += 1
                 _LOG.error(
                     "vehicle autopilot does not take per-motor commands; not commanding it",
-                    extra={"fields": {"autopilot": beat.autopilot}},
+                    extra={"fields": {"autopilot": autopilot_name(beat.autopilot)}},
                 )
                 self.status_text(
                     Severity.CRITICAL,
-                    f"autopilot {beat.autopilot} takes no motor commands: not flying it",
+                    f"{autopilot_name(beat.autopilot).removeprefix('MAV_AUTOPILOT_')}"
+                    " takes no motor commands: not flying it",
                 )
             return
         previous = self.heartbeat
@@ -587,7 +594,7 @@ class Daemon:
                 "vehicle link up",
                 extra={
                     "fields": {
-                        "type": beat.mav_type,
+                        "type": mav_type_name(beat.mav_type),
                         "armed": beat.armed,
                         "status": system_status_name(beat.system_status),
                     }

@@ -405,7 +405,7 @@ class VehicleSession:
         if self.state not in COMMANDING or state is None or t_s is None:
             self._refuse(request, MAV_RESULT_DENIED, f"land refused: {self.state.value}")
             return
-        self._start_landing(now_s, t_s, pose_of(state), "land requested")
+        self._start_landing(now_s, t_s, state, "land requested")
         self._reply(request.ticket, MAV_RESULT_ACCEPTED)
 
     def _request_hold(
@@ -534,7 +534,7 @@ class VehicleSession:
     def mission_landed(self, now_s: float, t_s: float, state: FloatArray) -> list[Action]:
         """The mission's land item has reached the ground: finish with the session's landing."""
         if self.state is S.MISSION:
-            self._start_landing(now_s, t_s, pose_of(state), "mission landing")
+            self._start_landing(now_s, t_s, state, "mission landing")
         return self._drain()
 
     def mission_started(self, now_s: float) -> list[Action]:
@@ -702,8 +702,9 @@ class VehicleSession:
         self._flight.disarm_at_s = None
         self._go(now_s, S.TAKEOFF, f"to {height:.1f} m")
 
-    def _start_landing(self, now_s: float, t_s: float, start: Pose, reason: str) -> None:
-        self._flight.plan = landing_plan(self.config, t_s, start, self._flight.ground_z_m)
+    def _start_landing(self, now_s: float, t_s: float, state: FloatArray, reason: str) -> None:
+        ground = self._flight.ground_z_m
+        self._flight.plan = landing_plan(self.config, t_s, state, ground, self._brake)
         self._flight.below_since_s = None
         self._go(now_s, S.LANDING, reason)
 
