@@ -21,10 +21,7 @@ In real time the state's age handed to the controller is its age from the vehicl
 beyond the quickest datagram), so link jitter is compensated as well as the tick's phase.
 
 Measured rotor speeds (ESC_STATUS, typed by the vehicle link) reach the controller when its
-model has rotor states: in real time the latest one younger than :data:`ROTOR_FRESH_PERIODS`
-periods (aged from its stamp as the state); in lockstep the newest one stamped before the
-state answered (it went out before that state, so it is always in hand: the run stays
-deterministic), its age the stamp difference.
+model has rotor states; :mod:`offboard.daemon.rotors` picks the one for each tick.
 
 Between state arrivals a staleness deadline wakes the loop, so a lost vehicle is reported
 ``stale_state_periods`` periods after its last state, and the watchdog ping keeps going
@@ -65,6 +62,7 @@ from offboard.core.session.ramps import hold_plan
 from offboard.core.session.transitions import COMMANDING
 from offboard.core.state import CompleteState, StateAssembler
 from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
+from offboard.daemon.rotors import RotorTracker
 from offboard.daemon.seams import (
     BasicGcsHandler,
     GcsHandler,
@@ -119,8 +117,6 @@ STREAM_REQUEST_TRIES = 3
 STREAM_RETRY_S = 1.0
 VEHICLE_RESTART_MS = 1000
 """A state stamp this far behind the last one means the vehicle restarted."""
-ROTOR_FRESH_PERIODS = 2.0
-"""Measured rotor speeds older than this many control periods are not used."""
 WAITING_REPORT_S = 3.0
 """While no vehicle is heard, a 'waiting for the vehicle' line goes out this often, s."""
 STOP_LIMIT_S = 2.0
@@ -250,15 +246,10 @@ class Daemon:
         self._to_relay: list[RawFrame] = []
         self.vehicle.measure_rotors(self._channels, self._motor_max)
         self._use_rotors = controller.compensator.rotor_states
-        self._rotors: MeasuredRotors | None = None
-        self._rotors_s = -math.inf
-        """Monotonic arrival of ``_rotors``, s."""
-        self._rotors_before: MeasuredRotors | None = None
-        """Lockstep: the measurement stamped before ``_rotors``."""
-        self.rotor_measurements_used = 0
         self.state_age = LatencyStats()
         self.stamp_age = StampAge()
         """Real time: ages from the vehicle's stamps, the link's delay included."""
+        self.rotors = RotorTracker(self.period_s, self.lockstep, self.stamp_age)
         self._sources: dict[int, StaticReference] = {}
         self._open_tickets: set[tuple[Peer, int]] = set()
         self._last_text: StatusText | None = None
@@ -475,7 +466,7 @@ class Daemon:
                     fresh = state
                     self.latest = state
             elif isinstance(value, MeasuredRotors):
-                self._on_rotors(now, value)
+                self.rotors.add(now, value)
             elif isinstance(value, Heartbeat):
                 self._on_heartbeat(now, value)
             elif isinstance(value, CommandAck):
@@ -500,40 +491,8 @@ class Daemon:
             )
         return fresh
 
-    def _on_rotors(self, now: float, rotors: MeasuredRotors) -> None:
-        latest = self._rotors
-        if latest is not None and rotors.time_usec < latest.time_usec:
-            return  # old, reordered
-        if latest is not None and rotors.time_usec > latest.time_usec:
-            self._rotors_before = latest
-        self._rotors, self._rotors_s = rotors, now
-
-    def _measured_rotors(
-        self, now: float, current: CompleteState, age_s: float
-    ) -> tuple[FloatArray | None, float]:
-        """The rotor speeds to hand the controller with ``current`` and their age, s."""
-        if not self._use_rotors:
-            return None, 0.0
-        fresh_s = ROTOR_FRESH_PERIODS * self.period_s
-        if not self.lockstep:
-            rotors = self._rotors
-            if rotors is None:
-                return None, 0.0
-            rotor_age_s = self.stamp_age.age_s(rotors.time_usec * 1e-6, now, self._rotors_s)
-            if rotor_age_s >= fresh_s:
-                return None, 0.0
-            return np.array(rotors.rad_s), rotor_age_s
-        state_us = current.time_boot_ms * 1000
-        for rotors in (self._rotors, self._rotors_before):
-            if rotors is not None and rotors.time_usec < state_us:
-                behind_s = (state_us - rotors.time_usec) * 1e-6
-                if behind_s >= fresh_s:
-                    break
-                return np.array(rotors.rad_s), age_s + behind_s
-        return None, 0.0
-
     def _on_vehicle_restart(self, now: float, last_ms: int, new_ms: int) -> None:
-        self._rotors = self._rotors_before = None
+        self.rotors.reset()
         self.stamp_age.reset()
         self.assembler.reset()
         if self.session_time_s is not None:
@@ -787,12 +746,12 @@ class Daemon:
             try:
                 lead_s = self.controller.lead_s(age_s)
                 pv = source.preview(t_s + lead_s, self.period_s, self.controller.horizon)
-                rotor_rad_s, rotor_age_s = self._measured_rotors(now, current, age_s)
+                rotor_rad_s, rotor_age_s = (
+                    self.rotors.for_state(now, current, age_s) if self._use_rotors else (None, 0.0)
+                )
                 result = self.controller.step(
                     current.state, pv, age_s, tick_time_s, rotor_rad_s, rotor_age_s
                 )
-                if rotor_rad_s is not None:
-                    self.rotor_measurements_used += 1
                 if not self.lockstep:
                     self.state_age.add_ns(round(age_s * 1e9))
             except ControlInputError as err:
@@ -924,7 +883,7 @@ class Daemon:
         summary.processing_p50_ms, summary.processing_p99_ms = proc.p50_ms, proc.p99_ms
         age = self.state_age.report()
         summary.state_age_p50_ms, summary.state_age_p99_ms = age.p50_ms, age.p99_ms
-        summary.rotor_measurements_used = self.rotor_measurements_used
+        summary.rotor_measurements_used = self.rotors.used
         if self.limiter is not None:
             timing = self.limiter.report()
             summary.jitter_p50_ms, summary.jitter_p99_ms = (
