@@ -22,6 +22,7 @@ import functools
 import json
 import math
 import re
+import shlex
 import socket
 import sys
 import tempfile
@@ -186,9 +187,14 @@ def write_flight_config(path: Path, log_dir: Path, extra: dict[str, Any] | None 
 
 
 def ground_start(
-    workdir: Path, altitude_m: float = 10.0, hold_s: float = 10.0, python: str = sys.executable
+    workdir: Path,
+    altitude_m: float = 10.0,
+    hold_s: float = 10.0,
+    emulator_args: Sequence[str] = (),
+    python: str = sys.executable,
 ) -> GroundStartFigures:
-    """Arm, take off, hold, land, disarm: one trial in ``workdir``."""
+    """Arm, take off, hold, land, disarm: one trial in ``workdir`` (``emulator_args``: extra
+    ``offboard-sim serve`` options, e.g. wind, noise, a seed)."""
     started = time.monotonic()
     workdir.mkdir(parents=True, exist_ok=True)
     config = write_flight_config(workdir / "offboard.yaml", workdir / "logs")
@@ -358,8 +364,15 @@ def command_line(args: argparse.Namespace) -> int:
     base = Path(args.workdir) if args.workdir else Path(tempfile.mkdtemp(prefix="offboard-trials-"))
     report: dict[str, Any]
     if args.kind == "ground-starts":
+        extra = shlex.split(args.emulator_args)
         starts = [
-            functools.partial(ground_start, base / f"start-{i:02d}", args.altitude, args.hold)
+            functools.partial(
+                ground_start,
+                base / f"start-{i:02d}",
+                args.altitude,
+                args.hold,
+                [*extra, "--seed", str(i)] if extra else [],
+            )
             for i in range(args.count)
         ]
         report = ground_starts_report(_run_parallel(starts, args.parallel), climb_limit)
@@ -388,6 +401,13 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--tries", type=int, default=20, help="arming: arm/disarm cycles per loss")
     p.add_argument("--parallel", type=int, default=2, help="trials at a time")
+    p.add_argument(
+        "--emulator-args",
+        default="",
+        metavar="ARGS",
+        help="ground starts: extra offboard-sim serve options, e.g. '--wind 3,0,0 --noise' "
+        "(each trial gets its own --seed)",
+    )
     p.add_argument("--workdir", help="keep the trials' logs here (default: a temporary dir)")
     p.set_defaults(func=command_line)
 
