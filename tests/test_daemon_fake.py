@@ -438,8 +438,9 @@ def test_vehicle_heartbeat_loss_hands_over(tmp_path: Path, vehicle: FakeVehicle)
         assert 4 <= sent < 40
     finally:
         summary = running.finish()
-    assert summary.counters["session_disconnected"] == 1
-    assert running.daemon.transitions[-1].reason == "vehicle heartbeat lost"
+    # the state still streams (the link is alive), but no HEARTBEAT: the watchdog hands over
+    assert summary.counters["fault_heartbeat_lost"] == 1
+    assert running.daemon.transitions[-1].current.value == "handover"
 
 
 class ScriptedController:

@@ -276,3 +276,54 @@ def test_the_landing_ramp_brakes_then_descends_within_its_speeds() -> None:
     assert -velocity[:, 2].min() <= config.descent_speed_m_s + 1e-6
     low = rows[1:, 2] < config.land_slow_height_m - 1e-6
     assert -velocity[low, 2].min() <= config.land_speed_m_s + 1e-6
+
+
+def test_a_disarm_while_arming_cancels_the_arm_and_returns_to_standby(c: Clock) -> None:
+    c.beat(armed=False)
+    c.run(1.0, state())
+    c.request(Kind.ARM, state())
+    arm_ticket = replies(c.actions)
+    c.request(Kind.DISARM, state())
+    assert [r.result for r in replies(c.actions)][len(arm_ticket) :] == [6]  # CANCELLED
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM)
+    assert c.s.state is S.STANDBY
+    assert replies(c.actions)[-1].result == MAV_RESULT_ACCEPTED
+
+
+def test_takeoff_is_refused_above_the_ceiling_and_while_disarming() -> None:
+    c = Clock(VehicleSession(SessionConfig(), 3.0, max_altitude_m=120.0))
+    c.beat(armed=False)
+    c.run(1.0, state())
+    high = replies(c.request(Kind.TAKEOFF, state(), altitude_m=200.0))[0]
+    assert high.result == MAV_RESULT_DENIED
+    assert "above" in high.reason
+    assert c.s.state is S.STANDBY  # not even armed
+    c.request(Kind.ARM, state())
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM)
+    c.beat(armed=True)
+    c.tick(state())
+    c.request(Kind.DISARM, state())  # sent, not answered yet
+    late = replies(c.request(Kind.TAKEOFF, state()))[-1]
+    assert late.result == MAV_RESULT_TEMPORARILY_REJECTED
+    assert c.s.state is S.LANDED
+
+
+def test_a_restart_leaves_a_vehicle_that_lands_or_holds_by_itself_alone() -> None:
+    c = Clock(VehicleSession(SessionConfig(), 3.0))
+    c.beat(armed=True, mode=GenericMode.LAND)
+    c.tick(state(6.0, -0.7))
+    assert c.s.state is S.VEHICLE_FAILSAFE
+    assert not c.sent(MAV_CMD_DO_SET_MODE)
+
+
+def test_a_crash_answers_the_request_it_interrupts(c: Clock) -> None:
+    c.beat(armed=False)
+    c.run(1.0, state(10.0))
+    c.request(Kind.ARM, state(10.0))
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM)
+    c.tick(state(10.0))
+    c.request(Kind.DISARM, state(10.0), force=True)
+    waiting = len(replies(c.actions))
+    c.tick(state(0.5, roll_rad=1.3))
+    assert c.s.state is S.CRASHED
+    assert len(replies(c.actions)) == waiting + 1  # the forced disarm got an answer

@@ -302,6 +302,7 @@ def test_every_transition_is_driven(a: S, b: S) -> None:
     assert d.s.state is b
     assert (a, b) in d.moves
     assert all(move in TRANSITIONS for move in d.moves)
+    assert not d.s.refused_transitions
 
 
 def _expand(cell: str) -> set[S]:

@@ -21,6 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from offboard.config import Config
+from offboard.core.mission.executor import MissionState
 from offboard.core.mission.persistence import MissionPersistence
 from offboard.core.mission.service import ArmRequest, MissionService
 from offboard.core.model import FloatArray
@@ -125,9 +126,9 @@ class MissionGcsHandler:
         """Items of the mission loaded."""
         return self.service.mission.count
 
-    def mission_flying(self) -> bool:
-        """Whether the mission gives the reference."""
-        return self.service.flying
+    def mission_active(self) -> bool:
+        """Whether the mission is being flown."""
+        return self.service.executor.state == MissionState.ACTIVE
 
     def start_mission(self, now_s: float, t_s: float, state: FloatArray, resume: bool) -> bool:
         """Start (or, after a restart, resume) the mission from ``state``."""

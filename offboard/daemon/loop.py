@@ -49,7 +49,9 @@ from offboard.core.mission.trajectory import Pose
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
 from offboard.core.safety import Assessment, SafetyEvent, SafetyMonitor, Severity, Verdict
 from offboard.core.session.actions import (
+    Kind,
     Output,
+    Request,
     Source,
     Ticket,
     TickPlan,
@@ -82,7 +84,6 @@ from offboard.io.notify import Notifier
 from offboard.mavlink.messages import (
     CommandAck,
     Heartbeat,
-    Peer,
     RawFrame,
     StampedAttitude,
     StampedPosition,
@@ -194,6 +195,7 @@ class Daemon:
                 (float(start_row[0]), float(start_row[1]), float(start_row[2])),
                 float(start_row[5]),
             ),
+            max_altitude_m=config.safety.max_altitude_m,
         )
         params = VehicleParams.from_config(config.vehicle)
         self._u_hover = hover_trim(params, config.mpc.hover_altitude_m)[1]
@@ -251,7 +253,6 @@ class Daemon:
         """Real time: ages from the vehicle's stamps, the link's delay included."""
         self.rotors = RotorTracker(self.period_s, self.lockstep, self.stamp_age)
         self._sources: dict[int, StaticReference] = {}
-        self._open_tickets: set[tuple[Peer, int]] = set()
         self._last_text: StatusText | None = None
         self._gcs_peers = 0
         self._next_waiting_s = self._start_s + WAITING_REPORT_S
@@ -269,8 +270,9 @@ class Daemon:
 
     @property
     def flight_time_s(self) -> float | None:
-        """Session clock of the latest state, s (None before the first state)."""
-        return self.session_time_s
+        """Session clock of the latest state while the daemon flies the vehicle, s (None
+        otherwise: mission commands are then refused as 'not flying')."""
+        return self.session_time_s if self.session.state in COMMANDING else None
 
     @property
     def latest_state(self) -> FloatArray | None:
@@ -284,8 +286,6 @@ class Daemon:
 
     def request_arm(self, arm: bool) -> None:
         """Arm or disarm as an operator request with nobody waiting for the answer."""
-        from offboard.core.session.actions import Kind, Request
-
         now = self.clock()
         kind = Kind.ARM if arm else Kind.DISARM
         state = self.fresh_state(now)
@@ -451,7 +451,10 @@ class Daemon:
     def _on_vehicle(self, now: float) -> CompleteState | None:
         fresh: CompleteState | None = None
         rejected = self.vehicle.rejected
-        for raw, value, arrival_ns, read_ns in self.vehicle.receive():
+        received = self.vehicle.receive()
+        if received:
+            self.session.on_vehicle_message(now)
+        for raw, value, arrival_ns, read_ns in received:
             self._to_relay.append(raw)
             if isinstance(value, StampedAttitude | StampedPosition):
                 last = self.assembler.last_stamp_ms
@@ -503,6 +506,7 @@ class Daemon:
         self._streams_acked = False  # a restarted vehicle forgot the message intervals
         self._stream_tries = 0
         self._next_stream_s = now
+        self.session.on_vehicle_restart()
         self.safety.counters["vehicle_restarts"] += 1
         self.status_text(Severity.NOTICE, f"vehicle restarted (t {last_ms}>{new_ms} ms)")
 
@@ -657,6 +661,8 @@ class Daemon:
         return self._time_offset_s + (current.time_boot_ms - self._origin_ms) / 1000.0
 
     def fresh_state(self, now: float) -> FloatArray | None:
+        """The latest state (model frame) if it is younger than the staleness bound, else
+        None (``now``: monotonic s)."""
         latest = self.latest
         if latest is None or now - latest.received_s > self.safety.stale_after_s:
             return None
@@ -829,6 +835,8 @@ class Daemon:
         return time.time_ns() - current.arrival_ns
 
     def report(self, events: tuple[SafetyEvent, ...], now: float) -> None:
+        """Keep, log and (but verdicts: the session says those) tell the GCS the safety
+        monitor's events (``now``: monotonic s)."""
         for event in events:
             self.events.append(event)
             state_age = None if self.latest is None else now - self.latest.received_s

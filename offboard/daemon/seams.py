@@ -178,8 +178,8 @@ class GcsHandler(Protocol):
         """Items of the mission loaded (0: none)."""
         ...
 
-    def mission_flying(self) -> bool:
-        """Whether the mission gives the reference (active, paused or complete)."""
+    def mission_active(self) -> bool:
+        """Whether the mission is being flown (MISSION_STATE_ACTIVE)."""
         ...
 
     def start_mission(self, now_s: float, t_s: float, state: FloatArray, resume: bool) -> bool:
@@ -218,7 +218,7 @@ class BasicGcsHandler:
         """No missions here."""
         return 0
 
-    def mission_flying(self) -> bool:
+    def mission_active(self) -> bool:
         """No missions here."""
         return False
 

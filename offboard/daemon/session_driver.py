@@ -39,11 +39,17 @@ from offboard.io.notify import Notifier
 from offboard.mavlink.messages import CommandAck, CommandInt, CommandLong, Peer
 from offboard.mavlink.messages.enums import (
     MAV_RESULT_DENIED,
+    MAV_RESULT_FAILED,
     command_name,
     command_result_name,
 )
 
 _LOG = logging.getLogger("offboard.daemon.loop")
+
+ANSWER_KEPT_S = 10.0
+"""A re-sent request (confirmation > 0) within this long of its answer gets the same answer."""
+TICKET_TIMEOUT_S = 10.0
+"""A request still unanswered after this long is answered MAV_RESULT_FAILED (a safety net)."""
 
 
 @dataclass(frozen=True)
@@ -103,7 +109,11 @@ class SessionDriver:
 
     def __init__(self, host: SessionHost) -> None:
         self.host = host
-        self._open_tickets: set[tuple[Peer, int]] = set()
+        self._last_now = 0.0
+        self._open_tickets: dict[tuple[Peer, int], float] = {}
+        """Requests waiting for their answer, with when they came (monotonic s)."""
+        self._answered: dict[tuple[Peer, int], tuple[float, _Requester, int]] = {}
+        """The last answer to each (requester, command): when, to whom, the MAV_RESULT."""
 
     def _addressed_component(self, target: Peer) -> int | None:
         """The component a GCS command addressed if it is ours (or the vehicle's autopilot,
@@ -123,16 +133,23 @@ class SessionDriver:
             component = self._addressed_component(msg.target)
             if component is not None and self._session_command(msg, component, now):
                 return
-        was_flying = self.host.handler.mission_flying()
         self.host.handler.on_gcs_message(msg, now)
-        if not was_flying and self.host.handler.mission_flying():
+        if self.host.handler.mission_active():  # started or continued: it flies the mission
             self.act(self.host.session.mission_started(now), now)
 
     def _session_command(self, msg: CommandLong | CommandInt, component: int, now: float) -> bool:
         """Hand a GCS command to the session if it is a session request; True if it was."""
         key = (msg.source, msg.command)
+        self._expire(now)
         if key in self._open_tickets:
             return True  # a re-send of a request still in progress: its answer will come
+        answered = self._answered.get(key)
+        resent = isinstance(msg, CommandLong) and msg.confirmation > 0
+        if answered is not None and resent:
+            # a re-send of a request already answered (our ACK was lost): the same answer
+            # (COMMAND_INT has no confirmation field: each one is a new request)
+            self._ack(answered[1], answered[2])
+            return True
         ticket = Ticket(msg.command, _Requester(msg.source, component, msg.command))
         state = self.host.fresh_state(now)
         ground = self.host.session.state in (SessionState.STANDBY, SessionState.LANDED)
@@ -157,7 +174,7 @@ class SessionDriver:
                 }
             },
         )
-        self._open_tickets.add(key)
+        self._open_tickets[key] = now
         self.act(self.host.session.request(now, self.host.session_time_s, request, state), now)
         return True
 
@@ -197,10 +214,33 @@ class SessionDriver:
         )
         if not isinstance(token, _Requester):
             return
-        self._open_tickets.discard((token.peer, token.command))
+        key = (token.peer, token.command)
+        self._open_tickets.pop(key, None)
+        self._answered[key] = (self._last_now, token, reply.result)
+        self._ack(token, reply.result)
+
+    def _ack(self, token: _Requester, result: int) -> None:
         if self.host.gcs is not None:
             sender = Peer(self.host.config.link.system_id, token.component_id)
-            self.host.gcs.send(CommandAck(sender, token.peer, token.command, reply.result), sender)
+            self.host.gcs.send(CommandAck(sender, token.peer, token.command, result), sender)
+
+    def _expire(self, now: float) -> None:
+        """Forget answers older than ANSWER_KEPT_S; answer FAILED to requests open longer
+        than TICKET_TIMEOUT_S (none should be: the session answers each)."""
+        self._last_now = now
+        for key, (at_s, _, _) in list(self._answered.items()):
+            if now - at_s > ANSWER_KEPT_S:
+                del self._answered[key]
+        for key, at_s in list(self._open_tickets.items()):
+            if now - at_s > TICKET_TIMEOUT_S:
+                del self._open_tickets[key]
+                peer, command = key
+                _LOG.error(
+                    "operator request unanswered",
+                    extra={"fields": {"command": command_name(command), "after_s": now - at_s}},
+                )
+                component = self.host.config.link.component_id
+                self._ack(_Requester(peer, component, command), MAV_RESULT_FAILED)
 
     def _on_transition(self, transition: Transition) -> None:
         self.host.transitions.append(transition)
@@ -228,6 +268,14 @@ class SessionDriver:
         ):
             self.host.safety.counters["vehicle_arms"] += 1
         self.host.notifier.status(f"{transition.current.value}: {transition.reason}")
+        leaves_mission = transition.previous is SessionState.MISSION and transition.current not in (
+            SessionState.HOLD,  # the hold request already paused it
+            SessionState.HANDOVER,  # a glitch: it goes on where it was
+        )
+        if leaves_mission and self.host.handler.mission_active():
+            t_s = self.host.session_time_s
+            if t_s is not None:
+                self.host.handler.pause_mission(transition.time_s, t_s)
 
     def _mission_step(self, step: MissionStep, now: float) -> None:
         t_s, state = self.host.session_time_s, self.host.latest_state

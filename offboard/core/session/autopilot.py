@@ -70,6 +70,10 @@ class GenericAutopilot:
         """The vehicle's own failsafe has it (mode or MAV_STATE_CRITICAL)."""
         return status.custom_mode in FAILSAFE_MODES or status.system_status == MAV_STATE_CRITICAL
 
+    def lost_commands(self, status: VehicleStatus) -> bool:
+        """The vehicle is in its command-loss failsafe (the daemon's commands stopped)."""
+        return status.custom_mode == GenericMode.FAILSAFE_LAND
+
     def flies_itself(self, status: VehicleStatus) -> bool:
         """The vehicle ignores offboard commands: its failsafe, or a land / hold mode."""
         return status.custom_mode in OWN_CONTROL_MODES or self.in_failsafe(status)

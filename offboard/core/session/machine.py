@@ -41,7 +41,6 @@ from offboard.core.session.autopilot import GenericAutopilot, VehicleCommand, Ve
 from offboard.core.session.modes import SessionState
 from offboard.core.session.ramps import hold_plan, landing_plan, pose_of, takeoff_plan
 from offboard.core.session.transitions import COMMANDING, TRANSITIONS
-from offboard.errors import OffboardError
 from offboard.mavlink.messages.enums import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_CANCELLED,
@@ -66,10 +65,6 @@ TAKEOVER_TIMEOUT_S = 3.0
 """A vehicle that does not return to offboard control in this long is left to itself, s."""
 CONFIGURED_START_TOLERANCE_M = 1.0
 """The configured reference is flown only from within this distance of its start, m."""
-
-
-class SessionError(OffboardError):
-    """A change of state outside :data:`TRANSITIONS` (a bug in the session)."""
 
 
 SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO = 2, 4, 5, 6
@@ -128,6 +123,7 @@ class VehicleSession:
         brake_accel_m_s2: deceleration assumed for a hold at speed, m/s^2.
         autopilot: how the vehicle shows its modes and takes requests.
         configured_start: where the configured reference starts (model frame), if known.
+        max_altitude_m: the envelope's ceiling (model-frame z, m): no takeoff above it.
     """
 
     def __init__(
@@ -138,8 +134,10 @@ class VehicleSession:
         brake_accel_m_s2: float = 1.0,
         autopilot: GenericAutopilot | None = None,
         configured_start: Pose | None = None,
+        max_altitude_m: float = math.inf,
     ) -> None:
         self.config = config
+        self.max_altitude_m = max_altitude_m
         self.configured_start = configured_start
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.autopilot = autopilot or GenericAutopilot()
@@ -162,6 +160,8 @@ class VehicleSession:
         self.stopped = False
         self._stop_deadline_s = math.inf
         self.crash_reason = ""
+        self.refused_transitions: list[tuple[SessionState, SessionState]] = []
+        """Changes of state asked for outside :data:`TRANSITIONS` (bugs: refused, reported)."""
         self._crash_cleared = False
         """The operator cleared the crash the vehicle still reports."""
 
@@ -184,7 +184,11 @@ class VehicleSession:
         if new is self.state:
             return
         if (self.state, new) not in TRANSITIONS:
-            raise SessionError(f"no transition {self.state.value} -> {new.value} ({reason})")
+            # a bug, never a crash in the air: stay, say so, count it (the tests fail on it)
+            self.refused_transitions.append((self.state, new))
+            text = f"session: no {self.state.value}>{new.value}"
+            self._out.append(Notice(SEVERITY_CRITICAL, text[:50]))
+            return
         previous, self.state = self.state, new
         if new in COMMANDING:
             self._flew = True
@@ -198,7 +202,14 @@ class VehicleSession:
             if reason and result != MAV_RESULT_ACCEPTED:
                 self._out.append(Notice(SEVERITY_WARNING, reason[:50]))
 
+    def _drop_pending(self, result: int, reason: str) -> None:
+        """Forget the command in flight, answering whoever waits for it."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            self._reply(pending.ticket, result, reason)
+
     def _send(self, now_s: float, command: VehicleCommand, ticket: Ticket | None) -> _Pending:
+        self._drop_pending(MAV_RESULT_CANCELLED, f"{command.purpose} takes over")
         pending = _Pending(command, ticket, now_s, now_s + RESEND_S)
         self._pending = pending
         self._out.append(command)
@@ -235,7 +246,7 @@ class VehicleSession:
             if accepted and self.vehicle is not None:
                 self.vehicle = VehicleStatus(False, self.vehicle.custom_mode, 0)
                 self._armed_ack_s = None
-                if self.state in (S.LANDED, *COMMANDING):
+                if self.state in (S.ARMING, S.LANDED, *COMMANDING):
                     self._go(now_s, S.STANDBY, "disarmed")
         elif purpose == "offboard":
             self._flight.takeover_until_s = None
@@ -365,15 +376,27 @@ class VehicleSession:
         if self.state in COMMANDING and not request.force:
             self._refuse(request, MAV_RESULT_DENIED, "disarm refused in flight (land, or force)")
             return
-        if self.state is S.ARMING and self._pending is not None:
-            self._reply(self._pending.ticket, MAV_RESULT_CANCELLED, "arm cancelled")
-            self._pending = None
+        if self.state is S.ARMING:
+            self._drop_pending(MAV_RESULT_CANCELLED, "arm cancelled by a disarm")
         self._send(now_s, self.autopilot.arm(False, request.force), request.ticket)
 
     def _request_takeoff(
         self, now_s: float, t_s: float | None, request: Request, state: FloatArray | None
     ) -> None:
         then = Kind.MISSION_START if request.kind is Kind.MISSION_START else None
+        height = (
+            self.config.takeoff_altitude_m if request.altitude_m is None else request.altitude_m
+        )
+        ground = (
+            self._flight.ground_z_m if self.state is S.LANDED else self.config.ground_altitude_m
+        )
+        if ground + height > self.max_altitude_m:
+            ceiling = f"{self.max_altitude_m:g} m"
+            self._refuse(request, MAV_RESULT_DENIED, f"takeoff: {height:g} m is above {ceiling}")
+            return
+        if self._pending is not None and self._pending.command.purpose == "disarm":
+            self._refuse(request, MAV_RESULT_TEMPORARILY_REJECTED, "takeoff: disarming")
+            return
         if self.state is S.STANDBY and not self.armed:
             self._request_arm(now_s, t_s, request, state, then=then or Kind.TAKEOFF)
             return
@@ -451,7 +474,7 @@ class VehicleSession:
         action = self.config.stop_action
         if self.state in COMMANDING and self.armed and action != "handover":
             command = self.autopilot.land() if action == "land" else self.autopilot.hold()
-            self._pending = None
+            self._drop_pending(MAV_RESULT_CANCELLED, "offboard stopping")
             self._send(now_s, command, None)
             self._out.append(Notice(SEVERITY_WARNING, f"offboard stopping: vehicle to {action}"))
         elif self.state is S.LANDED and self.armed:
@@ -494,6 +517,8 @@ class VehicleSession:
             self._finish_stop(now_s, "offboard stopped (no answer from the vehicle)")
         if self.state is not S.DISCONNECTED and self.vehicle is not None:
             self._follow_vehicle(now_s, t_s, state)
+        if state is None:
+            self._last_height_m = None  # no impact is inferred across a gap
         if state is not None and t_s is not None and self.state is not S.DISCONNECTED:
             self._check_crash(now_s, state)
             self._advance(now_s, t_s, state, thrust_fraction)
@@ -508,6 +533,18 @@ class VehicleSession:
     def plan(self, t_s: float | None, state: FloatArray | None) -> TickPlan:
         """What a tick sends in the current state (after :meth:`recovered`, say)."""
         return self._plan(t_s, state)
+
+    def on_vehicle_restart(self) -> None:
+        """The vehicle restarted (its clock went back): forget its stream and its motion."""
+        self._stream_since_t = None
+        self._last_height_m = None
+        self._last_descent_m_s = 0.0
+
+    def on_vehicle_message(self, now_s: float) -> None:
+        """Any message of the vehicle arrived: the link is alive (a lost HEARTBEAT on a lossy
+        link is not a lost vehicle while its state streams)."""
+        if self._heartbeat_s is not None:
+            self._heartbeat_s = max(self._heartbeat_s, now_s)
 
     def handover(self, now_s: float, reason: str) -> list[Action]:
         """The safety watchdogs stopped the commands (a fault): the vehicle's failsafe has
@@ -677,6 +714,10 @@ class VehicleSession:
         if self.config.restart_in_air == "leave":
             self._go(now_s, S.VEHICLE_FAILSAFE, "armed in the air: left to itself")
             return
+        if ap.flies_itself(vehicle) and not ap.lost_commands(vehicle):
+            # landing or holding on purpose (a stop action, a GCS), or another failsafe
+            self._go(now_s, S.VEHICLE_FAILSAFE, f"in the air, {ap.mode_name(vehicle)}: left")
+            return
         self._take_over(now_s, t_s, state, "armed in the air: holding")
         self._out.append(MissionAction(MissionStep.RESUME_AFTER_RESTART))
 
@@ -710,7 +751,7 @@ class VehicleSession:
 
     def _crash(self, now_s: float, reason: str) -> None:
         self.crash_reason = reason
-        self._pending = None
+        self._drop_pending(MAV_RESULT_FAILED, f"crash: {reason}")
         self._flight.takeover_until_s = None
         self._go(now_s, S.CRASHED, reason)
 
@@ -812,4 +853,4 @@ class VehicleSession:
         return TickPlan(Output.SILENT)
 
 
-__all__ = ["SessionError", "VehicleSession"]
+__all__ = ["VehicleSession"]

@@ -26,6 +26,8 @@ TRANSITIONS: frozenset[tuple[SessionState, SessionState]] = frozenset(
         (S.TAKEOFF, S.HOLD),
         (S.TAKEOFF, S.REFERENCE),
         (S.TAKEOFF, S.LANDING),
+        (S.TAKEOFF, S.MISSION),
+        (S.LANDING, S.MISSION),
         (S.HOLD, S.MISSION),
         (S.HOLD, S.LANDING),
         (S.MISSION, S.HOLD),
