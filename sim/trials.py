@@ -209,7 +209,7 @@ def ground_start(
             duration_s=1e5,
             max_wall_s=600.0,
             lockstep=False,
-            emulator_args=("--initial", "ground"),
+            emulator_args=("--initial", "ground", *emulator_args),
             daemon_args=("--no-arm", "--gcs-url", f"udpin:127.0.0.1:{gcs_port}"),
             capture_daemon_stdout=False,
             python=python,
