@@ -35,10 +35,11 @@ from offboard.core.model import N_OUTPUTS, PSI, XD, YD, ZD, FloatArray, X, Y, Z
 
 LAND_BELOW_GROUND_M = 0.5
 """The landing reference ends this far below the ground, m."""
-RAMP_SPEED_FRACTION = 0.85
+RAMP_SPEED_FRACTION = 0.8
 """The takeoff ramp climbs at this fraction of ``climb_speed_m_s``: the vehicle lags the ramp
-and then catches up a little faster than it (about 8 % at the flight tuning), and the limit is
-on the vehicle's climb rate, not the reference's."""
+and then catches up a little faster than it (about 8 % at the flight tuning; with 3 m/s of
+wind, 1 m/s gusts and sensor noise the measured climb rate peaked 18 % above the ramp's), and
+the limit is on the vehicle's climb rate, not the reference's."""
 
 
 def pose_of(state: FloatArray) -> Pose:
