@@ -222,12 +222,44 @@ def test_restart_in_air_takes_the_vehicle_back_holding() -> None:
     out = c.tick(state(8.0, -0.7))
     assert c.s.state is S.HOLD
     assert out is Output.CONTROL
-    assert c.sent(MAV_CMD_DO_SET_MODE)  # asks it back to offboard
     assert any(isinstance(a, MissionAction) for a in c.actions)
     plan = c.s.plan(c.t, state(8.0, -0.7))
     assert plan.plan is not None
     z = plan.plan.sample(np.array([c.t]))[0, 2]
     assert 7.0 < z < 8.0  # where it stops, not a jump
+    # It asks the vehicle back to offboard once its commands have streamed arm_stream_s (the
+    # vehicle refuses offboard control without a live stream).
+    adopted_t = c.t
+    while not c.sent(MAV_CMD_DO_SET_MODE):
+        c.beat(armed=True, mode=GenericMode.FAILSAFE_LAND, status=MAV_STATE_CRITICAL)
+        assert c.tick(state(7.9, -0.7)) is Output.CONTROL
+        assert c.t - adopted_t < 1.0
+    assert c.t - adopted_t >= SessionConfig().arm_stream_s - 1e-9
+    assert c.s.state is S.HOLD
+    c.ack(MAV_CMD_DO_SET_MODE)
+    # Accepted; its last HEARTBEAT still says failsafe: not taken for a new failsafe.
+    for _ in range(10):
+        assert c.tick(state(7.9, -0.7)) is Output.CONTROL
+    assert c.s.state is S.HOLD
+    assert not any(isinstance(a, Notice) and "back under offboard" in a.text for a in c.actions)
+    c.beat(armed=True)
+    c.tick(state(7.9))
+    assert any(isinstance(a, Notice) and "back under offboard" in a.text for a in c.actions)
+    for _ in range(10):
+        c.tick(state(7.9))
+    assert c.s.state is S.HOLD
+    assert len(c.sent(MAV_CMD_DO_SET_MODE)) == 1
+
+
+def test_a_vehicle_that_does_not_return_to_offboard_is_left_to_itself() -> None:
+    c = Clock(VehicleSession(SessionConfig(), 30.0))
+    c.beat(armed=True, mode=GenericMode.FAILSAFE_LAND, status=MAV_STATE_CRITICAL)
+    c.tick(state(8.0, -0.7))
+    while not c.sent(MAV_CMD_DO_SET_MODE):
+        c.tick(state(7.9, -0.7))
+    c.ack(MAV_CMD_DO_SET_MODE, MAV_RESULT_DENIED)
+    assert c.s.state is S.VEHICLE_FAILSAFE
+    assert c.tick(state(7.8, -0.7)) is Output.SILENT
 
 
 def test_stop_in_flight_asks_the_vehicle_to_land(c: Clock) -> None:

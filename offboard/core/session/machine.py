@@ -116,6 +116,10 @@ class _Flight:
     """HANDOVER: the commanding state to return to."""
     takeover_until_s: float | None = None
     """Monotonic deadline of a requested return to offboard control."""
+    takeover_ask_t_s: float | None = None
+    """Session-clock time from which DO_SET_MODE offboard is asked: once the commands of the
+    take-over have streamed ``arm_stream_s`` (the vehicle, like PX4, refuses offboard control
+    without a live stream); None once asked."""
 
 
 class VehicleSession:
@@ -236,12 +240,16 @@ class VehicleSession:
                 if self.state in (S.LANDED, *COMMANDING):
                     self._go(now_s, S.STANDBY, "disarmed")
         elif purpose == "offboard":
-            self._flight.takeover_until_s = None
             if accepted:
-                self._out.append(Notice(SEVERITY_NOTICE, "vehicle back under offboard control"))
-            elif self.state in COMMANDING:
-                text = f"vehicle refused offboard: {command_result_name(result)}"
-                self._go(now_s, S.VEHICLE_FAILSAFE, text)
+                # Taken back once its HEARTBEAT shows it (the last one may still say it flies
+                # itself): until then the take-over goes on, with a fresh deadline.
+                if self._flight.takeover_until_s is not None:
+                    self._flight.takeover_until_s = now_s + TAKEOVER_TIMEOUT_S
+            else:
+                self._flight.takeover_until_s = None
+                if self.state in COMMANDING:
+                    text = f"vehicle refused offboard: {command_result_name(result)}"
+                    self._go(now_s, S.VEHICLE_FAILSAFE, text)
         else:  # land, hold (the stop action)
             self._finish_stop(now_s, f"vehicle {purpose}s by itself" if accepted else "")
         return self._drain()
@@ -596,7 +604,7 @@ class VehicleSession:
                 self._go(now_s, S.VEHICLE_FAILSAFE, f"vehicle {what}")
             return
         if taking_over:
-            self._watch_takeover(now_s, vehicle)
+            self._watch_takeover(now_s, t_s, vehicle)
         if not vehicle.armed and (flying or self.state in (S.LANDED, S.VEHICLE_FAILSAFE)):
             self._go(now_s, S.STANDBY, "vehicle disarmed")
             return
@@ -607,19 +615,28 @@ class VehicleSession:
         if vehicle.armed and self.state is S.STANDBY and state is not None and t_s is not None:
             self._adopt(now_s, t_s, state)
 
-    def _watch_takeover(self, now_s: float, vehicle: VehicleStatus) -> None:
-        deadline = self._flight.takeover_until_s
+    def _watch_takeover(self, now_s: float, t_s: float | None, vehicle: VehicleStatus) -> None:
+        flight = self._flight
+        deadline = flight.takeover_until_s
         if deadline is None:
             return
         if self.autopilot.follows_offboard(vehicle):
-            self._flight.takeover_until_s = None
+            flight.takeover_until_s = flight.takeover_ask_t_s = None
             self._out.append(Notice(SEVERITY_NOTICE, "vehicle back under offboard control"))
             if self._pending is not None and self._pending.command.purpose == "offboard":
                 self._pending = None
         elif now_s > deadline:
-            self._flight.takeover_until_s = None
+            flight.takeover_until_s = flight.takeover_ask_t_s = None
             self._pending = None
             self._go(now_s, S.VEHICLE_FAILSAFE, "vehicle did not return to offboard")
+        elif (
+            flight.takeover_ask_t_s is not None
+            and t_s is not None
+            and t_s >= flight.takeover_ask_t_s
+            and self._pending is None
+        ):
+            flight.takeover_ask_t_s = None
+            self._send(now_s, self.autopilot.offboard(), None)
 
     def _place_armed(self, now_s: float, t_s: float, state: FloatArray) -> None:
         """Just armed: on the ground (LANDED, maybe taking off) or in the air."""
@@ -675,11 +692,13 @@ class VehicleSession:
         self._out.append(MissionAction(MissionStep.RESUME_AFTER_RESTART))
 
     def _take_over(self, now_s: float, t_s: float, state: FloatArray, reason: str) -> None:
+        """Hold (commanding from this tick on) and, once those commands have streamed
+        ``arm_stream_s``, ask a vehicle flying itself back to offboard control."""
         self._enter_hold(now_s, t_s, state, reason)
         vehicle = self.vehicle
         if vehicle is not None and not self.autopilot.follows_offboard(vehicle):
             self._flight.takeover_until_s = now_s + TAKEOVER_TIMEOUT_S
-            self._send(now_s, self.autopilot.offboard(), None)
+            self._flight.takeover_ask_t_s = t_s + self.config.arm_stream_s
 
     def _enter_hold(self, now_s: float, t_s: float, state: FloatArray, reason: str) -> None:
         self._flight.plan = hold_plan(t_s, state, self._brake)
