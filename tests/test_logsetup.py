@@ -151,8 +151,10 @@ def test_the_daemon_logs_its_fields_in_text(tmp_path: Path) -> None:
     starting = next(line for line in lines if " starting " in line)
     assert re.fullmatch(
         rf"{stamp} INFO offboard\.daemon\.loop starting clock=realtime "
-        r"vehicle=udpout:127\.0\.0\.1:\d+ vehicle_port=\d+ gcs_port=null",
+        r"vehicle=udpout:127\.0\.0\.1:\d+ vehicle_port=\d+ gcs_port=null arm_on_start=false",
         starting,
     ), starting
     stopped = next(line for line in lines if " stopped " in line)
-    assert re.fullmatch(rf"{stamp} INFO offboard\.daemon\.run stopped ticks=\d+", stopped)
+    assert re.fullmatch(
+        rf"{stamp} INFO offboard\.daemon\.run stopped ticks=\d+ reason=limit", stopped
+    )
