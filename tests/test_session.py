@@ -9,6 +9,7 @@ from offboard.config.schema import SessionConfig
 from offboard.core.session.actions import (
     Kind,
     MissionAction,
+    MissionStep,
     Notice,
     Output,
     Reply,
@@ -260,6 +261,21 @@ def test_a_vehicle_that_does_not_return_to_offboard_is_left_to_itself() -> None:
     c.ack(MAV_CMD_DO_SET_MODE, MAV_RESULT_DENIED)
     assert c.s.state is S.VEHICLE_FAILSAFE
     assert c.tick(state(7.8, -0.7)) is Output.SILENT
+
+
+def test_a_mission_start_while_arming_on_start_waits_for_the_arm_then_flies_it() -> None:
+    c = Clock(VehicleSession(SessionConfig(), 3.0, auto_arm=True))
+    c.beat(armed=False)
+    c.run(1.0, state(10.0))
+    assert c.s.state is S.ARMING  # arm_on_start, in the air
+    early = replies(c.request(Kind.MISSION_START, state(10.0)))[0]
+    assert early.result == MAV_RESULT_TEMPORARILY_REJECTED  # the operator retries
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM)
+    assert replies(c.request(Kind.MISSION_START, state(10.0)))[-1].result == MAV_RESULT_ACCEPTED
+    c.beat(armed=True)
+    c.tick(state(10.0))
+    assert c.s.state is S.HOLD  # not the configured reference: the mission starts from here
+    assert [a.step for a in c.actions if isinstance(a, MissionAction)] == [MissionStep.START]
 
 
 def test_stop_in_flight_asks_the_vehicle_to_land(c: Clock) -> None:

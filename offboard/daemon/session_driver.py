@@ -135,7 +135,13 @@ class SessionDriver:
             return True  # a re-send of a request still in progress: its answer will come
         ticket = Ticket(msg.command, _Requester(msg.source, component, msg.command))
         state = self.host.fresh_state(now)
-        ground = self.host.session.state in (SessionState.STANDBY, SessionState.LANDED)
+        # MISSION_START is the session's while it is not flying yet (arm, take off, then the
+        # mission), arming included: it then waits for the arm, not started behind its back.
+        ground = self.host.session.state in (
+            SessionState.STANDBY,
+            SessionState.ARMING,
+            SessionState.LANDED,
+        )
         try:
             request = session_request(msg.command, msg.params, ticket, ground)
         except BadRequestError as err:

@@ -8,7 +8,7 @@ COMPONENT_ARM_DISARM (p1 0, p2 21196)     disarm (forced: also in flight)
 NAV_TAKEOFF (p7 height above ground, m)   take off (arms first when disarmed); NaN: default
 NAV_LAND                                  land
 NAV_LOITER_UNLIM                          hold where it is (pauses a mission)
-MISSION_START                             from the ground: arm, take off, then the mission
+MISSION_START (not flying yet)            arm, take off, then the mission (while arming: after it)
 DO_SET_MODE (PX4 AUTO LAND)               land (what MAVSDK's Action plugin sends)
 USER_2 (31011)                            clear the crash latch
 ========================================  =================================================
@@ -54,7 +54,8 @@ def session_request(
         command: MAV_CMD id.
         params: params 1..7.
         ticket: who waits for the answer.
-        ground: the vehicle is on the ground (MISSION_START is then a session request).
+        ground: the session is not flying yet (standby, arming, landed): MISSION_START is
+            then a session request.
 
     Raises:
         BadRequestError: the parameters are invalid (the message says which).

@@ -649,7 +649,7 @@ class VehicleSession:
                 self._flight.then = old.then if old.then is Kind.MISSION_START else None
                 self._start_takeoff(now_s, t_s, state, old.altitude_m)
             return
-        if old.automatic:
+        if old.automatic and old.then is not Kind.MISSION_START:
             self._enter_configured(now_s, t_s, state, "armed in the air")
             return
         self._enter_hold(now_s, t_s, state, "armed in the air")
