@@ -9,6 +9,7 @@ from offboard.config.schema import SessionConfig
 from offboard.core.session.actions import (
     Kind,
     MissionAction,
+    MissionStep,
     Notice,
     Output,
     Reply,
@@ -236,7 +237,6 @@ def test_restart_in_air_takes_the_vehicle_back_holding() -> None:
     out = c.tick(state(8.0, -0.7))
     assert c.s.state is S.HOLD
     assert out is Output.CONTROL
-    assert c.sent(MAV_CMD_DO_SET_MODE)  # asks it back to offboard
     assert any(isinstance(a, MissionAction) for a in c.actions)
     plan = c.s.plan(c.t, state(8.0, -0.7))
     assert plan.plan is not None
@@ -244,6 +244,54 @@ def test_restart_in_air_takes_the_vehicle_back_holding() -> None:
     assert z_now == pytest.approx(8.0)  # no jump: it starts where the vehicle is ...
     assert (z_then - z_now) / 0.1 == pytest.approx(-0.7, abs=0.06)  # ... moving as it moves
     assert z_end == pytest.approx(8.0 - 0.7**2 / 2.0, abs=1e-6)  # and stops braking at 1 m/s^2
+    # It asks the vehicle back to offboard once its commands have streamed arm_stream_s (the
+    # vehicle refuses offboard control without a live stream).
+    adopted_t = c.t
+    while not c.sent(MAV_CMD_DO_SET_MODE):
+        c.beat(armed=True, mode=GenericMode.FAILSAFE_LAND, status=MAV_STATE_CRITICAL)
+        assert c.tick(state(7.9, -0.7)) is Output.CONTROL
+        assert c.t - adopted_t < 1.0
+    assert c.t - adopted_t >= SessionConfig().arm_stream_s - 1e-9
+    assert c.s.state is S.HOLD
+    c.ack(MAV_CMD_DO_SET_MODE)
+    # Accepted; its last HEARTBEAT still says failsafe: not taken for a new failsafe.
+    for _ in range(10):
+        assert c.tick(state(7.9, -0.7)) is Output.CONTROL
+    assert c.s.state is S.HOLD
+    assert not any(isinstance(a, Notice) and "back under offboard" in a.text for a in c.actions)
+    c.beat(armed=True)
+    c.tick(state(7.9))
+    assert any(isinstance(a, Notice) and "back under offboard" in a.text for a in c.actions)
+    for _ in range(10):
+        c.tick(state(7.9))
+    assert c.s.state is S.HOLD
+    assert len(c.sent(MAV_CMD_DO_SET_MODE)) == 1
+
+
+def test_a_vehicle_that_does_not_return_to_offboard_is_left_to_itself() -> None:
+    c = Clock(VehicleSession(SessionConfig(), 30.0))
+    c.beat(armed=True, mode=GenericMode.FAILSAFE_LAND, status=MAV_STATE_CRITICAL)
+    c.tick(state(8.0, -0.7))
+    while not c.sent(MAV_CMD_DO_SET_MODE):
+        c.tick(state(7.9, -0.7))
+    c.ack(MAV_CMD_DO_SET_MODE, MAV_RESULT_DENIED)
+    assert c.s.state is S.VEHICLE_FAILSAFE
+    assert c.tick(state(7.8, -0.7)) is Output.SILENT
+
+
+def test_a_mission_start_while_arming_on_start_waits_for_the_arm_then_flies_it() -> None:
+    c = Clock(VehicleSession(SessionConfig(), 3.0, auto_arm=True))
+    c.beat(armed=False)
+    c.run(1.0, state(10.0))
+    assert c.s.state is S.ARMING  # arm_on_start, in the air
+    early = replies(c.request(Kind.MISSION_START, state(10.0)))[0]
+    assert early.result == MAV_RESULT_TEMPORARILY_REJECTED  # the operator retries
+    c.ack(MAV_CMD_COMPONENT_ARM_DISARM)
+    assert replies(c.request(Kind.MISSION_START, state(10.0)))[-1].result == MAV_RESULT_ACCEPTED
+    c.beat(armed=True)
+    c.tick(state(10.0))
+    assert c.s.state is S.HOLD  # not the configured reference: the mission starts from here
+    assert [a.step for a in c.actions if isinstance(a, MissionAction)] == [MissionStep.START]
 
 
 def test_stop_in_flight_asks_the_vehicle_to_land(c: Clock) -> None:
