@@ -334,7 +334,8 @@ class SessionConfig(Section):
         stop_action: what the vehicle is asked for when the daemon stops in flight (SIGTERM,
             SIGINT): ``land`` or ``hold`` by itself, or ``handover`` (nothing: its
             command-loss failsafe).
-        stop_ack_timeout_s: how long a stop waits for the vehicle's ACK, s.
+        stop_ack_timeout_s: how long a stop waits for the vehicle's ACK, s ((0, 1.5]: the
+            daemon exits within 2 s of the signal).
         restart_in_air: a vehicle found armed in the air when the link comes up (the daemon
             restarted): ``hold`` takes it back and holds where it is; ``leave`` leaves it to
             itself.
@@ -365,7 +366,7 @@ class SessionConfig(Section):
     )
     crash_height_m: float = field(default=1.0, metadata=positive(100.0, "m"))
     stop_action: Literal["land", "hold", "handover"] = "land"
-    stop_ack_timeout_s: float = field(default=1.0, metadata=positive(10.0, "s"))
+    stop_ack_timeout_s: float = field(default=1.0, metadata=positive(1.5, "s"))
     restart_in_air: Literal["hold", "leave"] = "hold"
     ground_altitude_m: float = field(default=0.0, metadata=bounds(-1000.0, 20_000.0, "m"))
 

@@ -24,7 +24,7 @@ import numpy as np
 from offboard.config import ReferenceConfig
 from offboard.core.model import FloatArray
 from offboard.core.reference import Helix, Hold, Reference, Step, Steps, preview
-from offboard.mavlink.messages import CommandLong
+from offboard.mavlink.messages import CommandInt, CommandLong
 from offboard.mavlink.messages.enums import MAV_RESULT_UNSUPPORTED
 
 if TYPE_CHECKING:
@@ -211,7 +211,7 @@ class BasicGcsHandler:
 
     def on_gcs_message(self, msg: GcsRequest, now_s: float) -> None:
         """Answer COMMAND_LONG."""
-        if isinstance(msg, CommandLong):
+        if isinstance(msg, CommandLong | CommandInt):
             self.port.gcs.send_command_ack(msg.command, MAV_RESULT_UNSUPPORTED, msg.source)
 
     def mission_count(self) -> int:

@@ -149,7 +149,7 @@ class VehicleSession:
         self.vehicle: VehicleStatus | None = None
         self._heartbeat_s: float | None = None
         self._auto_arm = auto_arm
-        self._brake = brake_accel_m_s2
+        self._brake_accel_m_s2 = brake_accel_m_s2
         self._out: list[Action] = []
         self._pending: _Pending | None = None
         self._flight = _Flight(config.ground_altitude_m)
@@ -264,7 +264,8 @@ class VehicleSession:
                     text = f"vehicle refused offboard: {command_result_name(result)}"
                     self._go(now_s, S.VEHICLE_FAILSAFE, text)
         else:  # land, hold (the stop action)
-            self._finish_stop(now_s, f"vehicle {purpose}s by itself" if accepted else "")
+            refused = f"vehicle refused to {purpose}: handed over"
+            self._finish_stop(now_s, f"vehicle {purpose}s by itself" if accepted else refused)
         return self._drain()
 
     def _on_arm_answer(self, now_s: float, pending: _Pending, accepted: bool, result: int) -> None:
@@ -748,7 +749,7 @@ class VehicleSession:
             self._flight.takeover_ask_t_s = t_s + self.config.arm_stream_s
 
     def _enter_hold(self, now_s: float, t_s: float, state: FloatArray, reason: str) -> None:
-        self._flight.plan = hold_plan(t_s, state, self._brake)
+        self._flight.plan = hold_plan(t_s, state, self._brake_accel_m_s2)
         self._flight.below_since_s = None
         self._go(now_s, S.HOLD, reason)
 
@@ -764,7 +765,7 @@ class VehicleSession:
 
     def _start_landing(self, now_s: float, t_s: float, state: FloatArray, reason: str) -> None:
         ground = self._flight.ground_z_m
-        self._flight.plan = landing_plan(self.config, t_s, state, ground, self._brake)
+        self._flight.plan = landing_plan(self.config, t_s, state, ground, self._brake_accel_m_s2)
         self._flight.below_since_s = None
         self._go(now_s, S.LANDING, reason)
 

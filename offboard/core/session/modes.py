@@ -40,19 +40,6 @@ class SessionState(str, enum.Enum):
     """A crash was seen; latched until an operator clears it."""
 
 
-FLYING = frozenset(
-    {
-        SessionState.TAKEOFF,
-        SessionState.HOLD,
-        SessionState.MISSION,
-        SessionState.REFERENCE,
-        SessionState.LANDING,
-    }
-)
-"""States in which the controller flies the vehicle."""
-IDLE_STREAM = frozenset({SessionState.STANDBY, SessionState.ARMING, SessionState.LANDED})
-"""States in which idle (zero-speed) motor commands stream."""
-
 SESSION_MODE_NUMBERS: dict[SessionState, int] = {
     SessionState.DISCONNECTED: 0,
     SessionState.STANDBY: 1,
@@ -77,8 +64,6 @@ def session_state_from_mode(custom_mode: int) -> SessionState | None:
 
 
 __all__ = [
-    "FLYING",
-    "IDLE_STREAM",
     "SESSION_MODE_NUMBERS",
     "SESSION_STATE_BY_NUMBER",
     "SessionState",
