@@ -8,7 +8,8 @@ processes over UDP loopback and flies them as an operator would, through the dae
   the disarm; the figures are the peak tilt and climb rate seen in the relayed telemetry,
   the touchdown speed and any crash or failsafe the emulator reported.
 * ``arming``: with ``--loss`` of the vehicle link's datagrams dropped both ways, arm and
-  disarm ``--tries`` times; the figure is the number of command-loss failsafes.
+  disarm ``--tries`` times (retried as an operator would when the daemon answers that the
+  vehicle's answer did not come); the figure is the number of command-loss failsafes.
 
 Trials run ``--parallel`` at a time; one JSON object is printed at the end. The emulator's
 events are read from the lines it writes on stderr (``offboard-sim: t 12.340 s INFO: armed``).
@@ -42,6 +43,7 @@ from offboard.mavlink.messages.enums import (
     MAV_CMD_NAV_TAKEOFF,
     MAV_MODE_FLAG_SAFETY_ARMED,
     MAV_RESULT_ACCEPTED,
+    MAV_RESULT_FAILED,
     MAV_RESULT_TEMPORARILY_REJECTED,
 )
 from offboard.operator.link import GroundLink
@@ -145,14 +147,23 @@ def command(link: GroundLink, cmd: int, params: Sequence[float] = ()) -> int | N
     return outcome.result
 
 
-def arm_when_ready(link: GroundLink) -> int | None:
-    """Arm, retrying while the daemon says 'not yet' (its idle stream has not run long)."""
-    until = link.now() + ARM_READY_TIMEOUT_S
+def retried(
+    link: GroundLink, cmd: int, params: Sequence[float] = (), timeout_s: float = 20.0
+) -> int | None:
+    """A command an operator retries while the daemon says 'not yet' (its idle stream has not
+    run long) or 'failed' (the vehicle's answer was lost on a lossy link); its last result."""
+    until = link.now() + timeout_s
     while True:
-        result = command(link, MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
-        if result != MAV_RESULT_TEMPORARILY_REJECTED or link.now() >= until:
+        result = command(link, cmd, params)
+        retry = result in (MAV_RESULT_TEMPORARILY_REJECTED, MAV_RESULT_FAILED)
+        if not retry or link.now() >= until:
             return result
         link.listen(link.now() + 0.3)
+
+
+def arm_when_ready(link: GroundLink) -> int | None:
+    """Arm, retried as :func:`retried` does."""
+    return retried(link, MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), ARM_READY_TIMEOUT_S)
 
 
 @dataclass(frozen=True)
@@ -310,7 +321,7 @@ def arming(
                     continue
                 arms += 1
                 link.listen(link.now() + 1.0)  # armed on the ground: idle commands stream
-                result = command(link, MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
+                result = retried(link, MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
                 disarms += result == MAV_RESULT_ACCEPTED
                 watch_until(link, FlightWatch(), lambda t: vehicle_armed(t) is False, 5.0)
         except TrialError as err:
@@ -332,7 +343,7 @@ def arming(
 T = TypeVar("T")
 
 
-def _run_parallel(jobs: Sequence[Callable[[], T]], parallel: int) -> list[T]:
+def run_parallel(jobs: Sequence[Callable[[], T]], parallel: int) -> list[T]:
     """Each job in a thread (each drives its own processes), ``parallel`` at a time."""
     with concurrent.futures.ThreadPoolExecutor(max_workers=parallel) as pool:
         return list(pool.map(lambda job: job(), jobs))
@@ -375,13 +386,13 @@ def command_line(args: argparse.Namespace) -> int:
             )
             for i in range(args.count)
         ]
-        report = ground_starts_report(_run_parallel(starts, args.parallel), climb_limit)
+        report = ground_starts_report(run_parallel(starts, args.parallel), climb_limit)
     else:
         cycles = [
             functools.partial(arming, base / f"arming-{loss:g}", loss, args.tries)
             for loss in args.loss
         ]
-        report = {"arming": [asdict(r) for r in _run_parallel(cycles, args.parallel)]}
+        report = {"arming": [asdict(r) for r in run_parallel(cycles, args.parallel)]}
     report["workdir"] = str(base)
     print(json.dumps(report, indent=1))
     return 0

@@ -7,6 +7,7 @@ The same flights, many times over, are ``offboard-sim trials`` (its figures are 
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import sys
@@ -35,6 +36,7 @@ from sim.trials import (
     command,
     free_udp_port,
     ground_start,
+    run_parallel,
     session_state,
     vehicle_armed,
     watch_until,
@@ -46,11 +48,39 @@ pytestmark = pytest.mark.slow
 CONFIG = Config()
 
 
-def test_a_ground_start_takes_off_holds_lands_and_disarms_and_arming_survives_loss(
-    tmp_path: Path,
-) -> None:
-    """Arm, takeoff to 10 m, hold 10 s, land, disarm; meanwhile 20 arm/disarm cycles at 5 %
-    and at 20 % datagram loss on the vehicle link, with no command-loss failsafe."""
+GROUND_STARTS = 20
+PARALLEL = 4
+
+
+def test_twenty_ground_starts_take_off_hold_land_and_disarm(tmp_path: Path) -> None:
+    """20 times: arm, takeoff to 10 m, hold 10 s, land, disarm (4 at a time, real time)."""
+    flights = run_parallel(
+        [
+            functools.partial(ground_start, tmp_path / f"start-{i:02d}", 10.0, 10.0)
+            for i in range(GROUND_STARTS)
+        ],
+        PARALLEL,
+    )
+    for i, flight in enumerate(flights):
+        print(f"\nground start {i}: {flight}")
+    for flight in flights:
+        assert flight.error == ""
+        assert flight.armed
+        assert flight.reached_hold
+        assert flight.landed
+        assert flight.disarmed
+        assert flight.crashes == 0
+        assert flight.failsafes == 0
+        assert flight.peak_tilt_deg <= 10.0
+        assert 9.0 <= flight.max_height_m <= 10.6
+        assert flight.max_climb_m_s <= CONFIG.session.climb_speed_m_s
+        assert flight.touchdown_m_s is not None
+        assert flight.touchdown_m_s <= CONFIG.session.land_speed_m_s + 0.2
+
+
+def test_twenty_arms_at_5_and_20_percent_loss_never_fail_safe(tmp_path: Path) -> None:
+    """20 arm/disarm cycles at 5 % and at 20 % datagram loss on the vehicle link (both ways):
+    no command-loss failsafe between an ARM and the first command."""
     results: dict[str, ArmingFigures] = {}
 
     def lossy(loss: float) -> None:
@@ -59,22 +89,9 @@ def test_a_ground_start_takes_off_holds_lands_and_disarms_and_arming_survives_lo
     threads = [threading.Thread(target=lossy, args=(loss,)) for loss in (0.05, 0.2)]
     for thread in threads:
         thread.start()
-    flight = ground_start(tmp_path / "ground", altitude_m=10.0, hold_s=10.0)
     for thread in threads:
         thread.join(300.0)
-    print(f"\nground start: {flight}")
-    assert flight.error == ""
-    assert flight.armed
-    assert flight.reached_hold
-    assert flight.landed
-    assert flight.disarmed
-    assert flight.crashes == 0
-    assert flight.failsafes == 0
-    assert flight.peak_tilt_deg <= 10.0
-    assert 9.0 <= flight.max_height_m <= 10.6
-    assert flight.max_climb_m_s <= CONFIG.session.climb_speed_m_s
-    assert flight.touchdown_m_s is not None
-    assert flight.touchdown_m_s <= CONFIG.session.land_speed_m_s + 0.2
+    assert len(results) == 2
     for name, figures in results.items():
         print(f"{name}: {figures}")
         assert figures.error == ""
