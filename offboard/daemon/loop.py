@@ -37,7 +37,7 @@ import math
 import os
 import select
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 
 import numpy as np
@@ -242,6 +242,9 @@ class Daemon:
         self._decimation = config.daemon.telemetry_decimation
         self.events: deque[SafetyEvent] = deque(maxlen=EVENTS_KEPT)
         self.transitions: deque[Transition] = deque(maxlen=EVENTS_KEPT)
+        self.counters: Counter[str] = Counter()
+        """The daemon's own counts (session transitions, arms, vehicle restarts); the summary
+        shows them beside the safety monitor's."""
         self.resent_commands = 0
         self._first_command_s: float | None = None
         self._next_rejection_log_s = 0.0
@@ -507,7 +510,7 @@ class Daemon:
         self._stream_tries = 0
         self._next_stream_s = now
         self.session.on_vehicle_restart()
-        self.safety.counters["vehicle_restarts"] += 1
+        self.counters["vehicle_restarts"] += 1
         self.status_text(Severity.NOTICE, f"vehicle restarted (t {last_ms}>{new_ms} ms)")
 
     def _on_heartbeat(self, now: float, beat: Heartbeat) -> None:
@@ -517,7 +520,7 @@ class Daemon:
             # arm or command such a vehicle.
             if beat.autopilot not in self._refused_autopilots:
                 self._refused_autopilots.add(beat.autopilot)
-                self.safety.counters["vehicle_autopilot_refused"] += 1
+                self.counters["vehicle_autopilot_refused"] += 1
                 _LOG.error(
                     "vehicle autopilot does not take per-motor commands; not commanding it",
                     extra={"fields": {"autopilot": autopilot_name(beat.autopilot)}},
@@ -902,7 +905,7 @@ class Daemon:
             summary.overruns = timing.overruns
         summary.rx_rejected = self.vehicle.rejected
         summary.rx_bad = self.vehicle.endpoint.counters.rx_bad
-        summary.counters = dict(self.safety.counters)
+        summary.counters = {**self.safety.counters, **self.counters}
         if self.flight_log is not None:
             summary.log_path = str(self.flight_log.path)
         return summary

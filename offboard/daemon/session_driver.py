@@ -12,7 +12,7 @@ Everything else a ground station sends goes to the GCS handler (missions).
 from __future__ import annotations
 
 import logging
-from collections import deque
+from collections import Counter, deque
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -71,6 +71,7 @@ class SessionHost(Protocol):
     notifier: Notifier
     handler: GcsHandler
     transitions: deque[Transition]
+    counters: Counter[str]
 
     @property
     def gcs(self) -> GcsLink | None:
@@ -250,7 +251,7 @@ class SessionDriver:
 
     def _on_transition(self, transition: Transition) -> None:
         self.host.transitions.append(transition)
-        self.host.safety.counters[f"session_{transition.current.value}"] += 1
+        self.host.counters[f"session_{transition.current.value}"] += 1
         severe = transition.current in (
             SessionState.HANDOVER,
             SessionState.VEHICLE_FAILSAFE,
@@ -272,7 +273,7 @@ class SessionDriver:
         if transition.previous is SessionState.ARMING and transition.current is not (
             SessionState.STANDBY
         ):
-            self.host.safety.counters["vehicle_arms"] += 1
+            self.host.counters["vehicle_arms"] += 1
         self.host.notifier.status(f"{transition.current.value}: {transition.reason}")
         leaves_mission = transition.previous is SessionState.MISSION and transition.current not in (
             SessionState.HOLD,  # the hold request already paused it

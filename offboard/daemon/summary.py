@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field
 class RunSummary:
     """What a run did, for the exit report (JSON) and the tests.
 
-    Times are s, latencies ms. ``counters`` are the safety monitor's and the session's
+    Times are s, latencies ms. ``counters`` are the safety monitor's and the daemon's own
     (``session_<state>``: entries into each state; ``vehicle_arms``: accepted arms).
     ``session_state`` is the state at exit; ``exit_reason`` why the run ended (``stopped``,
     ``limit``, ``no_vehicle``).
