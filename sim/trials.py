@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import contextlib
 import functools
 import json
 import math
@@ -28,7 +29,7 @@ import socket
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -48,7 +49,7 @@ from offboard.mavlink.messages.enums import (
 )
 from offboard.operator.link import GroundLink
 from offboard.operator.telemetry import Telemetry, tilt_deg
-from offboard_tools.sitl import sitl_processes
+from offboard_tools.sitl import SitlProcesses, sitl_processes
 
 RESEND_S = 1.5
 COMMAND_TIMEOUT_S = 8.0
@@ -197,22 +198,16 @@ def write_flight_config(path: Path, log_dir: Path, extra: dict[str, Any] | None 
     return path
 
 
-def ground_start(
-    workdir: Path,
-    altitude_m: float = 10.0,
-    hold_s: float = 10.0,
-    emulator_args: Sequence[str] = (),
-    python: str = sys.executable,
-) -> GroundStartFigures:
-    """Arm, take off, hold, land, disarm: one trial in ``workdir`` (``emulator_args``: extra
-    ``offboard-sim serve`` options, e.g. wind, noise, a seed)."""
-    started = time.monotonic()
+@contextlib.contextmanager
+def on_the_ground(
+    workdir: Path, emulator_args: Sequence[str] = (), python: str = sys.executable
+) -> Iterator[tuple[SitlProcesses, GroundLink]]:
+    """An emulator on the ground (real time) and a daemon that does not arm by itself, both
+    processes, with a :class:`GroundLink` on the daemon's GCS link (announced); stopped on
+    leaving the block (the daemon first: its stop action)."""
     workdir.mkdir(parents=True, exist_ok=True)
     config = write_flight_config(workdir / "offboard.yaml", workdir / "logs")
     gcs_port = free_udp_port()
-    watch = FlightWatch()
-    steps = {"armed": False, "hold": False, "landed": False, "disarmed": False}
-    error = ""
     with (
         sitl_processes(
             config,
@@ -228,6 +223,23 @@ def ground_start(
         GroundLink(f"udpout:127.0.0.1:{gcs_port}") as link,
     ):
         link.heartbeat()
+        yield sitl, link
+
+
+def ground_start(
+    workdir: Path,
+    altitude_m: float = 10.0,
+    hold_s: float = 10.0,
+    emulator_args: Sequence[str] = (),
+    python: str = sys.executable,
+) -> GroundStartFigures:
+    """Arm, take off, hold, land, disarm: one trial in ``workdir`` (``emulator_args``: extra
+    ``offboard-sim serve`` options, e.g. wind, noise, a seed)."""
+    started = time.monotonic()
+    watch = FlightWatch()
+    steps = {"armed": False, "hold": False, "landed": False, "disarmed": False}
+    error = ""
+    with on_the_ground(workdir, emulator_args, python) as (sitl, link):
         try:
             if not link.settle(link.now() + 20.0):
                 raise TrialError("the daemon was not heard")
@@ -292,27 +304,10 @@ def arming(
     """``tries`` arm / disarm cycles on the ground with ``loss`` of the vehicle link dropped
     both ways; counts the emulator's command-loss failsafes."""
     started = time.monotonic()
-    workdir.mkdir(parents=True, exist_ok=True)
-    config = write_flight_config(workdir / "offboard.yaml", workdir / "logs")
-    gcs_port = free_udp_port()
     arms = disarms = 0
     error = ""
     loss_args = ("--link-loss", str(loss), "--uplink-loss", str(loss))
-    with (
-        sitl_processes(
-            config,
-            workdir,
-            duration_s=1e5,
-            max_wall_s=600.0,
-            lockstep=False,
-            emulator_args=("--initial", "ground", *loss_args),
-            daemon_args=("--no-arm", "--gcs-url", f"udpin:127.0.0.1:{gcs_port}"),
-            capture_daemon_stdout=False,
-            python=python,
-        ) as sitl,
-        GroundLink(f"udpout:127.0.0.1:{gcs_port}") as link,
-    ):
-        link.heartbeat()
+    with on_the_ground(workdir, loss_args, python) as (sitl, link):
         try:
             if not link.settle(link.now() + 20.0):
                 raise TrialError("the daemon was not heard")
@@ -430,5 +425,6 @@ __all__ = [
     "TrialError",
     "arming",
     "ground_start",
+    "on_the_ground",
     "register",
 ]

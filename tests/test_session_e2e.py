@@ -10,7 +10,6 @@ from __future__ import annotations
 import functools
 import os
 import signal
-import sys
 import threading
 from pathlib import Path
 
@@ -26,7 +25,6 @@ from offboard.mavlink.messages.enums import (
     MAV_RESULT_DENIED,
 )
 from offboard.operator.link import GroundLink
-from offboard_tools.sitl import sitl_processes
 from sim.trials import (
     ArmingFigures,
     EmulatorEvents,
@@ -34,13 +32,12 @@ from sim.trials import (
     arm_when_ready,
     arming,
     command,
-    free_udp_port,
     ground_start,
+    on_the_ground,
     run_parallel,
     session_state,
     vehicle_armed,
     watch_until,
-    write_flight_config,
 )
 
 pytestmark = pytest.mark.slow
@@ -114,23 +111,7 @@ def _up(link: GroundLink, altitude_m: float) -> FlightWatch:
 
 def _failsafe_then_watch(workdir: Path, out: dict[str, object]) -> None:
     """Take off, freeze the daemon past the vehicle's command-loss timeout, let it go."""
-    config = write_flight_config(workdir / "offboard.yaml", workdir / "logs")
-    gcs_port = free_udp_port()
-    with (
-        sitl_processes(
-            config,
-            workdir,
-            duration_s=1e5,
-            max_wall_s=600.0,
-            lockstep=False,
-            emulator_args=("--initial", "ground"),
-            daemon_args=("--no-arm", "--gcs-url", f"udpin:127.0.0.1:{gcs_port}"),
-            capture_daemon_stdout=False,
-            python=sys.executable,
-        ) as sitl,
-        GroundLink(f"udpout:127.0.0.1:{gcs_port}") as link,
-    ):
-        link.heartbeat()
+    with on_the_ground(workdir, ()) as (sitl, link):
         watch = _up(link, 3.0)
         os.kill(sitl.daemon.pid, signal.SIGSTOP)  # the daemon hangs: no commands for 1.5 s
         link.listen(link.now() + 1.5)
@@ -147,23 +128,7 @@ def _failsafe_then_watch(workdir: Path, out: dict[str, object]) -> None:
 def _crash_then_watch(workdir: Path, out: dict[str, object]) -> None:
     """Take off; a motor fails in the hover; the vehicle falls; nobody arms for 60 s; then an
     operator clears the latch and may arm again."""
-    config = write_flight_config(workdir / "offboard.yaml", workdir / "logs")
-    gcs_port = free_udp_port()
-    with (
-        sitl_processes(
-            config,
-            workdir,
-            duration_s=1e5,
-            max_wall_s=600.0,
-            lockstep=False,
-            emulator_args=("--initial", "ground", "--motor-failure", "1@14"),
-            daemon_args=("--no-arm", "--gcs-url", f"udpin:127.0.0.1:{gcs_port}"),
-            capture_daemon_stdout=False,
-            python=sys.executable,
-        ) as sitl,
-        GroundLink(f"udpout:127.0.0.1:{gcs_port}") as link,
-    ):
-        link.heartbeat()
+    with on_the_ground(workdir, ("--motor-failure", "1@14")) as (sitl, link):
         watch = _up(link, 4.0)
         out["crash_state"] = watch_until(
             link, watch, lambda t: session_state(t) is SessionState.CRASHED, 30.0
