@@ -83,6 +83,14 @@ from offboard.mavlink.messages.mission import (
     SetCurrentIn,
     StatusTextOut,
 )
+from offboard.mavlink.messages.param import (
+    PARAM_ID_CHARS,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    ParamValue,
+)
+from offboard.mavlink.messages.setpoint import AttitudeTarget
 
 MavlinkMessage = Any
 """A pymavlink message object (pymavlink ships no type information)."""
@@ -319,6 +327,61 @@ def decode_actuator_target(msg: MavlinkMessage) -> ActuatorTarget:
     )
 
 
+def decode_attitude_target(msg: MavlinkMessage) -> AttitudeTarget:
+    """SET_ATTITUDE_TARGET (#82) -> :class:`AttitudeTarget` (every field finite; thrust
+    within 0..1, rates within +-100 rad/s; the mask is the autopilot's to judge)."""
+    q = tuple(_finite("q", float(v), 1.0 + ANGLE_SLACK_RAD) for v in msg.q)
+    rates = (
+        _finite("body_roll_rate", float(msg.body_roll_rate), MAX_BODY_RATE_RAD_S),
+        _finite("body_pitch_rate", float(msg.body_pitch_rate), MAX_BODY_RATE_RAD_S),
+        _finite("body_yaw_rate", float(msg.body_yaw_rate), MAX_BODY_RATE_RAD_S),
+    )
+    thrust = float(msg.thrust)
+    if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
+        raise MessageError(f"SET_ATTITUDE_TARGET thrust {thrust!r} outside 0..1")
+    return AttitudeTarget(
+        source_of(msg), _target(msg), int(msg.time_boot_ms), int(msg.type_mask),
+        (q[0], q[1], q[2], q[3]), rates, thrust,
+    )  # fmt: skip
+
+
+def _param_id(raw: str | bytes) -> str:
+    text = _text(raw)
+    if not text or not text.isprintable():
+        raise MessageError(f"bad param_id {text!r}")
+    return text
+
+
+def decode_param_request_read(msg: MavlinkMessage) -> ParamRequestRead:
+    """PARAM_REQUEST_READ (#20) -> :class:`ParamRequestRead` (the name is empty-safe:
+    reading by index keeps whatever the name field holds)."""
+    index = int(msg.param_index)
+    name = _text(msg.param_id) if index >= 0 else _param_id(msg.param_id)
+    return ParamRequestRead(source_of(msg), _target(msg), name, index)
+
+
+def decode_param_request_list(msg: MavlinkMessage) -> ParamRequestList:
+    """PARAM_REQUEST_LIST (#21) -> :class:`ParamRequestList`."""
+    return ParamRequestList(source_of(msg), _target(msg))
+
+
+def decode_param_set(msg: MavlinkMessage) -> ParamSet:
+    """PARAM_SET (#23) -> :class:`ParamSet` (the value as on the wire)."""
+    return ParamSet(
+        source_of(msg), _target(msg), _param_id(msg.param_id), float(msg.param_value),
+        int(msg.param_type),
+    )  # fmt: skip
+
+
+def decode_param_value(msg: MavlinkMessage) -> ParamValue:
+    """PARAM_VALUE (#22) -> :class:`ParamValue` (the value as on the wire: its meaning
+    depends on the autopilot's encoding, :mod:`offboard.mavlink.params`)."""
+    return ParamValue(
+        source_of(msg), _param_id(msg.param_id), float(msg.param_value), int(msg.param_type),
+        int(msg.param_count), int(msg.param_index),
+    )  # fmt: skip
+
+
 def decode_sys_status(msg: MavlinkMessage) -> SysStatus:
     """SYS_STATUS (#1) -> :class:`SysStatus` (its error counters)."""
     return SysStatus(
@@ -408,6 +471,11 @@ DECODERS: dict[str, Callable[[MavlinkMessage], Decoded]] = {
     "COMMAND_LONG": decode_command_long,
     "COMMAND_INT": decode_command_int,
     "SET_ACTUATOR_CONTROL_TARGET": decode_actuator_target,
+    "SET_ATTITUDE_TARGET": decode_attitude_target,
+    "PARAM_REQUEST_READ": decode_param_request_read,
+    "PARAM_REQUEST_LIST": decode_param_request_list,
+    "PARAM_SET": decode_param_set,
+    "PARAM_VALUE": decode_param_value,
     "SYS_STATUS": decode_sys_status,
     "DEBUG_VECT": decode_debug_vect,
     "NAMED_VALUE_FLOAT": decode_named_value_float,
@@ -416,12 +484,22 @@ DECODERS: dict[str, Callable[[MavlinkMessage], Decoded]] = {
 """Type name -> decoder, for every typed message a vehicle or the daemon receives."""
 
 VEHICLE_TELEMETRY = frozenset(
-    {"ATTITUDE", "LOCAL_POSITION_NED", "HEARTBEAT", "COMMAND_ACK", "STATUSTEXT"}
+    {"ATTITUDE", "LOCAL_POSITION_NED", "HEARTBEAT", "COMMAND_ACK", "STATUSTEXT", "PARAM_VALUE"}
 )
 """What the daemon types from its vehicle."""
 GCS_REQUESTS = frozenset({"COMMAND_LONG", "COMMAND_INT", *_MISSION_REQUESTS})
 """What the daemon types from ground stations (handed to its GCS handler)."""
-VEHICLE_INPUTS = frozenset({"COMMAND_LONG", "SET_ACTUATOR_CONTROL_TARGET", "HEARTBEAT"})
+VEHICLE_INPUTS = frozenset(
+    {
+        "COMMAND_LONG",
+        "SET_ACTUATOR_CONTROL_TARGET",
+        "SET_ATTITUDE_TARGET",
+        "HEARTBEAT",
+        "PARAM_REQUEST_READ",
+        "PARAM_REQUEST_LIST",
+        "PARAM_SET",
+    }
+)
 """What the emulated vehicle types from its peers."""
 
 
@@ -737,6 +815,30 @@ def encode(mav: Mavlink, value: Encodable) -> MavlinkMessage:
         return mav.set_actuator_control_target_encode(
             value.time_usec, value.group_mlx, t.system_id, t.component_id, list(value.controls)
         )
+    if isinstance(value, AttitudeTarget):
+        t, r = value.target, value.body_rates_frd_rad_s
+        return mav.set_attitude_target_encode(
+            value.time_boot_ms, t.system_id, t.component_id, value.type_mask,
+            list(value.q_wxyz), r[0], r[1], r[2], value.thrust,
+        )  # fmt: skip
+    if isinstance(value, ParamRequestRead):
+        t = value.target
+        return mav.param_request_read_encode(
+            t.system_id, t.component_id, _ascii(value.param_id, PARAM_ID_CHARS), value.index
+        )
+    if isinstance(value, ParamRequestList):
+        return mav.param_request_list_encode(value.target.system_id, value.target.component_id)
+    if isinstance(value, ParamSet):
+        t = value.target
+        return mav.param_set_encode(
+            t.system_id, t.component_id, _ascii(value.param_id, PARAM_ID_CHARS), value.value,
+            value.param_type,
+        )  # fmt: skip
+    if isinstance(value, ParamValue):
+        return mav.param_value_encode(
+            _ascii(value.param_id, PARAM_ID_CHARS), value.value, value.param_type,
+            value.count, value.index,
+        )  # fmt: skip
     if isinstance(value, SysStatus):
         return mav.sys_status_encode(
             0, 0, 0, 0, 16000, -1, -1, 0,

@@ -13,6 +13,8 @@ One module per idea:
 * :mod:`.telemetry`: ATTITUDE, LOCAL_POSITION_NED, ESC_STATUS, SYS_STATUS, STATUSTEXT,
   DEBUG_VECT, NAMED_VALUE_FLOAT;
 * :mod:`.actuator`: SET_ACTUATOR_CONTROL_TARGET;
+* :mod:`.setpoint`: SET_ATTITUDE_TARGET (what PX4 and ArduPilot take);
+* :mod:`.param`: the parameter microservice;
 * :mod:`.mission`: the mission microservice, named from the daemon's side (``...In`` a GCS
   sends to it, ``...Out`` it sends to a GCS);
 * :mod:`.frame`: what a datagram holds besides typed messages (bad bytes, messages nobody
@@ -28,7 +30,9 @@ from offboard.mavlink.messages.actuator import ActuatorTarget
 from offboard.mavlink.messages.command import CommandAck, CommandInt, CommandLong
 from offboard.mavlink.messages.frame import BadFrame, OtherMessage, RawFrame
 from offboard.mavlink.messages.heartbeat import Heartbeat
+from offboard.mavlink.messages.param import ParamRequestList, ParamRequestRead, ParamSet, ParamValue
 from offboard.mavlink.messages.peer import BROADCAST, Peer
+from offboard.mavlink.messages.setpoint import AttitudeTarget
 from offboard.mavlink.messages.telemetry import (
     DebugVect,
     EscStatus,
@@ -45,6 +49,11 @@ Message = (
     | CommandInt
     | CommandAck
     | ActuatorTarget
+    | AttitudeTarget
+    | ParamRequestRead
+    | ParamRequestList
+    | ParamSet
+    | ParamValue
     | StampedAttitude
     | StampedPosition
     | EscStatus
@@ -58,6 +67,7 @@ Message = (
 __all__ = [
     "BROADCAST",
     "ActuatorTarget",
+    "AttitudeTarget",
     "BadFrame",
     "CommandAck",
     "CommandInt",
@@ -68,6 +78,10 @@ __all__ = [
     "Message",
     "NamedValueFloat",
     "OtherMessage",
+    "ParamRequestList",
+    "ParamRequestRead",
+    "ParamSet",
+    "ParamValue",
     "Peer",
     "RawFrame",
     "StampedAttitude",
