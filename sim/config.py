@@ -113,6 +113,13 @@ class EmulatorConfig(Section):
         uplink_loss, uplink_jitter_max_s: the same for datagrams received (commands in).
         link_seed: seed of the link-fault draws (0..2^32 - 1; the uplink draws from
             ``link_seed + 1``).
+        autopilot: the personality (:mod:`sim.autopilots`): ``generic`` (per-motor
+            commands, the default), ``px4`` or ``ardupilot`` (SET_ATTITUDE_TARGET body
+            rates and thrust through an inner rate loop; their physics step is at most
+            2.5 ms whatever ``physics_step_s`` says).
+        params: initial values of the personality's parameters, each ``NAME=VALUE`` (e.g.
+            ``COM_OF_LOSS_T=0.5``); an unknown name or an illegal value is refused when the
+            vehicle is built (naming it).
     """
 
     listen_url: str = "udpin:127.0.0.1:14560"
@@ -160,10 +167,13 @@ class EmulatorConfig(Section):
     uplink_loss: float = field(default=0.0, metadata=LOSS)
     uplink_jitter_max_s: float = field(default=0.0, metadata=JITTER_S)
     link_seed: int = field(default=0, metadata=bounds(0, 2**32 - 1))
+    autopilot: Literal["generic", "px4", "ardupilot"] = "generic"
+    params: tuple[str, ...] = ()
 
     def check(self) -> None:
         """The URL's direction, a start attitude short of vertical, the gust rows' shape,
-        the motor-failure rows' motor numbers, no link jitter in lockstep."""
+        the motor-failure rows' motor numbers, no link jitter in lockstep, NAME=VALUE
+        parameter texts (the names and values are the personality's to check)."""
         require(
             self.listen_url.startswith(("udpin:", "udpout:")),
             "listen_url",
@@ -189,6 +199,8 @@ class EmulatorConfig(Section):
                 "must be [at_s in [0, 86400], duration_s in (0, 86400], up to 3 force (N)"
                 " and 3 torque (N m) values]",
             )
+        for i, text in enumerate(self.params):
+            require("=" in text, f"params[{i}]", f"must be NAME=VALUE, got {text!r}")
         for i, failure in enumerate(self.motor_failures):
             require(
                 len(failure) == 2 and failure[0] in MOTORS and float(failure[0]).is_integer(),

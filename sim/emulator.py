@@ -64,8 +64,7 @@ from offboard.mavlink.codec import VEHICLE_INPUTS, Encoder, decode_datagram
 from offboard.mavlink.messages import StatusText
 from sim.config import EmulatorConfig
 from sim.linkfaults import FaultyQueue, LinkFaults
-from sim.plant_setup import plant_setup
-from sim.vehicle import Outbound, StepRecord, Vehicle, VehicleSettings
+from sim.vehicle import Outbound, StepRecord, VehicleSettings, build_vehicle
 
 PEER_TIMEOUT_S = 10.0
 """udpin: a peer not heard from for this long no longer receives telemetry, s."""
@@ -184,9 +183,7 @@ class Emulator:
         self._on_text = on_text
         self.emulator_config = emu = EmulatorConfig() if emulator is None else emulator
         self.settings = VehicleSettings.from_config(config, emu, lockstep=lockstep)
-        self.vehicle = Vehicle(
-            self.settings, plant_setup(config, emu, emu.physics_step_s), recorder
-        )
+        self.vehicle = build_vehicle(config, emu, self.settings, recorder)
         self.endpoint = parse_url(url or emu.listen_url)
         self.link = UdpLink(self.endpoint)
         self.encoder = Encoder(self.settings.system_id, self.settings.component_id)
@@ -226,6 +223,7 @@ class Emulator:
         start = f"hover at {emu.initial_altitude_m:g} m" if emu.initial == "hover" else "ground"
         return (
             f"offboard-sim: MAV_TYPE_QUADROTOR sysid {s.system_id} compid {s.component_id} "
+            f"autopilot {emu.autopilot} "
             f"on {self.url} port {self.port}, {clock}, start {start}, "
             f"command timeout {emu.command_timeout_s:g} s, arm stream {emu.arm_stream_s:g} s, "
             f"true vehicle: {self._differences()}"

@@ -47,3 +47,6 @@ link_jitter_max_s: 0.0                   # downlink: uniform 0..this extra delay
 uplink_loss: 0.0                         # uplink (commands in): the same
 uplink_jitter_max_s: 0.0
 link_seed: 0                             # seed of the link-fault draws (uplink: link_seed + 1)
+autopilot: generic                       # generic (motor commands) | px4 | ardupilot (attitude-rate
+                                         # setpoints, inner rate loop at 400 Hz)
+params: []                               # initial personality parameters, "NAME=VALUE" each

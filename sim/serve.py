@@ -32,6 +32,7 @@ from offboard.mavlink.messages.enums import (
     MAV_SEVERITY_NOTICE,
     MAV_SEVERITY_WARNING,
 )
+from sim.autopilots import AUTOPILOTS
 from sim.config import EmulatorConfig, load_emulator_config
 from sim.csvlog import CsvLog
 from sim.emulator import Emulator
@@ -163,6 +164,17 @@ def register(subparsers: Any) -> None:
     p.add_argument("--uplink-loss", type=float, metavar="FRACTION", help="the same, commands in")
     p.add_argument("--uplink-jitter-ms", type=float, metavar="MAX", help="the same, commands in")
     p.add_argument("--link-seed", type=int, help="seed of the link-fault draws")
+    p.add_argument(
+        "--autopilot",
+        choices=AUTOPILOTS,
+        help="personality: generic (motor commands, default), px4, ardupilot",
+    )
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="initial value of one of the personality's parameters; repeatable",
+    )
     p.add_argument("--log", type=Path, help="CSV log of true state and commands")
     p.add_argument("--port-file", type=Path, help="write the actual UDP port here")
     p.set_defaults(func=run)
@@ -214,6 +226,10 @@ def emulator_config(args: argparse.Namespace) -> EmulatorConfig:
         value = getattr(args, arg)
         if value is not None:
             changes[key] = value / 1000.0
+    if args.autopilot is not None:
+        changes["autopilot"] = args.autopilot
+    if args.param:
+        changes["params"] = (*base.params, *args.param)
     if args.gust:
         changes["gusts"] = tuple(args.gust)
     if args.motor_failure:

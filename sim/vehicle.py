@@ -1,53 +1,34 @@
-"""The emulated vehicle and its autopilot: pure logic driven by sim time and decoded inputs.
+"""The emulated vehicle: pure logic driven by sim time and decoded inputs.
 
-:class:`Vehicle` owns the plant and everything a flight controller would decide: arming,
-validation of motor commands, its flight modes (offboard, the command-loss failsafe, land,
-hold, crashed), telemetry scheduling and the events reported as STATUSTEXT. It never touches
-a socket or a clock: the shell (:mod:`sim.emulator`) feeds it :data:`Inbound` values (decoded
-by :mod:`offboard.mavlink.codec`), tells it when to advance simulated time, and sends what
-:meth:`Vehicle.drain` returns.
+:class:`Vehicle` owns the plant and what every emulated autopilot shares: sim time,
+telemetry scheduling, arming and disarming mechanics, touchdowns and crashes, the
+stabiliser's own-control behaviours (level and descend, land, hold) and the events reported
+as STATUSTEXT. What differs between firmwares is its :class:`~sim.autopilots.base.Autopilot`
+personality (:mod:`sim.autopilots`: ``generic``, the default and what the emulator always
+was; ``px4``; ``ardupilot``): HEARTBEAT identity and modes, mode changes, arming rules,
+which setpoints it takes and how it flies them, its offboard-loss behaviour and its
+parameters. It never touches a socket or a clock: the shell (:mod:`sim.emulator`) feeds it
+:data:`Inbound` values (decoded by :mod:`offboard.mavlink.codec`), tells it when to advance
+simulated time, and sends what :meth:`Vehicle.drain` returns.
 
-It behaves like PX4 towards an offboard controller (README, 'The emulated autopilot'):
+Shared by every personality:
 
-* HEARTBEAT: MAV_AUTOPILOT_GENERIC, ``custom_mode`` a
-  :class:`~offboard.mavlink.generic_autopilot.GenericMode` (with
-  MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), ``system_status`` STANDBY disarmed, ACTIVE armed in
-  OFFBOARD / LAND / HOLD, CRITICAL in FAILSAFE_LAND, EMERGENCY while CRASHED (disarmed after
-  a crash, until the next accepted arm).
-* Motor commands (SET_ACTUATOR_CONTROL_TARGET) count only when addressed exactly to the
-  vehicle (target system and component); they are decoded with
-  :func:`offboard.mavlink.motors.decode_controls` (actuator 0..1 of the config's motor
-  maximum, or rad/s); an invalid one is refused and counted, never applied. A valid one
-  keeps the *command stream* live whatever the vehicle does with it; it is applied only while
-  armed in OFFBOARD, and then held (zero-order) until the next one. While disarmed, idle
-  (all-zero) commands are counted quietly, others are refused with a rate-limited
-  STATUSTEXT; in LAND, HOLD and FAILSAFE_LAND they are ignored (counted, rate-limited
-  "cmd ignored, <mode>").
-* In lockstep, a command counts for the current step only when ``time_usec`` equals
-  ``time_boot_ms * 1000`` of the state just published; other stamps are stale and ignored
-  (they do not feed the stream). In real time, a stamp older than the last applied one is
-  stale. Every matching command advances the lockstep, armed or not.
-* The command stream is live when its last valid command is at most ``command_timeout_s``
-  old and it has run without a longer gap for at least ``arm_stream_s`` (sim time).
-  Arming needs it (else COMMAND_ACK DENIED and "Arming denied: no offboard command
-  stream"), as PX4 needs a setpoint stream before OFFBOARD. Arming while armed is accepted.
-* Failsafe: armed in OFFBOARD and no valid command for ``command_timeout_s`` of sim time:
-  FAILSAFE_LAND; the internal stabiliser (:mod:`sim.stabiliser`) levels the vehicle and
-  descends at ``failsafe_descent_m_s``; at touchdown it disarms and reports the touchdown
-  speed. The failsafe is latched until a disarm or an accepted DO_SET_MODE OFFBOARD.
-* Modes on request (COMMAND_LONG, answered with COMMAND_ACK): MAV_CMD_NAV_LAND (airborne:
-  LAND, hold x/y and descend at ``land_descent_m_s``, disarm at touchdown; on the ground:
-  disarm at once), MAV_CMD_NAV_LOITER_UNLIM or MAV_CMD_DO_SET_MODE HOLD (airborne: HOLD
-  the point where the mode was entered), MAV_CMD_DO_SET_MODE OFFBOARD (armed and the stream
-  live; leaves HOLD, LAND and FAILSAFE_LAND). Other DO_SET_MODE values, and LAND or HOLD
-  in FAILSAFE_LAND (latched), are DENIED; every refusal says why in a STATUSTEXT. Every
-  change of ``custom_mode`` is counted and reported by exactly one STATUSTEXT.
+* HEARTBEAT ``system_status``: STANDBY disarmed, ACTIVE armed, CRITICAL while the
+  personality's failsafe has it, EMERGENCY after a crash (until the next accepted arm).
+* Arming (MAV_CMD_COMPONENT_ARM_DISARM): the personality says whether (else COMMAND_ACK
+  DENIED and a STATUSTEXT why); arming while armed is accepted. Disarming in flight needs
+  the force value (param2 = 21196); the motors then stop.
+* MAV_CMD_SET_MESSAGE_INTERVAL; the parameter protocol on the personality's table
+  (PARAM_REQUEST_READ / _LIST / PARAM_SET; unknown names unanswered).
+* Every change of ``custom_mode`` is counted and reported by exactly one STATUSTEXT.
 * Crash: a touchdown faster than ``max_touchdown_speed_m_s`` is reported ("CRASH: ..."),
-  disarms the vehicle and sets CRASHED until the next accepted arm.
+  disarms the vehicle, EMERGENCY until the next accepted arm.
 * A vehicle that starts in the air (the paper's hover at 10 m) is frozen, hovering, until it
   is first armed: a convenience so that a controller can connect at leisure. On the ground it
-  simply sits. Sim time runs (and the stream builds up) while it is frozen.
-* Disarming in flight needs the force value (param2 = 21196); the motors then stop.
+  simply sits. Sim time runs (and a setpoint stream builds up) while it is frozen.
+
+The generic personality's rules (motor commands, its failsafe, its modes) are in
+:mod:`sim.autopilots.generic`.
 """
 
 from __future__ import annotations
@@ -60,11 +41,10 @@ import numpy as np
 
 from offboard.config import Config
 from offboard.core.frames import mavlink_from_state
-from offboard.core.model import N_INPUTS, FloatArray, X, Y, Z, hover_trim
-from offboard.errors import MessageError
-from offboard.mavlink.generic_autopilot import OWN_CONTROL_MODES, GenericMode, generic_mode_name
+from offboard.core.model import N_INPUTS, FloatArray, VehicleParams, X, Y, Z
 from offboard.mavlink.messages import (
     ActuatorTarget,
+    AttitudeTarget,
     BadFrame,
     CommandAck,
     CommandLong,
@@ -72,6 +52,10 @@ from offboard.mavlink.messages import (
     Heartbeat,
     Message,
     OtherMessage,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    ParamValue,
     Peer,
     StampedAttitude,
     StampedPosition,
@@ -80,14 +64,8 @@ from offboard.mavlink.messages import (
 )
 from offboard.mavlink.messages.enums import (
     ARM_FORCE_MAGIC,
-    MAV_AUTOPILOT_GENERIC,
     MAV_CMD_COMPONENT_ARM_DISARM,
-    MAV_CMD_DO_SET_MODE,
-    MAV_CMD_NAV_LAND,
-    MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_SET_MESSAGE_INTERVAL,
-    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-    MAV_MODE_FLAG_GUIDED_ENABLED,
     MAV_MODE_FLAG_SAFETY_ARMED,
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
@@ -108,17 +86,28 @@ from offboard.mavlink.messages.enums import MSG_ID_HEARTBEAT as MSG_HEARTBEAT
 from offboard.mavlink.messages.enums import MSG_ID_LOCAL_POSITION_NED as MSG_LOCAL_POSITION_NED
 from offboard.mavlink.messages.enums import MSG_ID_SYS_STATUS as MSG_SYS_STATUS
 from offboard.mavlink.messages.mission import Incoming
-from offboard.mavlink.motors import decode_controls
+from sim.autopilots import make_autopilot, physics_step_for
+from sim.autopilots.base import OWN_CONTROL, Autopilot, Behaviour
+from sim.autopilots.generic import ARM_DENIED_TEXT
+from sim.autopilots.param_table import parse_assignments
+from sim.autopilots.stream import CommandStream
 from sim.config import EmulatorConfig
 from sim.plant import Plant
-from sim.plant_setup import PlantSetup
+from sim.plant_setup import PlantSetup, plant_setup
 from sim.stabiliser import Stabiliser
 
 Inbound = Message | Incoming | BadFrame | OtherMessage
 """What :meth:`Vehicle.handle` takes (it acts on COMMAND_LONG, SET_ACTUATOR_CONTROL_TARGET,
-HEARTBEAT and bad frames, and ignores the rest)."""
+SET_ATTITUDE_TARGET, the PARAM_* requests, HEARTBEAT and bad frames, and ignores the rest)."""
 Outbound = (
-    Heartbeat | StampedAttitude | StampedPosition | EscStatus | SysStatus | CommandAck | StatusText
+    Heartbeat
+    | StampedAttitude
+    | StampedPosition
+    | EscStatus
+    | SysStatus
+    | CommandAck
+    | StatusText
+    | ParamValue
 )
 """What :meth:`Vehicle.drain` returns."""
 
@@ -127,8 +116,6 @@ RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 REPEAT_TEXT_US = 1_000_000
 """A repeated refusal is reported at most once per this much sim time, us."""
 MIN_INTERVAL_US = 1000
-ARM_DENIED_TEXT = "Arming denied: no offboard command stream"
-"""The STATUSTEXT of an arm request refused for want of a live command stream."""
 
 
 @dataclass(frozen=True)
@@ -139,7 +126,9 @@ class VehicleSettings:
         system_id, component_id: the vehicle's MAVLink ids.
         lockstep: lockstep clock (state messages per step, not on a schedule).
         period_us: lockstep step, the control period Ts, us.
-        physics_step_us: plant step and failsafe stabiliser period, us.
+        physics_step_us: plant step, failsafe stabiliser and inner-loop period, us
+            (:func:`sim.autopilots.physics_step_for`: the configured one for the generic
+            autopilot, at most 2.5 ms for px4 and ardupilot).
         command_timeout_us: command-loss failsafe delay and the longest gap of a live
             command stream, us.
         arm_stream_us: how long the command stream must have run to arm, us.
@@ -183,7 +172,7 @@ class VehicleSettings:
             component_id=emu.component_id,
             lockstep=emu.clock == "lockstep" if lockstep is None else lockstep,
             period_us=round(config.mpc.period_s * 1e6),
-            physics_step_us=round(emu.physics_step_s * 1e6),
+            physics_step_us=round(physics_step_for(emu) * 1e6),
             command_timeout_us=round(emu.command_timeout_s * 1e6),
             arm_stream_us=round(emu.arm_stream_s * 1e6),
             telemetry_interval_us=round(1e6 / emu.telemetry_rate_hz),
@@ -206,7 +195,10 @@ class Counters:
         refused_disarmed: non-idle motor commands while disarmed.
         idle_disarmed: idle (all-zero) motor commands while disarmed (the pre-arm stream).
         refused_failsafe: motor commands ignored in FAILSAFE_LAND.
-        refused_mode: motor commands ignored in LAND or HOLD.
+        refused_mode: setpoints ignored in a mode that does not take them (generic: LAND or
+            HOLD).
+        refused_unsupported: setpoint messages the personality does not take at all (px4:
+            SET_ACTUATOR_CONTROL_TARGET).
         not_addressed: commands for another system or component.
         stale: motor commands with a stale stamp.
         bad_frames: datagrams that did not decode.
@@ -224,6 +216,7 @@ class Counters:
     idle_disarmed: int = 0
     refused_failsafe: int = 0
     refused_mode: int = 0
+    refused_unsupported: int = 0
     not_addressed: int = 0
     stale: int = 0
     bad_frames: int = 0
@@ -280,43 +273,6 @@ class _Schedule:
         return out
 
 
-@dataclass
-class CommandStream:
-    """The offboard command stream: when its current run began and its latest command.
-
-    A valid motor command addressed to the vehicle is :meth:`seen`; a gap longer than
-    ``timeout_us`` ends a run and the next command starts a new one.
-
-    Attributes:
-        timeout_us: the longest gap within a run, us.
-        start_us: sim time of the first command of the current run, us (``None``: none yet).
-        last_us: sim time of the latest command, us (``None``: none yet).
-    """
-
-    timeout_us: int
-    start_us: int | None = None
-    last_us: int | None = None
-
-    def seen(self, now_us: int) -> None:
-        """A valid command at sim time ``now_us``, us."""
-        if self.start_us is None or self.last_us is None or now_us - self.last_us > self.timeout_us:
-            self.start_us = now_us
-        self.last_us = now_us
-
-    def age_us(self, now_us: int) -> int | None:
-        """How long ago the latest command came, us (``None``: never)."""
-        return None if self.last_us is None else now_us - self.last_us
-
-    def live(self, now_us: int, min_duration_us: int) -> bool:
-        """Whether the stream is live at ``now_us``: the latest command at most
-        ``timeout_us`` old and the run at least ``min_duration_us`` long, us."""
-        if self.start_us is None or self.last_us is None:
-            return False
-        return (
-            now_us - self.last_us <= self.timeout_us and now_us - self.start_us >= min_duration_us
-        )
-
-
 class Vehicle:
     """The emulated quadrotor and its autopilot.
 
@@ -324,6 +280,7 @@ class Vehicle:
         settings: identity, clock and timing.
         setup: nominal and true vehicle, plant options, initial state.
         recorder: called with a :class:`StepRecord` after every physics step (the log).
+        autopilot: the personality (default: the generic one, from ``settings``).
     """
 
     def __init__(
@@ -331,30 +288,31 @@ class Vehicle:
         settings: VehicleSettings,
         setup: PlantSetup,
         recorder: Callable[[StepRecord], None] | None = None,
+        autopilot: Autopilot | None = None,
     ):
         self.settings = settings
-        self.nominal = setup.nominal
+        self.nominal: VehicleParams = setup.nominal
         self.plant = Plant(setup.true, setup.initial_state, setup.options)
+        self.autopilot = autopilot or make_autopilot("generic", settings, setup.nominal)
+        """The personality: what differs between firmwares."""
         self.counters = Counters()
         self.time_us = 0
         self.armed = False
-        self.mode = GenericMode.OFFBOARD
-        """What the autopilot does (HEARTBEAT.custom_mode)."""
+        self._mode: int = self.autopilot.initial_mode
+        self.crashed = False
+        """A crash happened since the last accepted arm (system_status EMERGENCY)."""
         self.frozen = not self.plant.landed
         """Started in the air and never armed: the plant does not move."""
         self.touchdown_speeds_m_s: list[float] = []
         """Vertical speed of every reported touchdown, m/s (> 0 down)."""
         self.failsafe_touchdown_m_s: float | None = None
         """Touchdown speed of the last failsafe landing, m/s."""
-        self.stream = CommandStream(settings.command_timeout_us)
-        """The offboard command stream (arming and DO_SET_MODE OFFBOARD need it live)."""
         self._recorder = recorder
         self._stabiliser = Stabiliser(setup.nominal)
-        self._held_rad_s = np.zeros(N_INPUTS)
-        self._applied_rad_s = np.zeros(N_INPUTS)
+        self.applied_rad_s = np.zeros(N_INPUTS)
+        """Rotor speeds commanded over the last physics step, rad/s."""
         self._target_m = (0.0, 0.0, 0.0)
         """HOLD: the point held; LAND: x, y of the spot (world NWU, m)."""
-        self._last_stamp_us = -1
         self._seen_touchdowns = 0
         self._peers: set[Peer] = set()
         self.identity = Peer(settings.system_id, settings.component_id)
@@ -373,7 +331,7 @@ class Vehicle:
         self._schedule = _Schedule(interval_us=dict(defaults), default_us=defaults)
         clock = "lockstep" if settings.lockstep else "real time"
         where = "in the air (frozen until armed)" if self.frozen else "on the ground"
-        self._text(MAV_SEVERITY_INFO, f"emulator up, {clock}, {where}")
+        self.text(MAV_SEVERITY_INFO, f"emulator up, {clock}, {where}")
 
     # ------------------------------------------------------------------ time and state
     @property
@@ -383,23 +341,40 @@ class Vehicle:
 
     @property
     def expected_stamp_us(self) -> int:
-        """Lockstep: the ``time_usec`` a command for the current state must carry."""
+        """Lockstep: the ``time_usec`` a motor command for the current state must carry
+        (a SET_ATTITUDE_TARGET carries ``time_boot_ms``)."""
         return self.time_boot_ms * 1000
 
     @property
+    def lockstep(self) -> bool:
+        """Whether the clock is lockstep."""
+        return self.settings.lockstep
+
+    @property
+    def mode(self) -> int:
+        """What the autopilot does: HEARTBEAT.custom_mode (a GenericMode for the generic)."""
+        return self._mode
+
+    @property
+    def stream(self) -> CommandStream | None:
+        """The personality's offboard setpoint stream, if it keeps one."""
+        stream = getattr(self.autopilot, "stream", None)
+        return stream if isinstance(stream, CommandStream) else None
+
+    @property
     def failsafe(self) -> bool:
-        """Whether the command-loss failsafe has the vehicle (FAILSAFE_LAND)."""
-        return self.mode == GenericMode.FAILSAFE_LAND
+        """Whether the personality's offboard-loss failsafe has the vehicle."""
+        return self.autopilot.failsafe(self._mode)
 
     @property
     def custom_mode(self) -> int:
-        """HEARTBEAT.custom_mode: the :class:`GenericMode`."""
-        return int(self.mode)
+        """HEARTBEAT.custom_mode."""
+        return int(self._mode)
 
     @property
     def system_status(self) -> int:
         """HEARTBEAT.system_status (MAV_STATE)."""
-        if self.mode == GenericMode.CRASHED:
+        if self.crashed:
             return MAV_STATE_EMERGENCY
         if not self.armed:
             return MAV_STATE_STANDBY
@@ -408,8 +383,8 @@ class Vehicle:
         return MAV_STATE_ACTIVE
 
     def stream_live(self) -> bool:
-        """Whether the offboard command stream is live now (arming needs it)."""
-        return self.stream.live(self.time_us, self.settings.arm_stream_us)
+        """Whether the offboard setpoint stream is live now (arming needs it)."""
+        return self.autopilot.stream_live(self)
 
     def measured_state(self) -> FloatArray:
         """The reported (noisy) state, sampled once per sim time instant."""
@@ -459,7 +434,10 @@ class Vehicle:
             return SysStatus(
                 errors_comm=c.bad_frames,
                 errors_count1=c.refused_invalid,
-                errors_count2=c.refused_disarmed + c.refused_failsafe + c.refused_mode,
+                errors_count2=c.refused_disarmed
+                + c.refused_failsafe
+                + c.refused_mode
+                + c.refused_unsupported,
                 errors_count3=c.not_addressed + c.stale,
                 errors_count4=c.lockstep_timeouts,
             )
@@ -478,13 +456,13 @@ class Vehicle:
 
     def heartbeat(self) -> Heartbeat:
         """The current HEARTBEAT."""
-        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_GUIDED_ENABLED
+        base = self.autopilot.base_mode_flags()
         if self.armed:
             base |= MAV_MODE_FLAG_SAFETY_ARMED
         return Heartbeat(
             self.identity,
             MAV_TYPE_QUADROTOR,
-            MAV_AUTOPILOT_GENERIC,
+            self.autopilot.autopilot_type,
             base,
             self.custom_mode,
             self.system_status,
@@ -495,208 +473,137 @@ class Vehicle:
         """React to one decoded message.
 
         Returns:
-            ``True`` when it is a motor command addressed to the vehicle whose stamp matches
-            the current lockstep step (it then counts for the step, applied or not).
+            ``True`` when it is a setpoint addressed to the vehicle whose stamp matches the
+            current lockstep step (it then counts for the step, applied or not).
         """
         if isinstance(message, ActuatorTarget):
-            return self._actuator(message)
+            return self.autopilot.actuator_target(self, message)
+        if isinstance(message, AttitudeTarget):
+            return self.autopilot.attitude_target(self, message)
         if isinstance(message, CommandLong):
             self._command_long(message)
+        elif isinstance(message, ParamRequestRead | ParamRequestList | ParamSet):
+            self._param(message)
         elif isinstance(message, BadFrame):
             self.counters.bad_frames += 1
-            self._repeated("bad", MAV_SEVERITY_WARNING, f"{self.counters.bad_frames} bad frames")
+            self.repeated("bad", MAV_SEVERITY_WARNING, f"{self.counters.bad_frames} bad frames")
         elif isinstance(message, Heartbeat) and message.source not in self._peers:
             self._peers.add(message.source)
             src = message.source
             self._outbox.append(self.heartbeat())  # answer a new peer at once
             if self.settings.lockstep:
                 self.publish_state()  # and show it the state that waits for a command
-            self._text(MAV_SEVERITY_INFO, f"peer {src.system_id}/{src.component_id} seen")
+            self.text(MAV_SEVERITY_INFO, f"peer {src.system_id}/{src.component_id} seen")
         return False
 
-    def _addressed(self, target: Peer, exact: bool) -> bool:
+    def _addressed(self, target: Peer) -> bool:
         s = self.settings
-        if exact:
-            return target == self.identity
         return target.system_id in (0, s.system_id) and target.component_id in (0, s.component_id)
 
-    def _actuator(self, message: ActuatorTarget) -> bool:
-        if not self._addressed(message.target, exact=True):
+    def _param(self, message: ParamRequestRead | ParamRequestList | ParamSet) -> None:
+        if not self._addressed(message.target):
             self.counters.not_addressed += 1
-            return False
-        if self.settings.lockstep:
-            if message.time_usec != self.expected_stamp_us:
-                self.counters.stale += 1
-                return False
-        elif message.time_usec < self._last_stamp_us:
-            self.counters.stale += 1
-            return False
-        try:
-            command = decode_controls(
-                message.controls,
-                message.group_mlx,
-                self.settings.motor_channels,
-                self.settings.command_max_rad_s,
-                message.time_usec,
-            )
-        except MessageError as err:
-            self.counters.refused_invalid += 1
-            n = self.counters.refused_invalid
-            self._repeated("invalid", MAV_SEVERITY_WARNING, f"cmd refused ({n}): {err}")
-            return True
-        self.stream.seen(self.time_us)
-        c = self.counters
-        if not self.armed:
-            if all(w == 0.0 for w in command.omega_rad_s):
-                c.idle_disarmed += 1  # the stream an autopilot wants before arming: quiet
-            else:
-                c.refused_disarmed += 1
-                n = c.refused_disarmed
-                self._repeated("disarmed", MAV_SEVERITY_NOTICE, f"cmd ignored, disarmed ({n})")
-            return True
-        if self.mode != GenericMode.OFFBOARD:
-            if self.failsafe:
-                c.refused_failsafe += 1
-                n, severity = c.refused_failsafe, MAV_SEVERITY_WARNING
-            else:
-                c.refused_mode += 1
-                n, severity = c.refused_mode, MAV_SEVERITY_NOTICE
-            name = generic_mode_name(self.mode)
-            self._repeated(f"ignored {name}", severity, f"cmd ignored, {name} ({n})")
-            return True
-        if c.accepted == 0:
-            self._text(MAV_SEVERITY_INFO, "offboard motor commands flowing")
-        c.accepted += 1
-        self._held_rad_s = np.asarray(command.omega_rad_s, dtype=float)
-        self._last_stamp_us = message.time_usec
-        return True
+            return
+        table = self.autopilot.params
+        if isinstance(message, ParamRequestRead):
+            out = table.read(self.identity, message.param_id, message.index)
+        elif isinstance(message, ParamRequestList):
+            out = table.list_all(self.identity)
+        else:
+            out = table.write(self.identity, message)
+        self._outbox.extend(out)
 
     def _command_long(self, message: CommandLong) -> None:
-        if not self._addressed(message.target, exact=False):
+        if not self._addressed(message.target):
             self.counters.not_addressed += 1
             return
         command, params = message.command, message.params
+        result: int | None
         if command == MAV_CMD_COMPONENT_ARM_DISARM:
             result = self._arm_disarm(params[0], params[1])
         elif command == MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._set_interval(params[0], params[1])
-        elif command == MAV_CMD_NAV_LAND:
-            result = self._request_land()
-        elif command == MAV_CMD_NAV_LOITER_UNLIM:
-            result = self._request_hold()
-        elif command == MAV_CMD_DO_SET_MODE:
-            result = self._request_mode(params[0], params[1])
         else:
-            result = MAV_RESULT_UNSUPPORTED
-            self._text(MAV_SEVERITY_NOTICE, f"command {command} unsupported")
+            result = self.autopilot.command(self, message)
+            if result is None:
+                result = MAV_RESULT_UNSUPPORTED
+                self.text(MAV_SEVERITY_NOTICE, f"command {command} unsupported")
         self._outbox.append(CommandAck(self.identity, message.source, command, result))
 
     def _arm_disarm(self, arm: float, force: float) -> int:
         if arm == 1.0:
             return self._arm()
         if arm != 0.0:
-            return self._deny(f"arm/disarm: bad param1 {arm}")
+            return self.deny(f"arm/disarm: bad param1 {arm}")
         if not self.armed:
             return MAV_RESULT_ACCEPTED
         if not (self.plant.landed or self.frozen or force == ARM_FORCE_MAGIC):
-            return self._deny("disarm refused in flight (force 21196)")
-        self._disarm("disarmed" if self.plant.landed else "disarmed in flight (forced)")
+            return self.deny("disarm refused in flight (force 21196)")
+        self.disarm("disarmed" if self.plant.landed else "disarmed in flight (forced)")
         return MAV_RESULT_ACCEPTED
 
     def _arm(self) -> int:
         if self.armed:
             return MAV_RESULT_ACCEPTED  # in any mode (the failsafe too): nothing changes
-        if not self.stream_live():
+        refusal = self.autopilot.arm_refusal(self)
+        if refusal is not None:
             self.counters.arms_refused += 1
-            return self._deny(ARM_DENIED_TEXT)
+            return self.deny(refusal)
         self.armed = True
+        self.crashed = False
         self.counters.arms_accepted += 1
         if self.frozen:
             self.frozen = False  # its physics (gust schedules included) start now
-        airborne = not self.plant.landed
-        self._held_rad_s = hover_trim(self.nominal)[1] if airborne else np.zeros(N_INPUTS)
         self._stabiliser.reset()
-        if self.mode != GenericMode.OFFBOARD:  # CRASHED: cleared by the arm
-            self._change_mode(GenericMode.OFFBOARD, MAV_SEVERITY_INFO, "armed")
-        else:
-            self._text(MAV_SEVERITY_INFO, "armed")
+        self.autopilot.armed_now(self, airborne=not self.plant.landed)
         return MAV_RESULT_ACCEPTED
 
-    def _disarm(
+    def disarm(
         self,
         reason: str,
-        mode: GenericMode = GenericMode.OFFBOARD,
+        mode: int | None = None,
         severity: int = MAV_SEVERITY_INFO,
     ) -> None:
-        """Stop the motors; ``mode`` afterwards (OFFBOARD: waiting; CRASHED); one text."""
+        """Stop the motors; ``mode`` afterwards (default: the personality's choice); one
+        text."""
         self.armed = False
-        self._held_rad_s = np.zeros(N_INPUTS)
-        if self.mode != mode:
-            self._change_mode(mode, severity, reason)
+        self.autopilot.disarmed_now(self)
+        after = self.autopilot.mode_after_disarm(self._mode) if mode is None else mode
+        if self._mode != after:
+            self.change_mode(after, severity, reason)
         else:
-            self._text(severity, reason)
+            self.text(severity, reason)
 
-    def _request_mode(self, base_mode: float, custom_mode: float) -> int:
-        """MAV_CMD_DO_SET_MODE: param1 must set the custom-mode bit, param2 the mode."""
-        custom = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if not (math.isfinite(base_mode) and base_mode.is_integer() and int(base_mode) & custom):
-            return self._deny(f"mode denied: param1 {base_mode:g} not custom")
-        if custom_mode == GenericMode.HOLD:
-            return self._request_hold()
-        if custom_mode == GenericMode.OFFBOARD:
-            return self._request_offboard()
-        return self._deny(f"mode {custom_mode:g} denied: offboard or hold only")
-
-    def _request_offboard(self) -> int:
-        if not self.armed:
-            return self._deny("mode offboard denied: disarmed")
-        if not self.stream_live():
-            return self._deny("mode offboard denied: no command stream")
-        if self.mode != GenericMode.OFFBOARD:
-            # Until the next command: what the stabiliser gave last (no step in thrust).
-            self._held_rad_s = self._applied_rad_s.copy()
-            self._change_mode(GenericMode.OFFBOARD, MAV_SEVERITY_INFO, "mode offboard")
-        return MAV_RESULT_ACCEPTED
-
-    def _request_hold(self) -> int:
-        if not self.armed:
-            return self._deny("mode hold denied: disarmed")
-        if self.failsafe:
-            return self._deny("mode hold denied: failsafe latched")
-        if self.plant.landed:
-            return self._deny("mode hold denied: on the ground")
-        if self.mode != GenericMode.HOLD:
-            self._take_over(GenericMode.HOLD)
-        return MAV_RESULT_ACCEPTED
-
-    def _request_land(self) -> int:
-        if not self.armed:
-            return self._deny("land denied: disarmed")
-        if self.failsafe:
-            return self._deny("land denied: failsafe latched")
-        if self.plant.landed:
-            self._disarm("on the ground, disarmed")
-        elif self.mode != GenericMode.LAND:
-            self._take_over(GenericMode.LAND)
-        return MAV_RESULT_ACCEPTED
-
-    def _take_over(self, mode: GenericMode) -> None:
-        """The stabiliser flies ``mode`` (LAND, HOLD) from the point where it is now."""
+    def take_over(
+        self,
+        mode: int,
+        severity: int = MAV_SEVERITY_INFO,
+        text: str | None = None,
+        *,
+        reset: bool | None = None,
+    ) -> None:
+        """The stabiliser flies ``mode`` (land, hold, failsafe) from the point where it is
+        now; its memory is reset when it comes from offboard (between its own modes it keeps
+        going) or as ``reset`` says; one text (default ``mode <name>``)."""
         state = self.plant.state
         self._target_m = (float(state[X]), float(state[Y]), float(state[Z]))
-        if self.mode not in OWN_CONTROL_MODES:
-            self._stabiliser.reset()  # from offboard; between its own modes it keeps going
-        self._change_mode(mode, MAV_SEVERITY_INFO, f"mode {generic_mode_name(mode)}")
+        from_offboard = self.autopilot.behaviour(self._mode) not in OWN_CONTROL
+        if from_offboard if reset is None else reset:
+            self._stabiliser.reset()
+        if from_offboard:
+            self.autopilot.took_over(self)
+        label = f"mode {self.autopilot.mode_name(mode)}" if text is None else text
+        self.change_mode(mode, severity, label)
 
-    def _change_mode(self, mode: GenericMode, severity: int, text: str) -> None:
+    def change_mode(self, mode: int, severity: int, text: str) -> None:
         """Every change of custom_mode: counted, and said in exactly one STATUSTEXT."""
-        self.mode = mode
+        self._mode = mode
         self.counters.mode_changes += 1
-        self._text(severity, text)
+        self.text(severity, text)
 
-    def _deny(self, text: str) -> int:
+    def deny(self, text: str) -> int:
         """Refuse a request, saying why."""
-        self._text(MAV_SEVERITY_WARNING, text)
+        self.text(MAV_SEVERITY_WARNING, text)
         return MAV_RESULT_DENIED
 
     def _set_interval(self, msg_id_param: float, interval_param: float) -> int:
@@ -713,7 +620,7 @@ class Vehicle:
             self._schedule.next_us.pop(msg_id, None)
         else:
             return MAV_RESULT_DENIED
-        self._text(MAV_SEVERITY_INFO, f"msg {msg_id} interval {interval_us} us")
+        self.text(MAV_SEVERITY_INFO, f"msg {msg_id} interval {interval_us} us")
         return MAV_RESULT_ACCEPTED
 
     # ------------------------------------------------------------------ dynamics
@@ -732,26 +639,21 @@ class Vehicle:
     def _physics_step(self, dt_us: int) -> None:
         dt_s = dt_us * 1e-6
         s = self.settings
-        lost_us = self.stream.age_us(self.time_us)
-        if (
-            self.armed
-            and self.mode == GenericMode.OFFBOARD
-            and (lost_us is None or lost_us > s.command_timeout_us)
-        ):
-            self._engage_failsafe(lost_us)
+        self.autopilot.before_step(self)
         state = self.plant.state
-        if not self.armed:
-            command = np.zeros(N_INPUTS)
-        elif self.mode == GenericMode.FAILSAFE_LAND:
+        behaviour = self.autopilot.behaviour(self._mode) if self.armed else Behaviour.IDLE
+        if behaviour == Behaviour.FAILSAFE_DESCEND:
             command = self._stabiliser.command(state, s.failsafe_descent_m_s, dt_s)
-        elif self.mode == GenericMode.LAND:
+        elif behaviour == Behaviour.LAND:
             spot = (self._target_m[0], self._target_m[1])
             command = self._stabiliser.land(state, spot, s.land_descent_m_s, dt_s)
-        elif self.mode == GenericMode.HOLD:
+        elif behaviour == Behaviour.HOLD:
             command = self._stabiliser.hold(state, self._target_m, dt_s)
+        elif behaviour == Behaviour.OFFBOARD:
+            command = self.autopilot.offboard_command(self, state, dt_s)
         else:
-            command = self._held_rad_s
-        self._applied_rad_s = np.array(command, dtype=float)
+            command = np.zeros(N_INPUTS)
+        self.applied_rad_s = np.array(command, dtype=float)
         if not self.frozen:
             self.plant.advance(command, dt_s)
         self.time_us += dt_us
@@ -764,20 +666,10 @@ class Vehicle:
                     failsafe=self.failsafe,
                     mode=self.custom_mode,
                     state=self.plant.state.copy(),
-                    command_rad_s=self._applied_rad_s.copy(),
+                    command_rad_s=self.applied_rad_s.copy(),
                     omega_rad_s=self.plant.omega_rad_s.copy(),
                 )
             )
-
-    def _engage_failsafe(self, lost_us: int | None) -> None:
-        self.counters.failsafes += 1
-        self._stabiliser.reset()
-        since = "ever" if lost_us is None else f"{lost_us / 1e6:.2f} s"
-        self._change_mode(
-            GenericMode.FAILSAFE_LAND,
-            MAV_SEVERITY_CRITICAL,
-            f"FAILSAFE: no command {since}, landing",
-        )
 
     def _check_touchdowns(self) -> None:
         touchdowns = self.plant.touchdowns
@@ -788,27 +680,59 @@ class Vehicle:
             crash = speed > limit
             if crash:
                 self.counters.crashes += 1
-                self._text(MAV_SEVERITY_CRITICAL, f"CRASH: touchdown {speed:.2f} m/s > {limit}")
+                self.text(MAV_SEVERITY_CRITICAL, f"CRASH: touchdown {speed:.2f} m/s > {limit}")
             else:
-                self._text(MAV_SEVERITY_INFO, f"touchdown {speed:.2f} m/s")
+                self.text(MAV_SEVERITY_INFO, f"touchdown {speed:.2f} m/s")
             if self.failsafe:
                 self.failsafe_touchdown_m_s = speed
             if crash:
                 reason = "crashed, disarmed" if self.armed else "crashed"
-                self._disarm(reason, GenericMode.CRASHED, MAV_SEVERITY_CRITICAL)
-            elif self.failsafe:
-                self._disarm(f"failsafe landed at {speed:.2f} m/s, disarmed")
-            elif self.mode == GenericMode.LAND:
-                self._disarm("landed, disarmed")
+                self.crashed = True
+                self.disarm(reason, self.autopilot.crashed_mode, MAV_SEVERITY_CRITICAL)
+            else:
+                self.autopilot.touched_down(self, speed)
         self._seen_touchdowns = len(touchdowns)
 
     # ------------------------------------------------------------------ events
-    def _text(self, severity: int, text: str) -> None:
+    def text(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT."""
         self._outbox.append(StatusText(severity, text))
 
-    def _repeated(self, kind: str, severity: int, text: str) -> None:
+    def repeated(self, kind: str, severity: int, text: str) -> None:
         """A STATUSTEXT for a repeating event, at most once per second of sim time."""
         last = self._text_times_us.get(kind)
         if last is None or self.time_us - last >= REPEAT_TEXT_US:
             self._text_times_us[kind] = self.time_us
-            self._text(severity, text)
+            self.text(severity, text)
+
+
+__all__ = [
+    "ARM_DENIED_TEXT",
+    "CommandStream",
+    "Counters",
+    "Inbound",
+    "Outbound",
+    "StepRecord",
+    "Vehicle",
+    "VehicleSettings",
+    "build_vehicle",
+]
+
+
+def build_vehicle(
+    config: Config,
+    emu: EmulatorConfig,
+    settings: VehicleSettings,
+    recorder: Callable[[StepRecord], None] | None = None,
+) -> Vehicle:
+    """The vehicle of ``emu.autopilot`` with ``emu.params``, its plant stepped at
+    ``settings.physics_step_us``.
+
+    Raises:
+        ConfigError: an unknown parameter or an illegal value for the personality.
+    """
+    setup = plant_setup(config, emu, settings.physics_step_us / 1e6)
+    autopilot = make_autopilot(
+        emu.autopilot, settings, setup.nominal, parse_assignments(emu.params)
+    )
+    return Vehicle(settings, setup, recorder, autopilot)
