@@ -17,6 +17,7 @@ from offboard.config.loader import default_config_path, load_config, load_file, 
 from offboard.config.schema import (
     OUTPUT_NAMES,
     RPM_TO_RAD_S,
+    AutopilotConfig,
     BacksteppingConfig,
     Config,
     DaemonConfig,
@@ -39,6 +40,7 @@ from offboard.errors import ConfigError
 __all__ = [
     "OUTPUT_NAMES",
     "RPM_TO_RAD_S",
+    "AutopilotConfig",
     "BacksteppingConfig",
     "Bounds",
     "Config",

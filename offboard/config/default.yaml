@@ -77,13 +77,16 @@ link:                                      # the daemon's MAVLink endpoints (off
 
 daemon:
   clock: realtime                          # realtime (monotonic 20 Hz) | lockstep (per state)
-  output_mode: actuator                    # actuator (0..1 of max speed) | motor_speed (rad/s)
+  output_mode: auto                        # auto (the autopilot's) | actuator (0..1 of max speed) | motor_speed (rad/s) | attitude_rate (PX4, ArduPilot)
   motor_channels: [0, 1, 2, 3]             # controls[] index of motors 1 front .. 4 left
   arm_on_start: false                      # SITL convenience only: arm once the link is up
   log_dir: /var/log/offboard               # per-run CSV flight log (and tlog)
   stream_rate_hz: 50.0                     # ATTITUDE / LOCAL_POSITION_NED rate requested
   telemetry_decimation: 1                  # solver DEBUG_VECT every this many ticks
   tlog: false                              # also record the vehicle link traffic
+
+autopilot:                                 # PX4 / ArduPilot (attitude_rate output)
+  hover_throttle: null                     # fallback if the vehicle gives no MPC_THR_HOVER / MOT_THST_HOVER; null: read it
 
 safety:                                    # rung 5: stop commanding, vehicle failsafe takes over
   stale_state_periods: 3.0                 # no complete state for this many periods

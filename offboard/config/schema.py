@@ -250,9 +250,9 @@ class LinkConfig(Section):
             protocol's RF-link rule; the state stream's staleness catches a dead link first).
         motor_command_autopilots: HEARTBEAT ``autopilot`` values (MAV_AUTOPILOT, 0..255) of
             vehicles that take the per-motor SET_ACTUATOR_CONTROL_TARGET convention of
-            offboard/mavlink/motors.py; 0 (GENERIC) is what offboard-sim reports. The daemon never
-            arms or commands any other vehicle: PX4 (12) and ArduPilot (3) would read the
-            controls as attitude and thrust.
+            offboard/mavlink/motors.py (the generic adapter); 0 (GENERIC) is what offboard-sim
+            reports. PX4 (12) and ArduPilot (3) get their own adapters
+            (offboard/core/autopilots); the daemon never arms or commands any other vehicle.
     """
 
     vehicle_url: str = "udpout:127.0.0.1:14560"
@@ -271,8 +271,12 @@ class DaemonConfig(Section):
 
     Attributes:
         clock: ``realtime`` (monotonic 20 Hz) or ``lockstep`` (one tick per emulator state).
-        output_mode: ``actuator`` (controls normalised 0..1 of each motor's max speed) or
-            ``motor_speed`` (controls in rad/s).
+        output_mode: ``auto`` (what the vehicle's autopilot adapter takes: ``actuator``
+            for the generic vehicle, ``attitude_rate`` for PX4 and ArduPilot), ``actuator``
+            (controls normalised 0..1 of each motor's max speed), ``motor_speed`` (controls
+            in rad/s) or ``attitude_rate`` (SET_ATTITUDE_TARGET: body rates FRD one period
+            ahead and normalised thrust). A mode the vehicle's autopilot does not take: the
+            daemon refuses to command it.
         motor_channels: controls[] index of motors 1..4 (four distinct indices 0..7).
         arm_on_start: arm the vehicle once its link is up and the idle command stream has
             run ``session.arm_stream_s`` (SITL convenience: off by default and in the
@@ -287,7 +291,7 @@ class DaemonConfig(Section):
     """
 
     clock: Literal["realtime", "lockstep"] = "realtime"
-    output_mode: Literal["actuator", "motor_speed"] = "actuator"
+    output_mode: Literal["auto", "actuator", "motor_speed", "attitude_rate"] = "auto"
     motor_channels: tuple[int, int, int, int] = field(default=(0, 1, 2, 3), metadata=bounds(0, 7))
     arm_on_start: bool = False
     log_dir: str = "/var/log/offboard"
@@ -302,6 +306,22 @@ class DaemonConfig(Section):
             "motor_channels",
             "must be four distinct indices in 0..7",
         )
+
+
+@dataclass(frozen=True)
+class AutopilotConfig(Section):
+    """What the daemon assumes of a PX4 or ArduPilot vehicle (``attitude_rate`` output).
+
+    Attributes:
+        hover_throttle: the normalised thrust that hovers the vehicle, in (0, 1), used when
+            the vehicle does not answer for its own (PX4 MPC_THR_HOVER, ArduPilot
+            MOT_THST_HOVER; the vehicle's value wins when it answers); null: read it, and
+            refuse to arm without it.
+    """
+
+    hover_throttle: float | None = field(
+        default=None, metadata=bounds(0.0, 1.0, lo_open=True, hi_open=True)
+    )
 
 
 @dataclass(frozen=True)
@@ -635,6 +655,7 @@ class Config(Section):
     backstepping: BacksteppingConfig = field(default_factory=BacksteppingConfig)
     link: LinkConfig = field(default_factory=LinkConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     session: SessionConfig = field(default_factory=SessionConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
@@ -714,6 +735,7 @@ __all__ = [
     "PAPER_MPC",
     "PROFILES",
     "RPM_TO_RAD_S",
+    "AutopilotConfig",
     "BacksteppingConfig",
     "Config",
     "DaemonConfig",

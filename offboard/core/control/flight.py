@@ -32,6 +32,9 @@ class FlightController:
     def __init__(self, controller: Controller, compensator: DelayCompensator):
         self.controller = controller
         self.compensator = compensator
+        self.carried_state: FloatArray | None = None
+        """The state the last :meth:`step` acted on: the measured one carried to its
+        command's effect time (12-state, or 16 with rotor speeds); None before a step."""
 
     @property
     def horizon(self) -> int:
@@ -89,6 +92,7 @@ class FlightController:
         state_time_s = now_s - max(state_age_s, 0.0)
         effect_time_s = state_time_s + compensator.lead_s(state_age_s)
         carried = compensator.carry(state, state_time_s, effect_time_s)
+        self.carried_state = carried
         result = self.controller.step(carried, preview)
         compensator.record(result.u, now_s)
         return result

@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 from offboard.config.schema import SessionConfig
+from offboard.core.autopilots.base import ParamReadings
 from offboard.core.mission.trajectory import Plan, Pose
 from offboard.core.model import PHI, THETA, ZD, FloatArray, Z
 from offboard.core.session.actions import (
@@ -37,7 +38,12 @@ from offboard.core.session.actions import (
     TickPlan,
     Transition,
 )
-from offboard.core.session.autopilot import GenericAutopilot, VehicleCommand, VehicleStatus
+from offboard.core.session.autopilot import (
+    AutopilotAdapter,
+    GenericAutopilot,
+    VehicleCommand,
+    VehicleStatus,
+)
 from offboard.core.session.modes import SessionState
 from offboard.core.session.ramps import hold_plan, landing_plan, pose_of, takeoff_plan
 from offboard.core.session.transitions import COMMANDING, TRANSITIONS
@@ -87,6 +93,8 @@ class _Pending:
     then: Kind | None = None
     """Arming: what to do once armed (takeoff, mission start), if anything."""
     altitude_m: float | None = None
+    force: bool = False
+    """Arming: the arm that follows the mode command (``arm_mode``) is forced."""
 
 
 @dataclass
@@ -125,7 +133,9 @@ class VehicleSession:
         heartbeat_timeout_s: the vehicle is lost after this long without a HEARTBEAT, s.
         auto_arm: arm once, as soon as possible (``daemon.arm_on_start``).
         brake_accel_m_s2: deceleration assumed for a hold at speed, m/s^2.
-        autopilot: how the vehicle shows its modes and takes requests.
+        autopilot: how the vehicle shows its modes and takes requests (its adapter).
+        hover_throttle: the configured hover throttle (``autopilot.hover_throttle``), the
+            fallback when the vehicle does not report its own (None: none configured).
         configured_start: where the configured reference starts (model frame), if known.
         max_altitude_m: the envelope's ceiling (model-frame z, m): no takeoff above it.
     """
@@ -136,15 +146,21 @@ class VehicleSession:
         heartbeat_timeout_s: float,
         auto_arm: bool = False,
         brake_accel_m_s2: float = 1.0,
-        autopilot: GenericAutopilot | None = None,
+        autopilot: AutopilotAdapter | None = None,
         configured_start: Pose | None = None,
         max_altitude_m: float = math.inf,
+        hover_throttle: float | None = None,
     ) -> None:
         self.config = config
         self.max_altitude_m = max_altitude_m
         self.configured_start = configured_start
         self.heartbeat_timeout_s = heartbeat_timeout_s
-        self.autopilot = autopilot or GenericAutopilot()
+        self.autopilot: AutopilotAdapter = autopilot or GenericAutopilot()
+        self.configured_hover_throttle = hover_throttle
+        self.params = ParamReadings()
+        """The adapter's parameters as read from the vehicle (the daemon reads them)."""
+        self._mode_ack_s: float | None = None
+        self._auto_arm_told = False
         self.state = S.DISCONNECTED
         self.vehicle: VehicleStatus | None = None
         self._heartbeat_s: float | None = None
@@ -226,6 +242,11 @@ class VehicleSession:
         trusted_ack = self._armed_ack_s is not None and now_s - self._armed_ack_s < ACK_TRUST_S
         if not status.armed and trusted_ack and previous is not None and previous.armed:
             status = VehicleStatus(True, status.custom_mode, status.system_status)
+        offboard = self.autopilot.offboard_mode()
+        trusted_mode = self._mode_ack_s is not None and now_s - self._mode_ack_s < ACK_TRUST_S
+        if trusted_mode and previous is not None and previous.custom_mode == offboard:
+            # the mode the vehicle accepted for an arm; this beat may have left before that
+            status = VehicleStatus(status.armed, offboard, status.system_status)
         self.vehicle = status
         self._heartbeat_s = now_s
         if self.state is S.DISCONNECTED:
@@ -245,6 +266,8 @@ class VehicleSession:
         purpose = pending.command.purpose
         if purpose == "arm":
             self._on_arm_answer(now_s, pending, accepted, result)
+        elif purpose == "arm_mode":
+            self._on_arm_mode_answer(now_s, pending, accepted, result)
         elif purpose == "disarm":
             self._reply(pending.ticket, result, "" if accepted else "vehicle refused to disarm")
             if accepted and self.vehicle is not None:
@@ -267,6 +290,26 @@ class VehicleSession:
             refused = f"vehicle refused to {purpose}: handed over"
             self._finish_stop(now_s, f"vehicle {purpose}s by itself" if accepted else refused)
         return self._drain()
+
+    def _on_arm_mode_answer(
+        self, now_s: float, pending: _Pending, accepted: bool, result: int
+    ) -> None:
+        """The vehicle answered the mode an arm needs first: arm now, or refuse the arm."""
+        if self.state is not S.ARMING:
+            self._reply(pending.ticket, result)
+            return
+        offboard = self.autopilot.offboard_mode()
+        if not accepted:
+            mode = self.autopilot.mode_name(VehicleStatus(False, offboard, 0))
+            verdict = command_result_name(result).removeprefix("MAV_RESULT_")
+            self._reply(pending.ticket, result, f"arm refused: mode {mode} {verdict}")
+            self._go(now_s, S.STANDBY, "arm refused")
+            return
+        self._mode_ack_s = now_s
+        status = self.vehicle or VehicleStatus(False, offboard, 0)
+        self.vehicle = VehicleStatus(status.armed, offboard, status.system_status)
+        arm = self._send(now_s, self.autopilot.arm(True, pending.force), pending.ticket)
+        arm.then, arm.altitude_m = pending.then, pending.altitude_m
 
     def _on_arm_answer(self, now_s: float, pending: _Pending, accepted: bool, result: int) -> None:
         if self.state is not S.ARMING:
@@ -327,13 +370,26 @@ class VehicleSession:
         tilt_deg = math.degrees(max(abs(float(state[PHI])), abs(float(state[THETA]))))
         if tilt_deg > self.config.arm_max_tilt_deg:
             return MAV_RESULT_DENIED, f"arm refused: not level ({tilt_deg:.0f} deg)"
+        refusal = self.autopilot.arm_refusal(self.params, self.configured_hover_throttle)
+        if refusal is not None:
+            return refusal
         if self._stream_since_t is None:
             return MAV_RESULT_TEMPORARILY_REJECTED, "arm refused: no command stream yet"
         return None
 
+    @property
+    def entry_stream_s(self) -> float:
+        """How long commands stream before an arm (or a return to offboard control) is
+        asked: ``arm_stream_s``, or longer if the autopilot needs it, s."""
+        return max(self.config.arm_stream_s, self.autopilot.entry_stream_s)
+
     def _stream_ready(self, t_s: float | None) -> bool:
         since = self._stream_since_t
-        return since is not None and t_s is not None and t_s - since >= self.config.arm_stream_s
+        return since is not None and t_s is not None and t_s - since >= self.entry_stream_s
+
+    def on_vehicle_params(self, readings: ParamReadings) -> None:
+        """What the daemon has read of the adapter's parameters (checked before an arm)."""
+        self.params = readings
 
     def _request_arm(
         self,
@@ -372,9 +428,13 @@ class VehicleSession:
     ) -> None:
         self._out.append(ClearFaults())
         self._auto_arm = False
-        pending = self._send(now_s, self.autopilot.arm(True, force), ticket)
+        self._mode_ack_s = None
+        mode = self.autopilot.arm_mode()  # the entry sequence: its mode first, then the arm
+        command = self.autopilot.arm(True, force) if mode is None else mode
+        pending = self._send(now_s, command, ticket)
         pending.then = then
         pending.altitude_m = altitude_m
+        pending.force = force
 
     def _request_disarm(
         self, now_s: float, t_s: float | None, request: Request, state: FloatArray | None
@@ -746,7 +806,7 @@ class VehicleSession:
         vehicle = self.vehicle
         if vehicle is not None and not self.autopilot.follows_offboard(vehicle):
             self._flight.takeover_until_s = now_s + TAKEOVER_TIMEOUT_S
-            self._flight.takeover_ask_t_s = t_s + self.config.arm_stream_s
+            self._flight.takeover_ask_t_s = t_s + self.entry_stream_s
 
     def _enter_hold(self, now_s: float, t_s: float, state: FloatArray, reason: str) -> None:
         self._flight.plan = hold_plan(t_s, state, self._brake_accel_m_s2)
@@ -801,6 +861,10 @@ class VehicleSession:
         """Timers and completions of the current state (session clock)."""
         flight = self._flight
         if self.state is S.STANDBY and self._auto_arm and not self.armed:
+            vetoed = self.autopilot.arm_refusal(self.params, self.configured_hover_throttle)
+            if vetoed is not None and vetoed[0] == MAV_RESULT_DENIED and not self._auto_arm_told:
+                self._auto_arm_told = True  # once: the operator must fix a parameter
+                self._out.append(Notice(SEVERITY_WARNING, vetoed[1][:50]))
             if self._stream_ready(t_s) and self._arm_checks(state) is None:
                 flight.automatic = True
                 then = Kind.TAKEOFF if self._on_ground(state) else None
