@@ -593,16 +593,16 @@ def test_a_disarm_the_vehicle_refuses_in_flight_keeps_the_commands_flowing(
     assert not disarms  # never asked of the vehicle
 
 
-def test_a_px4_or_ardupilot_vehicle_is_never_armed_or_commanded(
+def test_a_vehicle_of_an_unknown_autopilot_is_never_armed_or_commanded(
     tmp_path: Path, vehicle: FakeVehicle
 ) -> None:
     running, ground = start_with_ground(tmp_path, vehicle)
     try:
         vehicle.expect("HEARTBEAT")
-        for _ in range(3):  # PX4 says hello, disarmed, and streams its state
+        for _ in range(3):  # SLUGS (no adapter) says hello, disarmed, and streams its state
             vehicle.send(
                 mavlink2.MAVLink_heartbeat_message(
-                    mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, 0, 0, 3, 3
+                    mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_SLUGS, 0, 0, 3, 3
                 )
             )
             vehicle.state(8000)
@@ -616,7 +616,10 @@ def test_a_px4_or_ardupilot_vehicle_is_never_armed_or_commanded(
         kinds = {m.get_type() for m in vehicle.seen}
         commands = [m for m in vehicle.seen if m.get_type() == "COMMAND_LONG"]
         assert "SET_ACTUATOR_CONTROL_TARGET" not in kinds
+        assert "SET_ATTITUDE_TARGET" not in kinds
+        assert "PARAM_REQUEST_READ" not in kinds
         assert not [m for m in commands if m.command == 400]  # never asked to arm
+        assert text.text == "SLUGS takes no motor commands: not flying it"
     finally:
         summary = running.finish()
         ground.sock.close()

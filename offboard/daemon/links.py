@@ -57,6 +57,8 @@ from offboard.mavlink.messages.enums import (
     MSG_ID_SYS_STATUS,
 )
 from offboard.mavlink.messages.mission import Incoming
+from offboard.mavlink.messages.param import ParamRequestRead, ParamValue
+from offboard.mavlink.messages.setpoint import BODY_RATES_MASK, AttitudeTarget
 
 FORWARDED_TO_GCS = frozenset(
     {
@@ -73,6 +75,7 @@ FORWARDED_TO_GCS = frozenset(
 GCS_ROUTED_TYPES = GCS_REQUESTS
 """GCS message types handed to the daemon's GCS handler."""
 
+_IDENTITY_WXYZ = (1.0, 0.0, 0.0, 0.0)
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 """One revolution a minute in rad/s."""
 ESC_LIMIT_FACTOR = 2.0
@@ -93,7 +96,13 @@ class MeasuredRotors:
 
 
 VehicleMessage = (
-    Heartbeat | StampedAttitude | StampedPosition | CommandAck | StatusText | MeasuredRotors
+    Heartbeat
+    | StampedAttitude
+    | StampedPosition
+    | CommandAck
+    | StatusText
+    | MeasuredRotors
+    | ParamValue
 )
 """What the daemon types from its vehicle."""
 GcsRequest = CommandLong | CommandInt | Incoming
@@ -247,6 +256,26 @@ class VehicleLink:
             self.endpoint.identity, self.vehicle, time_usec, group_mlx, tuple(controls)
         )
         return self._send(value)
+
+    def send_attitude_target(
+        self, time_boot_ms: int, body_rates_frd_rad_s: tuple[float, float, float], thrust: float
+    ) -> bool:
+        """SET_ATTITUDE_TARGET (#82), type_mask 128: body rates FRD (rad/s) and normalised
+        thrust, the attitude ignored (identity quaternion)."""
+        value = AttitudeTarget(
+            self.endpoint.identity,
+            self.vehicle,
+            time_boot_ms,
+            BODY_RATES_MASK,
+            _IDENTITY_WXYZ,
+            body_rates_frd_rad_s,
+            thrust,
+        )
+        return self._send(value)
+
+    def request_param(self, name: str) -> bool:
+        """PARAM_REQUEST_READ of ``name`` (by name: index -1)."""
+        return self._send(ParamRequestRead(self.endpoint.identity, self.vehicle, name))
 
     def send_statustext(self, severity: int, text: str) -> bool:
         """STATUSTEXT (50 characters at most)."""

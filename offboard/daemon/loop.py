@@ -47,6 +47,7 @@ from offboard.core.control.base import ControlInputError, ControlResult, Control
 from offboard.core.control.flight import FlightController
 from offboard.core.mission.trajectory import Pose
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
+from offboard.core.output import MotorControls, Setpoint
 from offboard.core.safety import Assessment, SafetyEvent, SafetyMonitor, Severity, Verdict
 from offboard.core.session.actions import (
     Kind,
@@ -79,11 +80,13 @@ from offboard.daemon.session_driver import SessionDriver
 from offboard.daemon.stamp_age import StampAge
 from offboard.daemon.summary import RunSummary
 from offboard.daemon.timing import LatencyStats, RateLimiter
+from offboard.daemon.vehicle_profile import VehicleProfile
 from offboard.io.flightlog import FlightLog
 from offboard.io.notify import Notifier
 from offboard.mavlink.messages import (
     CommandAck,
     Heartbeat,
+    ParamValue,
     RawFrame,
     StampedAttitude,
     StampedPosition,
@@ -102,14 +105,12 @@ from offboard.mavlink.messages.enums import (
     MSG_ID_ATTITUDE,
     MSG_ID_ESC_STATUS,
     MSG_ID_LOCAL_POSITION_NED,
-    autopilot_name,
     command_name,
     command_result_name,
     mav_type_name,
     severity_name,
     system_status_name,
 )
-from offboard.mavlink.motors import encode_controls, group_for_mode
 
 _LOG = logging.getLogger("offboard.daemon.loop")
 
@@ -196,21 +197,21 @@ class Daemon:
                 float(start_row[5]),
             ),
             max_altitude_m=config.safety.max_altitude_m,
+            hover_throttle=config.autopilot.hover_throttle,
         )
         params = VehicleParams.from_config(config.vehicle)
         self._u_hover = hover_trim(params, config.mpc.hover_altitude_m)[1]
         self._hover_thrust = float(np.sum(np.square(self._u_hover)))
         self._motor_max = params.motor_max_rad_s
-        self._mode = config.daemon.output_mode
-        self._group = group_for_mode(self._mode)
         self._channels = config.daemon.motor_channels
         self._idle_rad_s = np.zeros(4)
-        self._idle_controls = encode_controls(
-            [0.0] * 4, self._mode, self._channels, self._motor_max
+        self.counters: Counter[str] = Counter()
+        """The daemon's own counts (session transitions, arms, vehicle restarts); the summary
+        shows them beside the safety monitor's."""
+        self.profile = VehicleProfile(
+            config, vehicle, self.session, self.status_text, self.counters
         )
-        self._hover_controls = encode_controls(
-            self._u_hover.tolist(), self._mode, self._channels, self._motor_max
-        )
+        """The vehicle's autopilot adapter, output encoder and parameters."""
         self.latency = LatencyStats()
         self.processing = LatencyStats()
         self.limiter: RateLimiter | None = None
@@ -219,7 +220,6 @@ class Daemon:
         self.latest: CompleteState | None = None
         self.heartbeat: Heartbeat | None = None
         self.heartbeat_s: float | None = None
-        self._refused_autopilots: set[int] = set()
         self._next_heartbeat_s = 0.0
         self._stream_tries = 0
         self._next_stream_s = 0.0
@@ -227,7 +227,7 @@ class Daemon:
         self.commanding = False
         """The last tick sent the controller's command."""
         self._answered_stamp_ms: int | None = None
-        self._last_command: tuple[int, list[float]] | None = None
+        self._last_command: tuple[int, Setpoint] | None = None
         self._u_last: FloatArray | None = None
         self._origin_ms: int | None = None
         self._time_offset_s = 0.0
@@ -242,9 +242,6 @@ class Daemon:
         self._decimation = config.daemon.telemetry_decimation
         self.events: deque[SafetyEvent] = deque(maxlen=EVENTS_KEPT)
         self.transitions: deque[Transition] = deque(maxlen=EVENTS_KEPT)
-        self.counters: Counter[str] = Counter()
-        """The daemon's own counts (session transitions, arms, vehicle restarts); the summary
-        shows them beside the safety monitor's."""
         self.resent_commands = 0
         self._first_command_s: float | None = None
         self._next_rejection_log_s = 0.0
@@ -426,8 +423,8 @@ class Daemon:
             return
         if fresh.time_boot_ms == self._answered_stamp_ms and self._last_command is not None:
             # The emulator re-sent a state we answered: our command was lost, send it again.
-            stamp_us, controls = self._last_command
-            self.vehicle.send_actuator_controls(stamp_us, self._group, controls)
+            stamp_ms, setpoint = self._last_command
+            self._emit(stamp_ms, setpoint)
             self.resent_commands += 1
             return
         self._tick(now, fresh, overran=False)
@@ -477,6 +474,8 @@ class Daemon:
                 self._on_heartbeat(now, value)
             elif isinstance(value, CommandAck):
                 self._on_ack(now, value)
+            elif isinstance(value, ParamValue):
+                self.profile.on_param(value)
             elif isinstance(value, StatusText):
                 _LOG.info(
                     "vehicle statustext",
@@ -510,26 +509,16 @@ class Daemon:
         self._stream_tries = 0
         self._next_stream_s = now
         self.session.on_vehicle_restart()
+        self.profile.on_vehicle_restart(now)
         self.counters["vehicle_restarts"] += 1
         self.status_text(Severity.NOTICE, f"vehicle restarted (t {last_ms}>{new_ms} ms)")
 
     def _on_heartbeat(self, now: float, beat: Heartbeat) -> None:
-        if beat.autopilot not in self.config.link.motor_command_autopilots:
-            # PX4 or ArduPilot would read our per-motor controls as something else
-            # (SET_ACTUATOR_CONTROL_TARGET group 0 is their attitude/thrust group): never
-            # arm or command such a vehicle.
-            if beat.autopilot not in self._refused_autopilots:
-                self._refused_autopilots.add(beat.autopilot)
-                self.counters["vehicle_autopilot_refused"] += 1
-                _LOG.error(
-                    "vehicle autopilot does not take per-motor commands; not commanding it",
-                    extra={"fields": {"autopilot": autopilot_name(beat.autopilot)}},
-                )
-                self.status_text(
-                    Severity.CRITICAL,
-                    f"{autopilot_name(beat.autopilot).removeprefix('MAV_AUTOPILOT_')}"
-                    " takes no motor commands: not flying it",
-                )
+        # The adapter of its autopilot (PX4, ArduPilot, the generic per-motor vehicle), or
+        # nothing: an unknown autopilot, or one that takes no configured output mode, is
+        # never armed or commanded.
+        idle = self.session.state in (SessionState.DISCONNECTED, SessionState.STANDBY)
+        if not self.profile.accept(now, beat.autopilot, idle and not self.session.armed):
             return
         previous = self.heartbeat
         if previous is not None and previous.system_status != beat.system_status:
@@ -623,6 +612,7 @@ class Daemon:
             self._send_progress()
         if self.session.state is SessionState.DISCONNECTED:
             return
+        self.profile.poll(now)
         if (
             not self._streams_acked
             and self._stream_tries < STREAM_REQUEST_TRIES
@@ -766,11 +756,16 @@ class Daemon:
             except ControlInputError as err:
                 events.extend(self.safety.record_controller_error(now, str(err)))
                 result = None
-            if result is not None:
-                controls = encode_controls(
-                    result.u.tolist(), self._mode, self._channels, self._motor_max
-                )
-                latency_ns = self._send(current, controls)
+            encoder = self.profile.encoder
+            setpoint = None
+            if result is not None and encoder is not None:
+                carried = self.controller.carried_state
+                setpoint = encoder.control(result.u, current.state if carried is None else carried)
+            if result is not None and setpoint is None:
+                self.counters["commands_not_encoded"] += 1  # (no hover throttle yet)
+                result = None
+            if result is not None and setpoint is not None:
+                latency_ns = self._send(current, setpoint)
                 sent_ns = current.arrival_ns + latency_ns
                 self._u_last = result.u
                 commanding = True
@@ -793,8 +788,10 @@ class Daemon:
             # (In lockstep the emulator waits for the first command after the arm: its
             # command-loss timer cannot run meanwhile, and the flight starts on that command.)
             idle = plan.output is Output.IDLE
-            latency_ns = self._send(current, self._idle_controls if idle else self._hover_controls)
-            sent_rad_s = self._idle_rad_s if idle else self._u_hover
+            setpoint = self.profile.idle if idle else self.profile.hover
+            if setpoint is not None:
+                latency_ns = self._send(current, setpoint)
+                sent_rad_s = self._idle_rad_s if idle else self._u_hover
         self.commanding = commanding
         self.notifier.watchdog(now)
         if current is None:
@@ -829,13 +826,23 @@ class Daemon:
             )
         self.report(tuple(events), now)
 
-    def _send(self, current: CompleteState, controls: list[float]) -> int:
-        """Send ``controls`` stamped with ``current``'s time; returns ns since its arrival."""
-        stamp_us = current.time_boot_ms * 1000
-        self.vehicle.send_actuator_controls(stamp_us, self._group, controls)
+    def _send(self, current: CompleteState, setpoint: Setpoint) -> int:
+        """Send ``setpoint`` stamped with ``current``'s time; returns ns since its arrival."""
+        self._emit(current.time_boot_ms, setpoint)
         self._answered_stamp_ms = current.time_boot_ms
-        self._last_command = (stamp_us, controls)
+        self._last_command = (current.time_boot_ms, setpoint)
         return time.time_ns() - current.arrival_ns
+
+    def _emit(self, stamp_ms: int, setpoint: Setpoint) -> None:
+        """The message of ``setpoint``, stamped with the state's time_boot_ms."""
+        if isinstance(setpoint, MotorControls):
+            self.vehicle.send_actuator_controls(
+                stamp_ms * 1000, setpoint.group_mlx, list(setpoint.controls)
+            )
+        else:
+            self.vehicle.send_attitude_target(
+                stamp_ms, setpoint.body_rates_frd_rad_s, setpoint.thrust
+            )
 
     def report(self, events: tuple[SafetyEvent, ...], now: float) -> None:
         """Keep, log and (but verdicts: the session says those) tell the GCS the safety

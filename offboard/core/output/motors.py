@@ -12,6 +12,7 @@ from offboard.core.autopilots.base import OutputMode
 from offboard.core.model import FloatArray
 from offboard.core.output.base import MotorControls
 from offboard.errors import ConfigError
+from offboard.mavlink.motors import OutputMode as MotorMode
 from offboard.mavlink.motors import encode_controls, group_for_mode
 
 
@@ -38,7 +39,7 @@ class MotorEncoder:
         if mode == "attitude_rate":
             raise ConfigError(f"{mode} is not a per-motor mode", key="daemon.output_mode")
         self._mode: OutputMode = mode
-        self._motor_mode = "actuator" if mode == "actuator" else "motor_speed"
+        self._motor_mode: MotorMode = "actuator" if mode == "actuator" else "motor_speed"
         self._channels = tuple(channels)
         self._motor_max = tuple(float(m) for m in motor_max_rad_s)
         self._group = group_for_mode(self._motor_mode)
