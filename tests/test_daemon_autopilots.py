@@ -26,6 +26,7 @@ from tests.test_daemon_fake import FakeVehicle, Ground, Running
 REAL32, INT8, INT32 = 9, 2, 6
 CUSTOM, ARMED = 1, 128
 STANDBY, ACTIVE = 3, 4
+COMMANDS = ("SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")
 
 
 def bytewise(value: int) -> float:
@@ -79,7 +80,7 @@ class Autopilot(FakeVehicle):
                 msgs = self.recv()
                 self.answer(msgs)
                 got += msgs
-                if any(m.get_type() == "SET_ATTITUDE_TARGET" for m in msgs):
+                if any(m.get_type() in COMMANDS for m in msgs):
                     break
         except TimeoutError:
             pass
@@ -239,3 +240,27 @@ def test_a_configured_output_mode_the_autopilot_cannot_take_is_refused(
         summary = running.finish()
         ground.sock.close()
     assert summary.counters["vehicle_autopilot_refused"] == 1
+
+
+def test_a_vehicle_restart_reads_the_parameters_again(tmp_path: Path, px4: Autopilot) -> None:
+    px4.ignore_first.clear()
+    running, ground = run(config_for(tmp_path, px4))
+    try:
+        px4.expect("HEARTBEAT")
+        px4.beat(POSCTL_MODE)
+        t_ms = 60_000
+        deadline = time.monotonic() + 5.0
+        session = running.daemon.session
+        while time.monotonic() < deadline and "MPC_THR_HOVER" not in session.params.values:
+            t_ms += 50
+            px4.step(t_ms)
+        assert px4.requests.count("MPC_THR_HOVER") == 1
+        px4.step(1000)  # its clock went back a minute: it restarted
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and px4.requests.count("MPC_THR_HOVER") < 2:
+            px4.step(1050)
+        assert px4.requests.count("MPC_THR_HOVER") == 2
+    finally:
+        summary = running.finish()
+        ground.sock.close()
+    assert summary.counters["vehicle_restarts"] == 1

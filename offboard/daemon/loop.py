@@ -10,8 +10,10 @@ One thread and one ``select`` over the vehicle link, the GCS link and a wake-up 
   command again (the emulator re-sends when a command was lost).
 
 Every tick: the vehicle session (:mod:`offboard.core.session`, pure) says what to send -
-nothing, idle or hover rotor speeds (a command stream before and through arming), or the
-controller's command on the session's, the mission's or the configured reference; when it
+nothing, idle or hover (a command stream before and through arming), or the controller's
+command on the session's, the mission's or the configured reference, each through the
+output encoder of the vehicle's autopilot (:mod:`offboard.daemon.vehicle_profile`: per-motor
+controls, or body rates and thrust for PX4 and ArduPilot); when it
 commands, the safety monitor decides (command / hand over); the controller steps, the command
 goes out, then - off the latency path - the systemd watchdog ping, solver telemetry, the CSV
 row and any transition's STATUSTEXT. The session's actions (vehicle commands, answers to a
