@@ -12,7 +12,7 @@ from offboard.core.autopilots import (
     Px4Autopilot,
     VehicleCommand,
 )
-from offboard.core.session.actions import Kind, Notice, Output
+from offboard.core.session.actions import Kind, Notice, Output, Transition
 from offboard.core.session.machine import VehicleSession
 from offboard.core.session.modes import SessionState as S
 from offboard.mavlink.ardupilot_modes import CopterMode
@@ -227,3 +227,25 @@ def test_the_generic_vehicle_arms_without_a_mode_step() -> None:
     assert [x.purpose for x in commands(c)] == ["arm"]
     assert np.isfinite(c.s.entry_stream_s)
     assert c.s.entry_stream_s == 0.6
+
+
+def test_an_armed_vehicle_is_adopted_only_once_its_parameters_allow_it() -> None:
+    c = session(ArduPilotAutopilot(), ParamReadings())
+    air = state(10.0)
+    c.beat(armed=True, mode=CopterMode.GUIDED_NOGPS, status=MAV_STATE_ACTIVE)
+    for _ in range(5):
+        assert c.tick(air) is Output.SILENT  # reading its parameters: not commanded yet
+    assert c.s.state is S.STANDBY
+    c.s.on_vehicle_params(ARDU_PARAMS)
+    c.tick(air)
+    assert c.s.state is S.HOLD
+
+
+def test_an_armed_vehicle_with_wrong_parameters_is_left_to_itself() -> None:
+    wrong = ParamReadings(values={**ARDU_PARAMS.values, "GUID_OPTIONS": 0.0})
+    c = session(ArduPilotAutopilot(), wrong)
+    c.beat(armed=True, mode=CopterMode.GUIDED_NOGPS, status=MAV_STATE_ACTIVE)
+    assert c.tick(state(10.0)) is Output.SILENT
+    assert c.s.state is S.VEHICLE_FAILSAFE
+    [why] = [a.reason for a in c.actions if isinstance(a, Transition) and a.current is c.s.state]
+    assert why == "armed, left to itself: GUID_OPTIONS is 0, set 8"

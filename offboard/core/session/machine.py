@@ -778,6 +778,13 @@ class VehicleSession:
         vehicle = self.vehicle
         if vehicle is None:
             return
+        vetoed = ap.arm_refusal(self.params, self.configured_hover_throttle)
+        if vetoed is not None:
+            # what forbids an arm forbids commanding it: wait for its parameters, or leave it
+            if vetoed[0] != MAV_RESULT_TEMPORARILY_REJECTED:
+                why = vetoed[1].removeprefix("arm refused: ")
+                self._go(now_s, S.VEHICLE_FAILSAFE, f"armed, left to itself: {why}")
+            return
         if self._on_ground(state):
             self._flight = _Flight(float(state[Z]))
             self._flight.disarm_at_s = t_s + self.config.disarm_preflight_s
