@@ -259,7 +259,7 @@ def test_ardupilot_guid_timeout_levels_at_3_s_and_stays_in_the_mode() -> None:
     texts(vehicle)
     last_us = vehicle.time_us - 50_000
     said: list[str] = []
-    while "guided timeout: levelling" not in said:
+    while not any(t.startswith("guided timeout: levelling (") for t in said):
         vehicle.step(STEP_US)
         said += texts(vehicle)
         assert vehicle.time_us - last_us < 3_100_000

@@ -20,8 +20,9 @@
   classic multicopter angle boost (:func:`boosted_throttle`).
 * GUID_TIMEOUT without a setpoint (armed in GUIDED*): it levels the attitude (rates from a
   proportional angle loop, ATC_ANG_RLL_P / ATC_ANG_PIT_P in 1/s) with zero climb rate, stays
-  in the mode and says "guided timeout: levelling" (an emulator-only STATUSTEXT: the real
-  firmware is silent). The same until the first setpoint after arming or entering GUIDED.
+  in the mode and says "guided timeout: levelling (3.00 s)" (the time since the last
+  setpoint; an emulator-only STATUSTEXT: the real firmware is silent). The same until the
+  first setpoint after arming or entering GUIDED.
 * Parameters (integers cast): MOT_THST_HOVER, GUID_OPTIONS 0, ATC_ANGLE_BOOST 1,
   GUID_TIMEOUT 3.0 (ArduPilot's defaults), MOT_THST_EXPO 0.65 (informational: the
   emulated thrust is already linear in the throttle), WPNAV_SPEED_DN, PILOT_SPEED_UP, the
@@ -291,10 +292,11 @@ class ArduPilotCopter(RateAutopilot):
         """GUID_TIMEOUT without a setpoint: level, zero climb (once, with a text)."""
         if self._timed_out or not vehicle.armed or vehicle.mode not in OFFBOARD_MODES:
             return
-        if vehicle.time_us - self._last_setpoint_us > round(self.params["GUID_TIMEOUT"] * 1e6):
+        lost_us = vehicle.time_us - self._last_setpoint_us
+        if lost_us > round(self.params["GUID_TIMEOUT"] * 1e6):
             self._timed_out = True
             self._setpoint = None
-            vehicle.text(MAV_SEVERITY_WARNING, "guided timeout: levelling")
+            vehicle.text(MAV_SEVERITY_WARNING, f"guided timeout: levelling ({lost_us / 1e6:.2f} s)")
 
     @property
     def timed_out(self) -> bool:
