@@ -20,6 +20,8 @@ from typing import Any, Literal
 
 from offboard.config.declare import Section, bounds, parse, positive, require
 from offboard.config.loader import load_file, package_file
+from offboard.errors import LinkError
+from offboard.io.link_url import SERVER_FORMS, parse_link_url
 
 DEFAULT_EMULATOR_CONFIG_NAME = "emulator.yaml"
 """The shipped emulator defaults, package data of :mod:`sim`."""
@@ -52,8 +54,10 @@ class EmulatorConfig(Section):
     frame.
 
     Attributes:
-        listen_url: ``udpin:HOST:PORT`` to listen on (port 0: ephemeral) or
-            ``udpout:HOST:PORT`` to send to.
+        listen_url: ``udpin:HOST:PORT`` to listen on (port 0: ephemeral),
+            ``udpout:HOST:PORT`` to send to, ``tcpin:HOST:PORT`` to serve one TCP client,
+            ``pty:[BAUD]`` to serve on a new pty pair, ``serial:DEVICE:BAUD`` to serve on a
+            serial device (see :mod:`sim.stream_links`).
         system_id, component_id: the vehicle's MAVLink ids (1..255, 0..255).
         telemetry_rate_hz: default ATTITUDE and LOCAL_POSITION_NED rate (real time), Hz
             (0.1..1000).
@@ -164,11 +168,12 @@ class EmulatorConfig(Section):
     def check(self) -> None:
         """The URL's direction, a start attitude short of vertical, the gust rows' shape,
         the motor-failure rows' motor numbers, no link jitter in lockstep."""
-        require(
-            self.listen_url.startswith(("udpin:", "udpout:")),
-            "listen_url",
-            "must be udpin:HOST:PORT or udpout:HOST:PORT",
-        )
+        try:
+            parse_link_url(self.listen_url, SERVER_FORMS)
+            url_error = ""
+        except LinkError as err:
+            url_error = str(err)
+        require(not url_error, "listen_url", url_error)
         require(
             all(abs(a) < 90.0 for a in self.initial_attitude_deg[:2]),
             "initial_attitude_deg",

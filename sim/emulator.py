@@ -1,13 +1,17 @@
-"""The MAVLink vehicle emulator: a thin UDP shell around :class:`sim.vehicle.Vehicle`.
+"""The MAVLink vehicle emulator: a thin link shell around :class:`sim.vehicle.Vehicle`.
 
-Connection (pymavlink URL syntax, parsed by the daemon's :func:`offboard.io.udp.parse_url`,
+Connection (parsed by :func:`offboard.io.link_url.parse_link_url` with its server forms,
 which also takes ``udp:`` for ``udpin:``):
 
 * ``udpin:HOST:PORT`` listens (port 0 picks a free port, see :attr:`Emulator.port`) and
   sends to every peer heard from in the last :data:`PEER_TIMEOUT_S` seconds (a daemon
   connects with ``udpout:HOST:PORT``);
 * ``udpout:HOST:PORT`` sends to that address from an ephemeral port (the peer listens with
-  ``udpin:``) and accepts replies from anyone.
+  ``udpin:``) and accepts replies from anyone;
+* ``tcpin:HOST:PORT`` (a TCP server, one client at a time), ``pty:[BAUD]`` (a pty pair, the
+  slave for the client) and ``serial:DEVICE:BAUD`` (a real device): byte streams, see
+  :mod:`sim.stream_links` (parsed with a stream parser; on pty and serial what the emulator
+  sends is paced at the baud rate, and what does not fit the line is dropped and counted).
 
 Clocks:
 
@@ -55,16 +59,32 @@ import select
 import socket
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
+from pathlib import Path
 
 from offboard.config import Config
 from offboard.errors import ConfigError, LinkError
-from offboard.io.udp import MAX_DATAGRAM_BYTES, UdpUrl, parse_url
-from offboard.mavlink.codec import VEHICLE_INPUTS, Encoder, decode_datagram
+from offboard.io.link_url import (
+    SERVER_FORMS,
+    LinkUrl,
+    PtyUrl,
+    SerialUrl,
+    TcpUrl,
+    parse_link_url,
+)
+from offboard.io.udp import MAX_DATAGRAM_BYTES, UdpUrl
+from offboard.mavlink.codec import VEHICLE_INPUTS, Encoder, Inbound, decode_datagram
 from offboard.mavlink.messages import StatusText
 from sim.config import EmulatorConfig
 from sim.linkfaults import FaultyQueue, LinkFaults
 from sim.plant_setup import plant_setup
+from sim.stream_links import (
+    EmulatorLink,
+    PtyLink,
+    SerialDeviceLink,
+    TcpServerLink,
+    telemetry_budget,
+)
 from sim.vehicle import Outbound, StepRecord, Vehicle, VehicleSettings
 
 PEER_TIMEOUT_S = 10.0
@@ -120,9 +140,33 @@ class UdpLink:
         """The local port actually bound (the ephemeral one for port 0)."""
         return int(self.sock.getsockname()[1])
 
+    @property
+    def url(self) -> str:
+        """The URL served, with the actual port for ``udpin``."""
+        return url_text(self.endpoint, self.port if self.endpoint.mode == "udpin" else None)
+
+    def describe(self) -> str:
+        """Nothing to add for UDP."""
+        return ""
+
     def fileno(self) -> int:
         """The socket's descriptor, for ``select``."""
         return self.sock.fileno()
+
+    def filenos(self) -> list[int]:
+        """The socket's descriptor, for ``select``."""
+        return [self.sock.fileno()]
+
+    def decode(self, data: bytes, types: Collection[str]) -> list[Inbound]:
+        """One datagram (no parser state carried)."""
+        return decode_datagram(data, types)
+
+    def pump(self, now_s: float) -> None:
+        """Nothing is paced on UDP."""
+
+    def next_due_s(self) -> float | None:
+        """Nothing is paced on UDP."""
+        return None
 
     def receive(self) -> list[bytes]:
         """Every datagram waiting now (non-blocking); remembers senders as peers."""
@@ -165,6 +209,7 @@ class Emulator:
         recorder: called with every physics step (the CSV log).
         on_text: called with the sim time (s) and every STATUSTEXT the vehicle sends (before
             the link's faults: a dropped datagram is still reported here).
+        pty_link: with a ``pty:`` URL, where to put a symlink to the pty's slave.
 
     Raises:
         LinkError: the URL is malformed or the socket cannot be bound.
@@ -179,6 +224,7 @@ class Emulator:
         lockstep: bool | None = None,
         recorder: Callable[[StepRecord], None] | None = None,
         on_text: Callable[[float, StatusText], None] | None = None,
+        pty_link: Path | None = None,
     ):
         self.config = config
         self._on_text = on_text
@@ -187,8 +233,8 @@ class Emulator:
         self.vehicle = Vehicle(
             self.settings, plant_setup(config, emu, emu.physics_step_s), recorder
         )
-        self.endpoint = parse_url(url or emu.listen_url)
-        self.link = UdpLink(self.endpoint)
+        self.endpoint = parse_link_url(url or emu.listen_url, SERVER_FORMS)
+        self.link = open_link(self.endpoint, pty_link)
         self.encoder = Encoder(self.settings.system_id, self.settings.component_id)
         self._stop = threading.Event()
         self._wake_r, self._wake_w = socket.socketpair()
@@ -211,22 +257,31 @@ class Emulator:
 
     @property
     def port(self) -> int:
-        """The local UDP port (the actual one when the URL asked for port 0)."""
+        """The local UDP / TCP port (the actual one for port 0; 0 on pty and serial)."""
         return self.link.port
 
     @property
     def url(self) -> str:
-        """The URL served, with the actual port for ``udpin``."""
-        return url_text(self.endpoint, self.port if self.endpoint.mode == "udpin" else None)
+        """The URL served, with the actual port for ``udpin`` and ``tcpin``."""
+        return self.link.url
+
+    def link_budget(self) -> str:
+        """On a serial line (pty, device): the telemetry's share of its baud rate, else ''."""
+        if not isinstance(self.endpoint, PtyUrl | SerialUrl):
+            return ""
+        emu = self.emulator_config
+        return telemetry_budget(self.endpoint.baud, emu.telemetry_rate_hz, emu.esc_rate_hz)
 
     def summary(self) -> str:
         """One line saying what is served."""
         s, emu = self.settings, self.emulator_config
         clock = f"lockstep Ts {s.period_us / 1e6:g} s" if s.lockstep else "real time"
         start = f"hover at {emu.initial_altitude_m:g} m" if emu.initial == "hover" else "ground"
+        extra = " ".join(part for part in (self.link.describe(), self.link_budget()) if part)
         return (
             f"offboard-sim: MAV_TYPE_QUADROTOR sysid {s.system_id} compid {s.component_id} "
-            f"on {self.url} port {self.port}, {clock}, start {start}, "
+            f"on {self.url} port {self.port}{' ' + extra if extra else ''}, {clock}, "
+            f"start {start}, "
             f"command timeout {emu.command_timeout_s:g} s, arm stream {emu.arm_stream_s:g} s, "
             f"true vehicle: {self._differences()}"
         )
@@ -306,28 +361,32 @@ class Emulator:
         if not downlink.faults.active:
             for message in self._drain():
                 self.link.send(self.encoder.pack(message))
+            self.link.pump(time.monotonic())
             return
         now = time.monotonic()
         for message in self._drain():
             downlink.offer(self.encoder.pack(message), now)
         for frame in downlink.due(now):
             self.link.send(frame)
+        self.link.pump(now)
 
     def _wait(self, timeout_s: float, watch_link: bool = True) -> bool:
         """Sleep until a datagram (if ``watch_link``), a stop request, a faulty link's next
         due datagram or the timeout, s; True if data is waiting (or a delayed datagram is
         due)."""
-        link_fd, wake_fd = self.link.fileno(), self._wake_r.fileno()
+        link_fds, wake_fd = self.link.filenos(), self._wake_r.fileno()
         dues = [q.next_due_s() for q in (self.downlink, self.uplink)]
         due_s = min((d for d in dues if d is not None), default=None)
-        if due_s is not None:
-            timeout_s = min(timeout_s, due_s - time.monotonic())
-        fds = [link_fd, wake_fd] if watch_link else [wake_fd]
+        paced_s = self.link.next_due_s()  # a paced serial line's next frame
+        wake_s = min((d for d in (due_s, paced_s) if d is not None), default=None)
+        if wake_s is not None:
+            timeout_s = min(timeout_s, wake_s - time.monotonic())
+        fds = [*link_fds, wake_fd] if watch_link else [wake_fd]
         readable, _, _ = select.select(fds, [], [], max(0.0, timeout_s))
         if wake_fd in readable:
             with contextlib.suppress(BlockingIOError):  # drained already: the flag counts
                 self._wake_r.recv(64)
-        return link_fd in readable or due_s is not None
+        return any(fd in readable for fd in link_fds) or due_s is not None or paced_s is not None
 
     def _received(self) -> list[bytes]:
         """The datagrams that reach the vehicle now: waiting ones through the uplink's faults."""
@@ -344,7 +403,7 @@ class Emulator:
         one carried the lockstep command."""
         matched = False
         for datagram in self._received():
-            for message in decode_datagram(datagram, VEHICLE_INPUTS):
+            for message in self.link.decode(datagram, VEHICLE_INPUTS):
                 matched = self.vehicle.handle(message) or matched
         self._flush()
         return matched
@@ -415,4 +474,21 @@ class Emulator:
                 vehicle.step(self.settings.period_us)
 
 
-__all__ = ["Emulator", "UdpLink", "url_text"]
+def open_link(endpoint: LinkUrl, pty_link: Path | None = None) -> EmulatorLink:
+    """The emulator's link for a parsed server URL.
+
+    Raises:
+        LinkError: it cannot be opened (or ``tcp:``, a client form, was given).
+    """
+    if isinstance(endpoint, UdpUrl):
+        return UdpLink(endpoint)
+    if isinstance(endpoint, TcpUrl):
+        if endpoint.mode != "tcpin":
+            raise LinkError(f"{endpoint}: the emulator serves tcpin:HOST:PORT, it is no client")
+        return TcpServerLink(endpoint)
+    if isinstance(endpoint, PtyUrl):
+        return PtyLink(endpoint, pty_link)
+    return SerialDeviceLink(endpoint)
+
+
+__all__ = ["Emulator", "UdpLink", "open_link", "url_text"]

@@ -4,7 +4,8 @@ The flight config (``--config``) says what the vehicle is; the emulator config
 (``--emulator-config``, :mod:`sim.config`) how the simulated one behaves and differs from
 it. Command-line options override the emulator config; vectors are NED
 (world) and FRD (body), as on the wire. Prints one summary line on stdout (with the actual
-port, also written to ``--port-file`` if given), logs true state and commands to ``--log``.
+port, also written to ``--port-file`` if given; on a pty, ``device /dev/pts/N`` and the
+telemetry's share of the baud rate), logs true state and commands to ``--log``.
 On stderr: every STATUSTEXT the vehicle sends, as it sends it
 (``offboard-sim: t 12.340 s INFO: armed``), and at exit one line of counters (commands,
 arms accepted and refused, failsafes, crashes, mode changes, touchdown speeds, link faults).
@@ -35,6 +36,7 @@ from offboard.mavlink.messages.enums import (
 from sim.config import EmulatorConfig, load_emulator_config
 from sim.csvlog import CsvLog
 from sim.emulator import Emulator
+from sim.stream_links import PacedTx
 
 SEVERITY_NAMES = {
     MAV_SEVERITY_CRITICAL: "CRITICAL",
@@ -103,7 +105,15 @@ def register(subparsers: Any) -> None:
         help="emulator YAML config (default: built-in values, sim/emulator.yaml)",
     )
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--listen", metavar="URL", help="udpin:HOST:PORT (port 0: any free)")
+    where.add_argument(
+        "--listen",
+        "--url",
+        metavar="URL",
+        dest="listen",
+        help="udpin:HOST:PORT (port 0: any free), tcpin:HOST:PORT (one TCP client at a time;"
+        " port 0: any free), pty:[BAUD] (a new pty pair; default 921600 baud),"
+        " serial:DEVICE:BAUD",
+    )
     where.add_argument("--connect", metavar="URL", help="udpout:HOST:PORT")
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", action="store_true", help="lockstep with the controller")
@@ -164,7 +174,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--uplink-jitter-ms", type=float, metavar="MAX", help="the same, commands in")
     p.add_argument("--link-seed", type=int, help="seed of the link-fault draws")
     p.add_argument("--log", type=Path, help="CSV log of true state and commands")
-    p.add_argument("--port-file", type=Path, help="write the actual UDP port here")
+    p.add_argument("--port-file", type=Path, help="write the actual UDP / TCP port here")
+    p.add_argument(
+        "--pty-link",
+        type=Path,
+        metavar="PATH",
+        help="with --listen pty:, a symlink to the pty's slave at PATH (replaced atomically)",
+    )
     p.set_defaults(func=run)
 
 
@@ -237,7 +253,7 @@ def run(args: argparse.Namespace) -> int:
     emu = emulator_config(args)
     log = CsvLog(args.log) if args.log else None
     try:
-        emulator = Emulator(config, emu, recorder=log, on_text=log_text)
+        emulator = Emulator(config, emu, recorder=log, on_text=log_text, pty_link=args.pty_link)
         try:
             return _serve(emulator, args.port_file)
         finally:
@@ -267,8 +283,16 @@ def exit_summary(emulator: Emulator) -> str:
         f"{c.arms_refused}, failsafes {c.failsafes}, crashes {c.crashes}, mode changes "
         f"{c.mode_changes}; touchdowns (m/s) {touchdowns}; link faults dropped "
         f"{emulator.downlink.dropped} of {emulator.downlink.offered} sent, "
-        f"{emulator.uplink.dropped} of {emulator.uplink.offered} received"
+        f"{emulator.uplink.dropped} of {emulator.uplink.offered} received{_paced(emulator)}"
     )
+
+
+def _paced(emulator: Emulator) -> str:
+    """On a paced serial line: what the baud rate let through."""
+    paced = getattr(emulator.link, "paced", None)
+    if not isinstance(paced, PacedTx):
+        return ""
+    return f"; serial line dropped {paced.dropped} of {paced.offered} frames (buffer full)"
 
 
 def _serve(emulator: Emulator, port_file: Path | None) -> int:

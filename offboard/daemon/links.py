@@ -1,4 +1,4 @@
-"""The daemon's two link roles over :class:`~offboard.io.udp.UdpEndpoint`: vehicle and GCS.
+"""The daemon's two link roles over an :class:`~offboard.io.endpoint.Endpoint`: vehicle and GCS.
 
 Both speak only :mod:`offboard.mavlink.messages` values; :mod:`offboard.mavlink.codec` decodes
 (validating) and encodes. A message with an invalid field is counted and dropped, never
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import cast
 
 from offboard.errors import MessageError
-from offboard.io.udp import UdpEndpoint
+from offboard.io.endpoint import Endpoint
 from offboard.mavlink.codec import (
     GCS_REQUESTS,
     VEHICLE_TELEMETRY,
@@ -119,13 +119,13 @@ class VehicleLink:
     """The daemon's link to the vehicle: typed sends and receives.
 
     Args:
-        endpoint: the UDP endpoint (our ids set on it).
+        endpoint: the endpoint (UDP, TCP or serial; our ids set on it).
         vehicle_system_id, vehicle_component_id: the vehicle we accept from and command.
 
     ESC_STATUS is relayed only until :meth:`measure_rotors` says where the motors are.
     """
 
-    def __init__(self, endpoint: UdpEndpoint, vehicle_system_id: int, vehicle_component_id: int):
+    def __init__(self, endpoint: Endpoint, vehicle_system_id: int, vehicle_component_id: int):
         self.endpoint = endpoint
         self.vehicle_system_id = vehicle_system_id
         self.vehicle_component_id = vehicle_component_id
@@ -164,7 +164,7 @@ class VehicleLink:
         return True
 
     def fileno(self) -> int:
-        """Descriptor for ``select``."""
+        """Descriptor for ``select`` now (a stream endpoint's changes when it reconnects)."""
         return self.endpoint.fileno()
 
     def receive(self) -> list[tuple[RawFrame, VehicleMessage | None, int, int]]:
@@ -257,11 +257,11 @@ class GcsLink:
     """The daemon's ground-station endpoint: relays vehicle telemetry, routes GCS requests.
 
     Args:
-        endpoint: the UDP endpoint (usually ``udpin``).
+        endpoint: the endpoint (usually ``udpin``).
         system_id: our system id (GCS requests for other systems are ignored).
     """
 
-    def __init__(self, endpoint: UdpEndpoint, system_id: int):
+    def __init__(self, endpoint: Endpoint, system_id: int):
         self.endpoint = endpoint
         self.system_id = system_id
         self.rejected = 0

@@ -340,15 +340,13 @@ class Daemon:
         # way so that a full collection cannot stall a tick.
         gc.collect()
         gc.freeze()
-        fds = [self.vehicle.fileno()]
-        if self._gcs is not None:
-            fds.append(self._gcs.fileno())
-        if self.wakeup_fd is not None:
-            fds.append(self.wakeup_fd)
-        vehicle_fd = self.vehicle.fileno()
-        gcs_fd = self._gcs.fileno() if self._gcs is not None else -1
         reason = "stopped"
         while True:
+            # Asked every iteration: a stream endpoint's descriptor changes when it reconnects
+            # (while down it is its retry timer, readable when the next attempt is due).
+            vehicle_fd = self.vehicle.fileno()
+            gcs_fd = self._gcs.fileno() if self._gcs is not None else -1
+            fds = [fd for fd in (vehicle_fd, gcs_fd, self.wakeup_fd) if fd is not None and fd >= 0]
             now = self.clock()
             if should_stop() and not self.session.stopping:
                 self.driver.act(self.session.begin_stop(now), now)
@@ -906,6 +904,10 @@ class Daemon:
         summary.rx_rejected = self.vehicle.rejected
         summary.rx_bad = self.vehicle.endpoint.counters.rx_bad
         summary.counters = {**self.safety.counters, **self.counters}
+        link = self.vehicle.endpoint.counters
+        if link.link_drops:
+            summary.counters["vehicle_link_drops"] = link.link_drops
+            summary.counters["vehicle_link_reconnects"] = link.link_reconnects
         if self.flight_log is not None:
             summary.log_path = str(self.flight_log.path)
         return summary

@@ -8,9 +8,10 @@ component the request addressed (so the daemon can answer for compid 191 and, pr
 the vehicle's autopilot, for 1); streams (MISSION_CURRENT, MISSION_ITEM_REACHED, STATUSTEXT)
 go out as the endpoint's own component.
 
-:class:`MissionServer` hosts an endpoint on its own UDP endpoint (:mod:`offboard.io.udp`) in a
-thread, with a 1 Hz HEARTBEAT: the standalone ``offboard mission serve`` and the UDP tests use
-it. The daemon embeds the endpoint through :mod:`.gcs` instead.
+:class:`MissionServer` hosts an endpoint on its own link
+(:func:`offboard.io.endpoint.open_endpoint`) in a thread, with a 1 Hz HEARTBEAT: the
+standalone ``offboard mission serve`` and the UDP tests use it. The daemon embeds the
+endpoint through :mod:`.gcs` instead.
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ from offboard.core.mission.items import mission_result_name
 from offboard.core.mission.service import ArmRequest, MissionService
 from offboard.core.model import FloatArray
 from offboard.errors import MessageError
+from offboard.io.endpoint import open_endpoint
 from offboard.io.logsetup import log_fields
-from offboard.io.udp import UdpEndpoint
 from offboard.mavlink.codec import GCS_REQUESTS, Encodable, decode_message
 from offboard.mavlink.messages import CommandAck, CommandInt, CommandLong, Heartbeat, Peer
 from offboard.mavlink.messages.enums import (
@@ -225,7 +226,7 @@ class MissionServer:
         heartbeat_autopilot: int = MAV_AUTOPILOT_INVALID,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        self._link = UdpEndpoint(url, system_id, component_id)
+        self._link = open_endpoint(url, system_id, component_id)
         self._lock = threading.Lock()
         self._clock = clock
         self._flight = flight
@@ -260,7 +261,7 @@ class MissionServer:
     def _run(self) -> None:
         next_heartbeat = self._clock()
         while not self._stop.is_set():
-            readable, _, _ = select.select([self._link], [], [], 0.05)
+            readable, _, _ = select.select([self._link.fileno()], [], [], 0.05)
             messages = self._requests() if readable else []
             now = self._clock()
             with self._lock:

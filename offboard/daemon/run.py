@@ -38,10 +38,10 @@ from offboard.daemon.links import GcsLink, VehicleLink
 from offboard.daemon.loop import Daemon
 from offboard.daemon.seams import DaemonPort, GcsHandler, GcsHandlerFactory
 from offboard.errors import LinkError
+from offboard.io.endpoint import open_endpoint
 from offboard.io.flightlog import FlightLog, run_stem
 from offboard.io.logsetup import setup_logging
 from offboard.io.notify import Notifier
-from offboard.io.udp import UdpEndpoint
 
 _LOG = logging.getLogger("offboard.daemon.run")
 
@@ -103,7 +103,7 @@ def build_daemon(
         log_dir.mkdir(parents=True, exist_ok=True)
         tlog = (log_dir / f"{stem}.tlog").open("wb")
     try:
-        endpoint = UdpEndpoint(cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog)
+        endpoint = open_endpoint(cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog)
     except LinkError:
         if tlog is not None:
             tlog.close()
@@ -112,7 +112,7 @@ def build_daemon(
     gcs = None
     if cfg.gcs_url and cfg.gcs_url != "none":
         try:
-            gcs_endpoint = UdpEndpoint(cfg.gcs_url, cfg.system_id, cfg.component_id)
+            gcs_endpoint = open_endpoint(cfg.gcs_url, cfg.system_id, cfg.component_id)
         except LinkError:
             endpoint.close()
             raise
@@ -134,7 +134,10 @@ def build_daemon(
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``offboard run``."""
     parser.add_argument("--config", type=Path, help="YAML config (default: built-in defaults)")
-    parser.add_argument("--vehicle-url", help="override link.vehicle_url (udpout:HOST:PORT)")
+    parser.add_argument(
+        "--vehicle-url",
+        help="override link.vehicle_url (udpout:HOST:PORT, tcp:HOST:PORT, serial:DEVICE:BAUD)",
+    )
     parser.add_argument("--gcs-url", help="override link.gcs_url (udpin:HOST:PORT, or 'none')")
     parser.add_argument("--clock", choices=("realtime", "lockstep"), help="override daemon.clock")
     parser.add_argument("--log-dir", help="override daemon.log_dir")

@@ -1,5 +1,9 @@
 """MAVLink over UDP: one non-blocking socket, select-able, timestamped, optionally logged.
 
+One of the endpoints behind :class:`offboard.io.endpoint.Endpoint` (open any of them with
+:func:`offboard.io.endpoint.open_endpoint`); TCP and serial links are in
+:mod:`offboard.io.stream`.
+
 The endpoint moves frames; :mod:`offboard.mavlink.codec` parses each datagram (no parser
 state carried from one datagram to the next) and packs each value. Two modes:
 
@@ -22,6 +26,7 @@ from dataclasses import dataclass
 from typing import BinaryIO, Literal
 
 from offboard.errors import LinkError
+from offboard.io.counters import LinkCounters
 from offboard.mavlink.codec import DatagramParser, Encodable, Encoder, Mavlink, MavlinkMessage
 from offboard.mavlink.messages import Peer
 
@@ -64,17 +69,6 @@ def parse_url(url: str) -> UdpUrl:
     if not (0 <= port <= 65535) or (mode == "udpout" and port == 0):
         raise LinkError(f"port out of range in MAVLink URL {url!r}")
     return UdpUrl(mode, parts[1], port)
-
-
-@dataclass
-class LinkCounters:
-    """Traffic counters of one endpoint."""
-
-    rx_datagrams: int = 0
-    rx_messages: int = 0
-    rx_bad: int = 0
-    tx_messages: int = 0
-    tx_errors: int = 0
 
 
 class UdpEndpoint:

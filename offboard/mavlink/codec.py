@@ -12,6 +12,10 @@ datagram that left bytes behind or held bad data (public pymavlink only: no pars
 are reset). :func:`parse_datagram` uses a fresh parser every time (about 2 us more per
 datagram: fine for the emulator, not on the daemon's latency path).
 
+A byte stream (TCP, a serial line) is the opposite: frames are cut anywhere, so
+:class:`StreamParser` keeps the bytes of an incomplete frame until the rest arrives, and finds
+its way back to the next frame after garbage or a truncated frame.
+
 Two kinds of frame are built by hand, with pymavlink's public CRC (:func:`_frame_v2`):
 
 * ESC_STATUS (#291) is in upstream common.xml but not in pymavlink 2.4.50's generated common
@@ -186,6 +190,121 @@ class DatagramParser:
         if parsed.bad:
             self._parser = _robust_parser()
         return parsed
+
+
+_STX_V1 = 0xFE
+_STX_V2 = 0xFD
+_V1_OVERHEAD = 8
+"""MAVLink 1: STX, len, seq, sysid, compid, msgid, then the payload and a 2-byte CRC."""
+_V2_OVERHEAD = 12
+"""MAVLink 2: STX, len, incompat, compat, seq, sysid, compid, 3-byte msgid, payload, CRC."""
+_V2_SIGNATURE = 13
+_IFLAG_SIGNED = 0x01
+STREAM_BUFFER_LIMIT = 65536
+"""A stream parser never holds more than this many unparsed bytes (a frame is at most 280)."""
+
+
+class StreamParser:
+    """Parses a byte stream (TCP, a serial line): frames split across reads and several per read.
+
+    Unlike a datagram, a stream carries its bytes in order but cut anywhere, so the bytes of an
+    incomplete frame wait here for the next read. The framing is done here (pymavlink's
+    ``parse_buffer`` only sees one candidate frame at a time): find a start byte, wait until
+    the length the header declares has arrived, decode that candidate with a robust pymavlink
+    parser. A candidate that does not decode (bad CRC, bad flags: garbage that happened to
+    hold a start byte, or a frame truncated by a lost byte whose declared length swallowed the
+    next frame's start) costs one byte: the search resumes just after its start byte, so the
+    good frame that follows a truncated one is found. Never raises.
+
+    Every contiguous stretch of discarded bytes between two good frames counts once in
+    ``bad`` of the result (with the first reason seen), so garbage is counted, not its bytes.
+    """
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self._parser: Mavlink = _robust_parser()
+        self._in_garbage = False
+        self.bad_bytes = 0
+        """Bytes discarded so far."""
+
+    @property
+    def pending(self) -> int:
+        """Bytes waiting for the rest of their frame."""
+        return len(self._buf)
+
+    def reset(self) -> None:
+        """Forget the pending bytes (the stream was re-established: they belong to no frame)."""
+        self._buf.clear()
+        self._in_garbage = False
+
+    def parse(self, data: bytes) -> ParsedDatagram:
+        """Every complete frame the stream holds after ``data``, in order."""
+        buf = self._buf
+        buf += data
+        good: list[MavlinkMessage] = []
+        bad: list[str] = []
+        start = 0
+        end = len(buf)
+        while start < end:
+            stx = _next_start(buf, start)
+            if stx < 0:
+                self._discard(end - start, "bad prefix", bad)
+                start = end
+                break
+            if stx > start:
+                self._discard(stx - start, "bad prefix", bad)
+                start = stx
+            if end - start < 3:
+                break
+            if buf[start] == _STX_V2:
+                length = buf[start + 1] + _V2_OVERHEAD
+                if buf[start + 2] & _IFLAG_SIGNED:
+                    length += _V2_SIGNATURE
+            else:
+                length = buf[start + 1] + _V1_OVERHEAD
+            if end - start < length:
+                break
+            message, reason = self._decode(bytes(buf[start : start + length]))
+            if message is None:
+                self._discard(1, reason, bad)
+                start += 1
+                continue
+            good.append(message)
+            self._in_garbage = False
+            start += length
+        del buf[:start]
+        if len(buf) > STREAM_BUFFER_LIMIT:  # cannot happen with frames of <= 280 bytes
+            self._discard(len(buf), "stream buffer overflow", bad)
+            buf.clear()
+        return ParsedDatagram(tuple(good), tuple(bad))
+
+    def _discard(self, count: int, reason: str, bad: list[str]) -> None:
+        self.bad_bytes += count
+        if not self._in_garbage:
+            self._in_garbage = True
+            bad.append(reason)
+
+    def _decode(self, frame: bytes) -> tuple[MavlinkMessage | None, str]:
+        """One candidate frame (exactly its declared length) -> (message, '') or (None, why)."""
+        parser = self._parser
+        try:
+            out = parser.parse_buffer(frame) or []
+        except mavlink2.MAVError as err:
+            out = [mavlink2.MAVLink_bad_data(frame, str(err))]
+        if parser.buf_len() > 0 or len(out) != 1:
+            self._parser = _robust_parser()  # out of step with our framing: start afresh
+            return None, "unparsable frame"
+        message = out[0]
+        if isinstance(message, mavlink2.MAVLink_bad_data):
+            return None, str(message.reason)
+        return message, ""
+
+
+def _next_start(buf: bytearray, start: int) -> int:
+    """Index of the first MAVLink start byte at or after ``start`` (-1: none)."""
+    v2 = buf.find(_STX_V2, start)
+    v1 = buf.find(_STX_V1, start, v2 if v2 >= 0 else len(buf))
+    return v1 if v1 >= 0 else v2
 
 
 def source_of(msg: MavlinkMessage) -> Peer:
@@ -531,7 +650,12 @@ def decode_datagram(data: bytes, types: Collection[str] | None = None) -> list[I
     Bad bytes, unknown ids and refused fields become :class:`BadFrame`; valid messages that
     are not typed (or not among ``types``) become :class:`OtherMessage`.
     """
-    parsed = parse_datagram(data)
+    return decode_parsed(parse_datagram(data), types)
+
+
+def decode_parsed(parsed: ParsedDatagram, types: Collection[str] | None = None) -> list[Inbound]:
+    """The messages of one parse (a datagram's, or a stream read's) as typed values, then a
+    :class:`BadFrame` per bad stretch; never raises (see :func:`decode_datagram`)."""
     out: list[Inbound] = []
     for msg in parsed.messages:
         if isinstance(msg, mavlink2.MAVLink_unknown):
@@ -922,6 +1046,7 @@ __all__ = [
     "Mavlink",
     "MavlinkMessage",
     "ParsedDatagram",
+    "StreamParser",
     "decode_actuator_target",
     "decode_attitude",
     "decode_command_ack",
@@ -933,6 +1058,7 @@ __all__ = [
     "decode_local_position",
     "decode_message",
     "decode_mission_reply",
+    "decode_parsed",
     "decode_statustext",
     "decode_unknown_esc_status",
     "encode",

@@ -2,13 +2,14 @@
 ``offboard status`` and ``offboard mission`` (its :class:`~offboard.mission.client.MissionClient`
 is built on it).
 
-:class:`GroundLink` speaks from the CLI's ids (255 / 190) over an :mod:`offboard.io.udp`
-endpoint (``udpout:HOST:PORT``: we talk first, with a GCS HEARTBEAT, so that the daemon learns
-our address). Once announced, it keeps announcing itself at 1 Hz while it waits, so that the
-daemon keeps us among its peers. Every message it reads is decoded by
-:mod:`offboard.mavlink.codec` and recorded in its :class:`~offboard.operator.telemetry.Telemetry`,
-whichever wait read it; a message with an invalid field is counted in ``rejected`` and
-dropped. Every wait is bounded by a deadline on the link's monotonic clock (s).
+:class:`GroundLink` speaks from the CLI's ids (255 / 190) over an endpoint of
+:func:`offboard.io.endpoint.open_endpoint`, usually ``udpout:HOST:PORT`` (we talk first, with
+a GCS HEARTBEAT, so that the daemon learns our address). Once announced, it keeps announcing
+itself at 1 Hz while it waits, so that the daemon keeps us among its peers. Every message it
+reads is decoded by :mod:`offboard.mavlink.codec` and recorded in its
+:class:`~offboard.operator.telemetry.Telemetry`, whichever wait read it; a message with an
+invalid field is counted in ``rejected`` and dropped. Every wait is bounded by a deadline on
+the link's monotonic clock (s).
 
 :meth:`GroundLink.command` is the GCS side of the MAVLink command protocol: COMMAND_LONG to the
 daemon, re-sent with the same params and ``confirmation`` counting up until the daemon's
@@ -26,7 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from offboard.errors import MessageError
-from offboard.io.udp import UdpEndpoint
+from offboard.io.endpoint import open_endpoint
 from offboard.mavlink.codec import (
     Encodable,
     MavlinkMessage,
@@ -135,7 +136,7 @@ class GroundLink:
         self, url: str, daemon: Peer = DAEMON, clock: Callable[[], float] = time.monotonic
     ) -> None:
         self.url = url
-        self._link = UdpEndpoint(url, CLI_SYSTEM_ID, CLI_COMPONENT_ID)
+        self._link = open_endpoint(url, CLI_SYSTEM_ID, CLI_COMPONENT_ID)
         self.me = self._link.identity
         self.daemon = daemon
         self.vehicle = Peer(daemon.system_id, VEHICLE_COMPONENT_ID)
@@ -188,7 +189,8 @@ class GroundLink:
         Sends the keep-alive HEARTBEAT when it is due (the wait wakes up for it).
         """
         wake = until_s if self._next_heartbeat_s is None else min(until_s, self._next_heartbeat_s)
-        readable, _, _ = select.select([self._link], [], [], max(0.0, wake - self._clock()))
+        timeout_s = max(0.0, wake - self._clock())
+        readable, _, _ = select.select([self._link.fileno()], [], [], timeout_s)
         messages = [msg for msg, _ in self._link.receive()] if readable else []
         at_s = self._clock()
         for msg in messages:

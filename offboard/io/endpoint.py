@@ -1,0 +1,122 @@
+"""One endpoint interface over every MAVLink link, and the one way to open one.
+
+:class:`Endpoint` is what the daemon (:mod:`offboard.daemon.links`, :mod:`offboard.daemon.run`,
+:mod:`offboard.daemon.mission_endpoint`) and the operator CLIs (:mod:`offboard.operator.link`)
+use of a link; :func:`open_endpoint` opens the right one for a URL
+(:mod:`offboard.io.link_url`):
+
+* ``udpin:`` / ``udpout:`` / ``udp:``: :class:`offboard.io.udp.UdpEndpoint` (datagrams,
+  kernel receive timestamps);
+* ``tcp:HOST:PORT`` and ``serial:DEVICE:BAUD``: :class:`offboard.io.stream.StreamEndpoint`
+  over :class:`offboard.io.tcp.TcpTransport` or :class:`offboard.io.uart.SerialTransport`
+  (byte streams: frames reassembled, arrival time = read time, reconnection when the peer
+  or device goes away and comes back).
+
+Every endpoint is used in a ``select`` loop through :meth:`Endpoint.fileno`, which a stream
+endpoint changes when it reconnects: ask it on every iteration, never keep it.
+"""
+
+from __future__ import annotations
+
+from typing import BinaryIO, Protocol
+
+from offboard.errors import LinkError
+from offboard.io.counters import LinkCounters
+from offboard.io.link_url import CLIENT_FORMS, LinkUrl, PtyUrl, SerialUrl, TcpUrl, parse_link_url
+from offboard.io.stream import StreamEndpoint
+from offboard.io.tcp import TcpTransport
+from offboard.io.uart import SerialTransport
+from offboard.io.udp import UdpEndpoint, UdpUrl
+from offboard.mavlink.codec import Encodable, Mavlink, MavlinkMessage
+from offboard.mavlink.messages import Peer
+
+
+class Endpoint(Protocol):
+    """A MAVLink 2 endpoint: our identity, typed and raw sends, timed receives, ``select``."""
+
+    @property
+    def url(self) -> LinkUrl:
+        """The parsed URL the endpoint was opened with."""
+        ...
+
+    @property
+    def counters(self) -> LinkCounters:
+        """Traffic counters (``rx_bad``, ``tx_errors``, ``link_drops`` ...)."""
+        ...
+
+    @property
+    def identity(self) -> Peer:
+        """Our (system, component), stamped on what we send."""
+        ...
+
+    @property
+    def mav(self) -> Mavlink:
+        """The pymavlink encoder with our ids (for :meth:`send_mavlink`)."""
+        ...
+
+    @property
+    def peers(self) -> tuple[tuple[str, int], ...]:
+        """Who we send to now (empty: nobody; a stream that is down has no peer)."""
+        ...
+
+    @property
+    def local_port(self) -> int:
+        """Our local UDP / TCP port (0 where there is none, as on a serial line)."""
+        ...
+
+    def fileno(self) -> int:
+        """The descriptor to ``select`` on now (ask on every iteration)."""
+        ...
+
+    def receive(self) -> list[tuple[MavlinkMessage, int]]:
+        """Every message waiting: (pymavlink message, arrival ns)."""
+        ...
+
+    def receive_timed(self) -> list[tuple[MavlinkMessage, int, int]]:
+        """Every message waiting: (pymavlink message, arrival ns, read ns), ``time.time_ns``."""
+        ...
+
+    def send(self, value: Encodable, sender: Peer | None = None) -> bool:
+        """Encode a typed value and send it; False if nobody got it."""
+        ...
+
+    def send_mavlink(self, msg: MavlinkMessage) -> bool:
+        """Send a pymavlink message built with :attr:`mav`."""
+        ...
+
+    def send_bytes(self, data: bytes) -> bool:
+        """Send an already packed frame."""
+        ...
+
+    def close(self) -> None:
+        """Close the link (and its tlog)."""
+        ...
+
+
+def open_endpoint(
+    url: str, system_id: int, component_id: int, tlog: BinaryIO | None = None
+) -> Endpoint:
+    """Open the endpoint of ``url`` (one of :data:`offboard.io.link_url.CLIENT_FORMS`).
+
+    Args:
+        url: ``udpin:HOST:PORT``, ``udpout:HOST:PORT``, ``tcp:HOST:PORT`` or
+            ``serial:DEVICE:BAUD``.
+        system_id, component_id: our identity.
+        tlog: optional binary file receiving the traffic in tlog format (the endpoint owns it).
+
+    Raises:
+        LinkError: the URL is not one of the accepted forms (the message lists them), or a UDP
+            socket cannot be bound, or a TCP host does not resolve. A TCP server or a serial
+            device that is not there yet is not an error: the endpoint keeps trying.
+    """
+    parsed = parse_link_url(url, CLIENT_FORMS)
+    if isinstance(parsed, UdpUrl):
+        return UdpEndpoint(url, system_id, component_id, tlog)
+    if isinstance(parsed, TcpUrl) and parsed.mode == "tcp":
+        return StreamEndpoint(parsed, TcpTransport(parsed), system_id, component_id, tlog)
+    if isinstance(parsed, SerialUrl):
+        return StreamEndpoint(parsed, SerialTransport(parsed), system_id, component_id, tlog)
+    raise LinkError(f"{url!r}: a server form (the emulator's), not a client's")
+
+
+__all__ = ["Endpoint", "PtyUrl", "open_endpoint"]
