@@ -38,6 +38,12 @@ from offboard.errors import OffboardError
 from offboard.io.flightlog import model_reference, model_state, read_flight_log
 from offboard.threads import single_threaded_environment
 
+SitlLink = Literal["udp", "tcp", "pty"]
+"""How the daemon reaches the emulator: UDP (``udpin:`` / ``udpout:``), TCP (``tcpin:`` /
+``tcp:``) or a pty pair (``pty:`` / ``serial:PATH:BAUD``, the slave behind a symlink)."""
+PTY_BAUD = 921600
+"""The pty link's baud rate (the emulator paces its sends at it)."""
+
 
 class SitlError(OffboardError):
     """The emulator or the daemon did not start, or did not finish in time."""
@@ -160,7 +166,8 @@ class SitlProcesses:
     """A running emulator / daemon pair (see :func:`sitl_processes`).
 
     Attributes:
-        port: the emulator's UDP port on 127.0.0.1, read from its stdout summary line.
+        port: the emulator's UDP or TCP port on 127.0.0.1, read from its stdout summary line
+            (0 on a pty).
         emulator: the ``offboard-sim serve`` process.
         daemon: the ``offboard run`` process (stdout piped if asked for, else discarded).
         workdir: where ``emulator.err`` and ``daemon.err`` are written.
@@ -170,6 +177,8 @@ class SitlProcesses:
     emulator: subprocess.Popen[str]
     daemon: subprocess.Popen[str]
     workdir: Path
+    vehicle_url: str = ""
+    """The daemon's ``--vehicle-url``."""
 
     @property
     def daemon_err(self) -> Path:
@@ -195,6 +204,7 @@ def sitl_processes(
     capture_daemon_stdout: bool = True,
     start_timeout_s: float = 30.0,
     python: str = sys.executable,
+    link: SitlLink = "udp",
 ) -> Iterator[SitlProcesses]:
     """Start the emulator, then a daemon flying against it; stop both on leaving the block.
 
@@ -216,10 +226,14 @@ def sitl_processes(
         capture_daemon_stdout: pipe the daemon's stdout (its JSON run summary) for the caller.
         start_timeout_s: how long the emulator may take to print its port, s (wall).
         python: interpreter of both processes.
+        link: ``udp`` (the default), ``tcp`` (the emulator a TCP server on an ephemeral
+            port) or ``pty`` (a pty pair at :data:`PTY_BAUD`, its slave linked at
+            ``workdir/vehicle.pty``, the daemon on ``serial:workdir/vehicle.pty:BAUD``).
 
     Raises:
         SitlError: the emulator did not report its port in time.
     """
+    listen, pty_args = emulator_listen(link, workdir)
     emu_argv = [
         python,
         "-m",
@@ -228,7 +242,8 @@ def sitl_processes(
         "--config",
         str(config_path),
         "--listen",
-        "udpin:127.0.0.1:0",
+        listen,
+        *pty_args,
         "--lockstep" if lockstep else "--realtime",
         *(["--emulator-config", str(emulator_config_path)] if emulator_config_path else []),
         *emulator_args,
@@ -251,6 +266,7 @@ def sitl_processes(
                     f"the emulator exited {emulator.returncode}: {_tail(workdir / 'emulator.err')}"
                 )
             port = _port_of(line)
+            vehicle_url = daemon_vehicle_url(link, port, workdir)
             daemon_argv = [
                 python,
                 "-m",
@@ -258,7 +274,7 @@ def sitl_processes(
                 "--config",
                 str(config_path),
                 "--vehicle-url",
-                f"udpout:127.0.0.1:{port}",
+                vehicle_url,
                 "--duration",
                 str(duration_s),
                 "--max-wall",
@@ -269,7 +285,7 @@ def sitl_processes(
             daemon = subprocess.Popen(
                 daemon_argv, stdout=daemon_out, stderr=d_err, text=True, env=env
             )
-            yield SitlProcesses(port, emulator, daemon, workdir)
+            yield SitlProcesses(port, emulator, daemon, workdir, vehicle_url)
         finally:
             for proc in (daemon, emulator):
                 if proc is not None:
@@ -277,6 +293,24 @@ def sitl_processes(
             for stream in (emulator.stdout, daemon.stdout if daemon is not None else None):
                 if stream is not None:
                     stream.close()
+
+
+def emulator_listen(link: SitlLink, workdir: Path, port: int = 0) -> tuple[str, list[str]]:
+    """The emulator's ``--listen`` URL (and extra options) for ``link`` on 127.0.0.1."""
+    if link == "tcp":
+        return f"tcpin:127.0.0.1:{port}", []
+    if link == "pty":
+        return f"pty:{PTY_BAUD}", ["--pty-link", str(workdir / "vehicle.pty")]
+    return f"udpin:127.0.0.1:{port}", []
+
+
+def daemon_vehicle_url(link: SitlLink, port: int, workdir: Path) -> str:
+    """The daemon's ``--vehicle-url`` for an emulator started with :func:`emulator_listen`."""
+    if link == "tcp":
+        return f"tcp:127.0.0.1:{port}"
+    if link == "pty":
+        return f"serial:{workdir / 'vehicle.pty'}:{PTY_BAUD}"
+    return f"udpout:127.0.0.1:{port}"
 
 
 def fly_sitl(
@@ -288,8 +322,10 @@ def fly_sitl(
     emulator_config_path: Path | None = None,
     after_s: float = 10.0,
     timeout_s: float = 120.0,
+    link: SitlLink = "udp",
 ) -> SitlResult:
-    """Fly ``config`` (its reference) for ``duration_s`` of flight time over UDP loopback.
+    """Fly ``config`` (its reference) for ``duration_s`` of flight time over loopback UDP (or
+    TCP, or a pty pair: ``link``, see :func:`sitl_processes`).
 
     Args:
         config: the daemon's configuration (``daemon.clock`` and the URLs are overridden).
@@ -300,6 +336,7 @@ def fly_sitl(
         emulator_config_path: the emulator's YAML config (None: its built-in defaults).
         after_s: tracking RMS is taken over flight times from this on, s.
         timeout_s: wall-clock bound on the whole run, s.
+        link: ``udp``, ``tcp`` or ``pty`` (see :func:`sitl_processes`).
 
     Raises:
         SitlError: a process failed to start or to finish in time.
@@ -323,6 +360,7 @@ def fly_sitl(
         emulator_config_path=emulator_config_path,
         emulator_args=emulator_args,
         start_timeout_s=min(30.0, timeout_s),
+        link=link,
     ) as sitl:
         try:
             out, _ = sitl.daemon.communicate(timeout=max(1.0, deadline - time.monotonic() + 5.0))
@@ -339,10 +377,14 @@ def fly_sitl(
 
 
 __all__ = [
+    "PTY_BAUD",
     "SitlError",
+    "SitlLink",
     "SitlProcesses",
     "SitlResult",
     "config_to_mapping",
+    "daemon_vehicle_url",
+    "emulator_listen",
     "flight_metrics",
     "fly_sitl",
     "sitl_processes",

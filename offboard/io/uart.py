@@ -2,15 +2,18 @@
 (``serial:DEVICE:BAUD``), opened with pyserial.
 
 pyserial opens the device (``O_NONBLOCK``, no controlling terminal), sets raw mode and the
-baud rate (any rate the driver takes; a pty ignores it) and flushes what was waiting; reads
-and writes then go straight to its descriptor, so that a vanished device shows as an
-``OSError`` (EIO, ENXIO) or end of file, which the endpoint turns into a reconnection.
+baud rate (any rate the driver takes; a pty ignores it) and flushes what was waiting; then
+VMIN is set to 1, so that a read of an idle line is EAGAIN and a read of 0 bytes means the
+line hung up (a pty slave whose master closed reads end of file). Reads and writes go straight
+to its descriptor, so that a vanished device shows as an ``OSError`` (EIO, ENXIO) or end of
+file, which the endpoint turns into a reconnection.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import termios
 
 import serial
 
@@ -38,8 +41,14 @@ class SerialTransport:
         except (serial.SerialException, ValueError) as err:
             raise OSError(getattr(err, "errno", None), str(err)) from err
         self._port = port
-        self._fd = port.fileno()
-        os.set_blocking(self._fd, False)
+        self._fd = fd = port.fileno()
+        os.set_blocking(fd, False)
+        # pyserial's timeout 0 is VMIN 0, where an empty read returns 0 bytes: make it VMIN 1
+        # so that an empty line is EAGAIN and 0 bytes means the line hung up.
+        attributes = termios.tcgetattr(fd)
+        attributes[6][termios.VMIN] = 1
+        attributes[6][termios.VTIME] = 0
+        termios.tcsetattr(fd, termios.TCSANOW, attributes)
         return True
 
     def connected(self) -> bool:
