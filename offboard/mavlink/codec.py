@@ -214,7 +214,10 @@ class StreamParser:
     parser. A candidate that does not decode (bad CRC, bad flags: garbage that happened to
     hold a start byte, or a frame truncated by a lost byte whose declared length swallowed the
     next frame's start) costs one byte: the search resumes just after its start byte, so the
-    good frame that follows a truncated one is found. Never raises.
+    good frame that follows a truncated one is found. A MAVLink 2 candidate whose incompat
+    flags are not 0 or 1 (signed) is refused at once, without waiting for its length; a false
+    start that passes that check (or a MAVLink 1 start byte) holds the frames after it until
+    its declared length (at most 280 bytes) has arrived. Never raises.
 
     Every contiguous stretch of discarded bytes between two good frames counts once in
     ``bad`` of the result (with the first reason seen), so garbage is counted, not its bytes.
@@ -257,6 +260,10 @@ class StreamParser:
             if end - start < 3:
                 break
             if buf[start] == _STX_V2:
+                if buf[start + 2] & ~_IFLAG_SIGNED:  # no such frame: do not wait for it
+                    self._discard(1, "invalid incompat_flags", bad)
+                    start += 1
+                    continue
                 length = buf[start + 1] + _V2_OVERHEAD
                 if buf[start + 2] & _IFLAG_SIGNED:
                     length += _V2_SIGNATURE
