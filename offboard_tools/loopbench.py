@@ -12,7 +12,11 @@ reports, from the daemon's own measurements:
 * the real-time factor of the whole lockstep loop: flight time over the wall time from the
   first command to the end (target >= 50x); it includes the emulator's plant integration.
 
-With ``--realtime`` it flies the same reference in real time and reports the tick jitter.
+With ``--realtime`` it flies the same reference in real time and reports the tick jitter and
+the state's age at the tick (from the vehicle's stamp: the link's delay included), p50 / p99.
+``--link tcp`` / ``--link pty`` fly over TCP loopback or a pty pair at 921600 baud instead of
+UDP: a stream has no kernel receive timestamp, so there the arrival is the read and the
+latency is the processing.
 """
 
 from __future__ import annotations
@@ -37,10 +41,12 @@ def run_loop_bench(args: argparse.Namespace) -> int:
         lockstep=not args.realtime,
         workdir=Path(args.workdir) if args.workdir else None,
         timeout_s=args.duration * (1.5 if args.realtime else 0.5) + 60.0,
+        link=args.link,
     )
     s = result.summary
     figures: dict[str, Any] = {
         "clock": s["clock"],
+        "link": args.link,
         "flight_time_s": s["flight_time_s"],
         "commanded_ticks": s["commanded_ticks"],
         "latency_p50_ms": s["latency_p50_ms"],
@@ -52,6 +58,9 @@ def run_loop_bench(args: argparse.Namespace) -> int:
         "jitter_p50_ms": s["jitter_p50_ms"],
         "jitter_p99_ms": s["jitter_p99_ms"],
         "overruns": s["overruns"],
+        "state_age_p50_ms": s["state_age_p50_ms"],
+        "state_age_p99_ms": s["state_age_p99_ms"],
+        "rx_bad": s["rx_bad"],
         "tracking_rms_m": result.metrics.get("tracking_rms_m"),
         "max_tilt_deg": result.metrics.get("max_tilt_deg"),
         "targets": {"latency_p99_ms": 1.0, "real_time_factor": 50.0},
@@ -68,6 +77,12 @@ def register(kinds: Any) -> None:
     loop.add_argument("--duration", type=float, default=60.0, help="flight time, s (default 60)")
     loop.add_argument("--realtime", action="store_true", help="real time (reports tick jitter)")
     loop.add_argument("--workdir", default=None, help="keep logs here (default: a temp dir)")
+    loop.add_argument(
+        "--link",
+        choices=("udp", "tcp", "pty"),
+        default="udp",
+        help="how the daemon reaches the emulator (default udp; pty: 921600 baud)",
+    )
     loop.set_defaults(func=run_loop_bench)
 
 

@@ -126,7 +126,8 @@ def test_stream_parser_frames_split_at_every_byte_boundary() -> None:
         parser = StreamParser()
         first, second = parser.parse(stream[:cut]), parser.parse(stream[cut:])
         assert _stamps(first.messages + second.messages) == [0, 1, 2], cut
-        assert not first.bad and not second.bad
+        assert not first.bad
+        assert not second.bad
         assert parser.pending == 0
 
 
@@ -323,7 +324,8 @@ def test_serial_endpoint_over_a_pty_and_its_return(tmp_path: Path) -> None:
         assert [int(m.time_boot_ms) for m, _, _ in got] == [0, 1, 2, 3]
         assert endpoint.send_bytes(_frames(1)[0])
         readable, _, _ = select.select([pty.master], [], [], 2.0)
-        assert readable and os.read(pty.master, 100) == _frames(1)[0]
+        assert readable
+        assert os.read(pty.master, 100) == _frames(1)[0]
         pty.close()  # the master closes: the slave hangs up
         _wait_for(endpoint, lambda _: endpoint.counters.link_drops == 1)
         assert endpoint.send_bytes(_frames(1)[0]) is False
