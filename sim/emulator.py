@@ -198,7 +198,8 @@ class UdpLink:
 
 
 class Emulator:
-    """The vehicle on a UDP socket, in real time or lockstep.
+    """The vehicle on a link (UDP, a TCP server, a pty or a serial device), in real time or
+    lockstep.
 
     Args:
         config: the flight configuration (``vehicle``, ``mpc.period_s``,

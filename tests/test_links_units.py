@@ -32,7 +32,7 @@ from offboard.io.link_url import (
 from offboard.io.stream import RETRY_S, StreamEndpoint
 from offboard.io.udp import UdpEndpoint, UdpUrl
 from offboard.mavlink.codec import StreamParser, new_mavlink
-from sim.stream_links import PacedTx, telemetry_budget, telemetry_bytes_per_s
+from sim.stream_links import PacedTx, TcpServerLink, telemetry_budget, telemetry_bytes_per_s
 
 
 # ---------------------------------------------------------------------------- URLs
@@ -378,3 +378,83 @@ def test_telemetry_fits_921600_with_a_wide_margin_and_not_57600_at_full_rates() 
     line = telemetry_budget(57600, 50.0, 50.0)
     print(f"\n{telemetry_budget(921600, 50.0, 50.0)}\n{line}")
     assert "does NOT fit" in line
+
+
+# ---------------------------------------------------------------------------- send backlog
+class SlowTransport:
+    """A transport whose kernel takes at most ``take`` bytes a write (0: a full buffer)."""
+
+    def __init__(self) -> None:
+        self.take = 1 << 20
+        self.wire = bytearray()
+
+    def open(self) -> bool:
+        return True
+
+    def connected(self) -> bool:
+        return True
+
+    def fileno(self) -> int:
+        return 0
+
+    def read(self, size: int) -> bytes:
+        raise BlockingIOError
+
+    def write(self, data: bytes) -> int:
+        if self.take == 0:
+            raise BlockingIOError
+        n = min(self.take, len(data))
+        self.wire += data[:n]
+        return n
+
+    def close(self) -> None:
+        pass
+
+    def peer(self) -> tuple[str, int]:
+        return ("slow", 0)
+
+    def local_port(self) -> int:
+        return 0
+
+
+def test_a_slow_stream_keeps_frames_whole_and_drops_what_does_not_fit() -> None:
+    transport = SlowTransport()
+    endpoint = StreamEndpoint(SerialUrl("/dev/slow", 57600), transport, 1, 191)
+    try:
+        frames = _frames(200)
+        transport.take = 13  # partial writes: the rest waits, in order
+        assert all(endpoint.send_bytes(f) for f in frames[:5])
+        transport.take = 0  # the line stops taking bytes: the backlog fills, then drops
+        sent = [endpoint.send_bytes(f) for f in frames[5:]]
+        assert not all(sent)
+        assert endpoint.counters.tx_errors == sent.count(False)
+        transport.take = 1 << 20
+        assert endpoint.send_bytes(frames[0])  # the backlog drains first
+        parsed = StreamParser().parse(bytes(transport.wire))
+        assert not parsed.bad  # never a frame cut by a drop
+        kept = [0, 1, 2, 3, 4] + [5 + i for i, ok in enumerate(sent) if ok] + [0]
+        assert _stamps(parsed.messages) == kept
+    finally:
+        endpoint.close()
+
+
+def test_the_emulator_tcp_server_takes_a_new_client_in_place_of_the_old() -> None:
+    link = TcpServerLink(TcpUrl("tcpin", "127.0.0.1", 0))
+    first = socket.create_connection(("127.0.0.1", link.port), timeout=2)
+    second = None
+    try:
+        select.select(link.filenos(), [], [], 2.0)
+        assert link.receive() == []
+        assert link.clients == 1
+        second = socket.create_connection(("127.0.0.1", link.port), timeout=2)
+        select.select(link.filenos()[:1], [], [], 2.0)
+        link.receive()
+        assert link.clients == 2
+        assert first.recv(10) == b""  # the old client was closed
+        link.send(_frames(1)[0])
+        assert second.recv(100) == _frames(1)[0]
+    finally:
+        first.close()
+        if second is not None:
+            second.close()
+        link.close()

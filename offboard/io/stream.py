@@ -326,7 +326,7 @@ class StreamEndpoint:
     def _write(self, data: bytes) -> bool:
         """Write ``data`` after the backlog, or keep it in the backlog; False: dropped."""
         if not self._flush_backlog():
-            if len(self._backlog) + len(data) > TX_BACKLOG_BYTES:
+            if self.state != "up" or len(self._backlog) + len(data) > TX_BACKLOG_BYTES:
                 return False
             self._backlog += data
             return True
