@@ -303,9 +303,12 @@ def test_bad_config_fails_clearly(tmp_path: Path) -> None:
 
 def test_bad_urls_fail_clearly(tmp_path: Path) -> None:
     config = write_config(tmp_path / "ok.yaml", {"link": {"gcs_url": "none"}})
-    proc = start_daemon(config, 9, tmp_path / "logs", extra=("--vehicle-url", "tcp:1.2.3.4:5"))
+    proc = start_daemon(config, 9, tmp_path / "logs", extra=("--vehicle-url", "tcp:1.2.3.4"))
     assert proc.wait(20.0) == 1
-    proc.stderr.wait_for(lambda s: "unsupported MAVLink URL" in s, timeout_s=5.0)
+    proc.stderr.wait_for(
+        lambda s: "unsupported MAVLink URL" in s and "serial:/dev/ttyXXX:BAUD" in s,
+        timeout_s=5.0,
+    )
     busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     busy.bind(("127.0.0.1", 0))
     try:

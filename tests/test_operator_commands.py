@@ -231,6 +231,6 @@ def test_the_command_line_as_a_process(silent_url: str) -> None:
     assert timeout.returncode == EXIT_NO_ANSWER
     assert f"no answer from the daemon at {silent_url} in 0.5 s" in timeout.stderr
     assert offboard("takeoff", "--altitude", "-3").returncode == 2
-    bad_url = offboard("arm", "--url", "tcp:127.0.0.1:1")
+    bad_url = offboard("arm", "--url", "tcpin:127.0.0.1:5760")  # a server form
     assert bad_url.returncode == EXIT_ERROR
     assert "unsupported MAVLink URL" in bad_url.stderr

@@ -241,8 +241,11 @@ class LinkConfig(Section):
     """The daemon's MAVLink endpoints and identity.
 
     Attributes:
-        vehicle_url: pymavlink URL of the vehicle link (default: the emulator's port).
-        gcs_url: URL on which ground stations and ``offboard mission`` reach the daemon.
+        vehicle_url: URL of the vehicle link (default: the emulator's port):
+            ``udpout:HOST:PORT``, ``udpin:HOST:PORT``, ``tcp:HOST:PORT`` or
+            ``serial:DEVICE:BAUD`` (:mod:`offboard.io.link_url`; checked when opened).
+        gcs_url: URL on which ground stations and ``offboard mission`` reach the daemon
+            (the same forms), or ``none``.
         system_id, component_id: the daemon's own ids (same sysid as the vehicle, compid 191).
         vehicle_system_id, vehicle_component_id: the vehicle it commands.
         heartbeat_timeout_s: a peer is lost after this long without a HEARTBEAT, s
