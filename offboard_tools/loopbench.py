@@ -4,7 +4,8 @@ Flies the helix in lockstep against ``offboard-sim`` over UDP loopback (two proc
 reports, from the daemon's own measurements:
 
 * latency from the arrival of the state datagram that completes a tick (the
-  LOCAL_POSITION_NED of a stamp) to the departure of its SET_ACTUATOR_CONTROL_TARGET,
+  LOCAL_POSITION_NED of a stamp) to the departure of its command (SET_ACTUATOR_CONTROL_TARGET,
+  or SET_ATTITUDE_TARGET against ``--autopilot px4|ardupilot``),
   p50 / p99 / max (target p99 <= 1 ms);
 * of which processing: from the daemon reading that datagram to the command leaving
   (the rest is the kernel waking the daemon up), p50 / p99; in real time, from the tick's
@@ -27,26 +28,46 @@ import json
 from pathlib import Path
 from typing import Any
 
-from offboard.config import load_config
-from offboard_tools.sitl import fly_sitl
+from offboard.config import Config, load_config
+from offboard.config.schema import OutputModeSetting
+from offboard_tools.sitl import AUTOPILOT_ARGS, SitlAutopilot, SitlLink, fly_sitl
+
+OUTPUT_MODES: tuple[tuple[SitlAutopilot, OutputModeSetting], ...] = (
+    ("generic", "actuator"),
+    ("generic", "motor_speed"),
+    ("px4", "attitude_rate"),
+    ("ardupilot", "attitude_rate"),
+)
+"""``--every-output-mode``: each output mode against an autopilot that takes it."""
 
 
-def run_loop_bench(args: argparse.Namespace) -> int:
-    """Fly and print the JSON figures."""
-    config = load_config(args.config)
-    config = config.replace(reference=dataclasses.replace(config.reference, kind="helix"))
+def _fly(
+    config: Config,
+    args: argparse.Namespace,
+    autopilot: SitlAutopilot,
+    output_mode: OutputModeSetting,
+    link: SitlLink,
+) -> dict[str, Any]:
+    config = config.replace(
+        reference=dataclasses.replace(config.reference, kind="helix"),
+        daemon=dataclasses.replace(config.daemon, output_mode=output_mode),
+    )
+    workdir = Path(args.workdir) / f"{autopilot}-{output_mode}" if args.workdir else None
     result = fly_sitl(
         config,
         args.duration,
         lockstep=not args.realtime,
-        workdir=Path(args.workdir) if args.workdir else None,
+        emulator_args=AUTOPILOT_ARGS[autopilot],
+        workdir=workdir,
         timeout_s=args.duration * (1.5 if args.realtime else 0.5) + 60.0,
-        link=args.link,
+        link=link,
     )
     s = result.summary
-    figures: dict[str, Any] = {
+    return {
+        "autopilot": autopilot,
+        "output_mode": output_mode,
         "clock": s["clock"],
-        "link": args.link,
+        "link": link,
         "flight_time_s": s["flight_time_s"],
         "commanded_ticks": s["commanded_ticks"],
         "latency_p50_ms": s["latency_p50_ms"],
@@ -66,7 +87,16 @@ def run_loop_bench(args: argparse.Namespace) -> int:
         "targets": {"latency_p99_ms": 1.0, "real_time_factor": 50.0},
         "log": str(result.flight_log),
     }
-    print(json.dumps(figures, indent=2))
+
+
+def run_loop_bench(args: argparse.Namespace) -> int:
+    """Fly and print the JSON figures (a list with ``--every-output-mode``)."""
+    config = load_config(args.config)
+    if args.every_output_mode:
+        runs = [_fly(config, args, ap, mode, args.link) for ap, mode in OUTPUT_MODES]
+        print(json.dumps(runs, indent=2))
+        return 0
+    print(json.dumps(_fly(config, args, args.autopilot, args.output_mode, args.link), indent=2))
     return 0
 
 
@@ -82,6 +112,24 @@ def register(kinds: Any) -> None:
         choices=("udp", "tcp", "pty"),
         default="udp",
         help="how the daemon reaches the emulator (default udp; pty: 921600 baud)",
+    )
+    loop.add_argument(
+        "--autopilot",
+        choices=tuple(AUTOPILOT_ARGS),
+        default="generic",
+        help="the autopilot the emulator plays (default generic; ardupilot with GUID_OPTIONS 8 "
+        "and ATC_ANGLE_BOOST 0)",
+    )
+    loop.add_argument(
+        "--output-mode",
+        choices=("auto", "actuator", "motor_speed", "attitude_rate"),
+        default="auto",
+        help="daemon.output_mode (default auto: the autopilot's own)",
+    )
+    loop.add_argument(
+        "--every-output-mode",
+        action="store_true",
+        help="fly actuator and motor_speed (generic), attitude_rate (px4, ardupilot) in turn",
     )
     loop.set_defaults(func=run_loop_bench)
 

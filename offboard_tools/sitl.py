@@ -43,6 +43,18 @@ SitlLink = Literal["udp", "tcp", "pty"]
 ``tcp:``) or a pty pair (``pty:`` / ``serial:PATH:BAUD``, the slave behind a symlink)."""
 PTY_BAUD = 921600
 """The pty link's baud rate (the emulator paces its sends at it)."""
+SitlAutopilot = Literal["generic", "px4", "ardupilot"]
+"""Which autopilot ``offboard-sim`` plays (``--autopilot``)."""
+AUTOPILOT_ARGS: dict[str, tuple[str, ...]] = {
+    "generic": (),
+    "px4": ("--autopilot", "px4"),
+    # ArduPilot's own defaults (GUID_OPTIONS 0, ATC_ANGLE_BOOST 1) are refused by the daemon:
+    # set what the README's "Flying a real vehicle" asks for.
+    "ardupilot": (
+        "--autopilot", "ardupilot", "--param", "GUID_OPTIONS=8", "--param", "ATC_ANGLE_BOOST=0",
+    ),
+}  # fmt: skip
+"""``offboard-sim serve`` options that make it each autopilot, set up to be flown."""
 
 
 class SitlError(OffboardError):

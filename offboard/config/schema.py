@@ -43,6 +43,10 @@ COMPONENT_IDS = bounds(0, 255)
 """MAVLink component ids (uint8)."""
 
 
+OutputModeSetting = Literal["auto", "actuator", "motor_speed", "attitude_rate"]
+"""``daemon.output_mode``: ``auto`` or an output mode."""
+
+
 @dataclass(frozen=True)
 class VehicleConfig(Section):
     """Physical parameters of the quadrotor (paper Fig. 1) and its motor limits.
@@ -294,7 +298,7 @@ class DaemonConfig(Section):
     """
 
     clock: Literal["realtime", "lockstep"] = "realtime"
-    output_mode: Literal["auto", "actuator", "motor_speed", "attitude_rate"] = "auto"
+    output_mode: OutputModeSetting = "auto"
     motor_channels: tuple[int, int, int, int] = field(default=(0, 1, 2, 3), metadata=bounds(0, 7))
     arm_on_start: bool = False
     log_dir: str = "/var/log/offboard"
