@@ -50,11 +50,14 @@ def _fly(
         t_s = k * PERIOD_S
         rows = preview(reference, t_s + controller.lead_s(0.0), PERIOD_S, controller.horizon)
         result = controller.step(plant.measure(), rows, 0.0, t_s)
-        setpoint = encoder.control(result.u, controller.carried_state)
+        carried = controller.carried_state
+        if carried is None:
+            pytest.fail("no carried state after a step")
+        setpoint = encoder.control(result.u, carried)
         if not isinstance(setpoint, RateSetpoint):
             pytest.fail(f"no setpoint at {t_s} s")
         p, q, r = setpoint.body_rates_frd_rad_s
-        rates = (p, -q if flip_pitch else q, r)
+        rates = np.array([p, -q if flip_pitch else q, r])
         states.append(plant.state.copy())
         refs.append(reference.sample(np.array([t_s]))[0])
         if max(abs(plant.state[PHI]), abs(plant.state[THETA])) > np.radians(60.0):
