@@ -11,8 +11,9 @@ from offboard.core.control.base import ControlStatus
 from offboard.core.frames import AttitudeFRD
 from offboard.core.session.modes import SESSION_MODE_NUMBERS
 from offboard.daemon.loop import STATUS_CODES
-from offboard.mavlink.messages import DebugVect, NamedValueFloat, Peer, StatusText
+from offboard.mavlink.messages import DebugVect, Heartbeat, NamedValueFloat, Peer, StatusText
 from offboard.mavlink.messages.mission import CurrentOut, ReachedOut
+from offboard.mavlink.px4_modes import LAND_MODE
 from offboard.operator.telemetry import (
     NO_MISSION_TOTAL,
     MissionProgress,
@@ -22,6 +23,7 @@ from offboard.operator.telemetry import (
     session_name,
     status_report,
     tilt_deg,
+    vehicle_mode_name,
 )
 from tests.fake_daemon import (
     DAEMON,
@@ -138,3 +140,13 @@ def test_mission_progress_lines() -> None:
     assert MissionProgress(0, NO_MISSION_TOTAL, "no mission", None, None).describe() == (
         "item 0/none, no mission"
     )
+
+
+def test_the_vehicle_mode_is_named_by_its_own_autopilot() -> None:
+    vehicle = Peer(1, 1)
+    px4 = Heartbeat(vehicle, 2, 12, 129, LAND_MODE, 4)
+    ardupilot = Heartbeat(vehicle, 2, 3, 129, 20, 4)
+    generic = Heartbeat(vehicle, 2, 0, 129, 3, 4)
+    assert vehicle_mode_name(px4) == "auto.land"
+    assert vehicle_mode_name(ardupilot) == "guided_nogps"
+    assert vehicle_mode_name(generic) == "land"

@@ -22,6 +22,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Generic, Literal, TypeVar
 
+from offboard.core.autopilots import adapter_for
+from offboard.core.autopilots.base import VehicleStatus
 from offboard.core.control.base import ControlStatus
 from offboard.core.frames import AttitudeFRD, LocalPositionNED
 from offboard.core.mission.executor import MissionState
@@ -361,6 +363,15 @@ def tilt_deg(attitude: AttitudeFRD) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, cosine))))
 
 
+def vehicle_mode_name(beat: Heartbeat) -> str:
+    """The vehicle's mode as its own autopilot names it (``offboard``, ``auto.land``,
+    ``guided_nogps`` ...; the generic emulator's names for an autopilot not flown)."""
+    adapter = adapter_for(beat.autopilot)
+    if adapter is None:
+        return generic_mode_name(beat.custom_mode)
+    return adapter.mode_name(VehicleStatus(beat.armed, beat.custom_mode, beat.system_status))
+
+
 def status_report(telemetry: Telemetry, now_s: float, url: str) -> StatusReport:
     """What ``telemetry`` says at ``now_s`` (s, the clock its arrival times are on)."""
     ages: dict[str, float] = {}
@@ -392,7 +403,7 @@ def status_report(telemetry: Telemetry, now_s: float, url: str) -> StatusReport:
         session=None if daemon is None else session_name(daemon.custom_mode),
         system_status=None if daemon is None else system_status_name(daemon.system_status),
         armed=None if daemon is None else daemon.armed,
-        vehicle_mode=None if vehicle is None else generic_mode_name(vehicle.custom_mode),
+        vehicle_mode=None if vehicle is None else vehicle_mode_name(vehicle),
         vehicle_armed=None if vehicle is None else vehicle.armed,
         rung=None if solver is None else rung_name(solver.z),
         solve_ms=None if solver is None else _finite_or_none(solver.x),
