@@ -72,13 +72,18 @@ def _link_fault_args(args: argparse.Namespace) -> tuple[str, ...]:
 
 
 def _over_mavlink(
-    config: Config, duration_s: float, lockstep: bool, emulator_args: tuple[str, ...] = ()
+    config: Config,
+    duration_s: float,
+    lockstep: bool,
+    emulator_args: tuple[str, ...] = (),
+    autopilot: str = "generic",
+    link: str = "udp",
 ) -> dict[str, Any]:
-    from offboard_tools.sitl import fly_sitl
+    from offboard_tools.sitl import AUTOPILOT_ARGS, LINKS, fly_sitl
 
     helix_config = config.replace(reference=dataclasses.replace(config.reference, kind="helix"))
     print(
-        f"demo: starting offboard-sim and offboard run over UDP loopback "
+        f"demo: starting offboard-sim ({autopilot}) and offboard run over {link} loopback "
         f"({'lockstep' if lockstep else 'real time'}), flying {duration_s:g} s ...",
         file=sys.stderr,
     )
@@ -86,13 +91,16 @@ def _over_mavlink(
         helix_config,
         duration_s,
         lockstep=lockstep,
-        emulator_args=emulator_args,
+        emulator_args=(*AUTOPILOT_ARGS[autopilot], *emulator_args),
         timeout_s=duration_s * 3 + 60,
+        link=LINKS[link],
     )
     summary = result.summary
     metrics = result.metrics
     return {
         "mode": "mavlink-lockstep" if lockstep else "mavlink-realtime",
+        "autopilot": autopilot,
+        "link": link,
         "emulator_args": list(emulator_args),
         "position_rms_after_10s_m": metrics.get("tracking_rms_m"),
         "max_tilt_deg": metrics.get("max_tilt_deg"),
@@ -108,14 +116,18 @@ def run_demo(args: argparse.Namespace) -> int:
     """Fly the helix and print JSON metrics on stdout."""
     config = load_config(args.config)
     faults = _link_fault_args(args)
-    if args.in_process and faults:
-        raise OffboardError("--link-loss / --link-jitter-ms need a flight over MAVLink")
+    if args.in_process and (faults or args.autopilot != "generic" or args.link != "udp"):
+        raise OffboardError(
+            "--link-loss / --link-jitter-ms / --autopilot / --link need a flight over MAVLink"
+        )
     if args.link_jitter_ms and not args.realtime:
         raise OffboardError("--link-jitter-ms needs --realtime (lockstep has no wall clock)")
     if args.in_process:
         metrics = _in_process(config, args.duration)
     else:
-        metrics = _over_mavlink(config, args.duration, not args.realtime, faults)
+        metrics = _over_mavlink(
+            config, args.duration, not args.realtime, faults, args.autopilot, args.link
+        )
     print(json.dumps({"reference": HELIX, "duration_s": args.duration, **metrics}, indent=1))
     return 0
 
@@ -138,4 +150,17 @@ def register(subparsers: Any) -> None:
         "--link-jitter-ms", type=float, metavar="MAX", help="and delays the rest 0..MAX ms"
     )
     demo.add_argument("--link-seed", type=int, help="seed of the link faults")
+    demo.add_argument(
+        "--autopilot",
+        choices=("generic", "px4", "ardupilot"),
+        default="generic",
+        help="the autopilot offboard-sim plays (default generic: per-motor commands; px4 and "
+        "ardupilot take body rates and thrust through their own rate loop)",
+    )
+    demo.add_argument(
+        "--link",
+        choices=("udp", "tcp", "pty"),
+        default="udp",
+        help="the daemon's link to the emulator (default udp; pty: a pty pair at 921600 baud)",
+    )
     demo.set_defaults(func=run_demo)

@@ -43,6 +43,8 @@ SitlLink = Literal["udp", "tcp", "pty"]
 ``tcp:``) or a pty pair (``pty:`` / ``serial:PATH:BAUD``, the slave behind a symlink)."""
 PTY_BAUD = 921600
 """The pty link's baud rate (the emulator paces its sends at it)."""
+LINKS: dict[str, SitlLink] = {"udp": "udp", "tcp": "tcp", "pty": "pty"}
+"""The links by name (for command-line choices)."""
 SitlAutopilot = Literal["generic", "px4", "ardupilot"]
 """Which autopilot ``offboard-sim`` plays (``--autopilot``)."""
 AUTOPILOT_ARGS: dict[str, tuple[str, ...]] = {
