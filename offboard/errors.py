@@ -70,3 +70,7 @@ class MissionError(OffboardError):
         self.seq = seq
         prefix = f"item {seq}: " if seq is not None else ""
         super().__init__(f"{prefix}{message}")
+
+
+class ParamStoreError(OffboardError):
+    """The daemon's parameter file could not be written (the values stay in force)."""

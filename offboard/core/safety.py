@@ -149,6 +149,16 @@ class SafetyMonitor:
         """Divergence trips (the first ``fallback`` tick of each divergence hold) since the last
         clear."""
         self._diverging = False
+        self._period_s = period_s
+
+    def reconfigure(self, config: SafetyConfig, heartbeat_timeout_s: float) -> None:
+        """Use a changed envelope and heartbeat timeout from now on (a parameter set on the
+        ground); counters and latched faults are kept."""
+        self.config = config
+        self.stale_after_s = config.stale_state_periods * self._period_s
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self._max_tilt_rad = math.radians(config.max_tilt_deg)
+        self._fence_sq_m2 = config.geofence_radius_m**2
 
     @property
     def latched(self) -> frozenset[Fault]:

@@ -57,7 +57,12 @@ from offboard.mavlink.messages.enums import (
     MSG_ID_SYS_STATUS,
 )
 from offboard.mavlink.messages.mission import Incoming
-from offboard.mavlink.messages.param import ParamRequestRead, ParamValue
+from offboard.mavlink.messages.param import (
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    ParamValue,
+)
 from offboard.mavlink.messages.setpoint import BODY_RATES_MASK, AttitudeTarget
 
 FORWARDED_TO_GCS = frozenset(
@@ -107,6 +112,9 @@ VehicleMessage = (
 """What the daemon types from its vehicle."""
 GcsRequest = CommandLong | CommandInt | Incoming
 """What the daemon's GCS handler receives."""
+GcsInbound = GcsRequest | ParamRequestRead | ParamRequestList | ParamSet
+"""What the daemon takes from ground stations (parameter requests go to its parameter
+service, :mod:`offboard.daemon.params`; the rest to the session or the GCS handler)."""
 
 
 def _our_heartbeat(
@@ -300,12 +308,12 @@ class GcsLink:
         """Descriptor for ``select``."""
         return self.endpoint.fileno()
 
-    def receive(self) -> list[GcsRequest]:
+    def receive(self) -> list[GcsInbound]:
         """GCS requests for our system (or broadcast) that the GCS handler should see.
 
         Requests with invalid fields are counted in ``rejected`` and dropped.
         """
-        out: list[GcsRequest] = []
+        out: list[GcsInbound] = []
         for msg, _, _ in self.endpoint.receive_timed():
             try:
                 value = decode_message(msg, GCS_REQUESTS)
@@ -313,7 +321,7 @@ class GcsLink:
                 self.rejected += 1
                 self.last_rejection = str(err)
                 continue
-            if not isinstance(value, GcsRequest):
+            if not isinstance(value, GcsInbound):
                 continue
             if value.target.system_id in (0, self.system_id):
                 out.append(value)
@@ -358,6 +366,7 @@ class GcsLink:
 __all__ = [
     "FORWARDED_TO_GCS",
     "GCS_ROUTED_TYPES",
+    "GcsInbound",
     "GcsLink",
     "GcsRequest",
     "MeasuredRotors",

@@ -67,6 +67,7 @@ from offboard.core.session.ramps import hold_plan
 from offboard.core.session.transitions import COMMANDING
 from offboard.core.state import CompleteState, StateAssembler
 from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
+from offboard.daemon.params import ParamRequest, ParamService, ParamSetup
 from offboard.daemon.rotors import RotorTracker
 from offboard.daemon.seams import (
     BasicGcsHandler,
@@ -161,6 +162,8 @@ class Daemon:
         clock: monotonic seconds.
         wakeup_fd: a descriptor made readable to wake the loop (signal wake-up), or None;
             what is written to it is drained.
+        param_setup: the parameter service's setup (:mod:`offboard.daemon.params`); None: the
+            parameter protocol is not answered.
     """
 
     def __init__(
@@ -174,6 +177,7 @@ class Daemon:
         handler_factory: GcsHandlerFactory | None = None,
         clock: Callable[[], float] = time.monotonic,
         wakeup_fd: int | None = None,
+        param_setup: ParamSetup | None = None,
     ) -> None:
         self.config = config
         self.vehicle = vehicle
@@ -263,6 +267,8 @@ class Daemon:
         self.vehicle_seen = False
         self.driver = SessionDriver(self)
         self.handler: GcsHandler = (handler_factory or BasicGcsHandler)(self)
+        self.params = ParamService(self, param_setup, clock) if param_setup is not None else None
+        """The parameter protocol on the GCS link (None: not answered)."""
 
     # ------------------------------------------------------------------ DaemonPort
     @property
@@ -396,6 +402,10 @@ class Daemon:
                 self._to_relay.clear()
             if gcs_fd in readable and self._gcs is not None:
                 for msg in self._gcs.receive():
+                    if isinstance(msg, ParamRequest):
+                        if self.params is not None:
+                            self.params.on_message(msg, now)
+                        continue
                     self.driver.on_gcs(msg, now)
                 self._greet_new_peers()
             self._housekeeping(now)
@@ -414,6 +424,8 @@ class Daemon:
             deadlines.append(now + self.period_s)
         if self.session.stopping:
             deadlines.append(now + 0.05)
+        if self.params is not None:
+            deadlines.append(self.params.deadline_s)
         return max(0.0, min(deadlines) - now)
 
     def _lockstep_step(self, now: float, fresh: CompleteState | None) -> None:
@@ -590,6 +602,8 @@ class Daemon:
 
     # ------------------------------------------------------------------ housekeeping
     def _housekeeping(self, now: float) -> None:
+        if self.params is not None:  # after the tick: list slots, a rebuilt controller
+            self.params.poll(now)
         if now >= self._next_heartbeat_s:
             self._next_heartbeat_s = now + HEARTBEAT_PERIOD_S
             status, base, custom = self._our_heartbeat()

@@ -32,16 +32,18 @@ from typing import Any
 from offboard.cliutil import run_cli
 from offboard.config import Config, load_config
 from offboard.core.control.base import Controller
-from offboard.core.control.flight import make_flight_controller
+from offboard.core.control.flight import FlightController, make_flight_controller
 from offboard.daemon.gcs import MissionGcsHandler
 from offboard.daemon.links import GcsLink, VehicleLink
 from offboard.daemon.loop import Daemon
+from offboard.daemon.params import restore_parameters
 from offboard.daemon.seams import DaemonPort, GcsHandler, GcsHandlerFactory
 from offboard.errors import LinkError
 from offboard.io.endpoint import open_endpoint
 from offboard.io.flightlog import FlightLog, run_stem
 from offboard.io.logsetup import setup_logging
 from offboard.io.notify import Notifier
+from offboard.io.param_store import ParamStore
 
 _LOG = logging.getLogger("offboard.daemon.run")
 
@@ -92,9 +94,15 @@ def build_daemon(
 
     ``controller`` replaces the configured one (tests inject scripted controllers).
 
+    The parameters set from a ground station (``params.json`` beside the mission file) are
+    laid over ``config`` first: they win over the config file (:mod:`offboard.daemon.params`).
+
     Raises:
         LinkError: an endpoint cannot be opened.
     """
+    # a scripted controller is not rebuilt: MPC parameters then apply at the next start
+    build = None if controller is not None else _controller_builder
+    config, params = restore_parameters(config, ParamStore.for_config(config), build)
     cfg = config.link
     tlog = None
     log_dir = Path(config.daemon.log_dir)
@@ -128,7 +136,13 @@ def build_daemon(
         flight_log=flight_log,
         handler_factory=handler_factory or default_handler_factory(config),
         wakeup_fd=wakeup_fd,
+        param_setup=params,
     )
+
+
+def _controller_builder(config: Config) -> FlightController:
+    """The configured flight controller (timed on ``time.perf_counter``), for a rebuild."""
+    return make_flight_controller(config, time.perf_counter)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

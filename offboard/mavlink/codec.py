@@ -613,7 +613,16 @@ VEHICLE_TELEMETRY = frozenset(
     {"ATTITUDE", "LOCAL_POSITION_NED", "HEARTBEAT", "COMMAND_ACK", "STATUSTEXT", "PARAM_VALUE"}
 )
 """What the daemon types from its vehicle."""
-GCS_REQUESTS = frozenset({"COMMAND_LONG", "COMMAND_INT", *_MISSION_REQUESTS})
+GCS_REQUESTS = frozenset(
+    {
+        "COMMAND_LONG",
+        "COMMAND_INT",
+        "PARAM_REQUEST_READ",
+        "PARAM_REQUEST_LIST",
+        "PARAM_SET",
+        *_MISSION_REQUESTS,
+    }
+)
 """What the daemon types from ground stations (handed to its GCS handler)."""
 VEHICLE_INPUTS = frozenset(
     {
