@@ -138,9 +138,11 @@ def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig)
         sdk.destroy()
     # NaN and a wrong type: refused, the old value sent back, a STATUSTEXT says why
     value, text = pymavlink_set(rig.gcs_port, "SES_TKOFF_ALT", math.nan, 9)
-    assert value == 12.5 and "refused" in text
+    assert value == 12.5
+    assert "refused" in text
     value, text = pymavlink_set(rig.gcs_port, "SES_TKOFF_ALT", 11.0, 6)
-    assert value == 12.5 and "expected REAL32" in text
+    assert value == 12.5
+    assert "expected REAL32" in text
     stored = json.loads((rig.tmp_path / "state" / "params.json").read_text())
     assert stored["params"] == {"SES_TKOFF_ALT": 12.5, "MPC_N": 60.0}
     rig.stop_daemon()
