@@ -315,3 +315,9 @@ def test_schema_sections_used_declare_bounds_for_every_mapped_field() -> None:
     mapped = {s.field for s in PARAMS if s.section == "mpc"}
     assert all(field_bounds(MPCConfig, name) is not None for name in mapped)
     assert field_bounds(SessionConfig, "takeoff_altitude_m") is not None
+
+
+def test_the_readme_lists_every_parameter() -> None:
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    for spec in PARAMS:
+        assert f"| `{spec.name}` | `{spec.key}" in readme, spec.name

@@ -120,6 +120,29 @@ def pymavlink_set(port: int, name: str, value: float, param_type: int) -> tuple[
         link.close()
 
 
+def pymavlink_list(port: int) -> tuple[dict[str, float], set[int], float]:
+    """QGC's first request: PARAM_REQUEST_LIST to every component (compid 0); returns the
+    values, the senders' compids and the time the whole list took, s."""
+    link = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{port}", source_system=255, source_component=190
+    )
+    try:
+        link.mav.heartbeat_send(6, 8, 0, 0, 0)
+        start = time.monotonic()
+        link.mav.param_request_list_send(1, 0)
+        values: dict[str, float] = {}
+        senders: set[int] = set()
+        while time.monotonic() - start < CALL_LIMIT_S and len(values) < len(PARAMS):
+            msg = link.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+            if msg is not None:
+                assert msg.param_count == len(PARAMS)
+                values[msg.param_id] = float(msg.param_value)
+                senders.add(msg.get_srcComponent())
+        return values, senders, time.monotonic() - start
+    finally:
+        link.close()
+
+
 def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig) -> None:
     sdk, param = connect(rig.gcs_port)
     try:
@@ -143,7 +166,13 @@ def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig)
     value, text = pymavlink_set(rig.gcs_port, "SES_TKOFF_ALT", 11.0, 6)
     assert value == 12.5
     assert "expected REAL32" in text
-    stored = json.loads((rig.tmp_path / "state" / "params.json").read_text())
+    values, senders, took_s = pymavlink_list(rig.gcs_port)
+    print(f"pymavlink PARAM_REQUEST_LIST (compid 0, as QGC): {len(values)} in {took_s:.3f} s")
+    assert len(values) == len(PARAMS)
+    assert values["SES_TKOFF_ALT"] == 12.5
+    assert senders == {1}
+    path = rig.tmp_path / "state" / "params.json"
+    stored = json.loads(path.read_text())
     assert stored["params"] == {"SES_TKOFF_ALT": 12.5, "MPC_N": 60.0}
     rig.stop_daemon()
     rig.start_daemon()
@@ -153,3 +182,12 @@ def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig)
         assert param.get_param_float("MPC_N") == 60.0
     finally:
         sdk.destroy()
+    # a corrupt file: reported and ignored, the config file's values in force
+    rig.stop_daemon()
+    path.write_text("{torn", encoding="utf-8")
+    rig.start_daemon()
+    assert rig.daemon is not None
+    rig.daemon.stderr.wait_for(lambda line: "unusable parameter file" in line, 10.0)
+    values, _, _ = pymavlink_list(rig.gcs_port)
+    assert values["SES_TKOFF_ALT"] == 10.0
+    assert values["MPC_N"] == 90.0
