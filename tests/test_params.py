@@ -321,3 +321,21 @@ def test_the_readme_lists_every_parameter() -> None:
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
     for spec in PARAMS:
         assert f"| `{spec.name}` | `{spec.key}" in readme, spec.name
+
+
+def test_a_failed_rebuild_keeps_the_controller_and_brings_the_old_values_back(
+    tmp_path: Path,
+) -> None:
+    def failing_build(config: Config) -> FlightController:
+        raise ValueError("singular")
+
+    service, host, clock = _service(tmp_path, build=failing_build)
+    old = host.controller
+    service.on_message(_set("MPC_N", 40.0), clock.now)
+    service.join(5.0)
+    service.poll(clock.now)
+    assert host.controller is old
+    assert host.config.mpc.prediction_horizon == 90
+    assert value_of(service.config, PARAMS[0]) == 90.0
+    assert json.loads((tmp_path / "params.json").read_text())["params"] == {"MPC_N": 90.0}
+    assert host.texts == ["MPC rebuild failed: old values kept"]

@@ -78,7 +78,8 @@ FORWARDED_TO_GCS = frozenset(
 """Vehicle messages relayed, unchanged, to ground stations."""
 
 GCS_ROUTED_TYPES = GCS_REQUESTS
-"""GCS message types handed to the daemon's GCS handler."""
+"""GCS message types the daemon decodes (parameter requests go to its parameter service,
+the rest to the session or the GCS handler)."""
 
 _IDENTITY_WXYZ = (1.0, 0.0, 0.0, 0.0)
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0

@@ -264,9 +264,9 @@ class ParamService:
             self._flying_candidate = built.config
             return
         # the build failed: the MPC values the controller in force was built from come back
-        mpc_names = [s.name for s in PARAMS if s.apply is Apply.CONTROLLER]
-        for name in mpc_names:
-            self._stored.pop(name, None)
+        for spec in PARAMS:
+            if spec.apply is Apply.CONTROLLER and spec.name in self._stored:
+                self._stored[spec.name] = value_of(self._flying_config, spec)
         self.config = self.config.replace(mpc=self._flying_config.mpc)
         self.host.config = self.host.config.replace(mpc=self._flying_config.mpc)
         self._persist()

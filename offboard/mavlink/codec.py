@@ -623,7 +623,7 @@ GCS_REQUESTS = frozenset(
         *_MISSION_REQUESTS,
     }
 )
-"""What the daemon types from ground stations (handed to its GCS handler)."""
+"""What the daemon types from ground stations (commands, missions, parameters)."""
 VEHICLE_INPUTS = frozenset(
     {
         "COMMAND_LONG",
