@@ -21,7 +21,7 @@ import pytest
 from pymavlink import mavutil
 
 from offboard.core.params.table import PARAMS
-from tests.loop_harness import Proc, start_daemon, start_emulator, write_config
+from tests.loop_harness import Proc, start_daemon, start_emulator, summary_of, write_config
 
 mavsdk = pytest.importorskip("mavsdk")
 param_plugin = pytest.importorskip("mavsdk.plugins.param")
@@ -58,10 +58,13 @@ class Rig:
             self.config, self.vehicle_port, self.tmp_path / "logs", extra=("--no-arm",)
         )
 
-    def stop_daemon(self) -> None:
-        if self.daemon is not None:
-            self.daemon.stop(10.0)
-            self.daemon = None
+    def stop_daemon(self) -> dict[str, Any]:
+        """Stop the daemon; its run summary."""
+        if self.daemon is None:
+            return {}
+        daemon, self.daemon = self.daemon, None
+        daemon.stop(10.0)
+        return summary_of(daemon, 5.0)
 
     def close(self) -> None:
         self.stop_daemon()
@@ -152,7 +155,11 @@ def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig)
         assert timed("get_param_float", param.get_param_float, "SES_TKOFF_ALT") == 10.0
         timed("set_param_float", param.set_param_float, "SES_TKOFF_ALT", 12.5)
         assert timed("get_param_float (after set)", param.get_param_float, "SES_TKOFF_ALT") == 12.5
-        timed("set_param_float MPC_N", param.set_param_float, "MPC_N", 60.0)
+        # N = 1000: built on a worker thread and swapped in (the daemon is not commanding);
+        # test_params.py's blocked build is what shows that no tick waits for one
+        timed("set_param_float MPC_N", param.set_param_float, "MPC_N", 1000.0)
+        assert rig.daemon is not None
+        rig.daemon.stderr.wait_for(lambda line: "controller rebuilt" in line, 10.0)
         for name, value in (("NO_SUCH_PARAM", 1.0), ("SES_TKOFF_ALT", 5000.0)):
             with pytest.raises(param_plugin.ParamError):
                 param.set_param_float(name, value)
@@ -173,13 +180,16 @@ def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig)
     assert senders == {1}
     path = rig.tmp_path / "state" / "params.json"
     stored = json.loads(path.read_text())
-    assert stored["params"] == {"SES_TKOFF_ALT": 12.5, "MPC_N": 60.0}
-    rig.stop_daemon()
+    assert stored["params"] == {"SES_TKOFF_ALT": 12.5, "MPC_N": 1000.0}
+    summary = rig.stop_daemon()
+    print(f"daemon ticks {summary['ticks']}, jitter max {summary['jitter_max_ms']} ms, "
+          f"overruns {summary['overruns']}")  # fmt: skip
+    assert summary["overruns"] == 0
     rig.start_daemon()
     sdk, param = connect(rig.gcs_port)
     try:
         assert timed("get_param_float (restart)", param.get_param_float, "SES_TKOFF_ALT") == 12.5
-        assert param.get_param_float("MPC_N") == 60.0
+        assert param.get_param_float("MPC_N") == 1000.0
     finally:
         sdk.destroy()
     # a corrupt file: reported and ignored, the config file's values in force
