@@ -24,6 +24,7 @@ from offboard.mavlink.codec import (
     GCS_REQUESTS,
     VEHICLE_TELEMETRY,
     Encodable,
+    decode_datagram,
     decode_message,
     decode_unknown_esc_status,
     raw_frame,
@@ -48,6 +49,7 @@ from offboard.mavlink.messages.enums import (
     MAV_AUTOPILOT_INVALID,
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_TYPE_ONBOARD_CONTROLLER,
     MSG_ID_ATTITUDE,
     MSG_ID_ESC_STATUS,
@@ -56,6 +58,7 @@ from offboard.mavlink.messages.enums import (
     MSG_ID_STATUSTEXT,
     MSG_ID_SYS_STATUS,
 )
+from offboard.mavlink.messages.map import MSG_ID_BATTERY_STATUS
 from offboard.mavlink.messages.mission import Incoming
 from offboard.mavlink.messages.param import ParamRequestRead, ParamValue
 from offboard.mavlink.messages.setpoint import BODY_RATES_MASK, AttitudeTarget
@@ -68,9 +71,11 @@ FORWARDED_TO_GCS = frozenset(
         MSG_ID_SYS_STATUS,
         MSG_ID_STATUSTEXT,
         MSG_ID_ESC_STATUS,  # development dialect; relayed as raw bytes
+        MSG_ID_BATTERY_STATUS,  # when the vehicle has a battery monitor
     }
 )
-"""Vehicle messages relayed, unchanged, to ground stations."""
+"""Vehicle messages relayed, unchanged (but the HEARTBEAT's mode flag, see
+:meth:`GcsLink.relay`), to ground stations."""
 
 GCS_ROUTED_TYPES = GCS_REQUESTS
 """GCS message types handed to the daemon's GCS handler."""
@@ -320,9 +325,23 @@ class GcsLink:
         return out
 
     def relay(self, frame: RawFrame) -> bool:
-        """Forward a vehicle frame unchanged (its own ids) if it is one GCSs want."""
+        """Forward a vehicle frame unchanged (its own ids) if it is one GCSs want.
+
+        The vehicle's HEARTBEAT goes on with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED cleared (its
+        custom_mode kept): the flight mode ground stations show is the daemon's (its own
+        HEARTBEAT, CURRENT_MODE), and MAVSDK takes the mode of every HEARTBEAT with that flag.
+        """
         if frame.message_id not in FORWARDED_TO_GCS or not self.endpoint.peers:
             return False
+        if frame.message_id == MSG_ID_HEARTBEAT:
+            beats = [v for v in decode_datagram(frame.data) if isinstance(v, Heartbeat)]
+            if beats:
+                b = beats[0]
+                base = b.base_mode & ~MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                heartbeat = Heartbeat(
+                    b.source, b.mav_type, b.autopilot, base, b.custom_mode, b.system_status
+                )
+                return self.endpoint.send(heartbeat)
         return self.endpoint.send_bytes(frame.data)
 
     def send(self, value: Encodable, sender: Peer | None = None) -> bool:

@@ -62,10 +62,12 @@ from offboard.core.session.actions import (
 )
 from offboard.core.session.autopilot import VehicleStatus
 from offboard.core.session.machine import VehicleSession
-from offboard.core.session.modes import SESSION_MODE_NUMBERS, SessionState
+from offboard.core.session.modes import SessionState
 from offboard.core.session.ramps import hold_plan
+from offboard.core.session.standard_modes import heartbeat_custom_mode
 from offboard.core.session.transitions import COMMANDING
 from offboard.core.state import CompleteState, StateAssembler
+from offboard.daemon.gcs_map import GcsMap
 from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
 from offboard.daemon.rotors import RotorTracker
 from offboard.daemon.seams import (
@@ -263,6 +265,8 @@ class Daemon:
         self.vehicle_seen = False
         self.driver = SessionDriver(self)
         self.handler: GcsHandler = (handler_factory or BasicGcsHandler)(self)
+        self.gcs_map = GcsMap(self, clock)
+        """The vehicle on the GCS's map and the session's modes (offboard/daemon/gcs_map.py)."""
 
     # ------------------------------------------------------------------ DaemonPort
     @property
@@ -280,6 +284,23 @@ class Daemon:
     def latest_state(self) -> FloatArray | None:
         """The latest complete state."""
         return None if self.latest is None else self.latest.state
+
+    @property
+    def throttle(self) -> float | None:
+        """The last command's thrust as a fraction of the motors' maximum (None: none)."""
+        if self._u_last is None or not self.commanding:
+            return None
+        return float(np.sum(np.square(self._u_last)) / np.sum(np.square(self._motor_max)))
+
+    @property
+    def rung(self) -> ControlStatus:
+        """The ladder rung of the last commanded tick."""
+        return self.safety.rung
+
+    @property
+    def stale_after_s(self) -> float:
+        """A state older than this is stale, s."""
+        return self.safety.stale_after_s
 
     @property
     def armed(self) -> bool:
@@ -396,16 +417,18 @@ class Daemon:
                 self._to_relay.clear()
             if gcs_fd in readable and self._gcs is not None:
                 for msg in self._gcs.receive():
-                    self.driver.on_gcs(msg, now)
+                    if not self.gcs_map.on_gcs(msg):  # (REQUEST_MESSAGE of a map message)
+                        self.driver.on_gcs(msg, now)
                 self._greet_new_peers()
             self._housekeeping(now)
+            self.gcs_map.poll(now)
             if self.wakeup_fd is not None and self.wakeup_fd in readable:
                 with contextlib.suppress(BlockingIOError):
                     os.read(self.wakeup_fd, 512)
         return self._finish(reason)
 
     def _timeout(self, now: float) -> float:
-        deadlines = [self._next_heartbeat_s, now + 0.5, self._stop_limit_s]
+        deadlines = [self._next_heartbeat_s, now + 0.5, self._stop_limit_s, self.gcs_map.next_due_s]
         if self.limiter is not None:
             deadlines.append(self.limiter.next_tick_s)
         if self.latest is not None and self.commanding:
@@ -645,7 +668,7 @@ class Daemon:
         base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.session.armed:
             base |= MAV_MODE_FLAG_SAFETY_ARMED
-        return int(status), base, SESSION_MODE_NUMBERS[state]
+        return int(status), base, heartbeat_custom_mode(state)
 
     # ------------------------------------------------------------------ ticks
     def _session_t(self, current: CompleteState) -> float:

@@ -40,6 +40,7 @@ from offboard.mavlink.messages import CommandAck, CommandInt, CommandLong, Peer
 from offboard.mavlink.messages.enums import (
     MAV_RESULT_DENIED,
     MAV_RESULT_FAILED,
+    STATUSTEXT_MAX_CHARS,
     command_name,
     command_result_name,
 )
@@ -50,6 +51,11 @@ ANSWER_KEPT_S = 10.0
 """A re-sent request (confirmation > 0) within this long of its answer gets the same answer."""
 TICKET_TIMEOUT_S = 10.0
 """A request still unanswered after this long is answered MAV_RESULT_FAILED (a safety net)."""
+
+
+def _notice(reason: str) -> Notice:
+    """The STATUSTEXT that tells a ground station why its request was refused."""
+    return Notice(Severity.WARNING, reason[:STATUSTEXT_MAX_CHARS])
 
 
 @dataclass(frozen=True)
@@ -162,13 +168,15 @@ class SessionDriver:
         )
         try:
             request = session_request(msg.command, msg.params, ticket, ground)
-        except BadRequestError as err:
-            self.act([Reply(ticket, MAV_RESULT_DENIED, str(err))], now)
+        except BadRequestError as err:  # answered with its reason, also as a STATUSTEXT
+            reason = str(err)
+            self.act([Reply(ticket, MAV_RESULT_DENIED, reason), _notice(reason)], now)
             return True
         if request is None:
             return False
         if request.kind.value == "mission_start" and not self.host.handler.mission_count():
-            self.act([Reply(ticket, MAV_RESULT_DENIED, "mission start: no mission")], now)
+            reason = "mission start: no mission"
+            self.act([Reply(ticket, MAV_RESULT_DENIED, reason), _notice(reason)], now)
             return True
         _LOG.info(
             "operator request",

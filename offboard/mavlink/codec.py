@@ -21,6 +21,8 @@ Two kinds of frame are built by hand, with pymavlink's public CRC (:func:`_frame
 * ESC_STATUS (#291) is in upstream common.xml but not in pymavlink 2.4.50's generated common
   dialect (CRC extra 10, computed from its field list as MAVLink's generator does);
   :func:`decode_esc_status` reads it back from the ``MAVLink_unknown`` pymavlink yields.
+* AVAILABLE_MODES (#435) and CURRENT_MODE (#436), the standard modes service, are in the
+  development dialect only (CRC extras 134 and 193, its field lists);
 * the mission plan ids (``opaque_id`` of MISSION_COUNT / MISSION_ACK, ``mission_id`` ... of
   MISSION_CURRENT) are MAVLink 2 extensions newer than that dialect. Extensions follow the
   base fields on the wire and do not enter the CRC extra, so :func:`with_extensions` appends
@@ -69,6 +71,20 @@ from offboard.mavlink.messages import (
     SysStatus,
 )
 from offboard.mavlink.messages.enums import MSG_ID_ESC_STATUS, STATUSTEXT_MAX_CHARS
+from offboard.mavlink.messages.map import (
+    MODE_NAME_CHARS,
+    MSG_ID_AVAILABLE_MODES,
+    MSG_ID_CURRENT_MODE,
+    AvailableMode,
+    CurrentMode,
+    ExtendedSysState,
+    GlobalOrigin,
+    GlobalPosition,
+    HomePosition,
+    MapMessage,
+    SystemHealth,
+    VfrHud,
+)
 from offboard.mavlink.messages.mission import (
     AckIn,
     AckOut,
@@ -114,8 +130,15 @@ Decoded = Message | Incoming
 """What :func:`decode_message` yields."""
 Inbound = Decoded | BadFrame | OtherMessage
 """What :func:`decode_datagram` yields."""
-Encodable = Message | Outgoing | Incoming
+Encodable = Message | Outgoing | Incoming | MapMessage
 """What :class:`Encoder` packs."""
+
+AVAILABLE_MODES_CRC_EXTRA = 134
+_AVAILABLE_MODES_PAYLOAD = struct.Struct("<IIBBB35s")
+CURRENT_MODE_CRC_EXTRA = 193
+_CURRENT_MODE_PAYLOAD = struct.Struct("<IIB")
+UINT16_MAX = 65535
+INT16_MAX = 32767
 
 EXTENSIONS: dict[str, tuple[tuple[str, str], ...]] = {
     "MISSION_COUNT": (("opaque_id", "I"),),
@@ -987,9 +1010,62 @@ def encode(mav: Mavlink, value: Encodable) -> MavlinkMessage:
         return mav.named_value_float_encode(
             value.time_boot_ms, _ascii(value.name, _NAME_CHARS), value.value
         )
-    if isinstance(value, EscStatus):
-        raise LinkError("ESC_STATUS has no pymavlink message; pack it with an Encoder")
+    if isinstance(value, EscStatus | AvailableMode | CurrentMode):
+        raise LinkError(f"{type(value).__name__} has no pymavlink message; pack it with an Encoder")
+    if isinstance(value, MAP_TYPES):
+        return _encode_map(mav, value)
     return _encode_mission(mav, value)
+
+
+MAP_TYPES = (GlobalPosition, HomePosition, GlobalOrigin, ExtendedSysState, VfrHud, SystemHealth)
+"""The map messages pymavlink's common dialect has (:func:`_encode_map`)."""
+
+
+def _e7(deg: float) -> int:
+    return round(deg * 1e7)
+
+
+def _mm(m: float) -> int:
+    return round(m * 1000.0)
+
+
+def _cm_s(m_s: float) -> int:
+    return max(-INT16_MAX, min(INT16_MAX, round(m_s * 100.0)))
+
+
+def _encode_map(
+    mav: Mavlink,
+    value: GlobalPosition | HomePosition | GlobalOrigin | ExtendedSysState | VfrHud | SystemHealth,
+) -> MavlinkMessage:
+    """The map and flight-state messages (degrees to 1e-7 deg, m to mm, m/s to cm/s)."""
+    if isinstance(value, GlobalPosition):
+        vn, ve, vd = value.velocity_ned_m_s
+        hdg = UINT16_MAX if value.heading_deg is None else round(value.heading_deg * 100) % 36000
+        return mav.global_position_int_encode(
+            value.time_boot_ms, _e7(value.lat_deg), _e7(value.lon_deg), _mm(value.alt_m),
+            _mm(value.relative_alt_m), _cm_s(vn), _cm_s(ve), _cm_s(vd), hdg,
+        )  # fmt: skip
+    if isinstance(value, HomePosition):
+        x, y, z = value.local_ned_m
+        return mav.home_position_encode(
+            _e7(value.lat_deg), _e7(value.lon_deg), _mm(value.alt_m), x, y, z,
+            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, value.time_usec,
+        )  # fmt: skip
+    if isinstance(value, GlobalOrigin):
+        return mav.gps_global_origin_encode(
+            _e7(value.lat_deg), _e7(value.lon_deg), _mm(value.alt_m), value.time_usec
+        )
+    if isinstance(value, ExtendedSysState):
+        return mav.extended_sys_state_encode(value.vtol_state, value.landed_state)
+    if isinstance(value, VfrHud):
+        return mav.vfr_hud_encode(
+            value.airspeed_m_s, value.groundspeed_m_s, value.heading_deg % 360,
+            max(0, min(100, value.throttle_pct)), value.alt_m, value.climb_m_s,
+        )  # fmt: skip
+    return mav.sys_status_encode(
+        value.present, value.enabled, value.healthy, max(0, min(1000, value.load_permille)),
+        UINT16_MAX, -1, -1, 0, min(value.errors_comm, UINT16_MAX), 0, 0, 0, 0,
+    )  # fmt: skip
 
 
 class Encoder:
@@ -1021,6 +1097,8 @@ class Encoder:
         try:
             if isinstance(value, EscStatus):
                 return self._advance(self._esc_status(value))
+            if isinstance(value, AvailableMode | CurrentMode):
+                return self._advance(self._mode_frame(value))
             return self._advance(bytes(encode(mav, value).pack(mav)))
         finally:
             mav.srcSystem, mav.srcComponent = self.identity.system_id, self.identity.component_id
@@ -1033,6 +1111,19 @@ class Encoder:
     def _advance(self, frame: bytes) -> bytes:
         self.mav.seq = (self.mav.seq + 1) % 256
         return frame
+
+    def _mode_frame(self, value: AvailableMode | CurrentMode) -> bytes:
+        """AVAILABLE_MODES or CURRENT_MODE (development dialect), built by hand."""
+        if isinstance(value, CurrentMode):
+            payload = _CURRENT_MODE_PAYLOAD.pack(
+                value.custom_mode, value.intended_custom_mode, value.standard_mode
+            )
+            return _frame_v2(self.mav, MSG_ID_CURRENT_MODE, CURRENT_MODE_CRC_EXTRA, payload)
+        payload = _AVAILABLE_MODES_PAYLOAD.pack(
+            value.custom_mode, value.properties, value.number_modes, value.mode_index,
+            value.standard_mode, _ascii(value.mode_name, MODE_NAME_CHARS - 1),
+        )  # fmt: skip
+        return _frame_v2(self.mav, MSG_ID_AVAILABLE_MODES, AVAILABLE_MODES_CRC_EXTRA, payload)
 
     def _esc_status(self, value: EscStatus) -> bytes:
         payload = _ESC_STATUS_PAYLOAD.pack(value.time_usec, *value.rpm, *([0.0] * 8), value.index)

@@ -1,8 +1,10 @@
 """The vehicle session's states, their numbers on the wire and what they mean for a tick.
 
-The daemon's HEARTBEAT carries the session state in ``custom_mode`` (its number below, with
-``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED``) and the matching MAV_STATE in ``system_status``, so
-``offboard status`` and a ground station read one source for "what is it doing".
+The daemon's HEARTBEAT carries the session state in ``custom_mode`` (its number below in bits
+0..15, with ``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED``; bits 16..31 hold the PX4 mode it is closest
+to, :mod:`offboard.core.session.standard_modes`) and the matching MAV_STATE in
+``system_status``, so ``offboard status`` and a ground station read one source for "what is
+it doing".
 """
 
 from __future__ import annotations
@@ -54,13 +56,13 @@ SESSION_MODE_NUMBERS: dict[SessionState, int] = {
     SessionState.VEHICLE_FAILSAFE: 10,
     SessionState.CRASHED: 11,
 }
-"""HEARTBEAT.custom_mode of the daemon in each state."""
+"""The session state's number: bits 0..15 of the daemon's HEARTBEAT.custom_mode."""
 SESSION_STATE_BY_NUMBER = {number: state for state, number in SESSION_MODE_NUMBERS.items()}
 
 
 def session_state_from_mode(custom_mode: int) -> SessionState | None:
-    """The session state a daemon HEARTBEAT's custom_mode names, or None."""
-    return SESSION_STATE_BY_NUMBER.get(custom_mode)
+    """The session state a daemon HEARTBEAT's custom_mode names (its bits 0..15), or None."""
+    return SESSION_STATE_BY_NUMBER.get(custom_mode & 0xFFFF)
 
 
 __all__ = [
