@@ -35,7 +35,11 @@ from typing import Any
 
 import pytest
 
-from offboard.core.session.modes import SESSION_MODE_NUMBERS, SessionState
+from offboard.core.session.modes import (
+    SESSION_MODE_NUMBERS,
+    SessionState,
+    session_state_from_mode,
+)
 from offboard.mavlink.generic_autopilot import GenericMode, generic_mode_name
 from offboard.mavlink.messages.enums import MAV_CMD_MISSION_START, MAV_MODE_FLAG_SAFETY_ARMED
 from offboard.mission.client import CommandFailedError, MissionClient
@@ -537,12 +541,13 @@ def test_kill_mid_mission_and_restart_takes_the_vehicle_back(
         assert reached_after == list(range(resumed_at, len(square)))
     else:
         print(
-            f"held: session {beat.value.custom_mode} ({SessionState.HOLD.value} is "
-            f"{SESSION_MODE_NUMBERS[SessionState.HOLD]}), mission {status.total} items, "
+            f"held: session {session_state_from_mode(beat.value.custom_mode)} (custom_mode "
+            f"{beat.value.custom_mode:#x}), mission {status.total} items, "
             f"state {status.mission_state}; downloaded {len(downloaded)} items; reached "
             f"{reached_after}"
         )
-        assert beat.value.custom_mode == SESSION_MODE_NUMBERS[SessionState.HOLD]
+        assert session_state_from_mode(beat.value.custom_mode) is SessionState.HOLD
+        assert beat.value.custom_mode & 0xFFFF == SESSION_MODE_NUMBERS[SessionState.HOLD]
         assert status.total == len(square)
         assert all(a.same_content(b) for a, b in zip(square, downloaded, strict=True))
         assert reached_after == []

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from offboard.core.session.modes import SESSION_MODE_NUMBERS, SessionState
+from offboard.mavlink.px4_modes import Px4AutoMode, Px4MainMode, px4_custom_mode
 
 S = SessionState
 
@@ -42,13 +43,13 @@ MAV_LANDED_STATE_IN_AIR = 2
 MAV_LANDED_STATE_TAKEOFF = 3
 MAV_LANDED_STATE_LANDING = 4
 
-PX4_MAIN_OFFBOARD = 6
-PX4_MAIN_AUTO = 4
-PX4_AUTO_READY = 1
-PX4_AUTO_TAKEOFF = 2
-PX4_AUTO_LOITER = 3
-PX4_AUTO_MISSION = 4
-PX4_AUTO_LAND = 6
+PX4_MAIN_OFFBOARD = int(Px4MainMode.OFFBOARD)
+PX4_MAIN_AUTO = int(Px4MainMode.AUTO)
+PX4_AUTO_READY = int(Px4AutoMode.READY)
+PX4_AUTO_TAKEOFF = int(Px4AutoMode.TAKEOFF)
+PX4_AUTO_LOITER = int(Px4AutoMode.LOITER)
+PX4_AUTO_MISSION = int(Px4AutoMode.MISSION)
+PX4_AUTO_LAND = int(Px4AutoMode.LAND)
 
 SESSION_NUMBER_MASK = 0xFFFF
 """The bits of the daemon's custom_mode that hold the session state's number."""
@@ -148,7 +149,7 @@ STATE_OF_STANDARD_MODE = {
 def heartbeat_custom_mode(state: SessionState) -> int:
     """The daemon's HEARTBEAT custom_mode in ``state`` (the module docstring's layout)."""
     mode = GCS_MODES[state]
-    return SESSION_MODE_NUMBERS[state] | mode.px4_main << 16 | mode.px4_sub << 24
+    return SESSION_MODE_NUMBERS[state] | px4_custom_mode(mode.px4_main, mode.px4_sub)
 
 
 def mode_properties(state: SessionState) -> int:
