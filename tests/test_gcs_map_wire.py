@@ -20,6 +20,7 @@ from offboard.core.session.standard_modes import heartbeat_custom_mode
 from offboard.core.state import CompleteState
 from offboard.daemon.gcs_map import GCS_STREAM_RATES_HZ, GcsMap
 from offboard.daemon.links import FORWARDED_TO_GCS, GcsLink
+from offboard.errors import LinkError
 from offboard.mavlink.codec import Encodable, Encoder, raw_frame
 from offboard.mavlink.messages import CommandAck, CommandLong, Peer
 from offboard.mavlink.messages.map import (
@@ -293,3 +294,27 @@ def test_the_vehicles_heartbeat_is_relayed_without_the_custom_mode_flag() -> Non
     m = _decode(endpoint.frames[0])
     assert (m.get_srcSystem(), m.get_srcComponent(), m.type, m.autopilot) == (1, 1, 2, 0)
     assert (m.base_mode, m.custom_mode, m.system_status) == (128, 1, 4)
+
+
+def test_a_late_first_poll_does_not_burst() -> None:
+    gmap, host = _map()
+    host.latest = _state(0.0, 0.0, 0.0)
+    for i in range(11):  # a monotonic clock far from 0: one second at 10 Hz polls
+        gmap.poll(5000.0 + i * 0.1)
+    assert gmap.sent[MSG_ID_GLOBAL_POSITION_INT] == 6
+    assert gmap.sent[MSG_ID_CURRENT_MODE] == 2  # the change (first poll), then 1 Hz
+
+
+class _SigningLink(_Link):
+    def send(self, value: Encodable, sender: Peer | None = None) -> bool:
+        if isinstance(value, AvailableMode | CurrentMode):
+            raise LinkError("cannot sign a hand-built frame")
+        return super().send(value, sender)
+
+
+def test_mode_frames_on_a_signed_link_are_skipped_not_fatal() -> None:
+    gmap, host = _map()
+    host.link = _SigningLink()
+    gmap.poll(0.0)
+    assert gmap.unsendable == 1
+    assert host.link.of(SystemHealth)

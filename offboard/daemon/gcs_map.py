@@ -45,6 +45,7 @@ from offboard.core.session.standard_modes import (
 from offboard.core.state import CompleteState
 from offboard.core.sys_health import HealthInputs, health_bits
 from offboard.daemon.links import GcsLink, GcsRequest
+from offboard.errors import LinkError
 from offboard.mavlink.codec import Encodable
 from offboard.mavlink.messages import CommandAck, CommandInt, CommandLong, Peer
 from offboard.mavlink.messages.enums import (
@@ -155,6 +156,8 @@ class GcsMap:
         self._was_armed = False
         self.sent: dict[int, int] = dict.fromkeys(REQUESTABLE, 0)
         """Messages sent, by id."""
+        self.unsendable = 0
+        """Messages that could not be built (hand-built frames on a signed link)."""
 
     # ------------------------------------------------------------------ rates
     def set_rate(self, message_id: int, rate_hz: float) -> bool:
@@ -175,7 +178,9 @@ class GcsMap:
 
     @property
     def next_due_s(self) -> float:
-        """When the next stream message is due (monotonic s)."""
+        """When the next stream message is due (monotonic s; never without a GCS link)."""
+        if self.host.gcs is None:
+            return math.inf
         due = [self._due_s[m] for m, r in self.rates_hz.items() if r > 0.0]
         return min(due) if due else math.inf
 
@@ -191,7 +196,8 @@ class GcsMap:
         for message_id, rate in self.rates_hz.items():
             if rate <= 0.0 or now < self._due_s[message_id]:
                 continue
-            self._due_s[message_id] = max(self._due_s[message_id] + 1.0 / rate, now)
+            due = self._due_s[message_id] + 1.0 / rate
+            self._due_s[message_id] = due if due > now else now + 1.0 / rate
             for value in self._build(message_id):
                 self._send(value)
 
@@ -201,10 +207,16 @@ class GcsMap:
 
     def _send(self, value: Encodable) -> None:
         gcs = self.host.gcs
-        if gcs is not None and gcs.send(value):
-            message_id = _MESSAGE_IDS.get(type(value))
-            if message_id is not None:
-                self.sent[message_id] += 1
+        if gcs is None:
+            return
+        try:
+            delivered = gcs.send(value)
+        except LinkError:  # AVAILABLE_MODES / CURRENT_MODE are hand-built: never signed
+            self.unsendable += 1
+            return
+        message_id = _MESSAGE_IDS.get(type(value))
+        if delivered and message_id is not None:
+            self.sent[message_id] += 1
 
     def _track_home(self) -> None:
         """Home is where the vehicle armed (its position then), else the origin."""
