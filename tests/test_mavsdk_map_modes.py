@@ -5,9 +5,11 @@ The emulator on the ground (``offboard-sim serve --initial ground``, real time) 
 ``udpout://`` to the daemon's ``udpin`` GCS port. Telemetry ``position``, ``home``, ``in_air``,
 ``landed_state`` and ``flight_mode`` must each deliver within 3 s of MAVSDK finding the
 autopilot (the timings are printed); then ``action.arm`` / ``disarm``, ``arm`` and
-``takeoff``, ``action.hold``, a ``mission_raw`` mission in global frames (started with
-``start_mission``: MAVSDK's PX4 DO_SET_MODE AUTO.MISSION) and ``action.land`` are flown, the
-flight mode MAVSDK reports following each. Skipped when ``mavsdk`` is not installed.
+``takeoff``, ``action.hold`` (and DO_SET_STANDARD_MODE from the project's own client: a mode
+the session lacks refused with its reason, POSITION_HOLD accepted), a ``mission_raw`` mission
+in global frames (``start_mission``: MAVSDK's PX4 DO_SET_MODE AUTO.MISSION) and
+``action.land`` are flown, the flight mode MAVSDK reports following each. Skipped when
+``mavsdk`` is not installed.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from typing import Any
 import pytest
 
 from offboard.core.geo import GeoPoint, global_from_local_ned
+from offboard.mavlink.messages.enums import MAV_RESULT_DENIED
+from offboard.operator.link import GroundLink
 from offboard_tools.sitl import sitl_processes
 from sim.trials import free_udp_port, write_flight_config
 
@@ -38,6 +42,8 @@ ActionError = action.action.ActionError
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 NAV_WAYPOINT = 16
 ALTITUDE_M = 3.0
+SET_STANDARD_MODE = 262
+COMMAND = {"resend_s": 1.0, "timeout_s": 3.0}
 
 
 class Watch:
@@ -171,6 +177,12 @@ def test_mavsdk_sees_the_map_and_flies_the_modes(gcs_port: int) -> None:
         )
         plugin.hold()
         assert watch.last["flight_mode"] == FlightMode.HOLD
+        with GroundLink(f"udpout:127.0.0.1:{gcs_port}") as ours:  # what MAVSDK does not send
+            refused = ours.command(SET_STANDARD_MODE, (5.0,), **COMMAND, settle_s=0.3)
+            assert refused.result == MAV_RESULT_DENIED
+            assert refused.reason is not None
+            assert refused.reason.startswith("standard mode 5 not supported")
+            assert ours.command(SET_STANDARD_MODE, (1.0,), **COMMAND).accepted  # POSITION_HOLD
 
         raw.start_mission()
         watch.wait("mission", lambda last: last["flight_mode"] == FlightMode.MISSION, 3.0)
