@@ -11,7 +11,11 @@ from offboard.core.control.base import ControlStatus
 from offboard.core.geo import GeoPoint, global_from_local_ned
 from offboard.core.mission.items import Home
 from offboard.core.session.actions import Kind, Ticket
-from offboard.core.session.commands import BadRequestError, session_request
+from offboard.core.session.commands import (
+    BadRequestError,
+    UnsupportedModeError,
+    session_request,
+)
 from offboard.core.session.modes import (
     SESSION_MODE_NUMBERS,
     SessionState,
@@ -125,8 +129,9 @@ def test_set_standard_mode_is_a_session_request(mode: int, kind: Kind) -> None:
 
 @pytest.mark.parametrize("mode", [0.0, 2.0, 3.0, 4.0, 5.0, 9.0, 1.5, math.nan, math.inf, -1.0])
 def test_other_standard_modes_are_refused_with_the_reason(mode: float) -> None:
-    with pytest.raises(BadRequestError, match=r"standard mode .* not supported"):
+    with pytest.raises(UnsupportedModeError, match=r"standard mode .* not supported") as err:
         session_request(DO_SET_STANDARD_MODE, [mode], TICKET, ground=False)
+    assert err.value.result == 4  # MAV_RESULT_FAILED, as the standard modes service asks
 
 
 @pytest.mark.parametrize(
@@ -158,8 +163,9 @@ def test_px4_auto_mission_in_the_air_is_left_to_the_mission_service() -> None:
     ],
 )
 def test_other_set_modes_are_refused_with_the_reason(params: list[float], reason: str) -> None:
-    with pytest.raises(BadRequestError, match=reason):
+    with pytest.raises(BadRequestError, match=reason) as err:
         session_request(DO_SET_MODE, params, TICKET, ground=True)
+    assert err.value.result == 2  # MAV_RESULT_DENIED
 
 
 # ---------------------------------------------------------------------------- health

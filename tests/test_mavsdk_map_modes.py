@@ -23,7 +23,7 @@ from typing import Any
 import pytest
 
 from offboard.core.geo import GeoPoint, global_from_local_ned
-from offboard.mavlink.messages.enums import MAV_RESULT_DENIED
+from offboard.mavlink.messages.enums import MAV_RESULT_FAILED
 from offboard.operator.link import GroundLink
 from offboard_tools.sitl import sitl_processes
 from sim.trials import free_udp_port, write_flight_config
@@ -179,7 +179,7 @@ def test_mavsdk_sees_the_map_and_flies_the_modes(gcs_port: int) -> None:
         assert watch.last["flight_mode"] == FlightMode.HOLD
         with GroundLink(f"udpout:127.0.0.1:{gcs_port}") as ours:  # what MAVSDK does not send
             refused = ours.command(SET_STANDARD_MODE, (5.0,), **COMMAND, settle_s=0.3)
-            assert refused.result == MAV_RESULT_DENIED
+            assert refused.result == MAV_RESULT_FAILED  # the standard modes service's answer
             assert refused.reason is not None
             assert refused.reason.startswith("standard mode 5 not supported")
             assert ours.command(SET_STANDARD_MODE, (1.0,), **COMMAND).accepted  # POSITION_HOLD

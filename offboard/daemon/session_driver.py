@@ -170,7 +170,7 @@ class SessionDriver:
             request = session_request(msg.command, msg.params, ticket, ground)
         except BadRequestError as err:  # answered with its reason, also as a STATUSTEXT
             reason = str(err)
-            self.act([Reply(ticket, MAV_RESULT_DENIED, reason), _notice(reason)], now)
+            self.act([Reply(ticket, err.result, reason), _notice(reason)], now)
             return True
         if request is None:
             return False

@@ -12,6 +12,7 @@ MISSION_START (not flying yet)            arm, take off, then the mission (while
 DO_SET_STANDARD_MODE (p1 MAV_STANDARD_MODE)  POSITION_HOLD: hold; LAND: land; TAKEOFF: take off;
                                           MISSION: mission start (on the ground: arm, take
                                           off first); any other standard mode is refused
+                                          with MAV_RESULT_FAILED (the standard modes service)
 DO_SET_MODE (p1 custom bit, p2 PX4 main,  what MAVSDK sends for a generic autopilot (PX4
 p3 PX4 sub)                               numbers): AUTO.LOITER hold, AUTO.LAND land,
                                           AUTO.TAKEOFF take off, AUTO.MISSION mission start
@@ -22,8 +23,8 @@ USER_2 (31011)                            clear the crash latch
 
 Anything else (the mission protocol's own commands included, and MISSION_START in the air)
 is not a session request: :func:`session_request` returns None and the mission service
-answers it. A refusal raises :class:`BadRequestError` with its reason (answered
-MAV_RESULT_DENIED).
+answers it. A refusal raises :class:`BadRequestError` with its reason and its MAV_RESULT
+(DENIED; FAILED for an unsupported standard mode).
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ from offboard.mavlink.messages.enums import (
     MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_USER_2,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_FAILED,
 )
 
 MAX_TAKEOFF_ALTITUDE_M = 1000.0
@@ -73,7 +76,16 @@ _PX4_AUTO_KINDS = {
 
 
 class BadRequestError(OffboardError):
-    """A session command with invalid parameters (answered MAV_RESULT_DENIED)."""
+    """A session command with invalid parameters (answered :attr:`result`, MAV_RESULT_DENIED)."""
+
+    result = MAV_RESULT_DENIED
+
+
+class UnsupportedModeError(BadRequestError):
+    """A standard mode the session does not have: MAV_RESULT_FAILED, as the standard modes
+    service asks of DO_SET_STANDARD_MODE."""
+
+    result = MAV_RESULT_FAILED
 
 
 def session_request(
@@ -126,12 +138,12 @@ def _standard_mode_request(mode: float, ticket: Ticket) -> Request:
     """The request DO_SET_STANDARD_MODE ``mode`` asks for.
 
     Raises:
-        BadRequestError: not a standard mode the session has.
+        UnsupportedModeError: not a standard mode the session has.
     """
     state = STATE_OF_STANDARD_MODE.get(int(mode)) if math.isfinite(mode) else None
     if state is None or mode != int(mode):
         known = ", ".join(str(m) for m in sorted(STATE_OF_STANDARD_MODE))
-        raise BadRequestError(f"standard mode {mode:g} not supported (only {known})")
+        raise UnsupportedModeError(f"standard mode {mode:g} not supported (only {known})")
     return Request(_KIND_OF_STATE[state], ticket)
 
 
@@ -150,4 +162,4 @@ def _px4_mode_kind(p: Sequence[float]) -> Kind:
     return kind
 
 
-__all__ = ["BadRequestError", "session_request"]
+__all__ = ["BadRequestError", "UnsupportedModeError", "session_request"]
