@@ -106,9 +106,15 @@ class _Session:
 
 
 @dataclass
+class _Vehicle:
+    rejected: int = 3
+
+
+@dataclass
 class _Host:
     config: Config
     link: _Link = field(default_factory=_Link)
+    vehicle: _Vehicle = field(default_factory=_Vehicle)
     session: _Session = field(default_factory=_Session)
     latest: CompleteState | None = None
     heartbeat_s: float | None = 0.0
@@ -317,4 +323,5 @@ def test_mode_frames_on_a_signed_link_are_skipped_not_fatal() -> None:
     host.link = _SigningLink()
     gmap.poll(0.0)
     assert gmap.unsendable == 1
-    assert host.link.of(SystemHealth)
+    (health,) = host.link.of(SystemHealth)
+    assert health.errors_comm == 3  # the vehicle link's refused messages

@@ -44,7 +44,7 @@ from offboard.core.session.standard_modes import (
 )
 from offboard.core.state import CompleteState
 from offboard.core.sys_health import HealthInputs, health_bits
-from offboard.daemon.links import GcsLink, GcsRequest
+from offboard.daemon.links import GcsLink, GcsRequest, VehicleLink
 from offboard.errors import LinkError
 from offboard.mavlink.codec import Encodable
 from offboard.mavlink.messages import CommandAck, CommandInt, CommandLong, Peer
@@ -101,6 +101,7 @@ class MapHost(Protocol):
 
     config: Config
     session: VehicleSession
+    vehicle: VehicleLink
     latest: CompleteState | None
     heartbeat_s: float | None
     commanding: bool
@@ -313,9 +314,7 @@ class GcsMap:
             rung=host.rung,
         )
         present, enabled, healthy = health_bits(inputs)
-        gcs = host.gcs
-        errors = 0 if gcs is None else gcs.rejected
-        return SystemHealth(self.daemon, present, enabled, healthy, 0, errors)
+        return SystemHealth(self.daemon, present, enabled, healthy, 0, host.vehicle.rejected)
 
     # ------------------------------------------------------------------ modes
     def _current_mode(self) -> CurrentMode:

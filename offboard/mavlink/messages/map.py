@@ -125,7 +125,7 @@ class SystemHealth:
     Attributes:
         source: the component it speaks for.
         present, enabled, healthy: MAV_SYS_STATUS_SENSOR bit sets.
-        load_permille: how much of the control period the last ticks used, 0..1000.
+        load_permille: processor load, 0..1000 (0: not measured).
         errors_comm: vehicle messages refused as invalid (at most 65535 on the wire).
     """
 
