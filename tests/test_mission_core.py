@@ -252,14 +252,26 @@ def test_a_lost_final_ack_is_repeated(tmp_path: Path) -> None:
     assert ack.result == it.MISSION_ACCEPTED
 
 
-def test_other_mission_types_are_unsupported(tmp_path: Path) -> None:
+def test_fence_and_rally_uploads_and_clears_are_unsupported(tmp_path: Path) -> None:
     svc = service(tmp_path)
-    fence = mavlink2.MAV_MISSION_TYPE_FENCE
-    for message in (CountIn(GCS, 3, fence), RequestListIn(GCS, fence), ClearAllIn(GCS, fence)):
-        (ack,) = svc.handle(message, 0.0)
-        assert isinstance(ack, AckOut)
-        assert ack.result == it.MISSION_UNSUPPORTED
-        assert ack.mission_type == fence
+    for kind in (mavlink2.MAV_MISSION_TYPE_FENCE, mavlink2.MAV_MISSION_TYPE_RALLY, 7):
+        for message in (CountIn(GCS, 3, kind), ClearAllIn(GCS, kind)):
+            (ack,) = svc.handle(message, 0.0)
+            assert isinstance(ack, AckOut)
+            assert ack.result == it.MISSION_UNSUPPORTED
+            assert ack.mission_type == kind
+    (ack,) = svc.handle(RequestListIn(GCS, 7), 0.0)  # an unknown type: nothing to download
+    assert isinstance(ack, AckOut) and ack.result == it.MISSION_UNSUPPORTED
+
+
+def test_fence_and_rally_downloads_are_empty(tmp_path: Path) -> None:
+    svc = service(tmp_path)
+    upload(svc, square_items())  # a mission in force is not what a fence download returns
+    for kind in (mavlink2.MAV_MISSION_TYPE_FENCE, mavlink2.MAV_MISSION_TYPE_RALLY):
+        (count,) = svc.handle(RequestListIn(GCS, kind), 1.0)
+        assert count == CountOut(GCS, 0, kind, 0)
+        assert svc.handle(AckIn(GCS, it.MISSION_ACCEPTED, kind), 1.1) == []
+    assert svc.mission.count == len(square_items())
 
 
 def test_clear_and_count_zero_empty_the_mission(tmp_path: Path) -> None:

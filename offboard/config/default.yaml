@@ -74,6 +74,9 @@ link:                                      # the daemon's MAVLink endpoints (off
   vehicle_component_id: 1
   heartbeat_timeout_s: 5.0                 # vehicle lost after this long without HEARTBEAT (5 beats)
   motor_command_autopilots: [0]            # MAV_AUTOPILOT of vehicles that take per-motor commands
+  gcs_targets: ["127.0.0.1:14550"]         # GCSs always sent to (QGC autoconnect); []: none
+  gcs_broadcast: null                      # e.g. 192.168.1.255:14550 (SO_BROADCAST); null: off
+  uid: 0                                   # AUTOPILOT_VERSION.uid; 0: from /etc/machine-id
 
 daemon:
   clock: realtime                          # realtime (monotonic 20 Hz) | lockstep (per state)

@@ -260,6 +260,15 @@ class LinkConfig(Section):
             offboard/mavlink/motors.py (the generic adapter); 0 (GENERIC) is what offboard-sim
             reports. PX4 (12) and ArduPilot (3) get their own adapters
             (offboard/core/autopilots); the daemon never arms or commands any other vehicle.
+        gcs_targets: ``HOST:PORT`` ground stations the GCS link always sends to (HEARTBEAT,
+            relayed telemetry, STATUSTEXT), spoken to or not, besides every peer that speaks
+            to ``gcs_url``; default QGroundControl's autoconnect port 127.0.0.1:14550;
+            ``[]``: none. UDP GCS links only.
+        gcs_broadcast: a ``HOST:PORT`` broadcast address the GCS link also sends to
+            (SO_BROADCAST, e.g. ``192.168.1.255:14550``; the GCS link must then be bound to
+            that network, ``gcs_url: udpin:0.0.0.0:PORT``), or null: none.
+        uid: AUTOPILOT_VERSION.uid, the installation's 64-bit id (1..2^64-1); 0: derived
+            from /etc/machine-id (stable per installation; 0 if there is none).
     """
 
     vehicle_url: str = "udpout:127.0.0.1:14560"
@@ -270,6 +279,19 @@ class LinkConfig(Section):
     vehicle_component_id: int = field(default=1, metadata=COMPONENT_IDS)
     heartbeat_timeout_s: float = field(default=5.0, metadata=bounds(0.01, 600.0, "s"))
     motor_command_autopilots: tuple[int, ...] = field(default=(0,), metadata=bounds(0, 255))
+    gcs_targets: tuple[str, ...] = ("127.0.0.1:14550",)
+    gcs_broadcast: str | None = None
+    uid: int = field(default=0, metadata=bounds(0, 2**64 - 1))
+
+    def check(self) -> None:
+        """Each GCS target and the broadcast address is ``HOST:PORT`` (port 1..65535)."""
+        named = [("gcs_targets", t) for t in self.gcs_targets]
+        if self.gcs_broadcast is not None:
+            named.append(("gcs_broadcast", self.gcs_broadcast))
+        for key, text in named:
+            host, sep, port = text.rpartition(":")
+            good = bool(sep and host) and port.isdigit() and 0 < int(port) <= 65535
+            require(good, key, f"{text!r} is not HOST:PORT (port 1..65535)")
 
 
 @dataclass(frozen=True)

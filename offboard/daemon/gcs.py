@@ -6,7 +6,9 @@ Wiring in the daemon is one factory::
     gcs_handler = mission_handler_factory(config)(port)   # port: offboard.daemon.seams.DaemonPort
 
 It answers the mission protocol and the mission commands on the GCS link (for compid 191
-and, with ``present_as_autopilot``, for the vehicle's compid 1 as ground stations expect),
+and, with ``present_as_autopilot``, for the vehicle's compid 1 as ground stations expect;
+then MISSION_CURRENT, MISSION_ITEM_REACHED and the answers to requests for compid 0 come from
+1 as well, so a GCS sees every mission message from the component it talks to),
 forwards ARM/DISARM to the daemon (``port.request_arm``), advances the mission every control
 tick and, while a mission flies, returns the reference source the tick must use.
 """
@@ -96,6 +98,7 @@ class MissionGcsHandler:
             ids,
             on_arm=self._arm,
             answer_unknown_commands=True,
+            stream_component_id=ids[-1],
         )
         self._reference = MissionReference(self.service)
         if self.service.restore_problem:

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
 
+from offboard.daemon.stream_rates import MSG_ID_DEBUG_VECT, MSG_ID_NAMED_VALUE_FLOAT, StreamRates
 from offboard.errors import MessageError
 from offboard.io.endpoint import Endpoint
 from offboard.mavlink.codec import (
@@ -286,13 +287,19 @@ class GcsLink:
     """The daemon's ground-station endpoint: relays vehicle telemetry, routes GCS requests.
 
     Args:
-        endpoint: the endpoint (usually ``udpin``).
+        endpoint: the endpoint (usually ``udpin``, with fixed GCS targets).
         system_id: our system id (GCS requests for other systems are ignored).
+        rates: the streams' intervals ground stations set (:mod:`.stream_rates`).
+
+    The latest relayed frame of each kind is kept in :attr:`latest_relayed` (for
+    MAV_CMD_REQUEST_MESSAGE, :mod:`.identity`).
     """
 
-    def __init__(self, endpoint: Endpoint, system_id: int):
+    def __init__(self, endpoint: Endpoint, system_id: int, rates: StreamRates | None = None):
         self.endpoint = endpoint
         self.system_id = system_id
+        self.rates = rates or StreamRates()
+        self.latest_relayed: dict[int, RawFrame] = {}
         self.rejected = 0
         self.last_rejection = ""
 
@@ -321,7 +328,10 @@ class GcsLink:
 
     def relay(self, frame: RawFrame) -> bool:
         """Forward a vehicle frame unchanged (its own ids) if it is one GCSs want."""
-        if frame.message_id not in FORWARDED_TO_GCS or not self.endpoint.peers:
+        if frame.message_id not in FORWARDED_TO_GCS:
+            return False
+        self.latest_relayed[frame.message_id] = frame
+        if not self.endpoint.peers or not self.rates.allow(frame.message_id):
             return False
         return self.endpoint.send_bytes(frame.data)
 
@@ -344,10 +354,14 @@ class GcsLink:
         self, time_usec: int, solve_time_ms: float, slack: float, status_code: int
     ) -> bool:
         """DEBUG_VECT ``mpc``: x = solve time (ms), y = slack (rad or m), z = ladder rung."""
+        if not self.rates.allow(MSG_ID_DEBUG_VECT):
+            return False
         return self.send(DebugVect("mpc", time_usec, solve_time_ms, slack, float(status_code)))
 
     def send_named_value(self, time_boot_ms: int, name: str, value: float) -> bool:
         """NAMED_VALUE_FLOAT (name cut to 10 characters)."""
+        if not self.rates.allow(MSG_ID_NAMED_VALUE_FLOAT):
+            return False
         return self.send(NamedValueFloat(time_boot_ms, name, value))
 
     def send_command_ack(self, command: int, result: int, requester: Peer) -> bool:

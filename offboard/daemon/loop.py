@@ -66,6 +66,7 @@ from offboard.core.session.modes import SESSION_MODE_NUMBERS, SessionState
 from offboard.core.session.ramps import hold_plan
 from offboard.core.session.transitions import COMMANDING
 from offboard.core.state import CompleteState, StateAssembler
+from offboard.daemon.identity import GcsIdentity
 from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
 from offboard.daemon.rotors import RotorTracker
 from offboard.daemon.seams import (
@@ -263,6 +264,10 @@ class Daemon:
         self.vehicle_seen = False
         self.driver = SessionDriver(self)
         self.handler: GcsHandler = (handler_factory or BasicGcsHandler)(self)
+        self.identity: GcsIdentity | None = None
+        """Answers AUTOPILOT_VERSION, PROTOCOL_VERSION and stream-rate requests."""
+        if gcs is not None:
+            self.identity = GcsIdentity(config, gcs, lambda: self.profile.mode == "attitude_rate")
 
     # ------------------------------------------------------------------ DaemonPort
     @property
@@ -396,7 +401,8 @@ class Daemon:
                 self._to_relay.clear()
             if gcs_fd in readable and self._gcs is not None:
                 for msg in self._gcs.receive():
-                    self.driver.on_gcs(msg, now)
+                    if self.identity is None or not self.identity.handle(msg):
+                        self.driver.on_gcs(msg, now)
                 self._greet_new_peers()
             self._housekeeping(now)
             if self.wakeup_fd is not None and self.wakeup_fd in readable:

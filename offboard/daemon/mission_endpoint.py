@@ -5,8 +5,10 @@ request (``handle_message``: :mod:`offboard.mavlink.messages.mission` values, CO
 COMMAND_INT, as :mod:`offboard.mavlink.codec` decodes them), call ``poll`` often and ``tick``
 once per control period with the vehicle state. Replies to a request go out with the source
 component the request addressed (so the daemon can answer for compid 191 and, presented as
-the vehicle's autopilot, for 1); streams (MISSION_CURRENT, MISSION_ITEM_REACHED, STATUSTEXT)
-go out as the endpoint's own component.
+the vehicle's autopilot, for 1); a request for component 0 and the streams
+(MISSION_CURRENT, MISSION_ITEM_REACHED, the mission's STATUSTEXTs) go out as the endpoint's
+``stream_component_id``: its own component by default, the autopilot's (1) in the daemon, so
+that a ground station sees every mission message from the one component it talks to.
 
 :class:`MissionServer` hosts an endpoint on its own link
 (:func:`offboard.io.endpoint.open_endpoint`) in a thread, with a 1 Hz HEARTBEAT: the
@@ -76,6 +78,8 @@ class MissionEndpoint:
         on_arm: carries out ARM/DISARM (default: MAV_RESULT_DENIED, no vehicle here).
         answer_unknown_commands: answer commands addressed to us that are not mission
             commands with MAV_RESULT_UNSUPPORTED (so a GCS does not wait for a timeout).
+        stream_component_id: the component streams and answers to component 0 come from
+            (default: ``identity``'s).
     """
 
     def __init__(
@@ -86,6 +90,7 @@ class MissionEndpoint:
         component_ids: Iterable[int] = (DAEMON_COMPONENT_ID,),
         on_arm: ArmHandler | None = None,
         answer_unknown_commands: bool = False,
+        stream_component_id: int | None = None,
     ) -> None:
         self.service = service
         self._answer_unknown = answer_unknown_commands
@@ -93,6 +98,7 @@ class MissionEndpoint:
         self._identity = identity
         self._component_ids = tuple(component_ids)
         self._on_arm = on_arm
+        self._stream = identity.component_id if stream_component_id is None else stream_component_id
 
     def _as(self, component_id: int) -> Peer:
         return Peer(self._identity.system_id, component_id)
@@ -102,7 +108,7 @@ class MissionEndpoint:
         if target.system_id not in (0, self._identity.system_id):
             return None
         if target.component_id == 0:
-            return self._identity.component_id
+            return self._stream
         return target.component_id if target.component_id in self._component_ids else None
 
     def _send(self, outgoing: Iterable[Outgoing], component_id: int) -> None:
@@ -168,18 +174,18 @@ class MissionEndpoint:
             result = self._on_arm(outcome.action) if self._on_arm is not None else MAV_RESULT_DENIED
         if result is not None:
             self.send_command_ack(requester, msg.command, result, component)
-        self._send(outcome.outgoing, self._identity.component_id)
+        self._send(outcome.outgoing, component)
         return True
 
     def send_outgoing(self, out: Outgoing) -> None:
-        """Send one of the service's messages as our own component."""
-        self._send((out,), self._identity.component_id)
+        """Send one of the service's messages as the streams' component."""
+        self._send((out,), self._stream)
 
     def send_command_ack(
         self, peer: Peer, command: int, result: int, component_id: int | None = None
     ) -> None:
         """COMMAND_ACK to ``peer`` (e.g. once a forwarded ARM has been answered)."""
-        sender = self._as(component_id or self._identity.component_id)
+        sender = self._as(component_id or self._stream)
         _log.info(
             "command ack",
             extra=log_fields(
@@ -193,12 +199,12 @@ class MissionEndpoint:
 
     def poll(self, now_s: float) -> None:
         """Timeouts, retries and the MISSION_CURRENT stream (monotonic s)."""
-        self._send(self.service.poll(now_s), self._identity.component_id)
+        self._send(self.service.poll(now_s), self._stream)
 
     def tick(self, t_s: float, state: FloatArray) -> None:
         """Once per control period at flight time ``t_s``: advance the mission (the preview
         is then ``service.preview``)."""
-        self._send(self.service.update(t_s, state), self._identity.component_id)
+        self._send(self.service.update(t_s, state), self._stream)
 
 
 class MissionServer:

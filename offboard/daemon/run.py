@@ -38,7 +38,7 @@ from offboard.daemon.links import GcsLink, VehicleLink
 from offboard.daemon.loop import Daemon
 from offboard.daemon.seams import DaemonPort, GcsHandler, GcsHandlerFactory
 from offboard.errors import LinkError
-from offboard.io.endpoint import open_endpoint
+from offboard.io.endpoint import Endpoint, open_endpoint, takes_targets
 from offboard.io.flightlog import FlightLog, run_stem
 from offboard.io.logsetup import setup_logging
 from offboard.io.notify import Notifier
@@ -65,6 +65,9 @@ def apply_overrides(config: Config, args: argparse.Namespace) -> Config:
         link = dataclasses.replace(link, vehicle_url=args.vehicle_url)
     if args.gcs_url:
         link = dataclasses.replace(link, gcs_url=args.gcs_url)
+    if args.gcs_target:
+        targets = tuple(t for t in args.gcs_target if t != "none")
+        link = dataclasses.replace(link, gcs_targets=targets)
     daemon = config.daemon
     if args.clock:
         daemon = dataclasses.replace(daemon, clock=args.clock)
@@ -112,7 +115,7 @@ def build_daemon(
     gcs = None
     if cfg.gcs_url and cfg.gcs_url != "none":
         try:
-            gcs_endpoint = open_endpoint(cfg.gcs_url, cfg.system_id, cfg.component_id)
+            gcs_endpoint = _open_gcs(config)
         except LinkError:
             endpoint.close()
             raise
@@ -131,6 +134,25 @@ def build_daemon(
     )
 
 
+def _open_gcs(config: Config) -> Endpoint:
+    """The GCS link's endpoint: ``link.gcs_url``, also sending to ``link.gcs_targets`` and
+    ``link.gcs_broadcast`` when it is a UDP one (a stream link has its one peer)."""
+    cfg = config.link
+    if not takes_targets(cfg.gcs_url):
+        if cfg.gcs_targets or cfg.gcs_broadcast:
+            _LOG.warning(
+                "gcs targets ignored on a stream link", extra={"fields": {"url": cfg.gcs_url}}
+            )
+        return open_endpoint(cfg.gcs_url, cfg.system_id, cfg.component_id)
+    return open_endpoint(
+        cfg.gcs_url,
+        cfg.system_id,
+        cfg.component_id,
+        targets=cfg.gcs_targets,
+        broadcast=cfg.gcs_broadcast,
+    )
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``offboard run``."""
     parser.add_argument("--config", type=Path, help="YAML config (default: built-in defaults)")
@@ -139,6 +161,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="override link.vehicle_url (udpout:HOST:PORT, tcp:HOST:PORT, serial:DEVICE:BAUD)",
     )
     parser.add_argument("--gcs-url", help="override link.gcs_url (udpin:HOST:PORT, or 'none')")
+    parser.add_argument(
+        "--gcs-target",
+        action="append",
+        metavar="HOST:PORT",
+        help="override link.gcs_targets (repeat for several; 'none': no fixed target)",
+    )
     parser.add_argument("--clock", choices=("realtime", "lockstep"), help="override daemon.clock")
     parser.add_argument("--log-dir", help="override daemon.log_dir")
     parser.add_argument(

@@ -18,6 +18,7 @@ endpoint changes when it reconnects: ask it on every iteration, never keep it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import BinaryIO, Protocol
 
 from offboard.errors import LinkError
@@ -94,7 +95,12 @@ class Endpoint(Protocol):
 
 
 def open_endpoint(
-    url: str, system_id: int, component_id: int, tlog: BinaryIO | None = None
+    url: str,
+    system_id: int,
+    component_id: int,
+    tlog: BinaryIO | None = None,
+    targets: Sequence[str] = (),
+    broadcast: str | None = None,
 ) -> Endpoint:
     """Open the endpoint of ``url`` (one of :data:`offboard.io.link_url.CLIENT_FORMS`).
 
@@ -103,6 +109,9 @@ def open_endpoint(
             ``serial:DEVICE:BAUD``.
         system_id, component_id: our identity.
         tlog: optional binary file receiving the traffic in tlog format (the endpoint owns it).
+        targets, broadcast: UDP only (:class:`offboard.io.udp.UdpEndpoint`): ``HOST:PORT``
+            addresses always sent to, and a broadcast one; a stream link has its one peer
+            and ignores them (see :func:`takes_targets`).
 
     Raises:
         LinkError: the URL is not one of the accepted forms (the message lists them), or a UDP
@@ -111,7 +120,7 @@ def open_endpoint(
     """
     parsed = parse_link_url(url, CLIENT_FORMS)
     if isinstance(parsed, UdpUrl):
-        return UdpEndpoint(url, system_id, component_id, tlog)
+        return UdpEndpoint(url, system_id, component_id, tlog, targets, broadcast)
     if isinstance(parsed, TcpUrl) and parsed.mode == "tcp":
         return StreamEndpoint(parsed, TcpTransport(parsed), system_id, component_id, tlog)
     if isinstance(parsed, SerialUrl):
@@ -119,4 +128,13 @@ def open_endpoint(
     raise LinkError(f"{url!r}: a server form (the emulator's), not a client's")
 
 
-__all__ = ["Endpoint", "PtyUrl", "open_endpoint"]
+def takes_targets(url: str) -> bool:
+    """Whether the endpoint of ``url`` sends to fixed targets (a UDP one does).
+
+    Raises:
+        LinkError: the URL is not one of the accepted forms.
+    """
+    return isinstance(parse_link_url(url, CLIENT_FORMS), UdpUrl)
+
+
+__all__ = ["Endpoint", "PtyUrl", "open_endpoint", "takes_targets"]

@@ -12,6 +12,14 @@ state carried from one datagram to the next) and packs each value. Two modes:
 * ``udpin:HOST:PORT`` binds HOST:PORT and answers whoever sent to it (up to
   :data:`MAX_PEERS` peers, most recent first). Port 0 binds an ephemeral port.
 
+Either mode may also send to fixed ``targets`` (``HOST:PORT``: a ground station that listens
+and waits to be spoken to, as QGroundControl does on 14550) and to a ``broadcast`` address
+(SO_BROADCAST), before anyone has spoken. A message with a target goes only to the address
+that target was heard from (:class:`offboard.io.peer_book.PeerBook`: a MISSION_ACK for one
+GCS does not reach another), and a peer that spoke MAVLink 1 gets MAVLink 1 frames
+(:func:`offboard.mavlink.codec.frame_as_v1`; a message with no MAVLink 1 form, such as
+PROTOCOL_VERSION, goes as MAVLink 2).
+
 The arrival time of a datagram is the kernel's receive timestamp where Linux gives one
 (``SO_TIMESTAMPNS``), so the daemon can time a state from arrival to command departure.
 """
@@ -22,12 +30,23 @@ import errno
 import socket
 import struct
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import BinaryIO, Literal
 
 from offboard.errors import LinkError
 from offboard.io.counters import LinkCounters
-from offboard.mavlink.codec import DatagramParser, Encodable, Encoder, Mavlink, MavlinkMessage
+from offboard.io.peer_book import Address, PeerBook
+from offboard.mavlink.codec import (
+    DatagramParser,
+    Encodable,
+    Encoder,
+    Mavlink,
+    MavlinkMessage,
+    frame_as_v1,
+    is_v1,
+    sender_ids,
+)
 from offboard.mavlink.messages import Peer
 
 MAX_PEERS = 8
@@ -71,6 +90,21 @@ def parse_url(url: str) -> UdpUrl:
     return UdpUrl(mode, parts[1], port)
 
 
+def parse_address(text: str) -> Address:
+    """``HOST:PORT`` (an IPv4 address or a host name, port 1..65535) as a socket address.
+
+    Raises:
+        LinkError: not of that form, or the host does not resolve.
+    """
+    host, sep, port_text = text.rpartition(":")
+    if not sep or not host or not port_text.isdigit() or not 0 < int(port_text) <= 65535:
+        raise LinkError(f"bad address {text!r} (expected HOST:PORT, port 1..65535)")
+    try:
+        return socket.gethostbyname(host), int(port_text)
+    except OSError as err:
+        raise LinkError(f"cannot resolve {text!r}: {err}") from err
+
+
 class UdpEndpoint:
     """One MAVLink 2 endpoint on a non-blocking UDP socket.
 
@@ -79,13 +113,22 @@ class UdpEndpoint:
         system_id, component_id: our identity, stamped on everything we send.
         tlog: optional binary file receiving every datagram in and out, tlog format (a
             big-endian 64-bit microsecond wall-clock stamp before each message).
+        targets: ``HOST:PORT`` addresses always sent to, spoken to or not.
+        broadcast: a ``HOST:PORT`` broadcast address (e.g. ``192.168.1.255:14550``) also
+            sent to, with SO_BROADCAST; None: none.
 
     Raises:
-        LinkError: the URL is bad or the socket cannot be opened.
+        LinkError: the URL or an address is bad, or the socket cannot be opened.
     """
 
     def __init__(
-        self, url: str, system_id: int, component_id: int, tlog: BinaryIO | None = None
+        self,
+        url: str,
+        system_id: int,
+        component_id: int,
+        tlog: BinaryIO | None = None,
+        targets: Sequence[str] = (),
+        broadcast: str | None = None,
     ) -> None:
         self.url = parse_url(url)
         self.system_id = system_id
@@ -95,6 +138,12 @@ class UdpEndpoint:
         self.encoder = Encoder(system_id, component_id)
         self._parser = DatagramParser()
         self._peers: list[tuple[str, int]] = []
+        self.book = PeerBook()
+        """Where each component was heard, in which MAVLink version."""
+        fixed = [parse_address(t) for t in targets]
+        if broadcast is not None:
+            fixed.append(parse_address(broadcast))
+        self._fixed: tuple[Address, ...] = tuple(dict.fromkeys(fixed))
         try:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._sock.setblocking(False)
@@ -103,6 +152,8 @@ class UdpEndpoint:
             else:
                 self._peers = [(socket.gethostbyname(self.url.host), self.url.port)]
                 self._sock.bind(("0.0.0.0", 0))
+            if broadcast is not None:
+                self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_BROADCAST, 1)
         except OSError as err:
             raise LinkError(f"cannot open {url}: {err.strerror or err}") from err
         self._cmsg_size = 0
@@ -133,8 +184,11 @@ class UdpEndpoint:
 
     @property
     def peers(self) -> tuple[tuple[str, int], ...]:
-        """Addresses we send to."""
-        return tuple(self._peers)
+        """Addresses we send to: those heard (most recent first), then the fixed targets
+        and the broadcast address."""
+        if not self._fixed:
+            return tuple(self._peers)
+        return tuple(dict.fromkeys([*self._peers, *self._fixed]))
 
     def fileno(self) -> int:
         """The socket's descriptor, for ``select``."""
@@ -175,6 +229,9 @@ class UdpEndpoint:
             parsed = self._parser.parse(data)
             self.counters.rx_bad += len(parsed.bad)
             self.counters.rx_messages += len(parsed.messages)
+            for msg in parsed.messages:
+                system_id, component_id = sender_ids(msg)
+                self.book.learn(addr, system_id, component_id, is_v1(msg))
             out.extend((msg, arrival_ns, read_ns) for msg in parsed.messages)
 
     def _learn_peer(self, addr: tuple[str, int]) -> None:
@@ -190,11 +247,15 @@ class UdpEndpoint:
             self._tlog.write(struct.pack(">Q", time.time_ns() // 1000) + data)
 
     def send(self, value: Encodable, sender: Peer | None = None) -> bool:
-        """Encode a typed value and send it to every peer; False if nobody got it.
+        """Encode a typed value and send it; False if nobody got it.
 
-        ``sender``: the header's ids if not the value's ``source`` or ours.
+        A value with a ``target`` heard on this link goes only to where it was heard; any
+        other value to every peer. ``sender``: the header's ids if not the value's
+        ``source`` or ours.
         """
-        return self.send_bytes(self.encoder.pack(value, sender))
+        target = getattr(value, "target", None)
+        to = self.book.route(target if isinstance(target, Peer) else None)
+        return self._send_to(self.encoder.pack(value, sender), self.peers if to is None else to)
 
     def send_mavlink(self, msg: MavlinkMessage) -> bool:
         """Pack a pymavlink message built with :attr:`mav` and send it to every peer."""
@@ -202,10 +263,21 @@ class UdpEndpoint:
 
     def send_bytes(self, data: bytes) -> bool:
         """Send an already packed frame (e.g. a relayed one) to every peer."""
+        return self._send_to(data, self.peers)
+
+    def _send_to(self, data: bytes, peers: Sequence[Address]) -> bool:
+        """Send ``data`` (a MAVLink 2 frame) to ``peers``, as MAVLink 1 to those that speak
+        it."""
         delivered = False
-        for peer in self._peers:
+        as_v1: bytes | None = None
+        for peer in peers:
+            frame = data
+            if self.book.speaks_v1(peer):
+                if as_v1 is None:
+                    as_v1 = frame_as_v1(data) or data
+                frame = as_v1
             try:
-                self._sock.sendto(data, peer)
+                self._sock.sendto(frame, peer)
             except OSError:
                 self.counters.tx_errors += 1
                 continue
@@ -224,4 +296,11 @@ class UdpEndpoint:
             self._tlog = None
 
 
-__all__ = ["MAX_DATAGRAM_BYTES", "LinkCounters", "UdpEndpoint", "UdpUrl", "parse_url"]
+__all__ = [
+    "MAX_DATAGRAM_BYTES",
+    "LinkCounters",
+    "UdpEndpoint",
+    "UdpUrl",
+    "parse_address",
+    "parse_url",
+]

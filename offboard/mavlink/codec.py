@@ -16,17 +16,21 @@ A byte stream (TCP, a serial line) is the opposite: frames are cut anywhere, so
 :class:`StreamParser` keeps the bytes of an incomplete frame until the rest arrives, and finds
 its way back to the next frame after garbage or a truncated frame.
 
-Two kinds of frame are built by hand, with pymavlink's public CRC (:func:`_frame_v2`):
+Three kinds of frame are built by hand, with pymavlink's public CRC (:func:`_frame_v2`):
 
 * ESC_STATUS (#291) is in upstream common.xml but not in pymavlink 2.4.50's generated common
   dialect (CRC extra 10, computed from its field list as MAVLink's generator does);
   :func:`decode_esc_status` reads it back from the ``MAVLink_unknown`` pymavlink yields.
+* PROTOCOL_VERSION (#300) likewise (CRC extra 217).
 * the mission plan ids (``opaque_id`` of MISSION_COUNT / MISSION_ACK, ``mission_id`` ... of
   MISSION_CURRENT) are MAVLink 2 extensions newer than that dialect. Extensions follow the
   base fields on the wire and do not enter the CRC extra, so :func:`with_extensions` appends
   them; :func:`read_extensions` reads them back (0 when absent or truncated).
 
 Hand-built frames cannot be signed: :func:`_frame_v2` refuses when signing is on.
+
+A peer that speaks MAVLink 1 is answered in MAVLink 1 frames: :func:`frame_as_v1` re-packs a
+MAVLink 2 frame (the endpoint remembers each peer's version, :mod:`offboard.io.peer_book`).
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.core.frames import AttitudeFRD, LocalPositionNED
@@ -51,6 +56,7 @@ from offboard.core.mission.items import (
 from offboard.errors import LinkError, MessageError
 from offboard.mavlink.messages import (
     ActuatorTarget,
+    AutopilotVersion,
     BadFrame,
     CommandAck,
     CommandInt,
@@ -59,9 +65,11 @@ from offboard.mavlink.messages import (
     EscStatus,
     Heartbeat,
     Message,
+    MessageInterval,
     NamedValueFloat,
     OtherMessage,
     Peer,
+    ProtocolVersion,
     RawFrame,
     StampedAttitude,
     StampedPosition,
@@ -69,6 +77,7 @@ from offboard.mavlink.messages import (
     SysStatus,
 )
 from offboard.mavlink.messages.enums import MSG_ID_ESC_STATUS, STATUSTEXT_MAX_CHARS
+from offboard.mavlink.messages.identity import MSG_ID_PROTOCOL_VERSION
 from offboard.mavlink.messages.mission import (
     AckIn,
     AckOut,
@@ -107,6 +116,10 @@ MAX_BODY_RATE_RAD_S = 100.0
 ANGLE_SLACK_RAD = 1.0e-3
 ESC_STATUS_CRC_EXTRA = 10
 _ESC_STATUS_PAYLOAD = struct.Struct("<Q4i4f4fB")
+PROTOCOL_VERSION_CRC_EXTRA = 217
+"""PROTOCOL_VERSION (#300, common.xml; not in pymavlink 2.4.50's dialects), computed from its
+field list as MAVLink's generator does."""
+_PROTOCOL_VERSION_PAYLOAD = struct.Struct("<HHH8B8B")
 _V2_HEADER = struct.Struct("<BBBBBBBHB")
 _NAME_CHARS = 10
 
@@ -987,9 +1000,65 @@ def encode(mav: Mavlink, value: Encodable) -> MavlinkMessage:
         return mav.named_value_float_encode(
             value.time_boot_ms, _ascii(value.name, _NAME_CHARS), value.value
         )
+    if isinstance(value, AutopilotVersion | ProtocolVersion | MessageInterval):
+        return _encode_identity(mav, value)
     if isinstance(value, EscStatus):
         raise LinkError("ESC_STATUS has no pymavlink message; pack it with an Encoder")
     return _encode_mission(mav, value)
+
+
+_ZEROS8 = [0] * 8
+
+
+def _encode_identity(
+    mav: Mavlink, value: AutopilotVersion | ProtocolVersion | MessageInterval
+) -> MavlinkMessage:
+    if isinstance(value, AutopilotVersion):
+        return mav.autopilot_version_encode(
+            value.capabilities, value.flight_sw_version, 0, 0, 0, _ZEROS8, _ZEROS8, _ZEROS8,
+            value.vendor_id, value.product_id, value.uid,
+        )  # fmt: skip
+    if isinstance(value, ProtocolVersion):
+        raise LinkError("PROTOCOL_VERSION has no pymavlink message; pack it with an Encoder")
+    return mav.message_interval_encode(value.message_id, value.interval_us)
+
+
+_V1_HEADER = struct.Struct("<BBBBBB")
+
+
+def frame_as_v1(frame: bytes) -> bytes | None:
+    """A MAVLink 2 frame re-packed as MAVLink 1, for a peer that speaks only MAVLink 1.
+
+    The payload is the MAVLink 1 message's (its base fields: extensions dropped, trailing
+    zeros MAVLink 2 truncated put back), with the same sequence number, sender ids and CRC
+    extra. A MAVLink 1 frame is returned as it is.
+
+    Returns:
+        None when the message has no MAVLink 1 form (id above 255, or not in the MAVLink 1
+        common dialect: ESC_STATUS), or the frame is signed or malformed.
+    """
+    if frame[:1] == bytes([_STX_V1]):
+        return frame
+    if len(frame) < _V2_HEADER.size + 2 or frame[0] != _STX_V2:
+        return None
+    _, length, incompat, _, seq, system, component, low, high = _V2_HEADER.unpack(
+        frame[: _V2_HEADER.size]
+    )
+    msg_id = low | high << 16
+    kind = mavlink1.mavlink_map.get(msg_id) if msg_id <= 255 else None
+    if kind is None or incompat != 0 or len(frame) != _V2_HEADER.size + length + 2:
+        return None
+    size = kind.unpacker.size
+    payload = frame[_V2_HEADER.size : _V2_HEADER.size + length][:size].ljust(size, b"\x00")
+    header = _V1_HEADER.pack(_STX_V1, size, seq, system, component, msg_id)
+    crc = mavlink2.x25crc(header[1:] + payload)
+    crc.accumulate(bytes([kind.crc_extra]))
+    return header + payload + struct.pack("<H", crc.crc)
+
+
+def is_v1(msg: MavlinkMessage) -> bool:
+    """Whether a received message came in a MAVLink 1 frame."""
+    return bytes(msg.get_msgbuf())[:1] == bytes([_STX_V1])
 
 
 class Encoder:
@@ -1021,6 +1090,8 @@ class Encoder:
         try:
             if isinstance(value, EscStatus):
                 return self._advance(self._esc_status(value))
+            if isinstance(value, ProtocolVersion):
+                return self._advance(self._protocol_version(value))
             return self._advance(bytes(encode(mav, value).pack(mav)))
         finally:
             mav.srcSystem, mav.srcComponent = self.identity.system_id, self.identity.component_id
@@ -1033,6 +1104,12 @@ class Encoder:
     def _advance(self, frame: bytes) -> bytes:
         self.mav.seq = (self.mav.seq + 1) % 256
         return frame
+
+    def _protocol_version(self, value: ProtocolVersion) -> bytes:
+        payload = _PROTOCOL_VERSION_PAYLOAD.pack(
+            value.version, value.min_version, value.max_version, *_ZEROS8, *_ZEROS8
+        )
+        return _frame_v2(self.mav, MSG_ID_PROTOCOL_VERSION, PROTOCOL_VERSION_CRC_EXTRA, payload)
 
     def _esc_status(self, value: EscStatus) -> bytes:
         payload = _ESC_STATUS_PAYLOAD.pack(value.time_usec, *value.rpm, *([0.0] * 8), value.index)
@@ -1069,6 +1146,8 @@ __all__ = [
     "decode_statustext",
     "decode_unknown_esc_status",
     "encode",
+    "frame_as_v1",
+    "is_v1",
     "new_mavlink",
     "parse_datagram",
     "raw_frame",

@@ -13,7 +13,9 @@ Where each field comes from (the daemon's GCS link, README 'Operator commands'):
   and ``wp_eta`` (s), STATUSTEXT, MISSION_ITEM_REACHED, COMMAND_ACK;
 * the vehicle (same system, compid 1), relayed unchanged by the daemon: HEARTBEAT
   (custom_mode = :class:`~offboard.mavlink.generic_autopilot.GenericMode`), ATTITUDE,
-  LOCAL_POSITION_NED, STATUSTEXT.
+  LOCAL_POSITION_NED, STATUSTEXT; and, from compid 1 too, the daemon's MISSION_CURRENT and
+  MISSION_ITEM_REACHED (it sends its mission stream as the autopilot it presents as), which
+  are taken as the daemon's.
 """
 
 from __future__ import annotations
@@ -187,7 +189,10 @@ class Telemetry:
             self.acks.append(Heard(value, at_s))
 
     def _from_vehicle(self, value: Any, at_s: float) -> None:
-        if isinstance(value, Heartbeat):
+        if isinstance(value, CurrentOut | ReachedOut):
+            # the daemon's mission stream, sent as the autopilot it presents as
+            self._from_daemon(value, at_s)
+        elif isinstance(value, Heartbeat):
             self.vehicle_heartbeat = Heard(value, at_s)
         elif isinstance(value, StampedAttitude):
             self.attitude = Heard(value.attitude, at_s)

@@ -23,8 +23,11 @@ Download (us -> GCS) is served statelessly from the mission in force: MISSION_RE
 GCS's MISSION_ACK ends it. The deprecated MISSION_REQUEST / MISSION_ITEM (float x/y) are
 answered in kind.
 
-Only MAV_MISSION_TYPE_MISSION is supported: upload, download and clear of fence or rally
-points are answered with MISSION_ACK MAV_MISSION_UNSUPPORTED; MISSION_CLEAR_ALL with
+Only MAV_MISSION_TYPE_MISSION is stored. A fence or rally download (MISSION_REQUEST_LIST
+with mission_type 1 / 2) is answered with MISSION_COUNT 0 of that type: there is none, and
+ground stations (MAVSDK) wait for a MISSION_COUNT where the specification allows a
+MISSION_ACK. Uploads and clears of fence or rally points, and anything for another type, are
+answered with MISSION_ACK MAV_MISSION_UNSUPPORTED; MISSION_CLEAR_ALL with
 MAV_MISSION_TYPE_ALL clears the mission.
 """
 
@@ -40,7 +43,9 @@ from offboard.core.mission.items import (
     MISSION_NO_SPACE,
     MISSION_OPERATION_CANCELLED,
     MISSION_TYPE_ALL,
+    MISSION_TYPE_FENCE,
     MISSION_TYPE_MISSION,
+    MISSION_TYPE_RALLY,
     MISSION_UNSUPPORTED,
     RawItem,
     mission_result_name,
@@ -286,6 +291,8 @@ class MissionProtocol:
 
     # --------------------------------------------------------------------- download
     def _on_request_list(self, message: RequestListIn) -> list[Outgoing]:
+        if message.mission_type in (MISSION_TYPE_FENCE, MISSION_TYPE_RALLY):
+            return [CountOut(message.source, 0, message.mission_type, 0)]
         if message.mission_type != MISSION_TYPE_MISSION:
             return [self._ack(message.source, MISSION_UNSUPPORTED, message.mission_type)]
         mission = self._mission

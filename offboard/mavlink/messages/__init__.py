@@ -15,6 +15,7 @@ One module per idea:
 * :mod:`.actuator`: SET_ACTUATOR_CONTROL_TARGET;
 * :mod:`.setpoint`: SET_ATTITUDE_TARGET (what PX4 and ArduPilot take);
 * :mod:`.param`: the parameter microservice;
+* :mod:`.identity`: AUTOPILOT_VERSION, PROTOCOL_VERSION, MESSAGE_INTERVAL (what a GCS asks);
 * :mod:`.mission`: the mission microservice, named from the daemon's side (``...In`` a GCS
   sends to it, ``...Out`` it sends to a GCS);
 * :mod:`.frame`: what a datagram holds besides typed messages (bad bytes, messages nobody
@@ -30,6 +31,7 @@ from offboard.mavlink.messages.actuator import ActuatorTarget
 from offboard.mavlink.messages.command import CommandAck, CommandInt, CommandLong
 from offboard.mavlink.messages.frame import BadFrame, OtherMessage, RawFrame
 from offboard.mavlink.messages.heartbeat import Heartbeat
+from offboard.mavlink.messages.identity import AutopilotVersion, MessageInterval, ProtocolVersion
 from offboard.mavlink.messages.param import ParamRequestList, ParamRequestRead, ParamSet, ParamValue
 from offboard.mavlink.messages.peer import BROADCAST, Peer
 from offboard.mavlink.messages.setpoint import AttitudeTarget
@@ -61,6 +63,9 @@ Message = (
     | StatusText
     | DebugVect
     | NamedValueFloat
+    | AutopilotVersion
+    | ProtocolVersion
+    | MessageInterval
 )
 """Every non-mission message of the vocabulary."""
 
@@ -68,6 +73,7 @@ __all__ = [
     "BROADCAST",
     "ActuatorTarget",
     "AttitudeTarget",
+    "AutopilotVersion",
     "BadFrame",
     "CommandAck",
     "CommandInt",
@@ -76,6 +82,7 @@ __all__ = [
     "EscStatus",
     "Heartbeat",
     "Message",
+    "MessageInterval",
     "NamedValueFloat",
     "OtherMessage",
     "ParamRequestList",
@@ -83,6 +90,7 @@ __all__ = [
     "ParamSet",
     "ParamValue",
     "Peer",
+    "ProtocolVersion",
     "RawFrame",
     "StampedAttitude",
     "StampedPosition",
