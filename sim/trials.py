@@ -186,10 +186,13 @@ class GroundStartFigures:
 
 
 def write_flight_config(path: Path, log_dir: Path, extra: dict[str, Any] | None = None) -> Path:
-    """A daemon config for trials: real time, missions kept in the work directory."""
+    """A daemon config for trials: real time, missions kept in the work directory, no fixed
+    GCS target (trials talk to the daemon through their own ground link, and must not reach
+    a real QGroundControl on 127.0.0.1:14550)."""
     sections: dict[str, Any] = {
         "daemon": {"clock": "realtime", "log_dir": str(log_dir)},
         "mission": {"storage_path": str(path.parent / "mission.json")},
+        "link": {"gcs_targets": []},
     }
     for key, value in (extra or {}).items():
         sections.setdefault(key, {}).update(value)

@@ -137,8 +137,13 @@ def parse_port(summary: str) -> int:
 
 
 def write_config(path: Path, sections: dict[str, Any]) -> Path:
-    """A YAML config file with the given sections."""
-    path.write_text(yaml.safe_dump(sections), encoding="utf-8")
+    """A YAML config file with the given sections.
+
+    Unless ``sections`` names ``link.gcs_targets``, the daemon's GCS link sends to no fixed
+    target: test daemons do not all talk to a real QGroundControl on 127.0.0.1:14550.
+    """
+    link = {"gcs_targets": [], **sections.get("link", {})}
+    path.write_text(yaml.safe_dump({**sections, "link": link}), encoding="utf-8")
     return path
 
 

@@ -94,7 +94,10 @@ def config_for(tmp_path: Path, vehicle: FakeVehicle, **daemon: Any) -> Config:
     return c.replace(
         daemon=dataclasses.replace(c.daemon, clock="lockstep", log_dir=str(tmp_path), **daemon),
         link=dataclasses.replace(
-            c.link, gcs_url="udpin:127.0.0.1:0", vehicle_url=f"udpout:127.0.0.1:{vehicle.port}"
+            c.link,
+            gcs_url="udpin:127.0.0.1:0",
+            gcs_targets=(),
+            vehicle_url=f"udpout:127.0.0.1:{vehicle.port}",
         ),
     )
 

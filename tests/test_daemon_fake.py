@@ -377,6 +377,7 @@ def start_with_ground(tmp_path: Path, vehicle: FakeVehicle) -> tuple[Running, Gr
         link=dataclasses.replace(
             config.link,
             gcs_url="udpin:127.0.0.1:0",
+            gcs_targets=(),
             vehicle_url=f"udpout:127.0.0.1:{vehicle.port}",
         )
     )

@@ -261,7 +261,8 @@ def test_fence_and_rally_uploads_and_clears_are_unsupported(tmp_path: Path) -> N
             assert ack.result == it.MISSION_UNSUPPORTED
             assert ack.mission_type == kind
     (ack,) = svc.handle(RequestListIn(GCS, 7), 0.0)  # an unknown type: nothing to download
-    assert isinstance(ack, AckOut) and ack.result == it.MISSION_UNSUPPORTED
+    assert isinstance(ack, AckOut)
+    assert ack.result == it.MISSION_UNSUPPORTED
 
 
 def test_fence_and_rally_downloads_are_empty(tmp_path: Path) -> None:
