@@ -370,3 +370,18 @@ def test_the_mission_stream_comes_from_the_presented_autopilot(tmp_path: Path) -
     endpoint.handle_message(RequestListIn(QGC, 0, Peer(1, 191)), 10.0)  # our CLI: from 191
     endpoint.handle_message(RequestListIn(QGC, 0, Peer(1, 0)), 10.0)  # broadcast: from 1
     assert [sender for _, sender in sent] == [Peer(1, 191), Peer(1, 1)]
+
+
+def test_udpout_never_sends_anywhere_but_its_configured_address() -> None:
+    vehicle, stranger = Station(Peer(1, 1)), Station(Peer(1, 1))
+    link = UdpEndpoint(f"udpout:{vehicle.address}", 1, 191)
+    try:
+        stranger.send_to(link.local_port, heartbeat(stranger.mav))  # the vehicle's ids, elsewhere
+        link.receive()
+        assert link.send(CommandAck(Peer(1, 191), Peer(1, 1), 400, MAV_RESULT_ACCEPTED))
+        assert len(vehicle.frames()) == 1
+        assert stranger.frames() == []
+    finally:
+        link.close()
+        vehicle.close()
+        stranger.close()

@@ -249,13 +249,17 @@ class UdpEndpoint:
     def send(self, value: Encodable, sender: Peer | None = None) -> bool:
         """Encode a typed value and send it; False if nobody got it.
 
-        A value with a ``target`` heard on this link goes only to where it was heard; any
-        other value to every peer. ``sender``: the header's ids if not the value's
+        A value with a ``target`` heard on this link goes only to where it was heard (in
+        ``udpout`` mode, never anywhere but the configured address); any other value to
+        every peer. ``sender``: the header's ids if not the value's
         ``source`` or ours.
         """
         target = getattr(value, "target", None)
         to = self.book.route(target if isinstance(target, Peer) else None)
-        return self._send_to(self.encoder.pack(value, sender), self.peers if to is None else to)
+        peers = self.peers
+        if to is not None and self.url.mode == "udpout":
+            to = tuple(a for a in to if a in peers) or None  # only ever the configured peer
+        return self._send_to(self.encoder.pack(value, sender), peers if to is None else to)
 
     def send_mavlink(self, msg: MavlinkMessage) -> bool:
         """Pack a pymavlink message built with :attr:`mav` and send it to every peer."""
