@@ -105,7 +105,7 @@ def test_values_from_other_components_are_ignored() -> None:
     t = Telemetry(DAEMON, VEHICLE)
     t.record(Peer(2, 1), position(1.0, 1.0, 1.0), 0.0)  # another vehicle
     t.record(DAEMON, position(1.0, 1.0, 1.0), 0.0)  # not relayed from the vehicle
-    t.record(VEHICLE, CurrentOut(0, 1, 3, 1, 0), 0.0)  # the daemon's stream, not the vehicle's
+    t.record(Peer(2, 1), CurrentOut(0, 1, 3, 1, 0), 0.0)  # another vehicle's mission
     t.record(DAEMON, DebugVect("other", 0, 1.0, 1.0, 1.0), 0.0)
     t.record(DAEMON, ReachedOut(4), 0.0)
     assert (t.position, t.mission, t.solver) == (None, None, None)
@@ -113,6 +113,17 @@ def test_values_from_other_components_are_ignored() -> None:
     report = status_report(t, 0.0, "u")
     assert not report.daemon_heard
     assert report.as_json()["position_ned_m"] is None
+
+
+def test_the_mission_stream_is_the_daemons_from_either_of_its_components() -> None:
+    # The daemon sends MISSION_CURRENT / MISSION_ITEM_REACHED as the autopilot it presents
+    # as (compid 1); the vehicle's own are never relayed.
+    t = Telemetry(DAEMON, VEHICLE)
+    t.record(VEHICLE, CurrentOut(2, 5, 3, 1, 0), 1.0)
+    t.record(VEHICLE, ReachedOut(1), 1.0)
+    assert t.mission is not None
+    assert t.mission.value.seq == 2
+    assert t.reached == [1]
 
 
 def test_the_json_is_strict_even_when_the_daemon_sends_nan() -> None:

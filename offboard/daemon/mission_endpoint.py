@@ -6,9 +6,10 @@ COMMAND_INT, as :mod:`offboard.mavlink.codec` decodes them), call ``poll`` often
 once per control period with the vehicle state. Replies to a request go out with the source
 component the request addressed (so the daemon can answer for compid 191 and, presented as
 the vehicle's autopilot, for 1); a request for component 0 and the streams
-(MISSION_CURRENT, MISSION_ITEM_REACHED, the mission's STATUSTEXTs) go out as the endpoint's
-``stream_component_id``: its own component by default, the autopilot's (1) in the daemon, so
-that a ground station sees every mission message from the one component it talks to.
+(MISSION_CURRENT, MISSION_ITEM_REACHED) go out as the endpoint's ``stream_component_id``: its
+own component by default, the autopilot's (1) in the daemon, so that a ground station sees
+every mission message from the one component it talks to. The streams' STATUSTEXTs
+("Landed" ...) go out as our own component, like every other STATUSTEXT of the daemon.
 
 :class:`MissionServer` hosts an endpoint on its own link
 (:func:`offboard.io.endpoint.open_endpoint`) in a thread, with a 1 Hz HEARTBEAT: the
@@ -114,23 +115,33 @@ class MissionEndpoint:
     def _send(self, outgoing: Iterable[Outgoing], component_id: int) -> None:
         sender = self._as(component_id)
         for out in outgoing:
-            if isinstance(out, StatusTextOut):
-                _log.info(
-                    "mission statustext",
-                    extra=log_fields(severity=severity_name(out.severity), text=out.text),
-                )
-            elif isinstance(out, ReachedOut):
-                _log.info("mission item reached", extra=log_fields(seq=out.seq))
-            elif isinstance(out, AckOut):
-                _log.info(
-                    "mission ack",
-                    extra=log_fields(
-                        result=mission_result_name(out.result),
-                        to_system=out.target.system_id,
-                        to_component=out.target.component_id,
-                    ),
-                )
-            self._send_value(out, sender)
+            self._send_one(out, sender)
+
+    def _stream_out(self, outgoing: Iterable[Outgoing]) -> None:
+        """The streams: the mission's messages as ``stream_component_id``, its texts (like
+        every other STATUSTEXT of ours) as our own component."""
+        for out in outgoing:
+            mine = isinstance(out, StatusTextOut)
+            self._send_one(out, self._as(self._identity.component_id if mine else self._stream))
+
+    def _send_one(self, out: Outgoing, sender: Peer) -> None:
+        if isinstance(out, StatusTextOut):
+            _log.info(
+                "mission statustext",
+                extra=log_fields(severity=severity_name(out.severity), text=out.text),
+            )
+        elif isinstance(out, ReachedOut):
+            _log.info("mission item reached", extra=log_fields(seq=out.seq))
+        elif isinstance(out, AckOut):
+            _log.info(
+                "mission ack",
+                extra=log_fields(
+                    result=mission_result_name(out.result),
+                    to_system=out.target.system_id,
+                    to_component=out.target.component_id,
+                ),
+            )
+        self._send_value(out, sender)
 
     def handle_message(
         self,
@@ -178,8 +189,8 @@ class MissionEndpoint:
         return True
 
     def send_outgoing(self, out: Outgoing) -> None:
-        """Send one of the service's messages as the streams' component."""
-        self._send((out,), self._stream)
+        """Send one of the service's messages as the streams go."""
+        self._stream_out((out,))
 
     def send_command_ack(
         self, peer: Peer, command: int, result: int, component_id: int | None = None
@@ -199,12 +210,12 @@ class MissionEndpoint:
 
     def poll(self, now_s: float) -> None:
         """Timeouts, retries and the MISSION_CURRENT stream (monotonic s)."""
-        self._send(self.service.poll(now_s), self._stream)
+        self._stream_out(self.service.poll(now_s))
 
     def tick(self, t_s: float, state: FloatArray) -> None:
         """Once per control period at flight time ``t_s``: advance the mission (the preview
         is then ``service.preview``)."""
-        self._send(self.service.update(t_s, state), self._stream)
+        self._stream_out(self.service.update(t_s, state))
 
 
 class MissionServer:

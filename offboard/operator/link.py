@@ -77,6 +77,9 @@ TELEMETRY_TYPES = frozenset(
 """What a ground station types through the codec's decoders (the mission replies, such as
 MISSION_CURRENT and MISSION_ITEM_REACHED, through its mission-reply decoder)."""
 
+MISSION_STREAM = frozenset({"MISSION_CURRENT", "MISSION_ITEM_REACHED"})
+"""The daemon's mission stream, sent from its vehicle's compid (1) as well as its own."""
+
 TextHandler = Callable[[Text], None]
 """Called with each STATUSTEXT heard while a command waits for its answer."""
 
@@ -234,11 +237,17 @@ class GroundLink:
 
     def receive(self, types: Sequence[str], until_s: float) -> MavlinkMessage | None:
         """The next raw message of one of ``types`` from the daemon before ``until_s``, or
-        None. Other messages are dropped (after being recorded in the telemetry)."""
+        None. Other messages are dropped (after being recorded in the telemetry). The
+        daemon's mission stream (:data:`MISSION_STREAM`) is taken from its vehicle's compid
+        too: the daemon sends it as the autopilot it presents as."""
         while True:
             while self._inbox:
                 msg = self._inbox.popleft()
-                if msg.get_type() in types and Peer(*sender_ids(msg)) == self.daemon:
+                kind = msg.get_type()
+                if kind not in types:
+                    continue
+                sender = Peer(*sender_ids(msg))
+                if sender == self.daemon or (sender == self.vehicle and kind in MISSION_STREAM):
                     return msg
             if self._clock() >= until_s:
                 return None
