@@ -68,6 +68,7 @@ from offboard.core.session.standard_modes import heartbeat_custom_mode
 from offboard.core.session.transitions import COMMANDING
 from offboard.core.state import CompleteState, StateAssembler
 from offboard.daemon.gcs_map import GcsMap
+from offboard.daemon.identity import GcsIdentity
 from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
 from offboard.daemon.params import ParamRequest, ParamService, ParamSetup
 from offboard.daemon.rotors import RotorTracker
@@ -273,6 +274,10 @@ class Daemon:
         """The parameter protocol on the GCS link (None: not answered)."""
         self.gcs_map = GcsMap(self, clock)
         """The vehicle on the GCS's map and the session's modes (offboard/daemon/gcs_map.py)."""
+        self.identity: GcsIdentity | None = None
+        """Answers AUTOPILOT_VERSION, PROTOCOL_VERSION and stream-rate requests."""
+        if gcs is not None:
+            self.identity = GcsIdentity(config, gcs, lambda: self.profile.mode == "attitude_rate")
 
     # ------------------------------------------------------------------ DaemonPort
     @property
@@ -427,7 +432,9 @@ class Daemon:
                         if self.params is not None:
                             self.params.on_message(msg, now)
                         continue
-                    if not self.gcs_map.on_gcs(msg):  # (REQUEST_MESSAGE of a map message)
+                    if (
+                        self.identity is None or not self.identity.handle(msg)
+                    ) and not self.gcs_map.on_gcs(msg):
                         self.driver.on_gcs(msg, now)
                 self._greet_new_peers()
             self._housekeeping(now)

@@ -5,8 +5,11 @@ request (``handle_message``: :mod:`offboard.mavlink.messages.mission` values, CO
 COMMAND_INT, as :mod:`offboard.mavlink.codec` decodes them), call ``poll`` often and ``tick``
 once per control period with the vehicle state. Replies to a request go out with the source
 component the request addressed (so the daemon can answer for compid 191 and, presented as
-the vehicle's autopilot, for 1); streams (MISSION_CURRENT, MISSION_ITEM_REACHED, STATUSTEXT)
-go out as the endpoint's own component.
+the vehicle's autopilot, for 1); a request for component 0 and the streams
+(MISSION_CURRENT, MISSION_ITEM_REACHED) go out as the endpoint's ``stream_component_id``: its
+own component by default, the autopilot's (1) in the daemon, so that a ground station sees
+every mission message from the one component it talks to. The streams' STATUSTEXTs
+("Landed" ...) go out as our own component, like every other STATUSTEXT of the daemon.
 
 :class:`MissionServer` hosts an endpoint on its own link
 (:func:`offboard.io.endpoint.open_endpoint`) in a thread, with a 1 Hz HEARTBEAT: the
@@ -76,6 +79,8 @@ class MissionEndpoint:
         on_arm: carries out ARM/DISARM (default: MAV_RESULT_DENIED, no vehicle here).
         answer_unknown_commands: answer commands addressed to us that are not mission
             commands with MAV_RESULT_UNSUPPORTED (so a GCS does not wait for a timeout).
+        stream_component_id: the component streams and answers to component 0 come from
+            (default: ``identity``'s).
     """
 
     def __init__(
@@ -86,6 +91,7 @@ class MissionEndpoint:
         component_ids: Iterable[int] = (DAEMON_COMPONENT_ID,),
         on_arm: ArmHandler | None = None,
         answer_unknown_commands: bool = False,
+        stream_component_id: int | None = None,
     ) -> None:
         self.service = service
         self._answer_unknown = answer_unknown_commands
@@ -93,6 +99,7 @@ class MissionEndpoint:
         self._identity = identity
         self._component_ids = tuple(component_ids)
         self._on_arm = on_arm
+        self._stream = identity.component_id if stream_component_id is None else stream_component_id
 
     def _as(self, component_id: int) -> Peer:
         return Peer(self._identity.system_id, component_id)
@@ -102,29 +109,39 @@ class MissionEndpoint:
         if target.system_id not in (0, self._identity.system_id):
             return None
         if target.component_id == 0:
-            return self._identity.component_id
+            return self._stream
         return target.component_id if target.component_id in self._component_ids else None
 
     def _send(self, outgoing: Iterable[Outgoing], component_id: int) -> None:
         sender = self._as(component_id)
         for out in outgoing:
-            if isinstance(out, StatusTextOut):
-                _log.info(
-                    "mission statustext",
-                    extra=log_fields(severity=severity_name(out.severity), text=out.text),
-                )
-            elif isinstance(out, ReachedOut):
-                _log.info("mission item reached", extra=log_fields(seq=out.seq))
-            elif isinstance(out, AckOut):
-                _log.info(
-                    "mission ack",
-                    extra=log_fields(
-                        result=mission_result_name(out.result),
-                        to_system=out.target.system_id,
-                        to_component=out.target.component_id,
-                    ),
-                )
-            self._send_value(out, sender)
+            self._send_one(out, sender)
+
+    def _stream_out(self, outgoing: Iterable[Outgoing]) -> None:
+        """The streams: the mission's messages as ``stream_component_id``, its texts (like
+        every other STATUSTEXT of ours) as our own component."""
+        for out in outgoing:
+            mine = isinstance(out, StatusTextOut)
+            self._send_one(out, self._as(self._identity.component_id if mine else self._stream))
+
+    def _send_one(self, out: Outgoing, sender: Peer) -> None:
+        if isinstance(out, StatusTextOut):
+            _log.info(
+                "mission statustext",
+                extra=log_fields(severity=severity_name(out.severity), text=out.text),
+            )
+        elif isinstance(out, ReachedOut):
+            _log.info("mission item reached", extra=log_fields(seq=out.seq))
+        elif isinstance(out, AckOut):
+            _log.info(
+                "mission ack",
+                extra=log_fields(
+                    result=mission_result_name(out.result),
+                    to_system=out.target.system_id,
+                    to_component=out.target.component_id,
+                ),
+            )
+        self._send_value(out, sender)
 
     def handle_message(
         self,
@@ -168,18 +185,18 @@ class MissionEndpoint:
             result = self._on_arm(outcome.action) if self._on_arm is not None else MAV_RESULT_DENIED
         if result is not None:
             self.send_command_ack(requester, msg.command, result, component)
-        self._send(outcome.outgoing, self._identity.component_id)
+        self._send(outcome.outgoing, component)
         return True
 
     def send_outgoing(self, out: Outgoing) -> None:
-        """Send one of the service's messages as our own component."""
-        self._send((out,), self._identity.component_id)
+        """Send one of the service's messages as the streams go."""
+        self._stream_out((out,))
 
     def send_command_ack(
         self, peer: Peer, command: int, result: int, component_id: int | None = None
     ) -> None:
         """COMMAND_ACK to ``peer`` (e.g. once a forwarded ARM has been answered)."""
-        sender = self._as(component_id or self._identity.component_id)
+        sender = self._as(component_id or self._stream)
         _log.info(
             "command ack",
             extra=log_fields(
@@ -193,12 +210,12 @@ class MissionEndpoint:
 
     def poll(self, now_s: float) -> None:
         """Timeouts, retries and the MISSION_CURRENT stream (monotonic s)."""
-        self._send(self.service.poll(now_s), self._identity.component_id)
+        self._stream_out(self.service.poll(now_s))
 
     def tick(self, t_s: float, state: FloatArray) -> None:
         """Once per control period at flight time ``t_s``: advance the mission (the preview
         is then ``service.preview``)."""
-        self._send(self.service.update(t_s, state), self._identity.component_id)
+        self._stream_out(self.service.update(t_s, state))
 
 
 class MissionServer:
