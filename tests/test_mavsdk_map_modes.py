@@ -153,7 +153,12 @@ def test_mavsdk_sees_the_map_and_flies_the_modes(gcs_port: int) -> None:
             (ORIGIN.lat_deg, ORIGIN.lon_deg), abs=1e-7
         )
         assert watch.last["landed_state"] == LandedState.ON_GROUND
-        assert watch.last["flight_mode"] == FlightMode.READY
+        # UNKNOWN until the daemon has the vehicle (its session is disconnected before that)
+        watch.wait(
+            "flight mode READY",
+            lambda last: last.get("flight_mode") == FlightMode.READY,
+            DELIVER_S,
+        )
         assert watch.last["in_air"] is False
 
         plugin = action.Action(system)
