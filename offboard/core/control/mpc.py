@@ -368,6 +368,10 @@ class MPC:
         self.divergence = None
         if self.watchdog is not None:
             self.watchdog.reset()
+        # A reset controller flies as a new one: no warm start from the previous flight.
+        self._solver.forget()
+        if self._relaxed is not None:
+            self._relaxed.forget()
 
     def step(self, state: FloatArray, preview: FloatArray) -> MPCResult:
         """One receding-horizon tick.

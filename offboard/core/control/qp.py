@@ -120,6 +120,9 @@ class QPSolver(abc.ABC):
     def _update_matrices(self) -> None:  # noqa: B027 - optional hook
         """Backend-specific update after H and A changed (default: nothing persistent)."""
 
+    def forget(self) -> None:  # noqa: B027 - optional hook
+        """Forget any warm start: the next solve starts as the first one after setup."""
+
     def solve(self, f: FloatArray, lower: FloatArray, upper: FloatArray) -> QPSolution:
         """Solve with a new linear term and bounds; the result is checked.
 
@@ -165,6 +168,10 @@ class DaqpSolver(QPSolver):
 
     def _update_matrices(self) -> None:
         self._model.update(H=self._h, A=self._a)
+
+    def forget(self) -> None:
+        """Empty the working set (what the first solve after setup starts from)."""
+        self._model.update(sense=np.zeros(self._a.shape[0], dtype=np.int32))
 
     def _solve(
         self, f: FloatArray, lower: FloatArray, upper: FloatArray

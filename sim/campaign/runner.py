@@ -1,0 +1,262 @@
+"""Fly a chunk of campaign flights: one batched plant, one controller per flight.
+
+Each flight of the chunk has its own controller behind today's interface
+(:func:`offboard.core.control.flight.make_flight_controller`: the MPC, PID or backstepping);
+the plants of the whole chunk advance together in one :class:`~sim.campaign.batch_plant.BatchPlant`.
+The closed loop is :class:`sim.experiments.backend.InProcessBackend`'s: each tick the
+controller gets the measured state and the preview from ``t + lead``, its command is held
+for one period; a flight is lost (and stops) once the true state is not finite, roll or
+pitch exceed the spec's tilt or the altitude is too far from the reference.
+
+What costs per tick is kept out of the per-flight loop: previews are rows of a table sampled
+once per chunk, the loss test and the metrics are numpy over the batch. Controllers are
+built once per configuration and worker and reused (:class:`ControllerPool`; a reset
+controller flies as a new one, which the tests check); their clock reads 0, so no solve is
+ever cut by the wall-clock deadline and a flight is the same however loaded the machine is.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from offboard.config import Config
+from offboard.core.control.base import ControlInputError, ControlStatus
+from offboard.core.control.flight import FlightController, make_flight_controller
+from offboard.core.model import N_INPUTS, PHI, THETA, X, Y, Z, FloatArray
+from sim.campaign.batch_plant import BatchPlant
+from sim.campaign.flights import CampaignFlight, References, campaign_flight
+from sim.campaign.spec import PARAMETER_NAMES, CampaignSpec
+
+POOL_CAPACITY = 2000
+"""Idle controllers a pool keeps (each MPC holds about 0.6-0.8 MB)."""
+_RESULT_FLOATS = (
+    "lost_at_s",
+    "tracking_rms_m",
+    "z_rms_m",
+    "peak_tilt_deg",
+    "final_error_m",
+)
+
+
+def _zero_clock() -> float:
+    """The controllers' clock in campaigns: solve times read 0 (no wall-clock deadline)."""
+    return 0.0
+
+
+class ControllerPool:
+    """Controllers by configuration, built once and reused after a reset (thread-safe).
+
+    Args:
+        capacity: idle controllers kept at most; past it a returned one is dropped.
+    """
+
+    def __init__(self, capacity: int = POOL_CAPACITY):
+        self._capacity = capacity
+        self._idle: dict[Config, list[FlightController]] = {}
+        self._count = 0
+        self._lock = threading.Lock()
+        self.built = 0
+        """Controllers built so far."""
+
+    def take(self, config: Config) -> FlightController:
+        """An idle controller of ``config``, or a new one."""
+        with self._lock:
+            idle = self._idle.get(config)
+            if idle:
+                self._count -= 1
+                return idle.pop()
+            self.built += 1
+        return make_flight_controller(config, _zero_clock)
+
+    def give(self, config: Config, controller: FlightController) -> None:
+        """Return a controller for reuse."""
+        with self._lock:
+            if self._count >= self._capacity:
+                return
+            self._idle.setdefault(config, []).append(controller)
+            self._count += 1
+
+
+@dataclass(frozen=True)
+class ChunkResult:
+    """What a chunk of flights gave, one entry per flight, in the order flown.
+
+    Attributes:
+        columns: result columns (see :func:`result_columns`), each a list of B values.
+        ticks: controller ticks flown in all.
+    """
+
+    columns: dict[str, list[float | int | str | bool]]
+    ticks: int
+
+
+def result_columns() -> tuple[str, ...]:
+    """The columns of a chunk's results, in order."""
+    return (
+        "index",
+        "sample",
+        "reference",
+        "controller",
+        "survived",
+        *_RESULT_FLOATS,
+        "degraded_ticks",
+        *(f"p_{n}" for n in PARAMETER_NAMES),
+    )
+
+
+class _Previews:
+    """Reference tables per (reference, lead, horizon): preview at tick k = rows k+1..k+N."""
+
+    def __init__(self, spec: CampaignSpec, references: References):
+        self._spec = spec
+        self._refs = references.references
+        self._tables: dict[tuple[int, float, int], FloatArray] = {}
+        times = spec.period_s * np.arange(spec.ticks, dtype=float)
+        self.now = [np.ascontiguousarray(r.sample(times)) for r in self._refs]
+        """Reference rows at each tick, per reference (K x 6)."""
+
+    def table(self, reference: int, lead_s: float, horizon: int) -> FloatArray:
+        key = (reference, lead_s, horizon)
+        table = self._tables.get(key)
+        if table is None:
+            n = self._spec.ticks + horizon + 1
+            times = lead_s + self._spec.period_s * np.arange(n, dtype=float)
+            table = np.ascontiguousarray(self._refs[reference].sample(times))
+            self._tables[key] = table
+        return table
+
+
+def fly_chunk(
+    spec: CampaignSpec,
+    indices: Sequence[int],
+    pool: ControllerPool,
+    references: References | None = None,
+) -> ChunkResult:
+    """Fly the flights ``indices`` of ``spec`` together; their results in that order."""
+    refs = references if references is not None else References(spec)
+    flights = [campaign_flight(spec, i, refs) for i in indices]
+    n = len(flights)
+    period, ticks = spec.period_s, spec.ticks
+    hover = np.array([np.full(N_INPUTS, f.nominal.hover_speed_rad_s) for f in flights])
+    plant = BatchPlant(
+        [f.true for f in flights],
+        np.array([f.initial_state for f in flights]),
+        [f.options for f in flights],
+        omega_rad_s=hover,
+    )
+    controllers = [pool.take(f.config) for f in flights]
+    measured = plant.measure()
+    previews = _Previews(spec, refs)
+    tables = []
+    for i, (f, c) in enumerate(zip(flights, controllers, strict=True)):
+        c.reset(measured[i], hover[i], 0.0)
+        tables.append(previews.table(f.reference_index, c.lead_s(0.0), c.horizon))
+    now_rows = np.stack([previews.now[f.reference_index] for f in flights], axis=1)  # K, B, 6
+    horizons = [c.horizon for c in controllers]
+    steps = [c.step for c in controllers]
+    commands = hover.copy()
+    active = list(range(n))
+    alive = np.ones(n, dtype=bool)
+    lost_at = np.full(n, math.nan)
+    degraded = np.zeros(n, dtype=np.int64)
+    sq_window, z_window, n_window = np.zeros(n), np.zeros(n), np.zeros(n)
+    sq_all, z_all = np.zeros(n), np.zeros(n)
+    peak_tilt, final_error = np.zeros(n), np.zeros(n)
+    flown = np.zeros(n)
+    tilt_limit = math.radians(spec.survival_tilt_deg)
+    good = (ControlStatus.OPTIMAL, ControlStatus.DIRECT)
+    total_ticks = 0
+    for k in range(ticks):
+        t = k * period
+        state = plant.state
+        ref_now = now_rows[k]
+        err = state[:, [X, Y, Z]] - ref_now[:, 0:3]
+        sq = np.sum(err**2, axis=1)
+        tilt = np.maximum(np.abs(state[:, PHI]), np.abs(state[:, THETA]))
+        finite = np.all(np.isfinite(state), axis=1)
+        # Lost flights stop; the tick they are lost on is still counted (as the backend does).
+        lost_now = alive & ~(
+            finite & (tilt <= tilt_limit) & (np.abs(err[:, 2]) <= spec.lost_altitude_error_m)
+        )
+        record = alive
+        sq_all += np.where(record, sq, 0.0)
+        z_all += np.where(record, err[:, 2] ** 2, 0.0)
+        if t >= spec.rms_after_s:
+            sq_window += np.where(record, sq, 0.0)
+            z_window += np.where(record, err[:, 2] ** 2, 0.0)
+            n_window += record
+        flown += record
+        peak_tilt = np.where(record, np.maximum(peak_tilt, tilt), peak_tilt)
+        final_error = np.where(record, np.sqrt(sq), final_error)
+        if np.any(lost_now):
+            lost_at[lost_now] = t
+            alive &= ~lost_now
+            active = [i for i in active if alive[i]]
+        if not active:
+            break
+        measured = plant.measure()
+        for i in active:
+            try:
+                result = steps[i](measured[i], tables[i][k + 1 : k + 1 + horizons[i]], 0.0, t)
+            except ControlInputError:
+                lost_at[i], alive[i] = t, False
+                continue
+            commands[i] = result.u
+            if result.status not in good:
+                degraded[i] += 1
+        active = [i for i in active if alive[i]]
+        total_ticks += len(active)
+        plant.advance(commands, period)
+    for f, c in zip(flights, controllers, strict=True):
+        pool.give(f.config, c)
+    return ChunkResult(
+        _columns(spec, flights, lost_at, sq_window, z_window, n_window, sq_all, z_all, flown,
+                 peak_tilt, final_error, degraded),
+        total_ticks,
+    )  # fmt: skip
+
+
+def _columns(
+    spec: CampaignSpec,
+    flights: Sequence[CampaignFlight],
+    lost_at: FloatArray,
+    sq_window: FloatArray,
+    z_window: FloatArray,
+    n_window: FloatArray,
+    sq_all: FloatArray,
+    z_all: FloatArray,
+    flown: FloatArray,
+    peak_tilt: FloatArray,
+    final_error: FloatArray,
+    degraded: np.ndarray,
+) -> dict[str, list[float | int | str | bool]]:
+    """The result columns (RMS over the window, or over the whole flight when it was lost
+    before the window began, as :func:`sim.experiments.metrics.flight_metrics`)."""
+    has_window = n_window > 0
+    count = np.where(has_window, n_window, np.maximum(flown, 1.0))
+    rms = np.sqrt(np.where(has_window, sq_window, sq_all) / count)
+    z_rms = np.sqrt(np.where(has_window, z_window, z_all) / count)
+    cols: dict[str, list[float | int | str | bool]] = {
+        "index": [f.index for f in flights],
+        "sample": [f.sample for f in flights],
+        "reference": [spec.references[f.reference_index].name for f in flights],
+        "controller": [spec.controllers[f.controller_index].name for f in flights],
+        "survived": [bool(v) for v in np.isnan(lost_at)],
+        "lost_at_s": [float(v) for v in lost_at],
+        "tracking_rms_m": [float(v) for v in rms],
+        "z_rms_m": [float(v) for v in z_rms],
+        "peak_tilt_deg": [math.degrees(float(v)) for v in peak_tilt],
+        "final_error_m": [float(v) for v in final_error],
+        "degraded_ticks": [int(v) for v in degraded],
+    }
+    for name in PARAMETER_NAMES:
+        cols[f"p_{name}"] = [float(dict(f.values)[name]) for f in flights]
+    return cols
+
+
+__all__ = ["ChunkResult", "ControllerPool", "fly_chunk", "result_columns"]

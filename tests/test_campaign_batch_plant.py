@@ -1,0 +1,118 @@
+"""The batched plant against the scalar plant, flight by flight (1e-9).
+
+Each flight of one batch has its own parameters and options (delay, lag, wind and seeded
+gusts, pulses, seeded noise, per-motor limits, a motor failure, ground contact); the same
+command sequence drives the batch and, one flight at a time, ``sim.plant.Plant``. States,
+rotor speeds, measurements (noise seeds) and touchdowns must agree.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from offboard.config import Config
+from offboard.core.model import N_STATES, VehicleParams, Z
+from sim.campaign.batch_plant import BatchPlant, BatchPlantError
+from sim.plant import (
+    GustEvent,
+    MotorFailure,
+    ParamScales,
+    Plant,
+    PlantOptions,
+    WindOptions,
+    default_noise,
+    true_params,
+)
+
+NOMINAL = VehicleParams.from_config(Config().vehicle)
+PERIOD_S = 0.05
+TICKS = 60
+
+
+def _cases() -> list[tuple[ParamScales, PlantOptions, tuple[float, ...]]]:
+    hover = [0.0] * N_STATES
+    hover[4] = 10.0
+    tilted = list(hover)
+    tilted[6], tilted[8], tilted[10] = math.radians(-4), math.radians(-4), math.radians(10)
+    ground = [0.0] * N_STATES
+    air_state = tuple(hover)
+    return [
+        (ParamScales(), PlantOptions(ground=False), air_state),
+        (ParamScales(mass=1.3, inertia=0.8), PlantOptions(input_delay_s=0.0125), air_state),
+        (ParamScales(), PlantOptions(motor_time_constant_s=0.03, input_delay_s=0.06), air_state),
+        (
+            ParamScales(motor_max_rpm=(4500.0, 4500.0, 2700.0, 4500.0)),
+            PlantOptions(wind=WindOptions(steady_m_s=(4.0, -1.0, 0.5), gust_std_m_s=2.0, seed=11)),
+            tuple(tilted),
+        ),
+        (
+            ParamScales(thrust_coefficient=1.1, drag_coefficient=0.9),
+            PlantOptions(
+                noise=default_noise(seed=5),
+                gusts=(
+                    GustEvent(0.5, 0.4, force_n=(3.0, 0.0, 0.0)),
+                    GustEvent(1.0, 0.2, torque_n_m=(0.0, 0.05, 0.01)),
+                ),
+            ),
+            air_state,
+        ),
+        (
+            ParamScales(),
+            PlantOptions(motor_failures=(MotorFailure(2, 1.2),), noise=default_noise(seed=9)),
+            air_state,
+        ),
+        (ParamScales(mass=0.9), PlantOptions(motor_time_constant_s=0.02), tuple(ground)),
+        (ParamScales(), PlantOptions(ground=True, input_delay_s=0.02), tuple(hover)),
+    ]
+
+
+def _command(k: int, i: int, hover_rad_s: float) -> np.ndarray:
+    """A varied but deterministic command: flight 6 takes off, flight 7 drops and lands."""
+    phase = np.arange(4) + i
+    u = hover_rad_s * (1.0 + 0.03 * np.sin(0.3 * k + phase))
+    if i == 6:
+        u = u * (1.15 if k > 10 else 0.5)
+    if i == 7:
+        u = u * (0.3 if k < 30 else 1.0)
+    return u
+
+
+def test_batch_follows_the_scalar_plant_flight_by_flight() -> None:
+    cases = _cases()
+    params = [true_params(NOMINAL, scales) for scales, _, _ in cases]
+    options = [o for _, o, _ in cases]
+    states = np.array([s for _, _, s in cases])
+    batch = BatchPlant(params, states, options)
+    scalars = [Plant(p, np.array(s), o) for p, (_, o, s) in zip(params, cases, strict=True)]
+    hover = NOMINAL.hover_speed_rad_s
+    highest_takeoff_m = 0.0
+    for k in range(TICKS):
+        measured = batch.measure()
+        commands = np.array([_command(k, i, hover) for i in range(len(cases))])
+        for i, plant in enumerate(scalars):
+            np.testing.assert_allclose(measured[i], plant.measure(), rtol=0, atol=1e-9)
+            plant.advance(commands[i], PERIOD_S)
+        batch.advance(commands, PERIOD_S)
+        for i, plant in enumerate(scalars):
+            np.testing.assert_allclose(batch.state[i], plant.state, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(batch.omega_rad_s[i], plant.omega_rad_s, atol=1e-9)
+            assert bool(batch.landed[i]) == plant.landed
+        highest_takeoff_m = max(highest_takeoff_m, float(batch.state[6, Z]))
+    # The cases did what they are for: a take-off, a touchdown, a stopped motor.
+    assert highest_takeoff_m > 0.05 and scalars[6].touchdowns == batch.touchdowns[6]
+    assert len(batch.touchdowns[7]) == len(scalars[7].touchdowns) >= 1
+    assert batch.touchdowns[7][0].time_s == pytest.approx(scalars[7].touchdowns[0].time_s)
+    assert batch.omega_rad_s[5, 2] == 0.0
+    assert batch.omega_rad_s[3, 2] <= 2700.0 * 2.0 * math.pi / 60.0 + 1e-9
+
+
+def test_a_batch_of_mismatched_sizes_is_refused() -> None:
+    with pytest.raises(BatchPlantError):
+        BatchPlant([NOMINAL], np.zeros((2, N_STATES)), [PlantOptions()])
+    with pytest.raises(BatchPlantError, match="substeps"):
+        BatchPlant(
+            [NOMINAL, NOMINAL], np.zeros((2, N_STATES)), [PlantOptions(), PlantOptions(substeps=5)]
+        )
