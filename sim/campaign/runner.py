@@ -32,7 +32,7 @@ from sim.campaign.batch_plant import BatchPlant
 from sim.campaign.flights import CampaignFlight, References, campaign_flight
 from sim.campaign.spec import PARAMETER_NAMES, CampaignSpec
 
-POOL_CAPACITY = 2000
+POOL_CAPACITY = 600
 """Idle controllers a pool keeps (each MPC holds about 0.6-0.8 MB)."""
 _RESULT_FLOATS = (
     "lost_at_s",
@@ -213,7 +213,8 @@ def fly_chunk(
         total_ticks += len(active)
         plant.advance(commands, period)
     for f, c in zip(flights, controllers, strict=True):
-        pool.give(f.config, c)
+        if spec.controllers[f.controller_index].estimates == "config":  # else one per flight
+            pool.give(f.config, c)
     return ChunkResult(
         _columns(spec, flights, lost_at, sq_window, z_window, n_window, sq_all, z_all, flown,
                  peak_tilt, final_error, degraded),
