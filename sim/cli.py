@@ -20,10 +20,11 @@ DEFAULT_COMMAND = "serve"
 def build_parser() -> tuple[argparse.ArgumentParser, list[str]]:
     """The parser with every subcommand registered, and the subcommand names."""
     from sim import bench, experiments, serve, trials
+    from sim.campaign import cli as campaign
 
     parser = argparse.ArgumentParser(prog="offboard-sim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module in (serve, bench, experiments, trials):
+    for module in (serve, bench, experiments, trials, campaign):
         module.register(sub)
     return parser, list(sub.choices)
 

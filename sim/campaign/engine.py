@@ -144,7 +144,7 @@ def read_results(out: Path) -> pa.Table:
     return table.sort_by("index")
 
 
-def _prepare(out: Path, spec: CampaignSpec, spec_text: str) -> None:
+def _prepare(out: Path, spec: CampaignSpec, spec_text: str, base_dir: Path) -> None:
     """Create ``out`` for ``spec``, or check that it already belongs to it."""
     (out / RESULTS_DIR).mkdir(parents=True, exist_ok=True)
     manifest = out / MANIFEST
@@ -166,6 +166,7 @@ def _prepare(out: Path, spec: CampaignSpec, spec_text: str) -> None:
                 "samples": spec.samples,
                 "references": [r.name for r in spec.references],
                 "controllers": [c.name for c in spec.controllers],
+                "base_dir": str(base_dir.resolve()),
             },
             indent=2,
         )
@@ -243,6 +244,7 @@ def run_campaign(
     out: Path,
     *,
     spec_text: str = "",
+    base_dir: Path | None = None,
     scheduler: str | None = None,
     workers: int | None = None,
     client: Client | None = None,
@@ -254,6 +256,7 @@ def run_campaign(
         spec: the campaign.
         out: results directory (created; reused by a rerun of the same spec).
         spec_text: the spec file's text, kept as ``out/spec.yaml``.
+        base_dir: the directory the spec's relative file names start from (its file's).
         scheduler: address of an existing Dask scheduler (``tcp://HOST:8786``), or None for
             an embedded LocalCluster.
         workers: LocalCluster worker processes (default: one per core).
@@ -266,7 +269,7 @@ def run_campaign(
     """
     started = time.perf_counter()
     out = Path(out)
-    _prepare(out, spec, spec_text)
+    _prepare(out, spec, spec_text, base_dir if base_dir is not None else Path.cwd())
     done = done_chunks(out)
     todo = [c for c in range(chunk_count(spec)) if c not in done]
     flights_done = sum(len(chunk_indices(spec, c)) for c in done)

@@ -6,7 +6,6 @@ Pure but for the mission files a spec's references name (read once per chunk by
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -46,6 +45,19 @@ class CampaignFlight:
     true: VehicleParams
     options: PlantOptions
     initial_state: tuple[float, ...]
+
+
+MIN_LAG_SUBSTEPS = 2.5
+"""RK4 integrates the motor lag stably only while tau >= dt / 2.78 (dt the substep): a
+smaller nonzero time constant makes the plant's rotor speeds diverge numerically (a fact of
+``sim.plant``, measured: 0.6 ms at Ts/10 loses the vehicle in one tick). Campaigns fly such
+a lag as none (rotors following at once, which is what so fast a motor does); the results
+record the time constant flown."""
+
+
+def effective_lag_s(tau_s: float, period_s: float, substeps: int) -> float:
+    """``tau_s``, or 0 when it is below RK4's stability limit at this substep (s)."""
+    return tau_s if tau_s * MIN_LAG_SUBSTEPS >= period_s / substeps else 0.0
 
 
 class References:
@@ -110,6 +122,9 @@ def campaign_flight(spec: CampaignSpec, index: int, references: References) -> C
     """Flight ``index`` of ``spec`` (a pure function of both)."""
     sample, ref_index, ctrl_index = spec.locate(index)
     values = spec.sample_values(sample)
+    values["motor_time_constant_s"] = effective_lag_s(
+        values["motor_time_constant_s"], spec.period_s, PlantOptions().substeps
+    )
     controller = spec.controllers[ctrl_index]
     config = controller.config
     if controller.estimates == "truth":
@@ -131,7 +146,7 @@ def campaign_flight(spec: CampaignSpec, index: int, references: References) -> C
         config=config,
         nominal=nominal,
         true=true,
-        options=dataclasses.replace(options),
+        options=options,
         initial_state=initial_state(start, attitude),
     )
 

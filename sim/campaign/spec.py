@@ -457,12 +457,10 @@ def load_spec(path: str | Path) -> CampaignSpec:
     """
     path = Path(path)
     try:
-        raw = yaml.safe_load(path.read_text())
+        text = path.read_text()
     except OSError as err:
         raise ConfigError(f"cannot read: {err.strerror}", path=str(path)) from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"not valid YAML: {err}", path=str(path)) from err
-    return spec_from_mapping(raw, str(path), path.resolve().parent)
+    return spec_from_text(text, str(path), path.resolve().parent)
 
 
 __all__ = [
@@ -474,4 +472,18 @@ __all__ = [
     "ReferenceSpec",
     "load_spec",
     "spec_from_mapping",
+    "spec_from_text",
 ]
+
+
+def spec_from_text(text: str, source: str = "<spec>", base_dir: Path | None = None) -> CampaignSpec:
+    """Parse and validate a spec's YAML text (what :func:`load_spec` reads from a file).
+
+    Raises:
+        ConfigError: the text is not YAML, or a key is unknown or invalid.
+    """
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"not valid YAML: {err}", path=source) from err
+    return spec_from_mapping(raw, source, base_dir)

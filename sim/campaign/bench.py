@@ -1,0 +1,113 @@
+"""``offboard-sim campaign bench``: campaign throughput and scaling, as JSON.
+
+* ``flights_per_s_per_core``: 40-s flights of the flight profile's MPC (10 m x step, small
+  delay, lag and mass perturbations that all survive) flown by one chunk in this process,
+  after a warm-up chunk has built the controllers (a campaign builds them once per worker);
+  per wall second and per CPU second of this process.
+* ``scaling``: the same kind of campaign (``scaling_flights`` flights) through the engine on
+  a LocalCluster of 1 worker, then of 2; ``ratio`` = 1-worker time / 2-worker time, timed
+  from the first task to the last result (cluster start-up excluded, controller builds
+  included).
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sim.campaign.spec import CampaignSpec, spec_from_text
+
+BENCH_CHUNK = 200
+
+
+def bench_spec_text(samples: int, duration_s: float, chunk: int = BENCH_CHUNK) -> str:
+    """The benchmark's spec (YAML)."""
+    return yaml.safe_dump(
+        {
+            "name": "bench",
+            "seed": 16,
+            "samples": samples,
+            "duration_s": duration_s,
+            "chunk_flights": chunk,
+            "references": [{"step": {"axis": "x", "size_m": 10.0}}],
+            "controllers": [{"name": "flight", "profile": "flight"}],
+            "parameters": {
+                "input_delay_s": {"uniform": [0.0, 0.01]},
+                "motor_time_constant_s": {"uniform": [0.0, 0.01]},
+                "mass_scale": {"uniform": [0.95, 1.05]},
+            },
+        },
+        sort_keys=False,
+    )
+
+
+def throughput(flights: int, duration_s: float) -> dict[str, Any]:
+    """Flights per second on one core (this process), after a warm-up chunk."""
+    from sim.campaign.runner import ControllerPool, fly_chunk
+
+    spec = spec_from_text(bench_spec_text(2 * flights, duration_s, flights))
+    pool = ControllerPool()
+    fly_chunk(spec, list(range(flights)), pool)  # builds the controllers
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    result = fly_chunk(spec, list(range(flights, 2 * flights)), pool)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    scale = duration_s / 40.0  # in 40-s flights
+    return {
+        "flights": flights,
+        "duration_s": duration_s,
+        "survived": int(sum(bool(v) for v in result.columns["survived"])),
+        "wall_s": round(wall, 3),
+        "cpu_s": round(cpu, 3),
+        "flights_40s_per_wall_s": round(flights * scale / wall, 2),
+        "flights_40s_per_cpu_s": round(flights * scale / cpu, 2),
+        "us_per_flight_tick_cpu": round(cpu / max(result.ticks, 1) * 1e6, 2),
+    }
+
+
+def _engine_time(spec: CampaignSpec, text: str, workers: int) -> dict[str, Any]:
+    from sim.campaign.engine import run_campaign
+
+    out = Path(tempfile.mkdtemp(prefix="campaign-bench-"))
+    try:
+        summary = run_campaign(spec, out, spec_text=text, workers=workers)
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    return {
+        "workers": workers,
+        "flights": summary.flights_flown,
+        "fly_time_s": round(summary.fly_time_s, 2),
+        "wall_time_s": round(summary.wall_time_s, 2),
+        "flights_per_s": round(summary.flights_flown / summary.fly_time_s, 2),
+        "peak_worker_rss_mb": round(summary.peak_worker_rss_bytes / 1e6, 1),
+    }
+
+
+def scaling(flights: int, duration_s: float) -> dict[str, Any]:
+    """The same campaign on 1 worker, then 2; their time ratio."""
+    chunk = min(BENCH_CHUNK, max(1, flights // 8))
+    text = bench_spec_text(flights, duration_s, chunk)
+    spec = spec_from_text(text)
+    one = _engine_time(spec, text, 1)
+    two = _engine_time(spec, text, 2)
+    return {"one": one, "two": two, "ratio": round(one["fly_time_s"] / two["fly_time_s"], 3)}
+
+
+def run_bench(
+    flights: int, duration_s: float, scaling_flights: int, progress: Callable[[str], None]
+) -> dict[str, Any]:
+    """Every figure (see the module doc)."""
+    progress(f"throughput: {flights} flights of {duration_s:g} s in this process ...")
+    figures: dict[str, Any] = {"throughput": throughput(max(1, flights), duration_s)}
+    if scaling_flights > 0:
+        progress(f"scaling: {scaling_flights} flights on 1 worker, then on 2 ...")
+        figures["scaling"] = scaling(scaling_flights, duration_s)
+    return figures
+
+
+__all__ = ["bench_spec_text", "run_bench", "scaling", "throughput"]
