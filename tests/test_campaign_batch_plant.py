@@ -102,7 +102,8 @@ def test_batch_follows_the_scalar_plant_flight_by_flight() -> None:
             assert bool(batch.landed[i]) == plant.landed
         highest_takeoff_m = max(highest_takeoff_m, float(batch.state[6, Z]))
     # The cases did what they are for: a take-off, a touchdown, a stopped motor.
-    assert highest_takeoff_m > 0.05 and scalars[6].touchdowns == batch.touchdowns[6]
+    assert highest_takeoff_m > 0.05
+    assert scalars[6].touchdowns == batch.touchdowns[6]
     assert len(batch.touchdowns[7]) == len(scalars[7].touchdowns) >= 1
     assert batch.touchdowns[7][0].time_s == pytest.approx(scalars[7].touchdowns[0].time_s)
     assert batch.omega_rad_s[5, 2] == 0.0

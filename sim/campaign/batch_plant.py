@@ -21,13 +21,13 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from offboard.core.model import (
     N_INPUTS,
     N_STATES,
     PHI,
     PHID,
-    PSI,
     PSID,
     THETA,
     THETAD,
@@ -41,7 +41,7 @@ from offboard.core.model import (
 from offboard.errors import OffboardError
 from sim.plant import PlantOptions, Touchdown
 
-_SETTLED = (Z, XD, YD, ZD, PHI, PHID, THETA, THETAD, PSID)
+_SETTLED = np.array((Z, XD, YD, ZD, PHI, PHID, THETA, THETAD, PSID), dtype=np.intp)
 """State rows a landed vehicle holds at zero (friction, skids)."""
 _NORMAL_BLOCK = 256
 """Normal draws fetched from a flight's generator at a time."""
@@ -266,9 +266,10 @@ class BatchPlant:
         return self._w.T.copy()
 
     @property
-    def landed(self) -> FloatArray:
+    def landed(self) -> NDArray[np.bool_]:
         """Whether each vehicle rests on the ground, ``(B,)`` bool."""
-        return self._on_ground.copy()
+        out: NDArray[np.bool_] = self._on_ground.copy()
+        return out
 
     def _saturate(self, omega: FloatArray) -> FloatArray:
         return np.clip(omega, self._p.u_min, self._p.u_max)
@@ -347,7 +348,12 @@ class BatchPlant:
         return force, torque
 
     def _substep(
-        self, command: FloatArray, force: FloatArray, torque: FloatArray, dt: float, rest: FloatArray
+        self,
+        command: FloatArray,
+        force: FloatArray,
+        torque: FloatArray,
+        dt: float,
+        rest: FloatArray,
     ) -> None:
         """One RK4 substep of rigid body (+ rotors with a lag), then ground contact."""
         p = self._p
@@ -362,7 +368,7 @@ class BatchPlant:
         def derivative(x: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
             dx = batch_dynamics(x, w, p)
             if force_m_s2 is not None and torque_rad_s2 is not None:
-                dx[XD:N_STATES // 2 : 2] += force_m_s2  # rows xd, yd, zd
+                dx[XD : N_STATES // 2 : 2] += force_m_s2  # rows xd, yd, zd
                 dx[PHID:N_STATES:2] += torque_rad_s2  # rows phid, thetad, psid
             if not self._some_lag:
                 return dx, self._no_rotor_rate

@@ -36,17 +36,21 @@ def _map_axes(text: str | None) -> tuple[str, str] | None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The campaign command's arguments."""
-    parser.add_argument(
-        "what", help=f"the spec file (YAML), or '{REPORT} DIR', or '{BENCH}'"
-    )
+    parser.add_argument("what", help=f"the spec file (YAML), or '{REPORT} DIR', or '{BENCH}'")
     parser.add_argument("dir", nargs="?", type=Path, help=f"results directory of '{REPORT}'")
     parser.add_argument("--out", type=Path, help="results directory of a campaign")
     parser.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:8786")
-    parser.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: one per core)")
-    parser.add_argument("--map", dest="map_axes", default=None, help="survival map axes A,B (parameter names)")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="LocalCluster workers (default: one per core)"
+    )
+    parser.add_argument(
+        "--map", dest="map_axes", default=None, help="survival map axes A,B (parameter names)"
+    )
     parser.add_argument("--no-report", action="store_true", help="do not write the report")
     parser.add_argument("--no-plots", action="store_true", help="report without figures")
-    parser.add_argument("--flights", type=int, default=200, help="bench: flights of the throughput figure")
+    parser.add_argument(
+        "--flights", type=int, default=200, help="bench: flights of the throughput figure"
+    )
     parser.add_argument("--duration", type=float, default=40.0, help="bench: flight length, s")
     parser.add_argument(
         "--scaling-flights", type=int, default=800,

@@ -83,7 +83,9 @@ def _number(value: Any, key: str, source: str) -> float:
 
 def _numbers(value: Any, key: str, source: str, count: int | None = None) -> tuple[float, ...]:
     if not isinstance(value, list) or not value:
-        raise ConfigError(f"must be a non-empty list of numbers, got {value!r}", path=source, key=key)
+        raise ConfigError(
+            f"must be a non-empty list of numbers, got {value!r}", path=source, key=key
+        )
     if count is not None and len(value) != count:
         raise ConfigError(f"must have {count} numbers, got {len(value)}", path=source, key=key)
     return tuple(_number(v, f"{key}[{i}]", source) for i, v in enumerate(value))
@@ -97,7 +99,11 @@ def _grid(value: Any, key: str, source: str) -> tuple[float, ...]:
         if set(value) != {"from", "to", "count"}:
             raise ConfigError("needs from, to and count", path=source, key=key)
         count = value["count"]
-        if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_GRID_VALUES:
+        if (
+            isinstance(count, bool)
+            or not isinstance(count, int)
+            or not 1 <= count <= MAX_GRID_VALUES
+        ):
             raise ConfigError(
                 f"must be an integer in [1, {MAX_GRID_VALUES}], got {count!r}",
                 path=source, key=f"{key}.count",

@@ -287,7 +287,9 @@ def run_campaign(
             n_workers = len(client.scheduler_info()["workers"])
             fly_started = time.perf_counter()
             futures = [
-                client.submit(fly_chunk_task, spec, c, pure=False, key=f"chunk-{spec.fingerprint}-{c}")
+                client.submit(
+                    fly_chunk_task, spec, c, pure=False, key=f"chunk-{spec.fingerprint}-{c}"
+                )
                 for c in todo
             ]
             for future in as_completed(futures):

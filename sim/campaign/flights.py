@@ -16,7 +16,14 @@ from sim.campaign.references import Position, build_reference
 from sim.campaign.spec import CampaignSpec
 from sim.experiments.margins import with_estimates
 from sim.experiments.scenarios import initial_state
-from sim.plant import NoiseOptions, ParamScales, PlantOptions, WindOptions, default_noise, true_params
+from sim.plant import (
+    NoiseOptions,
+    ParamScales,
+    PlantOptions,
+    WindOptions,
+    default_noise,
+    true_params,
+)
 
 
 @dataclass(frozen=True)
@@ -95,7 +102,9 @@ def plant_setup(
         inertia=values["inertia_scale"],
         thrust_coefficient=values["thrust_scale"],
         drag_coefficient=values["drag_scale"],
-        motor_max_rpm=None if all(math.isnan(r) for r in rpm) else (limits[0], limits[1], limits[2], limits[3]),
+        motor_max_rpm=None
+        if all(math.isnan(r) for r in rpm)
+        else (limits[0], limits[1], limits[2], limits[3]),
     )
     steady = (values["wind_x_m_s"], values["wind_y_m_s"], values["wind_z_m_s"])
     gust_std = values["gust_std_m_s"]

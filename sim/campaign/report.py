@@ -54,7 +54,9 @@ class Results:
 def load_results(out: Path) -> Results:
     """The results in ``out`` (see :func:`sim.campaign.engine.read_results`)."""
     table = read_results(out)
-    return Results({name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names})
+    return Results(
+        {name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names}
+    )
 
 
 def _spec(out: Path) -> CampaignSpec:
@@ -64,7 +66,9 @@ def _spec(out: Path) -> CampaignSpec:
     return spec_from_mapping(raw, str(out / "spec.yaml"), Path(manifest.get("base_dir", out)))
 
 
-def _bins(values: np.ndarray, grid: Sequence[float] | None) -> list[tuple[float, float, np.ndarray]]:
+def _bins(
+    values: np.ndarray, grid: Sequence[float] | None
+) -> list[tuple[float, float, np.ndarray]]:
     """(low, high, mask) per bin: one per grid value, else BINS equal bins over the range."""
     if grid is not None:
         return [(v, v, np.isclose(values, v)) for v in sorted(set(grid))]
@@ -75,7 +79,9 @@ def _bins(values: np.ndarray, grid: Sequence[float] | None) -> list[tuple[float,
     out = []
     for i in range(BINS):
         last = i == BINS - 1
-        mask = (values >= edges[i]) & ((values <= edges[i + 1]) if last else (values < edges[i + 1]))
+        mask = (values >= edges[i]) & (
+            (values <= edges[i + 1]) if last else (values < edges[i + 1])
+        )
         out.append((float(edges[i]), float(edges[i + 1]), mask))
     return out
 
@@ -91,7 +97,9 @@ def _rms_stats(r: Results) -> dict[str, float | None]:
     }
 
 
-def first_failing(values: np.ndarray, survived: np.ndarray, default: float) -> dict[str, float | None]:
+def first_failing(
+    values: np.ndarray, survived: np.ndarray, default: float
+) -> dict[str, float | None]:
     """The lost flights' values closest to ``default`` above and below it (None: no loss)."""
     lost = values[~survived]
     above = lost[lost > default]
@@ -109,14 +117,18 @@ def _default(name: str, values: np.ndarray) -> float:
     return float(np.nanmedian(values)) if math.isnan(d) else d
 
 
-def summarise(spec: CampaignSpec, r: Results, map_axes: tuple[str, str] | None = None) -> dict[str, Any]:
+def summarise(
+    spec: CampaignSpec, r: Results, map_axes: tuple[str, str] | None = None
+) -> dict[str, Any]:
     """Everything ``report.json`` holds."""
     varied = list(spec.varied)
     grids = {n: d.values for n, d in spec.grid}
     groups: list[dict[str, Any]] = []
     for ref in spec.references:
         for ctrl in spec.controllers:
-            g = r.where((r.columns["reference"] == ref.name) & (r.columns["controller"] == ctrl.name))
+            g = r.where(
+                (r.columns["reference"] == ref.name) & (r.columns["controller"] == ctrl.name)
+            )
             if not g.flights:
                 continue
             survived = g.columns["survived"]
@@ -138,7 +150,9 @@ def summarise(spec: CampaignSpec, r: Results, map_axes: tuple[str, str] | None =
                             "low": lo,
                             "high": hi,
                             "flights": sub.flights,
-                            "survival": float(np.mean(sub.columns["survived"])) if sub.flights else None,
+                            "survival": float(np.mean(sub.columns["survived"]))
+                            if sub.flights
+                            else None,
                             **_rms_stats(sub),
                         }
                     )
@@ -175,7 +189,9 @@ def _survival_map(spec: CampaignSpec, r: Results, axes: tuple[str, str]) -> dict
             sel = (r.columns["reference"] == ref.name) & (r.columns["controller"] == ctrl.name)
             rate = [
                 [
-                    float(np.mean(r.columns["survived"][sel & ma & mb])) if np.any(sel & ma & mb) else None
+                    float(np.mean(r.columns["survived"][sel & ma & mb]))
+                    if np.any(sel & ma & mb)
+                    else None
                     for _, _, mb in bins_b
                 ]
                 for _, _, ma in bins_a
@@ -206,8 +222,8 @@ def markdown(summary: dict[str, Any], figures: Sequence[str]) -> str:
     ]
     for g in summary["groups"]:
         lines.append(
-            f"| {g['reference']} | {g['controller']} | {g['flights']} | {100 * g['survival']:.1f} % "
-            f"| {_fmt(g['rms_median_m'])} | {_fmt(g['rms_p95_m'])} |"
+            f"| {g['reference']} | {g['controller']} | {g['flights']} "
+            f"| {100 * g['survival']:.1f} % | {_fmt(g['rms_median_m'])} | {_fmt(g['rms_p95_m'])} |"
         )
     if summary["varied"]:
         lines += [
@@ -267,13 +283,22 @@ def _draw(summary: dict[str, Any], r: Results, out: Path) -> list[str]:
         fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
         xb, yb = np.array(smap["x_bins"]), np.array(smap["y_bins"])
         for ax, panel in zip(axes.flat, panels, strict=False):
-            grid = np.array([[np.nan if v is None else 100 * v for v in row] for row in panel["survival"]])
+            grid = np.array(
+                [[np.nan if v is None else 100 * v for v in row] for row in panel["survival"]]
+            )
             image = ax.imshow(
                 grid.T, origin="lower", aspect="auto", vmin=0, vmax=100, cmap="RdYlGn",
                 extent=(0, len(xb), 0, len(yb)),
             )  # fmt: skip
-            ax.set_xticks(np.arange(len(xb)) + 0.5, [f"{(lo + hi) / 2:.3g}" for lo, hi in xb], rotation=45, fontsize=7)
-            ax.set_yticks(np.arange(len(yb)) + 0.5, [f"{(lo + hi) / 2:.3g}" for lo, hi in yb], fontsize=7)
+            ax.set_xticks(
+                np.arange(len(xb)) + 0.5,
+                [f"{(lo + hi) / 2:.3g}" for lo, hi in xb],
+                rotation=45,
+                fontsize=7,
+            )
+            ax.set_yticks(
+                np.arange(len(yb)) + 0.5, [f"{(lo + hi) / 2:.3g}" for lo, hi in yb], fontsize=7
+            )
             ax.set_title(f"{panel['controller']} / {panel['reference']}", fontsize=9)
             ax.set_xlabel(smap["x"], fontsize=8)
             ax.set_ylabel(smap["y"], fontsize=8)
@@ -291,9 +316,14 @@ def _draw(summary: dict[str, Any], r: Results, out: Path) -> list[str]:
         lo, hi = max(float(np.min(rms_ok)), 1e-4), max(float(np.max(rms_ok)), 1e-3)
         edges = np.geomspace(lo, hi * 1.0001, 30) if hi > lo else np.array([lo * 0.9, lo * 1.1])
         for g in groups:
-            sel = ok & (r.columns["controller"] == g["controller"]) & (r.columns["reference"] == g["reference"])
-            ax.hist(r.columns["tracking_rms_m"][sel], bins=edges, histtype="step",
-                    label=f"{g['controller']} / {g['reference']}")  # fmt: skip
+            sel = (
+                ok
+                & (r.columns["controller"] == g["controller"])
+                & (r.columns["reference"] == g["reference"])
+            )
+            label = f"{g['controller']} / {g['reference']}"
+            bins = [float(e) for e in edges]
+            ax.hist(r.columns["tracking_rms_m"][sel], bins=bins, histtype="step", label=label)
         ax.set_xscale("log")
     ax.set_xlabel("tracking RMS of the survivors (m)")
     ax.set_ylabel("flights")
@@ -305,7 +335,9 @@ def _draw(summary: dict[str, Any], r: Results, out: Path) -> list[str]:
     return names
 
 
-def write_report(out: Path, map_axes: tuple[str, str] | None = None, plots: bool = True) -> dict[str, Any]:
+def write_report(
+    out: Path, map_axes: tuple[str, str] | None = None, plots: bool = True
+) -> dict[str, Any]:
     """Write ``report.json``, the PNGs and ``report.md`` into ``out``; return the summary.
 
     Raises:

@@ -27,7 +27,7 @@ import numpy as np
 from offboard.config import Config
 from offboard.core.control.base import ControlInputError, ControlStatus
 from offboard.core.control.flight import FlightController, make_flight_controller
-from offboard.core.model import N_INPUTS, PHI, THETA, X, Y, Z, FloatArray
+from offboard.core.model import N_INPUTS, PHI, THETA, FloatArray, X, Y, Z
 from sim.campaign.batch_plant import BatchPlant
 from sim.campaign.flights import CampaignFlight, References, campaign_flight
 from sim.campaign.spec import PARAMETER_NAMES, CampaignSpec

@@ -90,7 +90,13 @@ PARAMETERS: tuple[Parameter, ...] = (
     _p("gust_std_m_s", "gust standard deviation per axis, m/s", 0.0, 0.0, 20.0),
     _p("gust_time_constant_s", "gust correlation time, s", 2.0, 0.05, 60.0),
     _p("wind_drag_n_s_m", "linear drag coefficient of the wind force, N s/m", 0.3, 0.0, 10.0),
-    _p("noise_scale", "sensor noise as a factor on the emulator's default (0: none)", 0.0, 0.0, 20.0),
+    _p(
+        "noise_scale",
+        "sensor noise as a factor on the emulator's default (0: none)",
+        0.0,
+        0.0,
+        20.0,
+    ),
     _p("roll_deg", "roll at t = 0, deg", 0.0, -80.0, 80.0),
     _p("pitch_deg", "pitch at t = 0, deg", 0.0, -80.0, 80.0),
     _p("yaw_deg", "yaw at t = 0, deg", 0.0, -180.0, 180.0),
@@ -233,9 +239,9 @@ class CampaignSpec:
         cell = sample
         grid = self.grid
         digits: dict[str, float] = {}
-        for name, dist in reversed(grid):
-            count = len(dist.values)
-            digits[name] = dist.values[cell % count]
+        for name, axis in reversed(grid):
+            count = len(axis.values)
+            digits[name] = axis.values[cell % count]
             cell //= count
         for p in PARAMETERS:
             dist = self.distribution(p.name)
@@ -261,11 +267,17 @@ def _mapping(value: Any, key: str, source: str, allowed: tuple[str, ...]) -> Map
         raise _fail(f"must be a mapping, got {type(value).__name__}", source, key)
     for k in value:
         if k not in allowed:
-            raise _fail(f"unknown key (allowed: {', '.join(allowed)})", source, f"{key}.{k}" if key else str(k))
+            raise _fail(
+                f"unknown key (allowed: {', '.join(allowed)})",
+                source,
+                f"{key}.{k}" if key else str(k),
+            )
     return value
 
 
-def _num(m: Mapping[str, Any], k: str, key: str, source: str, default: float, lo: float, hi: float) -> float:
+def _num(
+    m: Mapping[str, Any], k: str, key: str, source: str, default: float, lo: float, hi: float
+) -> float:
     v = m.get(k, default)
     where = f"{key}.{k}" if key else k
     if isinstance(v, bool) or not isinstance(v, int | float) or not (lo <= v <= hi):
@@ -280,7 +292,9 @@ def _int(m: Mapping[str, Any], k: str, source: str, default: int | None, lo: int
     return v
 
 
-def _text(m: Mapping[str, Any], k: str, key: str, source: str, default: str, choices: tuple[str, ...] = ()) -> str:
+def _text(
+    m: Mapping[str, Any], k: str, key: str, source: str, default: str, choices: tuple[str, ...] = ()
+) -> str:
     v = m.get(k, default)
     where = f"{key}.{k}"
     if not isinstance(v, str) or not v or (choices and v not in choices):
@@ -394,7 +408,9 @@ def _parameters(value: Any, source: str) -> tuple[tuple[str, Distribution], ...]
     grids = [n for n, d in out if d.is_grid]
     cells = math.prod(len(d.values) for _, d in out if d.is_grid)
     if cells > MAX_SAMPLES:
-        raise _fail(f"the grids {grids} make {cells} cells, over {MAX_SAMPLES}", source, "parameters")
+        raise _fail(
+            f"the grids {grids} make {cells} cells, over {MAX_SAMPLES}", source, "parameters"
+        )
     return tuple(out)
 
 
@@ -408,7 +424,9 @@ def _fingerprint(raw: Mapping[str, Any], base_dir: Path) -> str:
     return digest.hexdigest()[:16]
 
 
-def spec_from_mapping(raw: Any, source: str = "<spec>", base_dir: Path | None = None) -> CampaignSpec:
+def spec_from_mapping(
+    raw: Any, source: str = "<spec>", base_dir: Path | None = None
+) -> CampaignSpec:
     """Build and validate a spec from its parsed YAML (files relative to ``base_dir``).
 
     Raises:
@@ -417,7 +435,8 @@ def spec_from_mapping(raw: Any, source: str = "<spec>", base_dir: Path | None = 
     base = base_dir if base_dir is not None else Path.cwd()
     m = _mapping(raw, "", source, _TOP_KEYS)
     references = tuple(
-        _reference(r, f"references[{i}]", source, base) for i, r in enumerate(_list(m, "references", source))
+        _reference(r, f"references[{i}]", source, base)
+        for i, r in enumerate(_list(m, "references", source))
     )
     controllers = tuple(
         _controller(c, f"controllers[{i}]", source, base)
@@ -429,7 +448,11 @@ def spec_from_mapping(raw: Any, source: str = "<spec>", base_dir: Path | None = 
             raise _fail(f"names must be unique, got {names}", source, what)
     periods = {c.config.mpc.period_s for c in controllers}
     if len(periods) != 1:
-        raise _fail(f"every controller must have one control period, got {sorted(periods)}", source, "controllers")
+        raise _fail(
+            f"every controller must have one control period, got {sorted(periods)}",
+            source,
+            "controllers",
+        )
     name = m.get("name", "campaign")
     if not isinstance(name, str) or not name:
         raise _fail(f"must be a non-empty string, got {name!r}", source, "name")
