@@ -8,10 +8,14 @@
   a LocalCluster of 1 worker, then of 2; ``ratio`` = 1-worker time / 2-worker time, timed
   from the first task to the last result (cluster start-up excluded, controller builds
   included).
+* ``campaign`` (with ``--campaign-flights N``): a whole campaign of N such flights on the
+  default LocalCluster, wall time from the start (cluster start-up included) and the largest
+  worker peak RSS.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 import time
@@ -98,8 +102,20 @@ def scaling(flights: int, duration_s: float) -> dict[str, Any]:
     return {"one": one, "two": two, "ratio": round(one["fly_time_s"] / two["fly_time_s"], 3)}
 
 
+def campaign(flights: int, duration_s: float) -> dict[str, Any]:
+    """A whole campaign of ``flights`` through the engine on the default LocalCluster (one
+    worker per core), timed from the command's start (cluster start-up included)."""
+    text = bench_spec_text(flights, duration_s)
+    result = _engine_time(spec_from_text(text), text, os.cpu_count() or 1)
+    return result
+
+
 def run_bench(
-    flights: int, duration_s: float, scaling_flights: int, progress: Callable[[str], None]
+    flights: int,
+    duration_s: float,
+    scaling_flights: int,
+    progress: Callable[[str], None],
+    campaign_flights: int = 0,
 ) -> dict[str, Any]:
     """Every figure (see the module doc)."""
     progress(f"throughput: {flights} flights of {duration_s:g} s in this process ...")
@@ -107,6 +123,9 @@ def run_bench(
     if scaling_flights > 0:
         progress(f"scaling: {scaling_flights} flights on 1 worker, then on 2 ...")
         figures["scaling"] = scaling(scaling_flights, duration_s)
+    if campaign_flights > 0:
+        progress(f"campaign: {campaign_flights} flights on the default LocalCluster ...")
+        figures["campaign"] = campaign(campaign_flights, duration_s)
     return figures
 
 

@@ -56,6 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--scaling-flights", type=int, default=800,
         help="bench: flights of the 1- vs 2-worker figure (0: skip it)",
     )  # fmt: skip
+    parser.add_argument(
+        "--campaign-flights", type=int, default=0,
+        help="bench: also time a whole campaign of this many flights (e.g. 10000)",
+    )  # fmt: skip
 
 
 def _say(line: str) -> None:
@@ -77,7 +81,9 @@ def run(args: argparse.Namespace) -> int:
     if args.what == BENCH:
         from sim.campaign.bench import run_bench
 
-        figures = run_bench(args.flights, args.duration, args.scaling_flights, progress=_say)
+        figures = run_bench(
+            args.flights, args.duration, args.scaling_flights, _say, args.campaign_flights
+        )
         print(json.dumps(figures, indent=2))
         return EXIT_OK
     if args.out is None:
