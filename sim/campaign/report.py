@@ -112,6 +112,23 @@ def first_failing(
     }
 
 
+def _first_failing_alone(g: Results, name: str, varied: Sequence[str]) -> dict[str, Any]:
+    """The first failing value of ``name`` with every other varied parameter at its default
+    (``alone``: a grid line through nominal), or, when the campaign has no such flights, over
+    all flights whatever the others (``alone`` false)."""
+    alone = np.ones(g.flights, dtype=bool)
+    for other in varied:
+        if other != name:
+            v = g.columns[f"p_{other}"]
+            alone &= np.isclose(v, _default(other, v))
+    sub = g.where(alone) if len(set(g.columns[f"p_{name}"][alone].tolist())) > 1 else g
+    values = sub.columns[f"p_{name}"]
+    return {
+        "first_failing": first_failing(values, sub.columns["survived"], _default(name, values)),
+        "alone": sub is not g or len(varied) == 1,
+    }
+
+
 def _default(name: str, values: np.ndarray) -> float:
     d = _BY_NAME[name].default
     return float(np.nanmedian(values)) if math.isnan(d) else d
@@ -158,7 +175,7 @@ def summarise(
                     )
                 entry["parameters"][name] = {
                     "bins": bins,
-                    "first_failing": first_failing(values, survived, _default(name, values)),
+                    **_first_failing_alone(g, name, varied),
                 }
             groups.append(entry)
     axes = map_axes or _map_axes(spec)
@@ -230,17 +247,19 @@ def markdown(summary: dict[str, Any], figures: Sequence[str]) -> str:
             "",
             "## First failing value of each parameter",
             "",
-            "The lost flight closest to the nominal value, above and below it (- : none lost).",
+            "The lost flight closest to the nominal value, above and below it (- : none lost);",
+            "*alone*: with every other varied parameter at its default (a grid line through",
+            "nominal), else whatever the others were.",
             "",
-            "| reference | controller | parameter | below | above |",
-            "|---|---|---|---:|---:|",
+            "| reference | controller | parameter | below | above | alone |",
+            "|---|---|---|---:|---:|---|",
         ]
         for g in summary["groups"]:
             for name, p in g["parameters"].items():
                 f = p["first_failing"]
                 lines.append(
                     f"| {g['reference']} | {g['controller']} | {name} | {_fmt(f['below'], 4)} "
-                    f"| {_fmt(f['above'], 4)} |"
+                    f"| {_fmt(f['above'], 4)} | {'yes' if p['alone'] else 'no'} |"
                 )
     if figures:
         lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
