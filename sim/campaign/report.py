@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from sim.campaign.engine import MANIFEST, read_results
+from sim.campaign.engine import MANIFEST, CampaignError, read_results
 from sim.campaign.spec import PARAMETERS, CampaignSpec, spec_from_mapping
 
 BINS = 8
@@ -60,7 +60,13 @@ def load_results(out: Path) -> Results:
 
 
 def _spec(out: Path) -> CampaignSpec:
-    """The spec kept in ``out`` (files it names relative to where it was read from)."""
+    """The spec kept in ``out`` (files it names relative to where it was read from).
+
+    Raises:
+        CampaignError: ``out`` is not a campaign's results directory.
+    """
+    if not (out / MANIFEST).is_file() or not (out / "spec.yaml").is_file():
+        raise CampaignError(f"{out} is not a campaign results directory (no {MANIFEST})")
     manifest = json.loads((out / MANIFEST).read_text())
     raw = yaml.safe_load((out / "spec.yaml").read_text())
     return spec_from_mapping(raw, str(out / "spec.yaml"), Path(manifest.get("base_dir", out)))
