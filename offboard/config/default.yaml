@@ -84,6 +84,8 @@ daemon:
   stream_rate_hz: 50.0                     # ATTITUDE / LOCAL_POSITION_NED rate requested
   telemetry_decimation: 1                  # solver DEBUG_VECT every this many ticks
   tlog: false                              # also record the vehicle link traffic
+  log_max_mb: 1024.0                       # the runs' logs in log_dir take at most this (oldest deleted first)
+  log_keep: 100                            # at most this many runs' logs kept in log_dir
 
 autopilot:                                 # PX4 / ArduPilot (attitude_rate output)
   hover_throttle: null                     # fallback if the vehicle gives no MPC_THR_HOVER / MOT_THST_HOVER; null: read it

@@ -295,6 +295,11 @@ class DaemonConfig(Section):
         telemetry_decimation: solver telemetry (DEBUG_VECT) goes out every this many ticks
             (1..100 000).
         tlog: also record every MAVLink datagram of the vehicle link in a ``.tlog``.
+        log_max_mb: the runs' logs in ``log_dir`` take at most this much, MB (1..10^6):
+            the oldest runs are deleted first, never the current one, which stops being
+            written once it alone reaches the bound.
+        log_keep: at most this many runs' logs are kept in ``log_dir``, the current one
+            included (1..100 000).
     """
 
     clock: Literal["realtime", "lockstep"] = "realtime"
@@ -305,6 +310,8 @@ class DaemonConfig(Section):
     stream_rate_hz: float = field(default=50.0, metadata=bounds(0.1, 1000.0, "Hz"))
     telemetry_decimation: int = field(default=1, metadata=bounds(1, 100_000, "ticks"))
     tlog: bool = False
+    log_max_mb: float = field(default=1024.0, metadata=bounds(1.0, 1e6, "MB"))
+    log_keep: int = field(default=100, metadata=bounds(1, 100_000, "runs"))
 
     def check(self) -> None:
         """The motor channels are distinct."""

@@ -67,6 +67,7 @@ from offboard.core.session.ramps import hold_plan
 from offboard.core.session.transitions import COMMANDING
 from offboard.core.state import CompleteState, StateAssembler
 from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
+from offboard.daemon.logs import RunLogs
 from offboard.daemon.params import ParamRequest, ParamService, ParamSetup
 from offboard.daemon.rotors import RotorTracker
 from offboard.daemon.seams import (
@@ -164,6 +165,8 @@ class Daemon:
             what is written to it is drained.
         param_setup: the parameter service's setup (:mod:`offboard.daemon.params`); None: the
             parameter protocol is not answered.
+        logs: the run's logs and file faults (:mod:`offboard.daemon.logs`), or None: their
+            notices go to ground stations off the tick, and to each one that connects.
     """
 
     def __init__(
@@ -178,8 +181,10 @@ class Daemon:
         clock: Callable[[], float] = time.monotonic,
         wakeup_fd: int | None = None,
         param_setup: ParamSetup | None = None,
+        logs: RunLogs | None = None,
     ) -> None:
         self.config = config
+        self.logs = logs
         self.vehicle = vehicle
         self._gcs = gcs
         self.controller = controller
@@ -260,7 +265,7 @@ class Daemon:
         self.rotors = RotorTracker(self.period_s, self.lockstep, self.stamp_age)
         self._sources: dict[int, StaticReference] = {}
         self._last_text: StatusText | None = None
-        self._gcs_peers = 0
+        self._greeted: set[tuple[str, int]] = set()
         self._next_waiting_s = self._start_s + WAITING_REPORT_S
         self._next_progress_s = 0.0
         self._stop_limit_s = math.inf
@@ -591,19 +596,31 @@ class Daemon:
 
     # ------------------------------------------------------------------ ground stations
     def _greet_new_peers(self) -> None:
-        """Re-send the latest STATUSTEXT to a ground station heard for the first time."""
+        """Tell a ground station heard for the first time every file fault so far (a
+        mission file kept aside, a log stopped) and the latest STATUSTEXT."""
         gcs = self._gcs
         if gcs is None:
             return
-        peers = len(gcs.endpoint.peers)
-        if peers > self._gcs_peers and self._last_text is not None:
-            gcs.send_statustext(self._last_text.severity, self._last_text.text)
-        self._gcs_peers = peers
+        peers = set(gcs.endpoint.peers)
+        new = peers - self._greeted
+        self._greeted = peers
+        if not new:
+            return
+        texts = [(n.severity, n.text) for n in self.logs.sticky] if self.logs else []
+        last = self._last_text
+        if last is not None and all(text != last.text for _, text in texts):
+            texts.append((last.severity, last.text))
+        for severity, text in texts:
+            gcs.send_statustext(severity, text)
 
     # ------------------------------------------------------------------ housekeeping
     def _housekeeping(self, now: float) -> None:
         if self.params is not None:  # after the tick: list slots, a rebuilt controller
             self.params.poll(now)
+        if self.logs is not None:  # file faults: already logged, told once here
+            for notice in self.logs.poll(now):
+                if self._gcs is not None:
+                    self._gcs.send_statustext(notice.severity, notice.text)
         if now >= self._next_heartbeat_s:
             self._next_heartbeat_s = now + HEARTBEAT_PERIOD_S
             status, base, custom = self._our_heartbeat()
@@ -927,6 +944,8 @@ class Daemon:
         summary.rx_rejected = self.vehicle.rejected
         summary.rx_bad = self.vehicle.endpoint.counters.rx_bad
         summary.counters = {**self.safety.counters, **self.counters}
+        if self.logs is not None:
+            summary.counters.update(self.logs.counters())
         link = self.vehicle.endpoint.counters
         if link.link_drops:
             summary.counters["vehicle_link_drops"] = link.link_drops

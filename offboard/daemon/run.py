@@ -35,15 +35,17 @@ from offboard.core.control.base import Controller
 from offboard.core.control.flight import FlightController, make_flight_controller
 from offboard.daemon.gcs import MissionGcsHandler
 from offboard.daemon.links import GcsLink, VehicleLink
+from offboard.daemon.logs import RunLogs
 from offboard.daemon.loop import Daemon
 from offboard.daemon.params import restore_parameters
 from offboard.daemon.seams import DaemonPort, GcsHandler, GcsHandlerFactory
 from offboard.errors import LinkError
 from offboard.io.endpoint import open_endpoint
-from offboard.io.flightlog import FlightLog, run_stem
 from offboard.io.logsetup import setup_logging
+from offboard.io.mission_store import MissionStore
 from offboard.io.notify import Notifier
 from offboard.io.param_store import ParamStore
+from offboard.io.write_faults import WriteFaults
 
 _LOG = logging.getLogger("offboard.daemon.run")
 
@@ -51,11 +53,12 @@ EXIT_NO_VEHICLE = 3
 """Exit code: no vehicle was heard within ``--vehicle-timeout``."""
 
 
-def default_handler_factory(config: Config) -> GcsHandlerFactory:
-    """The GCS handler of the daemon: the mission microservice (``offboard.daemon.gcs``)."""
+def default_handler_factory(config: Config, faults: WriteFaults | None = None) -> GcsHandlerFactory:
+    """The GCS handler of the daemon: the mission microservice (``offboard.daemon.gcs``),
+    its store reporting its write faults (and a mission file kept aside) to ``faults``."""
 
     def factory(port: DaemonPort) -> GcsHandler:
-        return MissionGcsHandler(port, config)
+        return MissionGcsHandler(port, config, MissionStore.for_config(config, faults=faults))
 
     return factory
 
@@ -104,17 +107,14 @@ def build_daemon(
     build = None if controller is not None else _controller_builder
     config, params = restore_parameters(config, ParamStore.for_config(config), build)
     cfg = config.link
-    tlog = None
-    log_dir = Path(config.daemon.log_dir)
-    stem = run_stem()
-    if config.daemon.tlog:
-        log_dir.mkdir(parents=True, exist_ok=True)
-        tlog = (log_dir / f"{stem}.tlog").open("wb")
+    logs = RunLogs.open(config, log_path=log_path)  # a log that cannot be written is reported
+    tlog = logs.tlog
     try:
         endpoint = open_endpoint(cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog)
     except LinkError:
         if tlog is not None:
             tlog.close()
+        logs.close()
         raise
     vehicle = VehicleLink(endpoint, cfg.vehicle_system_id, cfg.vehicle_component_id)
     gcs = None
@@ -123,9 +123,9 @@ def build_daemon(
             gcs_endpoint = open_endpoint(cfg.gcs_url, cfg.system_id, cfg.component_id)
         except LinkError:
             endpoint.close()
+            logs.close()
             raise
         gcs = GcsLink(gcs_endpoint, cfg.system_id)
-    flight_log = FlightLog(log_path or log_dir / f"{stem}.csv")
     notifier = Notifier.from_environ(dict(os.environ) if environ is None else environ, os.getpid())
     return Daemon(
         config,
@@ -133,10 +133,11 @@ def build_daemon(
         gcs,
         make_flight_controller(config, time.perf_counter, controller),
         notifier,
-        flight_log=flight_log,
-        handler_factory=handler_factory or default_handler_factory(config),
+        flight_log=logs.flight_log,
+        handler_factory=handler_factory or default_handler_factory(config, logs.faults),
         wakeup_fd=wakeup_fd,
         param_setup=params,
+        logs=logs,
     )
 
 

@@ -63,6 +63,7 @@ the model frame where the maths needs it.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as dt
 import math
@@ -84,6 +85,8 @@ from offboard.core.frames import (
 )
 from offboard.core.model import FloatArray
 from offboard.errors import OffboardError
+from offboard.io.write_faults import WriteFaults, reason
+from offboard.mavlink.messages.enums import MAV_SEVERITY_WARNING
 
 POSITION_COLUMNS = ("north_m", "east_m", "down_m")
 """Position in NED, m."""
@@ -147,16 +150,60 @@ def _cell(text: str) -> str:
 class FlightLog:
     """Writes the CSV; line-buffered, so each row is on disk when the tick ends.
 
+    With ``faults``, a write error (a full disk, a file-size limit, an I/O error) never
+    raises: the log stops for the rest of the run (what was written stays on disk), the
+    fault is reported once to ``faults`` (topic ``log``, counter
+    ``flight_log_write_errors``) and the rows not written are counted in
+    ``flight_log_rows_lost``. Without ``faults`` errors raise as before.
+
     Args:
         path: the CSV file to create (parent directories are created).
+        faults: where write faults go (the daemon's), or None: they raise.
     """
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, faults: WriteFaults | None = None):
         self.path = path
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._file: TextIO = path.open("w", encoding="utf-8", buffering=1)
-        self._file.write(",".join(COLUMNS) + "\n")
         self.rows = 0
+        self._faults = faults
+        self._file: TextIO | None = None
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = path.open("w", encoding="utf-8", buffering=1)
+            self._file.write(",".join(COLUMNS) + "\n")
+        except OSError as err:
+            if faults is None:
+                raise
+            self._fail(err)
+
+    @property
+    def stopped(self) -> bool:
+        """The log stopped after a write fault (or :meth:`stop`)."""
+        return self._file is None
+
+    def stop(self, why: OSError | str) -> None:
+        """Stop writing for the rest of the run (``why``: the error, or a reason) and report
+        it as a fault (or raise ``why`` if it is an error and there is no ``faults``)."""
+        if self._file is None:
+            return
+        self._fail(why)
+
+    def _fail(self, why: OSError | str) -> None:
+        handle, self._file = self._file, None
+        if handle is not None:
+            with contextlib.suppress(OSError):  # the failed line may still be buffered
+                handle.close()
+        if self._faults is None:
+            if isinstance(why, OSError):
+                raise why
+            return
+        self._faults.fault(
+            "log",
+            "flight_log_write_errors",
+            MAV_SEVERITY_WARNING,
+            f"Flight log stopped: {reason(why)}",
+            self.path,
+            why,
+        )
 
     def write(
         self,
@@ -200,6 +247,10 @@ class FlightLog:
             command_latency_s: from the arrival of the state's last datagram to the send of
                 the command computed from it, s; None when no command went out.
         """
+        if self._file is None:
+            if self._faults is not None:
+                self._faults.count("flight_log_rows_lost")
+            return
         if command_latency_s is None and latency_us is not None and u_rad_s is not None:
             command_latency_s = latency_us * 1e-6
         attitude, position = mavlink_from_state(state)
@@ -226,18 +277,41 @@ class FlightLog:
         )
         motors = ",,," if u_rad_s is None else _MOTORS.format(*u_rad_s.tolist())
         latency = "" if command_latency_s is None else f"{command_latency_s * 1e3:.4f}"
-        self._file.write(
+        line = (
             f"{t_s:.3f},{stamp_ms},{monotonic_s:.6f},"
             f"{_cell(session)},{_cell(verdict)},{_cell(status)},"
             + _PHYSICAL.format(*(v + 0.0 for v in physical))
             + f",{motors},{solve_time_s * 1e3:.4f},{slack + 0.0:.6g},{iterations},{latency},"
             f"{state_age_s * 1e3:.3f}\n"
         )
+        try:
+            self._file.write(line)
+        except OSError as err:
+            self._fail(err)
+            if self._faults is not None:
+                self._faults.count("flight_log_rows_lost")
+            return
         self.rows += 1
 
     def close(self) -> None:
-        """Close the file."""
-        self._file.close()
+        """Close the file (a fault at close is reported like one at a write)."""
+        handle, self._file = self._file, None
+        if handle is None:
+            return
+        try:
+            handle.close()
+        except OSError as err:
+            self._file = None
+            if self._faults is None:
+                raise
+            self._faults.fault(
+                "log",
+                "flight_log_write_errors",
+                MAV_SEVERITY_WARNING,
+                f"Flight log stopped: {reason(err)}",
+                self.path,
+                err,
+            )
 
 
 def read_flight_log(path: Path, allow_empty: bool = False) -> list[dict[str, str]]:

@@ -2,6 +2,14 @@
 rename it over the old one, fsync the directory. A crash at any point leaves either the old
 or the new file, never a torn one.
 
+A failed write (ENOSPC, EFBIG, EIO) leaves no temporary file behind: the old file stays as
+it was. A file found unusable at start (unreadable, corrupt, or no longer valid under the
+current config) is kept aside under a timestamped name (``mission.json.corrupt-
+20261217T062000Z``, ``mission.json.invalid-...``), so the next upload cannot overwrite it,
+and reported (with ``faults``: one log line and a STATUSTEXT that every ground station gets
+when it connects); the daemon starts with an empty mission. A progress sidecar that cannot
+be written only loses the resume point (reported once, counted).
+
 The file holds the raw items exactly as uploaded, so a restored mission downloads
 bit-identically and gets the same ``opaque_id``. Floats are stored with ``repr`` precision
 (NaN as the string ``"nan"``), which round-trips float32 values exactly.
@@ -9,6 +17,8 @@ bit-identically and gets the same ``opaque_id``. Floats are stored with ``repr``
 
 from __future__ import annotations
 
+import contextlib
+import datetime as dt
 import json
 import math
 import os
@@ -21,6 +31,8 @@ from offboard.core.mission.items import MISSION_ERROR, RawItem
 from offboard.core.mission.persistence import MissionBuilder, Progress, Restored
 from offboard.core.mission.validate import EMPTY_MISSION, Mission
 from offboard.errors import MissionError
+from offboard.io.write_faults import WriteFaults, reason
+from offboard.mavlink.messages.enums import MAV_SEVERITY_ERROR, MAV_SEVERITY_WARNING
 
 FORMAT_VERSION = 1
 _FLOAT_FIELDS = ("param1", "param2", "param3", "param4", "z")
@@ -61,13 +73,20 @@ def _item_from_json(data: Any, index: int) -> RawItem:
 class MissionStore:
     """The mission file at ``path``: a ``offboard.core.mission.persistence.MissionPersistence``."""
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], faults: WriteFaults | None = None) -> None:
         self.path = Path(path)
+        self._faults = faults
 
     @classmethod
-    def for_config(cls, config: Config, path: str | os.PathLike[str] | None = None) -> MissionStore:
-        """The store at ``path``, default ``config.mission.storage_path``."""
-        return cls(path if path is not None else config.mission.storage_path)
+    def for_config(
+        cls,
+        config: Config,
+        path: str | os.PathLike[str] | None = None,
+        faults: WriteFaults | None = None,
+    ) -> MissionStore:
+        """The store at ``path``, default ``config.mission.storage_path`` (``faults``: where
+        its write faults and a mission file kept aside are reported)."""
+        return cls(path if path is not None else config.mission.storage_path, faults)
 
     def save(self, mission: Mission) -> None:
         """Persist ``mission`` atomically (an empty mission is stored as an empty list).
@@ -96,6 +115,9 @@ class MissionStore:
             finally:
                 os.close(directory)
         except OSError as err:
+            _remove_quietly(tmp)
+            if self._faults is not None:
+                self._faults.count("mission_write_errors")
             raise MissionError(
                 f"cannot store mission in {self.path}: {err}", result=MISSION_ERROR
             ) from err
@@ -114,8 +136,17 @@ class MissionStore:
         try:
             tmp.write_text(text, encoding="utf-8")
             os.replace(tmp, self.progress_path)
-        except OSError:
-            return
+        except OSError as err:
+            _remove_quietly(tmp)
+            if self._faults is not None:
+                self._faults.fault(
+                    "mission_progress",
+                    "mission_progress_write_errors",
+                    MAV_SEVERITY_WARNING,
+                    f"Mission progress not saved: {reason(err)}",
+                    self.progress_path,
+                    err,
+                )
 
     def load_progress(self) -> Progress | None:
         """The progress kept, or None if there is none or it is unreadable."""
@@ -147,13 +178,46 @@ class MissionStore:
                 raise ValueError("no item list")
             raw = [_item_from_json(data, index) for index, data in enumerate(items)]
         except (OSError, ValueError, TypeError) as err:
-            return Restored(EMPTY_MISSION, f"{self.path}: unusable mission file: {err}")
+            kept = self._keep_aside("corrupt", f"unusable mission file: {err}")
+            return Restored(EMPTY_MISSION, f"{self.path}: unusable mission file: {err}; {kept}")
         if not raw:
             return Restored(EMPTY_MISSION)
         try:
             return Restored(build(raw))
         except MissionError as err:
-            return Restored(EMPTY_MISSION, f"{self.path}: stored mission no longer valid: {err}")
+            kept = self._keep_aside("invalid", f"stored mission no longer valid: {err}")
+            return Restored(
+                EMPTY_MISSION, f"{self.path}: stored mission no longer valid: {err}; {kept}"
+            )
+
+    def _keep_aside(self, kind: str, problem: str) -> str:
+        """Rename the unusable mission file to ``<name>.<kind>-<UTC stamp>`` and report it;
+        what became of it, for the problem's text."""
+        stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        aside = self.path.with_name(f"{self.path.name}.{kind}-{stamp}")
+        n = 0
+        while aside.exists():
+            n += 1
+            aside = self.path.with_name(f"{self.path.name}.{kind}-{stamp}-{n}")
+        try:
+            os.rename(self.path, aside)
+        except OSError as err:
+            kept = f"could not be kept aside ({err.strerror or err})"
+            text = f"Mission file {kind}, not kept aside; mission empty"
+        else:
+            kept = f"kept as {aside}"
+            text = f"Mission file {kind}: kept aside; mission empty"
+        if self._faults is not None:
+            self._faults.fault(
+                "mission_file", f"mission_file_{kind}", MAV_SEVERITY_ERROR, text, aside, problem
+            )
+        return kept
+
+
+def _remove_quietly(path: Path) -> None:
+    """Delete ``path`` if it is there (a failed write's temporary file)."""
+    with contextlib.suppress(OSError):
+        path.unlink()
 
 
 __all__ = ["FORMAT_VERSION", "MissionStore", "Restored"]
