@@ -6,10 +6,11 @@ the ``OSError``, stops (or keeps aside) what failed and reports it here:
 
 * every fault is counted (``counters``: ``flight_log_write_errors``, ``tlog_write_errors``,
   ... end up in the run summary's ``counters``);
+* the first fault of each counter (each file: the flight log, the tlog, ...) writes one log
+  line with the details (path, errno);
 * the first fault of each *topic* (``log`` for the flight log and the tlog together, since
-  both live in the log directory and a full disk stops both; ``mission`` for the mission
-  file and its progress sidecar) writes one log line with the details (path, errno) and
-  queues one :class:`Notice` for the daemon to send as a STATUSTEXT, off the control tick;
+  both live in the log directory and a full disk stops both) also queues one
+  :class:`Notice` for the daemon to send as a STATUSTEXT, off the control tick;
 * notices are kept (:attr:`WriteFaults.sticky`): a ground station that connects later is
   told too.
 
@@ -61,6 +62,7 @@ class WriteFaults:
     def __init__(self) -> None:
         self.counters: Counter[str] = Counter()
         self._told: set[str] = set()
+        self._logged: set[str] = set()
         self._pending: list[Notice] = []
         self._sticky: list[Notice] = []
 
@@ -77,7 +79,8 @@ class WriteFaults:
         path: str | os.PathLike[str] | None = None,
         err: OSError | str | None = None,
     ) -> bool:
-        """Count a fault in ``counter``; the first of ``topic`` is logged and told.
+        """Count a fault in ``counter``; the first of ``counter`` is logged, the first of
+        ``topic`` is also told.
 
         Args:
             topic: what the ground station is told about once (``log``, ``mission``).
@@ -88,12 +91,12 @@ class WriteFaults:
             err: the error, for the log line.
 
         Returns:
-            True if this fault was the first of its topic (logged and told).
+            True if this fault was the first of its counter (logged).
         """
         self.counters[counter] += 1
-        if topic in self._told:
+        if counter in self._logged:
             return False
-        self._told.add(topic)
+        self._logged.add(counter)
         fields: dict[str, object] = {"topic": topic, "counter": counter, "text": text}
         if path is not None:
             fields["path"] = os.fspath(path)
@@ -107,6 +110,9 @@ class WriteFaults:
             "write fault",
             extra={"fields": fields},
         )
+        if topic in self._told:
+            return True
+        self._told.add(topic)
         notice = Notice(severity, text[:STATUSTEXT_CHARS])
         self._pending.append(notice)
         if len(self._sticky) < MAX_STICKY:
