@@ -3,7 +3,7 @@
 Each subcommand lives in the module that owns its idea and registers itself here through a
 ``register(subparsers)`` function that sets ``func`` on its parser; ``func(args) -> int`` is
 the exit code. The flight software's own commands (``run``, ``mission``, ``status``, the
-operator commands ``arm`` .. ``clear``, ``identify``) are imported here;
+operator commands ``arm`` .. ``clear``, ``identify``, ``service``) are imported here;
 the development tools (``demo``, ``bench``, in ``offboard_tools``) join through the
 ``offboard.commands`` entry-point group, so the flight package never imports them and an
 install without them simply lacks those subcommands.
@@ -29,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     from offboard.daemon import run
     from offboard.mission import cli as mission
     from offboard.operator import commands, identify, plot, status
+    from offboard.service import cli as service
 
     parser = argparse.ArgumentParser(prog="offboard", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"offboard {__version__}")
@@ -41,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
         commands.register,
         identify.register,
         plot.register,
+        service.register,
     )
     for register in registrars:
         register(sub)

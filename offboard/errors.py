@@ -74,3 +74,7 @@ class MissionError(OffboardError):
 
 class ParamStoreError(OffboardError):
     """The daemon's parameter file could not be written (the values stay in force)."""
+
+
+class ServiceError(OffboardError):
+    """The systemd service cannot be installed as asked (a bad path, a file not writable)."""

@@ -1,6 +1,9 @@
 """The built wheel works on its own: installed outside the tree, it finds its default config
 (package data) and flies ``offboard demo --in-process``.
 
+Then ``offboard service install`` from that venv writes a unit whose ExecStart is the venv's
+``offboard``, which runs.
+
 The source is copied to a temporary directory first (the build then leaves nothing in the
 tree and compiles the extension afresh); the wheel goes into a fresh venv with no system
 site packages, its dependencies come from pip's configured index (the local cache here), and
@@ -79,6 +82,24 @@ def test_the_wheel_installs_and_flies_outside_the_tree(tmp_path: Path) -> None:
     ).split()
     assert Path(probe[0]).is_relative_to(venv)  # the installed copy, not the source tree
     assert probe[1:] == ["True", "True"]
+
+    # the documented service install from this venv: the unit's ExecStart exists and runs
+    stage = tmp_path / "root"
+    _run(
+        [str(venv / "bin" / "offboard"), "service", "install", "--root", str(stage)],
+        elsewhere,
+        env,
+        60.0,
+    )
+    unit = (stage / "etc/systemd/system/offboard.service").read_text(encoding="utf-8")
+    (exec_start,) = (
+        line.split("=", 1)[1].split()[0]
+        for line in unit.splitlines()
+        if line.startswith("ExecStart=")
+    )
+    assert Path(exec_start) == venv.absolute() / "bin" / "offboard"
+    assert "usage: offboard run" in _run([exec_start, "run", "--help"], elsewhere, env, 60.0)
+    assert (stage / "usr/share/doc/offboard/README.md").stat().st_size > 10_000  # Documentation=
 
     out = _run(
         [str(venv / "bin" / "offboard"), "demo", "--in-process", "--duration", "2"],
