@@ -128,6 +128,9 @@ WAITING_REPORT_S = 3.0
 STOP_LIMIT_S = 2.0
 """A stop (SIGTERM, SIGINT) ends the run after at most this long, s."""
 PROGRESS_PERIOD_S = 1.0
+GREET_PERIOD_S = 0.2
+"""A new ground station is greeted (the file faults, the latest STATUSTEXT) at most this
+often, s; one that connects meanwhile is greeted when the period is over."""
 """Mission progress (NAMED_VALUE_FLOAT wp_dist, wp_eta) goes to the GCS this often, s."""
 
 EVENTS_KEPT = 1000
@@ -266,6 +269,8 @@ class Daemon:
         self._sources: dict[int, StaticReference] = {}
         self._last_text: StatusText | None = None
         self._greeted: set[tuple[str, int]] = set()
+        self._greet_due = False
+        self._next_greet_s = 0.0
         self._next_waiting_s = self._start_s + WAITING_REPORT_S
         self._next_progress_s = 0.0
         self._stop_limit_s = math.inf
@@ -412,7 +417,7 @@ class Daemon:
                             self.params.on_message(msg, now)
                         continue
                     self.driver.on_gcs(msg, now)
-                self._greet_new_peers()
+                self._greet_new_peers(now)
             self._housekeeping(now)
             if self.wakeup_fd is not None and self.wakeup_fd in readable:
                 with contextlib.suppress(BlockingIOError):
@@ -431,6 +436,8 @@ class Daemon:
             deadlines.append(now + 0.05)
         if self.params is not None:
             deadlines.append(self.params.deadline_s)
+        if self._greet_due:
+            deadlines.append(self._next_greet_s)
         return max(0.0, min(deadlines) - now)
 
     def _lockstep_step(self, now: float, fresh: CompleteState | None) -> None:
@@ -595,17 +602,20 @@ class Daemon:
         self.driver.act(self.session.on_ack(now, ack.command, ack.result), now)
 
     # ------------------------------------------------------------------ ground stations
-    def _greet_new_peers(self) -> None:
+    def _greet_new_peers(self, now: float) -> None:
         """Tell a ground station heard for the first time every file fault so far (a
-        mission file kept aside, a log stopped) and the latest STATUSTEXT."""
+        mission file kept aside, a log stopped) and the latest STATUSTEXT; at most every
+        :data:`GREET_PERIOD_S` (a flood of new source ports is no amplifier)."""
         gcs = self._gcs
         if gcs is None:
             return
         peers = set(gcs.endpoint.peers)
-        new = peers - self._greeted
+        self._greet_due = self._greet_due or bool(peers - self._greeted)
         self._greeted = peers
-        if not new:
+        if not self._greet_due or now < self._next_greet_s:
             return
+        self._greet_due = False
+        self._next_greet_s = now + GREET_PERIOD_S
         texts = [(n.severity, n.text) for n in self.logs.sticky] if self.logs else []
         last = self._last_text
         if last is not None and all(text != last.text for _, text in texts):
@@ -621,6 +631,8 @@ class Daemon:
             for notice in self.logs.poll(now):
                 if self._gcs is not None:
                     self._gcs.send_statustext(notice.severity, notice.text)
+        if self._greet_due:
+            self._greet_new_peers(now)
         if now >= self._next_heartbeat_s:
             self._next_heartbeat_s = now + HEARTBEAT_PERIOD_S
             status, base, custom = self._our_heartbeat()
