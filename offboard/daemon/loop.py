@@ -128,10 +128,10 @@ WAITING_REPORT_S = 3.0
 STOP_LIMIT_S = 2.0
 """A stop (SIGTERM, SIGINT) ends the run after at most this long, s."""
 PROGRESS_PERIOD_S = 1.0
+"""Mission progress (NAMED_VALUE_FLOAT wp_dist, wp_eta) goes to the GCS this often, s."""
 GREET_PERIOD_S = 0.2
 """A new ground station is greeted (the file faults, the latest STATUSTEXT) at most this
 often, s; one that connects meanwhile is greeted when the period is over."""
-"""Mission progress (NAMED_VALUE_FLOAT wp_dist, wp_eta) goes to the GCS this often, s."""
 
 EVENTS_KEPT = 1000
 """Latest transitions kept in memory (all of them are logged and counted)."""
