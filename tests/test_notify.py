@@ -5,13 +5,13 @@ from __future__ import annotations
 import os
 import shutil
 import socket
-import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from offboard.io.notify import Notifier, socket_address
+from tests.test_service_unit import verify as verify_installed
 
 UNIT = Path(__file__).resolve().parents[1] / "config" / "offboard.service"
 
@@ -120,15 +120,9 @@ def test_unit_declares_the_service_contract() -> None:
 
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze not found")
 def test_systemd_analyze_verify(tmp_path: Path) -> None:
-    unit = tmp_path / "offboard.service"
-    shutil.copy(UNIT, unit)
-    proc = subprocess.run(
-        ["systemd-analyze", "verify", "--man=no", str(unit)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    """Verified as installed: under an alternate root that has its ExecStart (this container
+    has no /opt/offboard; tests/test_service_unit.py verifies the generated unit too)."""
+    proc = verify_installed(UNIT.read_text(), tmp_path)
     complaints = [line for line in proc.stderr.splitlines() if "offboard.service" in line]
     assert proc.returncode == 0, proc.stderr
     assert complaints == []
@@ -137,13 +131,5 @@ def test_systemd_analyze_verify(tmp_path: Path) -> None:
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze not found")
 def test_systemd_analyze_rejects_a_broken_unit(tmp_path: Path) -> None:
     """The verify test above can fail: a broken copy of the unit is refused."""
-    unit = tmp_path / "offboard.service"
-    unit.write_text(UNIT.read_text().replace("Type=notify", "Type=bogus"))
-    proc = subprocess.run(
-        ["systemd-analyze", "verify", "--man=no", str(unit)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
-    assert "offboard.service" in proc.stderr
+    proc = verify_installed(UNIT.read_text().replace("Type=notify", "Type=bogus"), tmp_path)
+    assert "bogus" in proc.stderr
