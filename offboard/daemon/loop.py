@@ -70,6 +70,7 @@ from offboard.core.state import CompleteState, StateAssembler
 from offboard.daemon.gcs_map import GcsMap
 from offboard.daemon.identity import GcsIdentity
 from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
+from offboard.daemon.logs import RunLogs
 from offboard.daemon.params import ParamRequest, ParamService, ParamSetup
 from offboard.daemon.rotors import RotorTracker
 from offboard.daemon.seams import (
@@ -131,6 +132,9 @@ STOP_LIMIT_S = 2.0
 """A stop (SIGTERM, SIGINT) ends the run after at most this long, s."""
 PROGRESS_PERIOD_S = 1.0
 """Mission progress (NAMED_VALUE_FLOAT wp_dist, wp_eta) goes to the GCS this often, s."""
+GREET_PERIOD_S = 0.2
+"""A new ground station is greeted (the file faults, the latest STATUSTEXT) at most this
+often, s; one that connects meanwhile is greeted when the period is over."""
 
 EVENTS_KEPT = 1000
 """Latest transitions kept in memory (all of them are logged and counted)."""
@@ -167,6 +171,8 @@ class Daemon:
             what is written to it is drained.
         param_setup: the parameter service's setup (:mod:`offboard.daemon.params`); None: the
             parameter protocol is not answered.
+        logs: the run's logs and file faults (:mod:`offboard.daemon.logs`), or None: their
+            notices go to ground stations off the tick, and to each one that connects.
     """
 
     def __init__(
@@ -181,8 +187,10 @@ class Daemon:
         clock: Callable[[], float] = time.monotonic,
         wakeup_fd: int | None = None,
         param_setup: ParamSetup | None = None,
+        logs: RunLogs | None = None,
     ) -> None:
         self.config = config
+        self.logs = logs
         self.vehicle = vehicle
         self._gcs = gcs
         self.controller = controller
@@ -263,7 +271,9 @@ class Daemon:
         self.rotors = RotorTracker(self.period_s, self.lockstep, self.stamp_age)
         self._sources: dict[int, StaticReference] = {}
         self._last_text: StatusText | None = None
-        self._gcs_peers = 0
+        self._greeted: set[tuple[str, int]] = set()
+        self._greet_due = False
+        self._next_greet_s = 0.0
         self._next_waiting_s = self._start_s + WAITING_REPORT_S
         self._next_progress_s = 0.0
         self._stop_limit_s = math.inf
@@ -432,11 +442,11 @@ class Daemon:
                         if self.params is not None:
                             self.params.on_message(msg, now)
                         continue
-                    if (
-                        self.identity is None or not self.identity.handle(msg)
-                    ) and not self.gcs_map.on_gcs(msg):
+                    if self.gcs_map.on_gcs(msg):  # (REQUEST_MESSAGE of a map message)
+                        continue
+                    if self.identity is None or not self.identity.handle(msg):
                         self.driver.on_gcs(msg, now)
-                self._greet_new_peers()
+                self._greet_new_peers(now)
             self._housekeeping(now)
             self.gcs_map.poll(now)
             if self.wakeup_fd is not None and self.wakeup_fd in readable:
@@ -456,6 +466,8 @@ class Daemon:
             deadlines.append(now + 0.05)
         if self.params is not None:
             deadlines.append(self.params.deadline_s)
+        if self._greet_due:
+            deadlines.append(self._next_greet_s)
         return max(0.0, min(deadlines) - now)
 
     def _lockstep_step(self, now: float, fresh: CompleteState | None) -> None:
@@ -620,20 +632,37 @@ class Daemon:
         self.driver.act(self.session.on_ack(now, ack.command, ack.result), now)
 
     # ------------------------------------------------------------------ ground stations
-    def _greet_new_peers(self) -> None:
-        """Re-send the latest STATUSTEXT to a ground station heard for the first time."""
+    def _greet_new_peers(self, now: float) -> None:
+        """Tell a ground station heard for the first time every file fault so far (a
+        mission file kept aside, a log stopped) and the latest STATUSTEXT; at most every
+        :data:`GREET_PERIOD_S` (a flood of new source ports is no amplifier)."""
         gcs = self._gcs
         if gcs is None:
             return
-        peers = len(gcs.endpoint.peers)
-        if peers > self._gcs_peers and self._last_text is not None:
-            gcs.send_statustext(self._last_text.severity, self._last_text.text)
-        self._gcs_peers = peers
+        peers = set(gcs.endpoint.peers)
+        self._greet_due = self._greet_due or bool(peers - self._greeted)
+        self._greeted = peers
+        if not self._greet_due or now < self._next_greet_s:
+            return
+        self._greet_due = False
+        self._next_greet_s = now + GREET_PERIOD_S
+        texts = [(n.severity, n.text) for n in self.logs.sticky] if self.logs else []
+        last = self._last_text
+        if last is not None and all(text != last.text for _, text in texts):
+            texts.append((last.severity, last.text))
+        for severity, text in texts:
+            gcs.send_statustext(severity, text)
 
     # ------------------------------------------------------------------ housekeeping
     def _housekeeping(self, now: float) -> None:
         if self.params is not None:  # after the tick: list slots, a rebuilt controller
             self.params.poll(now)
+        if self.logs is not None:  # file faults: already logged, told once here
+            for notice in self.logs.poll(now):
+                if self._gcs is not None:
+                    self._gcs.send_statustext(notice.severity, notice.text)
+        if self._greet_due:
+            self._greet_new_peers(now)
         if now >= self._next_heartbeat_s:
             self._next_heartbeat_s = now + HEARTBEAT_PERIOD_S
             status, base, custom = self._our_heartbeat()
@@ -957,6 +986,8 @@ class Daemon:
         summary.rx_rejected = self.vehicle.rejected
         summary.rx_bad = self.vehicle.endpoint.counters.rx_bad
         summary.counters = {**self.safety.counters, **self.counters}
+        if self.logs is not None:
+            summary.counters.update(self.logs.counters())
         link = self.vehicle.endpoint.counters
         if link.link_drops:
             summary.counters["vehicle_link_drops"] = link.link_drops
