@@ -1,8 +1,9 @@
 """MAVSDK-Python from PyPI sees the vehicle on the map and flies it through the daemon's modes.
 
 The emulator on the ground (``offboard-sim serve --initial ground``, real time) and the daemon
-(``offboard run --no-arm``, origin configured) are real processes; MAVSDK connects with
-``udpout://`` to the daemon's ``udpin`` GCS port. Telemetry ``position``, ``home``, ``in_air``,
+(``offboard run --no-arm``, origin configured) are real processes; MAVSDK listens with
+``udpin://``, as a ground station does, and the daemon finds it (``link.gcs_targets``, as it
+finds QGroundControl on 14550 by default). Telemetry ``position``, ``home``, ``in_air``,
 ``landed_state`` and ``flight_mode`` must each deliver within 3 s of MAVSDK finding the
 autopilot (the timings are printed); then ``action.arm`` / ``disarm``, ``arm`` and
 ``takeoff``, ``action.hold`` (and DO_SET_STANDARD_MODE from the project's own client: a mode
@@ -17,6 +18,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -91,8 +93,18 @@ def retried(call: Callable[[], None], timeout_s: float) -> None:
             time.sleep(0.3)
 
 
+@dataclass(frozen=True)
+class Ports:
+    gcs: int
+    """The daemon's udpin GCS port (our own client speaks there)."""
+    mavsdk: int
+    """Where MAVSDK listens (``udpin://``, as a ground station does): a ``link.gcs_targets``
+    entry of the daemon, which sends there first."""
+
+
 @pytest.fixture
-def gcs_port(tmp_path: Path) -> Iterator[int]:
+def ports(tmp_path: Path) -> Iterator[Ports]:
+    mavsdk_port = free_udp_port()
     config = write_flight_config(
         tmp_path / "offboard.yaml",
         tmp_path / "logs",
@@ -103,6 +115,7 @@ def gcs_port(tmp_path: Path) -> Iterator[int]:
                 "home_altitude_m": ORIGIN.alt_m,
             },
             "session": {"takeoff_altitude_m": ALTITUDE_M},
+            "link": {"gcs_targets": [f"127.0.0.1:{mavsdk_port}"]},
         },
     )
     port = free_udp_port()
@@ -116,7 +129,7 @@ def gcs_port(tmp_path: Path) -> Iterator[int]:
         daemon_args=("--no-arm", "--gcs-url", f"udpin:127.0.0.1:{port}"),
         capture_daemon_stdout=False,
     ):
-        yield port
+        yield Ports(port, mavsdk_port)
 
 
 def _waypoint(seq: int, north_m: float, east_m: float) -> Any:
@@ -128,13 +141,14 @@ def _waypoint(seq: int, north_m: float, east_m: float) -> Any:
     )  # fmt: skip
 
 
-def test_mavsdk_sees_the_map_and_flies_the_modes(gcs_port: int) -> None:
+def test_mavsdk_sees_the_map_and_flies_the_modes(ports: Ports) -> None:
     sdk = mavsdk.Mavsdk(
         mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
     )
     try:
         connect_s = time.monotonic()
-        assert sdk.add_any_connection(f"udpout://127.0.0.1:{gcs_port}") == 0
+        # udpin, as a ground station listens: the daemon sends there (its gcs_targets)
+        assert sdk.add_any_connection(f"udpin://127.0.0.1:{ports.mavsdk}") == 0
         system = sdk.first_autopilot(15.0)
         assert system is not None, "MAVSDK found no autopilot on the daemon's GCS link"
         found_s = time.monotonic() - connect_s
@@ -144,7 +158,7 @@ def test_mavsdk_sees_the_map_and_flies_the_modes(gcs_port: int) -> None:
             f"{n} {watch.first_s[n]:.2f} s ({found_s + watch.first_s[n]:.2f} s)" for n in STREAMS
         )
         print(
-            f"\nMAVSDK udpout: autopilot found {found_s:.2f} s after add_any_connection; first "
+            f"\nMAVSDK udpin: autopilot found {found_s:.2f} s after add_any_connection; first "
             f"value after subscribing (after connecting): {timings}"
         )
         assert all(watch.first_s[n] <= DELIVER_S for n in STREAMS)
@@ -152,11 +166,13 @@ def test_mavsdk_sees_the_map_and_flies_the_modes(gcs_port: int) -> None:
         assert (home.latitude_deg, home.longitude_deg) == pytest.approx(
             (ORIGIN.lat_deg, ORIGIN.lon_deg), abs=1e-7
         )
-        assert watch.last["landed_state"] == LandedState.ON_GROUND
         # UNKNOWN until the daemon has the vehicle (its session is disconnected before that)
         watch.wait(
-            "flight mode READY",
-            lambda last: last.get("flight_mode") == FlightMode.READY,
+            "on the ground, flight mode READY",
+            lambda last: (
+                last.get("landed_state") == LandedState.ON_GROUND
+                and last.get("flight_mode") == FlightMode.READY
+            ),
             DELIVER_S,
         )
         assert watch.last["in_air"] is False
@@ -182,7 +198,7 @@ def test_mavsdk_sees_the_map_and_flies_the_modes(gcs_port: int) -> None:
         )
         plugin.hold()
         assert watch.last["flight_mode"] == FlightMode.HOLD
-        with GroundLink(f"udpout:127.0.0.1:{gcs_port}") as ours:  # what MAVSDK does not send
+        with GroundLink(f"udpout:127.0.0.1:{ports.gcs}") as ours:  # what MAVSDK does not send
             refused = ours.command(SET_STANDARD_MODE, (5.0,), **COMMAND, settle_s=0.3)
             assert refused.result == MAV_RESULT_FAILED  # the standard modes service's answer
             assert refused.reason is not None
@@ -209,7 +225,10 @@ def test_mavsdk_sees_the_map_and_flies_the_modes(gcs_port: int) -> None:
         )
         watch.wait("disarmed after landing", lambda last: last["armed"] is False, 10.0)
         print(f"flight modes MAVSDK reported: {[m.name for m in watch.modes]}")
-        assert watch.modes == [
+        modes = watch.modes
+        if modes[:1] == [FlightMode.UNKNOWN]:  # heard before the daemon had its vehicle
+            modes = modes[1:]
+        assert modes == [
             FlightMode.READY, FlightMode.TAKEOFF, FlightMode.HOLD, FlightMode.MISSION,
             FlightMode.LAND, FlightMode.READY,
         ]  # fmt: skip

@@ -43,10 +43,16 @@ class Rig:
         self.tmp_path = tmp_path
         self.emulator, self.vehicle_port = start_emulator(lockstep=False)
         self.gcs_port = _free_udp_port()
+        self.mavsdk_port = _free_udp_port()
+        """Where MAVSDK listens (``udpin://``, as a ground station does): the daemon sends
+        there first (a ``link.gcs_targets`` entry)."""
         self.config = write_config(
             tmp_path / "offboard.yaml",
             {
-                "link": {"gcs_url": f"udpin:127.0.0.1:{self.gcs_port}"},
+                "link": {
+                    "gcs_url": f"udpin:127.0.0.1:{self.gcs_port}",
+                    "gcs_targets": [f"127.0.0.1:{self.mavsdk_port}"],
+                },
                 "session": {"takeoff_altitude_m": 10.0},
                 "mission": {"storage_path": str(tmp_path / "state" / "mission.json")},
             },
@@ -91,10 +97,11 @@ def timed(label: str, call: Any, *args: Any) -> Any:
 
 
 def connect(port: int) -> tuple[Any, Any]:
+    """MAVSDK listening on ``port`` (``udpin://``) for the daemon that sends there."""
     sdk = mavsdk.Mavsdk(
         mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
     )
-    assert sdk.add_any_connection(f"udpout://127.0.0.1:{port}") == 0
+    assert sdk.add_any_connection(f"udpin://127.0.0.1:{port}") == 0
     system = sdk.first_autopilot(15.0)
     assert system is not None, "MAVSDK found no autopilot on the daemon's GCS link"
     return sdk, param_plugin.Param(system)
@@ -147,7 +154,7 @@ def pymavlink_list(port: int) -> tuple[dict[str, float], set[int], float]:
 
 
 def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig) -> None:
-    sdk, param = connect(rig.gcs_port)
+    sdk, param = connect(rig.mavsdk_port)
     try:
         everything = timed("get_all_params", param.get_all_params)
         names = {p.name for p in everything.float_params} | {p.name for p in everything.int_params}
@@ -187,7 +194,7 @@ def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig)
     # (printed, not asserted: on a loaded 2-core machine a run may miss periods for reasons
     # of its own, and a 40 ms build on the loop thread would not miss one either)
     rig.start_daemon()
-    sdk, param = connect(rig.gcs_port)
+    sdk, param = connect(rig.mavsdk_port)
     try:
         assert timed("get_param_float (restart)", param.get_param_float, "SES_TKOFF_ALT") == 12.5
         assert param.get_param_float("MPC_N") == 1000.0
