@@ -20,14 +20,18 @@ from offboard.core.session.standard_modes import heartbeat_custom_mode
 from offboard.core.state import CompleteState
 from offboard.daemon.gcs_map import GCS_STREAM_RATES_HZ, GcsMap
 from offboard.daemon.links import FORWARDED_TO_GCS, GcsLink
+from offboard.daemon.stream_rates import StreamRates
 from offboard.errors import LinkError
 from offboard.mavlink.codec import Encodable, Encoder, raw_frame
 from offboard.mavlink.messages import CommandAck, CommandLong, Peer
+from offboard.mavlink.messages.enums import MSG_ID_SYS_STATUS
 from offboard.mavlink.messages.map import (
     MSG_ID_AVAILABLE_MODES,
     MSG_ID_BATTERY_STATUS,
     MSG_ID_CURRENT_MODE,
+    MSG_ID_EXTENDED_SYS_STATE,
     MSG_ID_GLOBAL_POSITION_INT,
+    MSG_ID_VFR_HUD,
     AvailableMode,
     CurrentMode,
     GlobalPosition,
@@ -90,6 +94,7 @@ class _Link:
     def __init__(self) -> None:
         self.sent: list[Encodable] = []
         self.rejected = 0
+        self.rates = StreamRates()
 
     def send(self, value: Encodable, sender: Peer | None = None) -> bool:
         self.sent.append(value)
@@ -236,6 +241,31 @@ def test_requests_that_are_not_ours_are_left_alone() -> None:
     assert not gmap.on_gcs(_request(33.5))
     assert not gmap.on_gcs(_request(33.0, component=42))  # another component
     assert host.link.sent == []
+
+
+def _interval(message_id: float, interval_us: float) -> CommandLong:
+    return CommandLong(GCS, Peer(1, 1), 511, (message_id, interval_us, 0, 0, 0, 0, 0), 0)
+
+
+def test_set_message_interval_sets_the_generated_streams() -> None:
+    gmap, host = _map()
+    host.latest = _state(0.0, 0.0, 0.0)
+    assert gmap.on_gcs(_interval(MSG_ID_GLOBAL_POSITION_INT, 1e6))  # 1 Hz
+    assert gmap.on_gcs(_interval(MSG_ID_VFR_HUD, -1))  # stopped
+    assert gmap.on_gcs(_interval(MSG_ID_EXTENDED_SYS_STATE, 1000.0))  # 1 kHz: refused
+    assert gmap.on_gcs(_interval(MSG_ID_SYS_STATUS, 5e5))  # ours and the relayed one
+    assert [a.result for a in host.link.of(CommandAck)] == [0, 0, 2, 0]
+    assert not gmap.on_gcs(_interval(30, 1e5))  # ATTITUDE: the relay's limiter
+    assert host.link.rates.interval_us(MSG_ID_SYS_STATUS) == 5e5
+    host.link.sent.clear()
+    for i in range(101):  # 10 s at 10 Hz polls
+        gmap.poll(i * 0.1)
+    assert gmap.sent[MSG_ID_GLOBAL_POSITION_INT] == 11
+    assert gmap.sent[MSG_ID_VFR_HUD] == 0
+    assert gmap.sent[MSG_ID_EXTENDED_SYS_STATE] == 11  # unchanged, 1 Hz
+    assert gmap.sent[MSG_ID_SYS_STATUS] == 21
+    assert gmap.on_gcs(_interval(MSG_ID_VFR_HUD, 0))  # back to the default
+    assert gmap.interval_us(MSG_ID_VFR_HUD) == 1_000_000
 
 
 def test_a_position_request_without_an_origin_is_denied() -> None:

@@ -74,6 +74,7 @@ from offboard.mavlink.messages.map import (
 
 MAV_CMD_GET_HOME_POSITION = 410
 MAV_CMD_REQUEST_MESSAGE = 512
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_VTOL_STATE_MC = 3
 MAX_STREAM_RATE_HZ = 50.0
 """No stream of this module goes faster (SET_MESSAGE_INTERVAL is bounded by it), Hz."""
@@ -377,6 +378,8 @@ class GcsMap:
         if target.system_id not in (0, link.system_id) or target.component_id not in (0, *ours):
             return False
         p = [float(v) for v in msg.params] + [0.0] * 7
+        if msg.command == MAV_CMD_SET_MESSAGE_INTERVAL:
+            return self._set_interval(msg, p[0], p[1])
         if msg.command == MAV_CMD_GET_HOME_POSITION:
             message_id = MSG_ID_HOME_POSITION
         elif msg.command == MAV_CMD_REQUEST_MESSAGE and math.isfinite(p[0]):
@@ -398,6 +401,39 @@ class GcsMap:
             gcs.send(CommandAck(sender, msg.source, msg.command, result), sender)
         for value in values:
             self._send(value)
+        return True
+
+    def _set_interval(self, msg: CommandLong | CommandInt, id_param: float, us: float) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for one of this module's streams (param2: interval,
+        us; -1 stops, 0 restores the default); False for any other message (left to the
+        relay's limiter, :mod:`offboard.daemon.stream_rates`). SYS_STATUS is both ours and
+        the vehicle's relayed one: the interval applies to both."""
+        if not (math.isfinite(id_param) and id_param == int(id_param)):
+            return False
+        message_id = int(id_param)
+        if message_id not in self.rates_hz:
+            return False
+        if not math.isfinite(us):
+            result = MAV_RESULT_DENIED
+        elif us == -1.0:
+            result = MAV_RESULT_ACCEPTED if self.set_rate(message_id, 0.0) else MAV_RESULT_DENIED
+        elif us == 0.0:
+            default = GCS_STREAM_RATES_HZ[message_id]
+            result = (
+                MAV_RESULT_ACCEPTED if self.set_rate(message_id, default) else MAV_RESULT_DENIED
+            )
+        elif us > 0.0 and self.set_rate(message_id, 1e6 / us):
+            result = MAV_RESULT_ACCEPTED
+        else:
+            result = MAV_RESULT_DENIED  # faster than MAX_STREAM_RATE_HZ, or negative
+        gcs = self.host.gcs
+        if gcs is not None:
+            if result == MAV_RESULT_ACCEPTED and message_id == MSG_ID_SYS_STATUS:
+                gcs.rates.set_interval(id_param, us)
+            link = self.host.config.link
+            own = msg.target.component_id == link.component_id
+            sender = self.daemon if own else self.autopilot
+            gcs.send(CommandAck(sender, msg.source, msg.command, result), sender)
         return True
 
 
