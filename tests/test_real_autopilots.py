@@ -33,8 +33,8 @@ from sim.trials import run_parallel
 
 AUTOPILOTS = ("px4", "ardupilot")
 LINKS: tuple[SitlLink, ...] = ("udp", "tcp", "pty")
-HELIX_S = 25.0
-STEP_S = 16.0
+HELIX_S = 22.0
+STEP_S = 15.0
 STEP_AT_S = 2.0
 STEP_M = 10.0
 

@@ -47,13 +47,17 @@ CONFIG = Config()
 
 GROUND_STARTS = 20
 PARALLEL = 4
+ALTITUDE_M = 5.0
+HOLD_S = 5.0
+"""The tests' ground starts climb to 5 m and hold 5 s (the whole ramp, hold and landing, at
+half the wall time of ``offboard-sim trials ground-starts``' 10 m and 10 s)."""
 
 
 def test_twenty_ground_starts_take_off_hold_land_and_disarm(tmp_path: Path) -> None:
-    """20 times: arm, takeoff to 10 m, hold 10 s, land, disarm (4 at a time, real time)."""
+    """20 times: arm, takeoff to 5 m, hold 5 s, land, disarm (4 at a time, real time)."""
     flights = run_parallel(
         [
-            functools.partial(ground_start, tmp_path / f"start-{i:02d}", 10.0, 10.0)
+            functools.partial(ground_start, tmp_path / f"start-{i:02d}", ALTITUDE_M, HOLD_S)
             for i in range(GROUND_STARTS)
         ],
         PARALLEL,
@@ -69,7 +73,7 @@ def test_twenty_ground_starts_take_off_hold_land_and_disarm(tmp_path: Path) -> N
         assert flight.crashes == 0
         assert flight.failsafes == 0
         assert flight.peak_tilt_deg <= 10.0
-        assert 9.0 <= flight.max_height_m <= 10.6
+        assert 0.9 * ALTITUDE_M <= flight.max_height_m <= ALTITUDE_M + 0.6
         assert flight.max_climb_m_s <= CONFIG.session.climb_speed_m_s
         assert flight.touchdown_m_s is not None
         assert flight.touchdown_m_s <= CONFIG.session.land_speed_m_s + 0.2
