@@ -9,7 +9,7 @@ offboard mode (PX4 OFFBOARD after the setpoint stream, ArduPilot GUIDED_NOGPS), 
 flies SET_ATTITUDE_TARGET body rates and thrust through the personality's 400 Hz rate loop.
 
 Targets (issue 13): the helix with RMS <= 5 cm, the 10 m step with <= 15 % overshoot, peak
-tilt <= 10 deg, for both autopilots over every link. The twelve flights run four at a time.
+tilt <= 10 deg, for both autopilots over every link. The twelve flights run six at a time.
 ``pytest -s`` prints each flight's figures.
 """
 
@@ -104,7 +104,7 @@ def _fly(flight: Flight, root: Path) -> SitlResult | str:
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory: pytest.TempPathFactory) -> dict[str, SitlResult | str]:
     root = tmp_path_factory.mktemp("real-autopilots")
-    results = run_parallel([functools.partial(_fly, f, root) for f in FLIGHTS], parallel=4)
+    results = run_parallel([functools.partial(_fly, f, root) for f in FLIGHTS], parallel=6)
     return {f.name: r for f, r in zip(FLIGHTS, results, strict=True)}
 
 

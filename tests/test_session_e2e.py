@@ -45,7 +45,7 @@ pytestmark = pytest.mark.slow
 CONFIG = Config()
 
 
-GROUND_STARTS = 20
+GROUND_STARTS = 12
 PARALLEL = 4
 ALTITUDE_M = 5.0
 HOLD_S = 5.0
@@ -53,8 +53,9 @@ HOLD_S = 5.0
 half the wall time of ``offboard-sim trials ground-starts``' 10 m and 10 s)."""
 
 
-def test_twenty_ground_starts_take_off_hold_land_and_disarm(tmp_path: Path) -> None:
-    """20 times: arm, takeoff to 5 m, hold 5 s, land, disarm (4 at a time, real time)."""
+def test_twelve_ground_starts_take_off_hold_land_and_disarm(tmp_path: Path) -> None:
+    """12 times: arm, takeoff to 5 m, hold 5 s, land, disarm (4 at a time, real time; 20 at 10 m
+    and 10 s: ``offboard-sim trials ground-starts --count 20``)."""
     flights = run_parallel(
         [
             functools.partial(ground_start, tmp_path / f"start-{i:02d}", ALTITUDE_M, HOLD_S)
