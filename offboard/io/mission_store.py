@@ -17,7 +17,6 @@ bit-identically and gets the same ``opaque_id``. Floats are stored with ``repr``
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
 import json
 import math
@@ -31,6 +30,7 @@ from offboard.core.mission.items import MISSION_ERROR, RawItem
 from offboard.core.mission.persistence import MissionBuilder, Progress, Restored
 from offboard.core.mission.validate import EMPTY_MISSION, Mission
 from offboard.errors import MissionError
+from offboard.io.atomic import write_text_atomically
 from offboard.io.write_faults import WriteFaults, reason
 from offboard.mavlink.messages.enums import MAV_SEVERITY_ERROR, MAV_SEVERITY_WARNING
 
@@ -101,21 +101,9 @@ class MissionStore:
             "items": [_item_to_json(item) for item in mission.raw],
         }
         text = json.dumps(document, indent=1)
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            with open(tmp, "w", encoding="utf-8") as handle:
-                handle.write(text)
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.replace(tmp, self.path)
-            directory = os.open(self.path.parent, os.O_RDONLY)
-            try:
-                os.fsync(directory)
-            finally:
-                os.close(directory)
+            write_text_atomically(self.path, text)
         except OSError as err:
-            _remove_quietly(tmp)
             if self._faults is not None:
                 self._faults.count("mission_write_errors")
             raise MissionError(
@@ -132,12 +120,9 @@ class MissionStore:
         text = json.dumps(
             {"opaque_id": progress.opaque_id, "seq": progress.seq, "active": progress.active}
         )
-        tmp = self.progress_path.with_name(f".{self.progress_path.name}.tmp")
         try:
-            tmp.write_text(text, encoding="utf-8")
-            os.replace(tmp, self.progress_path)
+            write_text_atomically(self.progress_path, text, durable=False)
         except OSError as err:
-            _remove_quietly(tmp)
             if self._faults is not None:
                 self._faults.fault(
                     "mission_progress",
@@ -212,12 +197,6 @@ class MissionStore:
                 "mission_file", f"mission_file_{kind}", MAV_SEVERITY_ERROR, text, aside, problem
             )
         return kept
-
-
-def _remove_quietly(path: Path) -> None:
-    """Delete ``path`` if it is there (a failed write's temporary file)."""
-    with contextlib.suppress(OSError):
-        path.unlink()
 
 
 __all__ = ["FORMAT_VERSION", "MissionStore", "Restored"]

@@ -18,6 +18,7 @@ from typing import Any
 
 from offboard.config import Config
 from offboard.errors import ParamStoreError
+from offboard.io.atomic import write_text_atomically
 
 FORMAT_VERSION = 1
 FILE_NAME = "params.json"
@@ -69,19 +70,8 @@ class ParamStore:
             ParamStoreError: the file could not be written; the old one is untouched.
         """
         text = json.dumps({"version": FORMAT_VERSION, "params": dict(values)}, indent=1)
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            with open(tmp, "w", encoding="utf-8") as handle:
-                handle.write(text)
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.replace(tmp, self.path)
-            directory = os.open(self.path.parent, os.O_RDONLY)
-            try:
-                os.fsync(directory)
-            finally:
-                os.close(directory)
+            write_text_atomically(self.path, text)  # no temporary file left on failure
         except OSError as err:
             raise ParamStoreError(f"cannot store parameters in {self.path}: {err}") from err
 
