@@ -210,6 +210,7 @@ def test_ardupilot_with_its_defaults_is_refused_naming_atc_angle_boost(tmp_path:
         assert dict(session.params.values) == pytest.approx(
             {k: v for k, (v, _) in ARDU_DEFAULTS.items()}
         )
+        ground.drain()  # five seconds of relayed telemetry, unread
         ground.send(mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
         ack = ground.expect("COMMAND_ACK", lambda m: m.command == 400)
         assert ack.result == mavlink2.MAV_RESULT_DENIED

@@ -350,6 +350,8 @@ class Ground:
 
     def __init__(self, port: int) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # a test that does not read for seconds must not lose the answer it waits for next
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(3.0)
         self.to = ("127.0.0.1", port)
@@ -359,6 +361,19 @@ class Ground:
 
     def send(self, msg: Any) -> None:
         self.sock.sendto(msg.pack(self.mav), self.to)
+
+    def drain(self) -> int:
+        """Read and forget every datagram waiting (the telemetry of a long wait); how many."""
+        self.sock.setblocking(False)
+        count = 0
+        try:
+            while True:
+                self.sock.recv(65535)
+                count += 1
+        except BlockingIOError:
+            return count
+        finally:
+            self.sock.settimeout(3.0)
 
     def expect(self, kind: str, where: Any = None) -> Any:
         for _ in range(500):
