@@ -64,7 +64,11 @@ def _trajectory(result: SitlResult) -> list[tuple[str, ...]]:
     keys = ("t_s", "x_m", "y_m", "z_m", "roll_deg", "pitch_deg", "rung")
     rows = read_flight_log(result.flight_log)
     present = [k for k in keys if k in rows[0]]
-    return [tuple(str(r[k]) for k in present) for r in rows]
+    # The idle ticks logged at t = 0 while the daemon waits for the arm ACK are as many as the wall
+    # time that wait took (the emulator re-sends its state every 0.25 s of wall time): not part of
+    # the flight. Every row from the first commanded tick on must match.
+    first = next(i for i, r in enumerate(rows) if str(r["rung"]) != "none" or float(r["t_s"]) > 0)
+    return [tuple(str(r[k]) for k in present) for r in rows[first:]]
 
 
 @pytest.fixture(scope="module")
