@@ -265,18 +265,22 @@ class VehicleLink:
         """MAV_CMD_COMPONENT_ARM_DISARM (param1 1 arms, 0 disarms)."""
         return self.send_command_long(MAV_CMD_COMPONENT_ARM_DISARM, [1.0 if arm else 0.0])
 
-    def send_actuator_controls(self, time_usec: int, group_mlx: int, controls: list[float]) -> bool:
-        """SET_ACTUATOR_CONTROL_TARGET (#139) to the vehicle (8 controls)."""
+    def send_actuator_controls(
+        self, time_usec: int, group_mlx: int, controls: list[float]
+    ) -> int | None:
+        """SET_ACTUATOR_CONTROL_TARGET (#139) to the vehicle (8 controls); when it left, ns
+        (``time.time_ns``: :meth:`offboard.io.endpoint.Endpoint.send_timed`), None if not sent."""
         value = ActuatorTarget(
             self.endpoint.identity, self.vehicle, time_usec, group_mlx, tuple(controls)
         )
-        return self._send(value)
+        return self.endpoint.send_timed(value)
 
     def send_attitude_target(
         self, time_boot_ms: int, body_rates_frd_rad_s: tuple[float, float, float], thrust: float
-    ) -> bool:
+    ) -> int | None:
         """SET_ATTITUDE_TARGET (#82), type_mask 128: body rates FRD (rad/s) and normalised
-        thrust, the attitude ignored (identity quaternion)."""
+        thrust, the attitude ignored (identity quaternion); when it left, ns, None if not
+        sent (as :meth:`send_actuator_controls`)."""
         value = AttitudeTarget(
             self.endpoint.identity,
             self.vehicle,
@@ -286,7 +290,7 @@ class VehicleLink:
             body_rates_frd_rad_s,
             thrust,
         )
-        return self._send(value)
+        return self.endpoint.send_timed(value)
 
     def request_param(self, name: str) -> bool:
         """PARAM_REQUEST_READ of ``name`` (by name: index -1)."""

@@ -900,22 +900,23 @@ class Daemon:
         self.report(tuple(events), now)
 
     def _send(self, current: CompleteState, setpoint: Setpoint) -> int:
-        """Send ``setpoint`` stamped with ``current``'s time; returns ns since its arrival."""
-        self._emit(current.time_boot_ms, setpoint)
+        """Send ``setpoint`` stamped with ``current``'s time; returns ns from the state's
+        arrival to the command's departure (the kernel's stamps where the link has them)."""
+        departed_ns = self._emit(current.time_boot_ms, setpoint)
         self._answered_stamp_ms = current.time_boot_ms
         self._last_command = (current.time_boot_ms, setpoint)
-        return time.time_ns() - current.arrival_ns
+        return (time.time_ns() if departed_ns is None else departed_ns) - current.arrival_ns
 
-    def _emit(self, stamp_ms: int, setpoint: Setpoint) -> None:
-        """The message of ``setpoint``, stamped with the state's time_boot_ms."""
+    def _emit(self, stamp_ms: int, setpoint: Setpoint) -> int | None:
+        """The message of ``setpoint``, stamped with the state's time_boot_ms; when it left,
+        ns, None if not sent."""
         if isinstance(setpoint, MotorControls):
-            self.vehicle.send_actuator_controls(
+            return self.vehicle.send_actuator_controls(
                 stamp_ms * 1000, setpoint.group_mlx, list(setpoint.controls)
             )
-        else:
-            self.vehicle.send_attitude_target(
-                stamp_ms, setpoint.body_rates_frd_rad_s, setpoint.thrust
-            )
+        return self.vehicle.send_attitude_target(
+            stamp_ms, setpoint.body_rates_frd_rad_s, setpoint.thrust
+        )
 
     def report(self, events: tuple[SafetyEvent, ...], now: float) -> None:
         """Keep, log and (but verdicts: the session says those) tell the GCS the safety

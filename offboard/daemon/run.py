@@ -113,7 +113,9 @@ def build_daemon(
     logs = RunLogs.open(config, log_path=log_path)  # a log that cannot be written is reported
     tlog = logs.tlog
     try:
-        endpoint = open_endpoint(cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog)
+        endpoint = open_endpoint(
+            cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog, departure_stamps=True
+        )
     except LinkError:
         if tlog is not None:
             tlog.close()

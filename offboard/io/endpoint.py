@@ -81,6 +81,12 @@ class Endpoint(Protocol):
         """Encode a typed value and send it; False if nobody got it."""
         ...
 
+    def send_timed(self, value: Encodable) -> int | None:
+        """Send a typed value; when it left, ns (``time.time_ns``), None if nobody got it: the
+        kernel's transmit stamp on a UDP endpoint opened with ``departure_stamps``, else the
+        time the send returned."""
+        ...
+
     def send_mavlink(self, msg: MavlinkMessage) -> bool:
         """Send a pymavlink message built with :attr:`mav`."""
         ...
@@ -101,6 +107,7 @@ def open_endpoint(
     tlog: BinaryIO | None = None,
     targets: Sequence[str] = (),
     broadcast: str | None = None,
+    departure_stamps: bool = False,
 ) -> Endpoint:
     """Open the endpoint of ``url`` (one of :data:`offboard.io.link_url.CLIENT_FORMS`).
 
@@ -112,6 +119,8 @@ def open_endpoint(
         targets, broadcast: UDP only (:class:`offboard.io.udp.UdpEndpoint`): ``HOST:PORT``
             addresses always sent to, and a broadcast one; a stream link has its one peer
             and ignores them (see :func:`takes_targets`).
+        departure_stamps: UDP only: :meth:`Endpoint.send_timed` gives the kernel's transmit
+            stamps (:mod:`offboard.io.departure`).
 
     Raises:
         LinkError: the URL is not one of the accepted forms (the message lists them), or a UDP
@@ -120,7 +129,7 @@ def open_endpoint(
     """
     parsed = parse_link_url(url, CLIENT_FORMS)
     if isinstance(parsed, UdpUrl):
-        return UdpEndpoint(url, system_id, component_id, tlog, targets, broadcast)
+        return UdpEndpoint(url, system_id, component_id, tlog, targets, broadcast, departure_stamps)
     if isinstance(parsed, TcpUrl) and parsed.mode == "tcp":
         return StreamEndpoint(parsed, TcpTransport(parsed), system_id, component_id, tlog)
     if isinstance(parsed, SerialUrl):

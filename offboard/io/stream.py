@@ -307,6 +307,11 @@ class StreamEndpoint:
         """
         return self.send_bytes(self.encoder.pack(value, sender))
 
+    def send_timed(self, value: Encodable) -> int | None:
+        """Send ``value``; the time the write returned, ns (``time.time_ns`` clock), or None
+        if it was not sent. (A byte stream has no kernel transmit stamp per frame here.)"""
+        return time.time_ns() if self.send(value) else None
+
     def send_mavlink(self, msg: MavlinkMessage) -> bool:
         """Pack a pymavlink message built with :attr:`mav` and send it."""
         return self.send_bytes(self.encoder.pack_mavlink(msg))

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from typing import BinaryIO, Literal
 
 from offboard.errors import LinkError
+from offboard.io import departure
 from offboard.io.counters import LinkCounters
 from offboard.io.peer_book import Address, PeerBook
 from offboard.mavlink.codec import (
@@ -116,6 +117,8 @@ class UdpEndpoint:
         targets: ``HOST:PORT`` addresses always sent to, spoken to or not.
         broadcast: a ``HOST:PORT`` broadcast address (e.g. ``192.168.1.255:14550``) also
             sent to, with SO_BROADCAST; None: none.
+        departure_stamps: let :meth:`send_timed` read the kernel's transmit stamp of what it
+            sends (:mod:`offboard.io.departure`); the vehicle link's commands use it.
 
     Raises:
         LinkError: the URL or an address is bad, or the socket cannot be opened.
@@ -129,6 +132,7 @@ class UdpEndpoint:
         tlog: BinaryIO | None = None,
         targets: Sequence[str] = (),
         broadcast: str | None = None,
+        departure_stamps: bool = False,
     ) -> None:
         self.url = parse_url(url)
         self.system_id = system_id
@@ -164,6 +168,11 @@ class UdpEndpoint:
             self.kernel_timestamps = False
         else:
             self.kernel_timestamps = True
+        self.departure_stamps = departure_stamps and departure.enable(self._sock)
+        """Whether :meth:`send_timed` gives the kernel's transmit stamps."""
+        if self.departure_stamps:
+            # (a received datagram then also carries the stamps of SO_TIMESTAMPING: room for it)
+            self._cmsg_size += departure.STAMPS_CMSG_SPACE
 
     @property
     def identity(self) -> Peer:
@@ -211,6 +220,8 @@ class UdpEndpoint:
             try:
                 data, ancillary, _, addr = self._sock.recvmsg(MAX_DATAGRAM_BYTES, self._cmsg_size)
             except BlockingIOError:
+                if self.departure_stamps:
+                    departure.drain(self._sock)
                 return out
             except OSError as err:  # e.g. ECONNREFUSED from an ICMP error: nothing to read
                 if err.errno in (errno.ECONNREFUSED, errno.ECONNRESET):
@@ -254,12 +265,33 @@ class UdpEndpoint:
         every peer. ``sender``: the header's ids if not the value's
         ``source`` or ours.
         """
+        return self._send_to(self.encoder.pack(value, sender), self._destinations(value))
+
+    def send_timed(self, value: Encodable) -> int | None:
+        """Send ``value`` as :meth:`send` does; when it left, ns (``time.time_ns`` clock), or
+        None if nobody got it.
+
+        The departure is the kernel's transmit stamp where the endpoint was opened with
+        ``departure_stamps`` and the kernel gives one, else the time the send returned.
+        """
+        stamped = self.departure_stamps
+        if stamped:
+            departure.drain(self._sock)
+        if not self._send_to(self.encoder.pack(value), self._destinations(value), stamped):
+            return None
+        returned_ns = time.time_ns()
+        left_ns = departure.read_departure_ns(self._sock) if stamped else None
+        return returned_ns if left_ns is None else left_ns
+
+    def _destinations(self, value: Encodable) -> Sequence[Address]:
+        """Where ``value`` goes: where its target was heard (in ``udpout`` mode never anywhere
+        but the configured address), else every peer."""
         target = getattr(value, "target", None)
         to = self.book.route(target if isinstance(target, Peer) else None)
         peers = self.peers
         if to is not None and self.url.mode == "udpout":
             to = tuple(a for a in to if a in peers) or None  # only ever the configured peer
-        return self._send_to(self.encoder.pack(value, sender), peers if to is None else to)
+        return peers if to is None else to
 
     def send_mavlink(self, msg: MavlinkMessage) -> bool:
         """Pack a pymavlink message built with :attr:`mav` and send it to every peer."""
@@ -269,9 +301,9 @@ class UdpEndpoint:
         """Send an already packed frame (e.g. a relayed one) to every peer."""
         return self._send_to(data, self.peers)
 
-    def _send_to(self, data: bytes, peers: Sequence[Address]) -> bool:
+    def _send_to(self, data: bytes, peers: Sequence[Address], stamped: bool = False) -> bool:
         """Send ``data`` (a MAVLink 2 frame) to ``peers``, as MAVLink 1 to those that speak
-        it."""
+        it (``stamped``: asking the kernel for each datagram's transmit stamp)."""
         delivered = False
         as_v1: bytes | None = None
         for peer in peers:
@@ -281,7 +313,10 @@ class UdpEndpoint:
                     as_v1 = frame_as_v1(data) or data
                 frame = as_v1
             try:
-                self._sock.sendto(frame, peer)
+                if stamped:
+                    self._sock.sendmsg([frame], departure.STAMP_REQUEST, 0, peer)
+                else:
+                    self._sock.sendto(frame, peer)
             except OSError:
                 self.counters.tx_errors += 1
                 continue
