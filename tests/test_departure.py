@@ -18,9 +18,7 @@ from offboard.mavlink.messages import Peer
 @pytest.fixture
 def pair() -> Iterator[tuple[UdpEndpoint, UdpEndpoint]]:
     vehicle = UdpEndpoint("udpin:127.0.0.1:0", 1, 1)
-    daemon = UdpEndpoint(
-        f"udpout:127.0.0.1:{vehicle.local_port}", 1, 191, departure_stamps=True
-    )
+    daemon = UdpEndpoint(f"udpout:127.0.0.1:{vehicle.local_port}", 1, 191, departure_stamps=True)
     yield vehicle, daemon
     daemon.close()
     vehicle.close()
@@ -84,7 +82,8 @@ def test_without_stamps_the_departure_is_when_the_send_returned() -> None:
         assert not daemon.departure_stamps
         before_ns = time.time_ns()
         departed_ns = daemon.send_timed(_command(daemon))
-        assert departed_ns is not None and before_ns <= departed_ns <= time.time_ns()
+        assert departed_ns is not None
+        assert before_ns <= departed_ns <= time.time_ns()
         assert not _readable(daemon)
     finally:
         daemon.close()
