@@ -18,7 +18,7 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from offboard import __version__
-from offboard.cliutil import EXIT_ERROR, EXIT_OK, EXIT_USAGE, run_cli
+from offboard.cliutil import EXIT_ERROR, EXIT_OK, EXIT_USAGE, finish_parser, run_cli
 
 COMMAND_PLUGINS = "offboard.commands"
 """Entry-point group of the subcommands that live outside the flight package."""
@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     for register in registrars:
         register(sub)
-    return parser
+    return finish_parser(parser)
 
 
 def plugin_registrars() -> list[Callable[[Any], None]]:

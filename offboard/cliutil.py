@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -80,6 +81,64 @@ def finite_number(text: str) -> float:
     return value
 
 
+_ROLE = re.compile(r":[a-z]+:`(~?)([^`]+)`")
+_LITERAL = re.compile(r"``([^`]+)``")
+
+
+def plain_text(text: str) -> str:
+    """``text`` (a docstring) without its reStructuredText markup, for a terminal.
+
+    Double-backquoted literals lose their backquotes; a role keeps its target, and a target
+    written with ``~`` only its last dotted name (``:class:`~a.b.C``` reads ``C``).
+    """
+
+    def role(match: re.Match[str]) -> str:
+        tilde, target = match.groups()
+        return target.rsplit(".", 1)[-1] if tilde else target
+
+    return _LITERAL.sub(r"\1", _ROLE.sub(role, text))
+
+
+def _states_default(action: argparse.Action) -> bool:
+    """Whether ``--help`` should say ``action``'s default (a value that is not "nothing")."""
+    if action.default in (None, "", argparse.SUPPRESS) or isinstance(action.default, bool):
+        return False
+    return bool(action.option_strings) or action.nargs in ("?", "*")
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions as written (their line breaks kept); every option's default shown.
+
+    An option whose help does not mention its default gets ``(default: VALUE)`` appended.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if _states_default(action) and "default" not in text:
+            text = f"{text} (default: %(default)s)".lstrip()
+        return text
+
+
+def finish_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """``parser`` and each of its subcommands' parsers with :class:`HelpFormatter` and
+    their descriptions, epilogs and help texts as :func:`plain_text`; returns ``parser``."""
+    parser.formatter_class = HelpFormatter
+    if parser.description:
+        parser.description = plain_text(parser.description)
+    if parser.epilog:
+        parser.epilog = plain_text(parser.epilog)
+    for action in parser._actions:
+        if isinstance(action.help, str):
+            action.help = plain_text(action.help)
+        if isinstance(action, argparse._SubParsersAction):
+            for choice in action._choices_actions:
+                if isinstance(choice.help, str):
+                    choice.help = plain_text(choice.help)
+            for sub in dict.fromkeys(action.choices.values()):
+                finish_parser(sub)
+    return parser
+
+
 def run_command(
     func: Command, args: argparse.Namespace, prog: str, failures: Sequence[Failure] = ()
 ) -> int:
@@ -122,7 +181,10 @@ __all__ = [
     "GENERIC_FAILURE",
     "Command",
     "Failure",
+    "HelpFormatter",
+    "finish_parser",
     "finite_number",
+    "plain_text",
     "positive_number",
     "run_cli",
     "run_command",

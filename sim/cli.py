@@ -12,7 +12,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from offboard.cliutil import EXIT_ERROR, EXIT_OK, run_cli
+from offboard.cliutil import EXIT_ERROR, EXIT_OK, finish_parser, run_cli
 
 DEFAULT_COMMAND = "serve"
 
@@ -26,7 +26,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, list[str]]:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in (serve, bench, experiments, trials, campaign):
         module.register(sub)
-    return parser, list(sub.choices)
+    return finish_parser(parser), list(sub.choices)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

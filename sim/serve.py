@@ -127,7 +127,12 @@ def register(subparsers: Any) -> None:
         metavar="ROLL,PITCH,YAW",
         help="attitude of the start (FRD in NED, as ATTITUDE reports it), deg",
     )
-    p.add_argument("--motor-max-rpm", type=_floats(4), metavar="R1,R2,R3,R4")
+    p.add_argument(
+        "--motor-max-rpm",
+        type=_floats(4),
+        metavar="R1,R2,R3,R4",
+        help="each rotor's speed limit, RPM (default: the emulator config's, the same for all)",
+    )
     p.add_argument("--mass-scale", type=float, help="true mass / config mass")
     p.add_argument("--inertia-scale", type=float, help="true inertia / config inertia")
     p.add_argument("--motor-lag-s", type=float, help="motor time constant, s")

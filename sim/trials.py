@@ -401,7 +401,14 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "trials", help="fly the vehicle session for real, many times (JSON figures)"
     )
-    p.add_argument("kind", choices=("ground-starts", "arming"))
+    p.add_argument(
+        "kind",
+        choices=("ground-starts", "arming"),
+        help=(
+            "ground-starts: emulator + daemon processes take off, hold and land; arming:"
+            " arm/disarm cycles over a lossy link"
+        ),
+    )
     p.add_argument("--count", type=int, default=20, help="ground starts to fly")
     p.add_argument("--altitude", type=float, default=10.0, help="takeoff height, m")
     p.add_argument("--hold", type=float, default=10.0, help="hold time at the top, s")

@@ -204,7 +204,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-wall", type=float, help="stop after this much wall time, s")
     parser.add_argument("--summary-file", type=Path, help="write the run summary JSON here")
     parser.add_argument("--log-level", default="info", help="logging level (default info)")
-    parser.add_argument("--log-format", choices=("json", "text"), default="json")
+    parser.add_argument(
+        "--log-format",
+        choices=("json", "text"),
+        default="json",
+        help="log lines on stderr: one JSON object each (for journald and tools) or text",
+    )
 
 
 def command(args: argparse.Namespace) -> int:
@@ -250,7 +255,12 @@ def command(args: argparse.Namespace) -> int:
 def register(subparsers: Any) -> None:
     """Add ``run`` to the ``offboard`` command line."""
     parser = subparsers.add_parser(
-        "run", help="run the offboard daemon", description=__doc__.splitlines()[0]
+        "run",
+        help="run the offboard daemon",
+        description=(
+            "Run the offboard daemon: fly the vehicle at --vehicle-url, serve ground stations"
+            " at --gcs-url. The options override the config file."
+        ),
     )
     add_arguments(parser)
     parser.set_defaults(func=command)

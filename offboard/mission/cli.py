@@ -20,6 +20,7 @@ from offboard.cliutil import (
     EXIT_OK,
     Command,
     Failure,
+    finish_parser,
     finite_number,
     positive_number,
     run_cli,
@@ -263,21 +264,25 @@ def register(subparsers: Any) -> None:
     ) -> argparse.ArgumentParser:
         p: argparse.ArgumentParser = sub.add_parser(name, help=help_text)
         p.add_argument(
-            "--connect", "--url", default=DEFAULT_URL, help=f"daemon URL ({DEFAULT_URL})"
+            "--connect", "--url", default=DEFAULT_URL, help="the daemon's GCS link (a link URL)"
         )
-        p.add_argument("--target-system", type=int, default=1)
-        p.add_argument("--target-component", type=int, default=DAEMON_COMPONENT_ID)
         p.add_argument(
-            "--timeout",
-            type=positive_number,
-            default=timeout_s,
-            help=f"{timeout_help} ({timeout_s:g})",
+            "--target-system", type=int, default=1, help="system id of the vehicle's mission"
         )
-        p.add_argument("--retries", type=int, default=5)
+        p.add_argument(
+            "--target-component",
+            type=int,
+            default=DAEMON_COMPONENT_ID,
+            help="component id that serves the mission (the daemon's)",
+        )
+        p.add_argument("--timeout", type=positive_number, default=timeout_s, help=timeout_help)
+        p.add_argument(
+            "--retries", type=int, default=5, help="re-sends of an unanswered request"
+        )
         return p
 
     p = client_parser("upload", "upload a YAML or QGC WPL 110 mission file")
-    p.add_argument("file")
+    p.add_argument("file", help="mission file: YAML (items: [...]) or QGC WPL 110 (.waypoints)")
     p.add_argument("--start", action="store_true", help="start the mission once accepted")
     p.set_defaults(func=_run(_cmd_upload))
 
@@ -292,7 +297,10 @@ def register(subparsers: Any) -> None:
         "--centre-north",
         type=finite_number,
         default=-2.0,
-        help="centre north, m (default -2: the first point, R north of it, is the origin)",
+        help=(
+            "centre north, m (default %(default)s; the helix starts --radius north of its"
+            " centre, so at north R - 2: the origin for --radius 2)"
+        ),
     )
     p.add_argument("--centre-east", type=finite_number, default=0.0, help="centre east, m")
     p.add_argument("--altitude", type=finite_number, default=10.0, help="start altitude, m (up)")
@@ -326,13 +334,15 @@ def register(subparsers: Any) -> None:
         timeout_help="give up after this long without a message from the daemon, s",
     )
     p.add_argument(
-        "--max-wait", type=positive_number, default=600.0, help="give up after, s in all (600)"
+        "--max-wait", type=positive_number, default=600.0, help="give up after this long in all, s"
     )
     p.set_defaults(func=_run(_cmd_watch))
 
     p = sub.add_parser("serve", help="the mission service alone (no vehicle), for clients")
     p.add_argument("--config", help="config YAML (default: built-in)")
-    p.add_argument("--listen", default="udpin:127.0.0.1:14551")
+    p.add_argument(
+        "--listen", default="udpin:127.0.0.1:14551", help="link URL the clients reach"
+    )
     p.add_argument("--store", help="mission file (default: config mission.storage_path)")
     p.add_argument(
         "--as-autopilot",
@@ -346,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m offboard.mission.cli ...`` (same as ``offboard mission ...``)."""
     parser = argparse.ArgumentParser(prog="offboard")
     register(parser.add_subparsers(dest="command", required=True))
-    return run_cli(parser, argv, PROG)
+    return run_cli(finish_parser(parser), argv, PROG)
 
 
 if __name__ == "__main__":

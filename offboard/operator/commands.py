@@ -153,10 +153,8 @@ def run_operator_command(args: argparse.Namespace) -> int:
 
 def add_link_options(parser: argparse.ArgumentParser, timeout_s: float, timeout_help: str) -> None:
     """``--url`` and ``--timeout``, as every operator command takes them."""
-    parser.add_argument("--url", default=DEFAULT_URL, help=f"the daemon's GCS link ({DEFAULT_URL})")
-    parser.add_argument(
-        "--timeout", type=positive_number, default=timeout_s, help=f"{timeout_help} ({timeout_s:g})"
-    )
+    parser.add_argument("--url", default=DEFAULT_URL, help="the daemon's GCS link (a link URL)")
+    parser.add_argument("--timeout", type=positive_number, default=timeout_s, help=timeout_help)
 
 
 def register(subparsers: Any) -> None:
@@ -164,7 +162,7 @@ def register(subparsers: Any) -> None:
     epilog = "Exit codes: 0 accepted; 1 refused or error; 2 usage; 4 no answer (timeout)."
     for spec in COMMANDS:
         parser = subparsers.add_parser(
-            spec.name, help=spec.help, description=__doc__.splitlines()[0], epilog=epilog
+            spec.name, help=spec.help, description=f"offboard {spec.name}: {spec.help}.", epilog=epilog
         )
         add_link_options(parser, DEFAULT_TIMEOUT_S, "give up after, s")
         if spec.command == MAV_CMD_COMPONENT_ARM_DISARM:

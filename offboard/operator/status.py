@@ -184,7 +184,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--json", action="store_true", help="one JSON object (a line each)")
     parser.add_argument("--watch", action="store_true", help="reprint until Ctrl-C")
     parser.add_argument(
-        "--interval", type=positive_number, default=1.0, help="--watch: reprint every, s (1)"
+        "--interval", type=positive_number, default=1.0, help="--watch: reprint every, s"
     )
     parser.add_argument(
         "--duration", type=positive_number, default=None, help="--watch: stop after, s"

@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from sim.experiments.parallel import DEFAULT_PROCESSES
     from sim.experiments.runner import ALL, EXPERIMENTS, STUDIES
 
-    parser.add_argument("name", choices=[*EXPERIMENTS, ALL, *STUDIES], help="experiment to run")
+    parser.add_argument("name", choices=[*EXPERIMENTS, ALL, *STUDIES], help="experiment to run (listed below)")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument(
         "--config",
@@ -47,6 +47,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_PROCESSES,
         help=f"worker processes of the margins study (default {DEFAULT_PROCESSES})",
     )
+
+
+def names_epilog() -> str:
+    """The experiment and study names with what each flies, for ``--help``."""
+    from sim.experiments.runner import ALL, EXPERIMENTS, STUDIES
+
+    rows = [(e.name, e.title) for e in EXPERIMENTS.values()]
+    rows.append((ALL, f"all of the above ({', '.join(EXPERIMENTS)}), one report"))
+    rows.extend((s.name, s.title) for s in STUDIES.values())
+    width = max(len(name) for name, _ in rows)
+    return "experiments:\n" + "\n".join(f"  {name:<{width}}  {title}" for name, title in rows)
 
 
 def _progress(line: str) -> None:
@@ -114,7 +125,8 @@ def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         "experiment",
         help="reproduce the paper's section 5 (metrics JSON, figures, report)",
-        description=__doc__.splitlines()[0] if __doc__ else None,
+        description="Fly an experiment of the paper (or a study), measure it, write its report.",
+        epilog=names_epilog(),
     )
     add_arguments(parser)
     parser.set_defaults(func=run)
@@ -122,12 +134,12 @@ def register(subparsers: Any) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m sim.experiments NAME --out DIR``."""
-    from offboard.cliutil import run_cli
+    from offboard.cliutil import finish_parser, run_cli
 
-    parser = argparse.ArgumentParser(prog="python -m sim.experiments")
+    parser = argparse.ArgumentParser(prog="python -m sim.experiments", epilog=names_epilog())
     add_arguments(parser)
     parser.set_defaults(func=run)
-    return run_cli(parser, argv, "experiment")
+    return run_cli(finish_parser(parser), argv, "experiment")
 
 
 __all__ = ["add_arguments", "main", "register", "run", "run_study"]
