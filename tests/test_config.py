@@ -401,3 +401,15 @@ def test_config_is_frozen() -> None:
     c = Config()
     with pytest.raises(AttributeError):
         c.mpc.prediction_horizon = 3  # type: ignore[misc]
+
+
+def test_the_sitl_config_only_moves_the_daemons_files_to_the_current_directory() -> None:
+    sitl = load_config(ROOT / "config" / "sitl.yaml")
+    assert (sitl.daemon.log_dir, sitl.mission.storage_path) == ("./logs", "./mission.json")
+    default = Config()
+    assert sitl.link == default.link  # the emulator's and ground stations' default ports
+    moved = default.replace(
+        daemon=dataclasses.replace(default.daemon, log_dir="./logs"),
+        mission=dataclasses.replace(default.mission, storage_path="./mission.json"),
+    )
+    assert sitl == moved
