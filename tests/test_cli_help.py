@@ -20,7 +20,9 @@ MARKUP = re.compile(r"``|:(class|func|mod|meth|data|attr):`")
 def parsers() -> Iterator[tuple[str, argparse.ArgumentParser]]:
     """Every parser of both command lines, by its command line."""
 
-    def walk(path: str, parser: argparse.ArgumentParser) -> Iterator[tuple[str, argparse.ArgumentParser]]:
+    def walk(
+        path: str, parser: argparse.ArgumentParser
+    ) -> Iterator[tuple[str, argparse.ArgumentParser]]:
         yield path, parser
         for action in parser._actions:
             if isinstance(action, argparse._SubParsersAction):

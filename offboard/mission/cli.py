@@ -276,9 +276,7 @@ def register(subparsers: Any) -> None:
             help="component id that serves the mission (the daemon's)",
         )
         p.add_argument("--timeout", type=positive_number, default=timeout_s, help=timeout_help)
-        p.add_argument(
-            "--retries", type=int, default=5, help="re-sends of an unanswered request"
-        )
+        p.add_argument("--retries", type=int, default=5, help="re-sends of an unanswered request")
         return p
 
     p = client_parser("upload", "upload a YAML or QGC WPL 110 mission file")
@@ -340,9 +338,7 @@ def register(subparsers: Any) -> None:
 
     p = sub.add_parser("serve", help="the mission service alone (no vehicle), for clients")
     p.add_argument("--config", help="config YAML (default: built-in)")
-    p.add_argument(
-        "--listen", default="udpin:127.0.0.1:14551", help="link URL the clients reach"
-    )
+    p.add_argument("--listen", default="udpin:127.0.0.1:14551", help="link URL the clients reach")
     p.add_argument("--store", help="mission file (default: config mission.storage_path)")
     p.add_argument(
         "--as-autopilot",

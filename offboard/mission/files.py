@@ -22,7 +22,9 @@ MAV_MISSION_UNSUPPORTED_FRAME).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+import struct
+from collections.abc import Mapping, Sequence
+from decimal import Decimal
 from pathlib import Path
 from typing import Any
 
@@ -189,9 +191,20 @@ def items_from_yaml(text: str, source: str = "<yaml>") -> list[RawItem]:
     try:
         document = yaml.safe_load(text)
     except yaml.YAMLError as err:
-        raise MissionFileError(f"{source}: not valid YAML: {err}") from None
-    if not isinstance(document, Mapping) or "items" not in document:
-        raise MissionFileError(f"{source}: expected a mapping with an 'items' list")
+        mark = getattr(err, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        raise MissionFileError(
+            f"{source}{where}: not a mission file: neither QGC WPL 110 (its first line"
+            f" 'QGC WPL 110') nor valid YAML ({getattr(err, 'problem', None) or err})"
+        ) from None
+    if not isinstance(document, Mapping):
+        first = text.strip().splitlines()[0][:40] if text.strip() else ""
+        raise MissionFileError(
+            f"{source}: not a mission file: neither QGC WPL 110 (its first line"
+            f" 'QGC WPL 110') nor a YAML mapping with an 'items' list (first line: {first!r})"
+        )
+    if "items" not in document:
+        raise MissionFileError(f"{source}: a YAML mission needs an 'items' list")
     unknown = sorted(set(document) - {"items", "frame"})
     if unknown:
         raise MissionFileError(f"{source}: unknown key '{unknown[0]}' (known: frame, items)")
@@ -216,12 +229,53 @@ def items_from_yaml(text: str, source: str = "<yaml>") -> list[RawItem]:
     return out
 
 
+WPL_COLUMNS = (
+    "seq", "current", "frame", "command", "param1", "param2", "param3", "param4",
+    "x", "y", "z", "autocontinue",
+)  # fmt: skip
+"""The columns of a QGC WPL 110 item line, in order."""
+_WPL_INTEGERS = frozenset(("seq", "current", "frame", "command", "autocontinue"))
+
+
+def check_wpl_lines(text: str, source: str) -> None:
+    """Refuse a QGC WPL 110 text whose item lines are malformed, naming the line.
+
+    Lines are counted from 1 (the ``QGC WPL 110`` header); blank lines and ``#`` comments are
+    skipped, as pymavlink's reader skips them.
+
+    Raises:
+        MissionFileError: ``SOURCE line N: ...`` with the values found and expected.
+    """
+    for number, line in enumerate(text.splitlines()[1:], start=2):
+        if line.startswith("#") or not line.strip():
+            continue
+        values = line.split()
+        where = f"{source} line {number}"
+        if len(values) != len(WPL_COLUMNS):
+            raise MissionFileError(
+                f"{where}: {len(values)} values, expected {len(WPL_COLUMNS)}"
+                f" ({' '.join(WPL_COLUMNS)})"
+            )
+        for column, value in zip(WPL_COLUMNS, values, strict=True):
+            try:
+                int(value) if column in _WPL_INTEGERS else float(value)
+            except ValueError:
+                kind = "an integer" if column in _WPL_INTEGERS else "a number"
+                raise MissionFileError(f"{where}: {column} {value!r} is not {kind}") from None
+
+
 def items_from_wpl(path: str | Path) -> list[RawItem]:
     """Raw items from a QGC WPL 110 file, read with pymavlink's ``mavwp``.
 
     Raises:
-        MissionFileError: the file is not QGC WPL or has a malformed line.
+        MissionFileError: the file is not QGC WPL or has a malformed line (named).
     """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise MissionFileError(f"{path}: cannot read: {err}") from None
+    if text.startswith("QGC WPL 110"):
+        check_wpl_lines(text, str(path))
     loader = mavwp.MAVWPLoader()
     try:
         count = loader.load(str(path))
@@ -246,23 +300,69 @@ def load_items(path: str | Path) -> list[RawItem]:
     """
     try:
         text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
+    except UnicodeDecodeError:
+        raise MissionFileError(
+            f"{path}: not a mission file (not text; expected {_KINDS_OF_FILE})"
+        ) from None
+    except OSError as err:
         raise MissionFileError(f"{path}: cannot read: {err}") from None
     if text.startswith("QGC WPL"):
         return items_from_wpl(path)
     return items_from_yaml(text, str(path))
 
 
+_KINDS_OF_FILE = "a YAML mission with an 'items' list, or QGC WPL 110 text"
+
+
+def float32_text(value: float) -> str:
+    """The shortest decimal that reads back as the same float32 as ``value``.
+
+    MISSION_ITEM_INT carries params and z as float32: the 0.2 sent arrives as
+    0.20000000298023224, printed here as ``0.2`` (and ``5`` for 5.0, ``nan`` for NaN).
+    """
+    if not math.isfinite(value):
+        return repr(float(value))
+    wire = _float32(value)
+    digits = next(  # 9 significant digits always round-trip a float32
+        d for d in range(1, 10) if _float32(float(f"{wire:.{d}g}")) == wire
+    )
+    text = f"{wire:.{digits}g}"
+    if "e" in text and 1e-5 <= abs(wire) < 1e16:  # 1e+01 reads 10, 1e-05 reads 0.00001
+        return format(Decimal(text), "f")
+    return text
+
+
+def _float32(value: float) -> float:
+    result: float = struct.unpack("<f", struct.pack("<f", value))[0]
+    return result
+
+
+def fixed_point_text(value: int, decimals: int) -> str:
+    """``value`` * 10^-``decimals`` exactly, without trailing zeros: MISSION_ITEM_INT's
+    int32 x/y (local m * 1e4: ``fixed_point_text(52500, 4)`` is ``5.25``; degE7)."""
+    whole, fraction = divmod(abs(value), 10**decimals)
+    digits = f"{fraction:0{decimals}d}".rstrip("0")
+    sign = "-" if value < 0 else ""
+    return f"{sign}{whole}.{digits}" if digits else f"{sign}{whole}"
+
+
+_LOCAL_XY_DECIMALS = round(math.log10(LOCAL_XY_SCALE))
+_GLOBAL_XY_DECIMALS = 7  # degE7
+
+
 def wpl_text(items: Sequence[RawItem]) -> str:
-    """QGC WPL 110 text for raw items (local x/y back to metres, global to degrees)."""
+    """QGC WPL 110 text for raw items, at the precision the wire carries: x/y exactly (local
+    metres to 0.1 mm, global degrees to 1e-7), params and z as the shortest decimal of
+    their float32."""
     lines = ["QGC WPL 110"]
     for r in items:
-        scale = LOCAL_XY_SCALE if r.frame in (FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED) else 1e7
-        fmt: Callable[[float], str] = lambda v: repr(float(v))  # noqa: E731
+        local = r.frame in (FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED)
+        decimals = _LOCAL_XY_DECIMALS if local else _GLOBAL_XY_DECIMALS
         cells = [
             str(r.seq), str(r.current), str(r.frame), str(r.command),
-            fmt(r.param1), fmt(r.param2), fmt(r.param3), fmt(r.param4),
-            fmt(r.x / scale), fmt(r.y / scale), fmt(r.z), str(r.autocontinue),
+            *(float32_text(p) for p in r.params),
+            fixed_point_text(r.x, decimals), fixed_point_text(r.y, decimals),
+            float32_text(r.z), str(r.autocontinue),
         ]  # fmt: skip
         lines.append("\t".join(cells))
     return "\n".join(lines) + "\n"

@@ -162,7 +162,10 @@ def register(subparsers: Any) -> None:
     epilog = "Exit codes: 0 accepted; 1 refused or error; 2 usage; 4 no answer (timeout)."
     for spec in COMMANDS:
         parser = subparsers.add_parser(
-            spec.name, help=spec.help, description=f"offboard {spec.name}: {spec.help}.", epilog=epilog
+            spec.name,
+            help=spec.help,
+            description=f"offboard {spec.name}: {spec.help}.",
+            epilog=epilog,
         )
         add_link_options(parser, DEFAULT_TIMEOUT_S, "give up after, s")
         if spec.command == MAV_CMD_COMPONENT_ARM_DISARM:

@@ -52,6 +52,7 @@ from offboard.core.mission.items import (
 )
 from offboard.core.mission.validate import EMPTY_MISSION, Mission
 from offboard.errors import MissionError
+from offboard.mavlink.messages.enums import STATUSTEXT_MAX_CHARS as STATUSTEXT_CHARS
 from offboard.mavlink.messages.mission import (
     SEVERITY_ERROR,
     SEVERITY_INFO,
@@ -115,7 +116,14 @@ class _Finished:
 
 
 def _text(severity: int, text: str) -> StatusTextOut:
-    return StatusTextOut(severity, text[:50])
+    return StatusTextOut(severity, text[:STATUSTEXT_CHARS])
+
+
+def rejection_text(err: MissionError) -> StatusTextOut:
+    """The STATUSTEXT of a refused upload: ``Rejected item 3: REASON``, or the reason alone
+    (``item 3: REASON``) where the whole would not fit in one STATUSTEXT."""
+    text = f"Rejected {err}"
+    return _text(SEVERITY_ERROR, text if len(text) <= STATUSTEXT_CHARS else str(err))
 
 
 class MissionProtocol:
@@ -256,7 +264,7 @@ class MissionProtocol:
         self._upload = None
         return [
             self._ack(upload.peer, err.result),
-            _text(SEVERITY_ERROR, f"Rejected {err}"),
+            rejection_text(err),
         ]
 
     def _finish(self, peer: Peer, received: tuple[RawItem, ...]) -> list[Outgoing]:
@@ -268,7 +276,7 @@ class MissionProtocol:
             self._finished = _Finished(peer, len(received) - 1, err.result, self._mission.opaque_id)
             return [
                 self._ack(peer, err.result),
-                _text(SEVERITY_ERROR, f"Rejected {err}"),
+                rejection_text(err),
             ]
         self._mission = mission
         self._finished = _Finished(peer, len(received) - 1, MISSION_ACCEPTED, mission.opaque_id)

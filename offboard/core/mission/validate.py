@@ -100,20 +100,33 @@ class _Cursor:
     down_m: float
 
 
+def length_text(metres: float) -> str:
+    """A distance for a refusal, short enough for a STATUSTEXT: ``502 m``, ``200.3 m``,
+    ``20015 km`` (0.1 m below 10 km, whole km above)."""
+    if abs(metres) < 10_000.0:
+        return f"{round(metres, 1):g} m"
+    return f"{metres / 1000.0:.0f} km"
+
+
 def _check_point(seq: int, north_m: float, east_m: float, down_m: float, fence: Geofence) -> None:
     horizontal = math.hypot(north_m, east_m)
     if horizontal > fence.radius_m:
         code = MISSION_INVALID_PARAM5_X if abs(north_m) >= abs(east_m) else MISSION_INVALID_PARAM6_Y
         raise MissionError(
-            f"{horizontal:.1f} m from origin > fence {fence.radius_m:g} m",
+            f"{length_text(horizontal)} from origin > fence {length_text(fence.radius_m)}",
             result=code,
             seq=seq,
         )
     altitude = -down_m
-    if not fence.min_altitude_m <= altitude <= fence.max_altitude_m:
+    if altitude > fence.max_altitude_m:
         raise MissionError(
-            f"altitude {altitude:.1f} m outside fence"
-            f" {fence.min_altitude_m:g}..{fence.max_altitude_m:g} m",
+            f"altitude {length_text(altitude)} > fence {length_text(fence.max_altitude_m)}",
+            result=MISSION_INVALID_PARAM7,
+            seq=seq,
+        )
+    if not altitude >= fence.min_altitude_m:
+        raise MissionError(
+            f"altitude {length_text(altitude)} < fence {length_text(fence.min_altitude_m)}",
             result=MISSION_INVALID_PARAM7,
             seq=seq,
         )
@@ -177,7 +190,7 @@ def check_geofence(
             reach = math.hypot(c_n, c_e) + item.radius_m
             if reach > fence.radius_m:
                 raise MissionError(
-                    f"helix reaches {reach:.1f} m > fence {fence.radius_m:g} m",
+                    f"helix {length_text(reach)} out > fence {length_text(fence.radius_m)}",
                     result=MISSION_INVALID_PARAM5_X,
                     seq=item.seq,
                 )
