@@ -78,8 +78,9 @@ def _over_mavlink(
     emulator_args: tuple[str, ...] = (),
     autopilot: str = "generic",
     link: str = "udp",
+    keep_logs: bool = False,
 ) -> dict[str, Any]:
-    from offboard_tools.sitl import AUTOPILOT_ARGS, LINKS, fly_sitl
+    from offboard_tools.sitl import AUTOPILOT_ARGS, LINKS, fly_sitl, temporary_workdir
 
     helix_config = config.replace(reference=dataclasses.replace(config.reference, kind="helix"))
     print(
@@ -87,14 +88,16 @@ def _over_mavlink(
         f"({'lockstep' if lockstep else 'real time'}), flying {duration_s:g} s ...",
         file=sys.stderr,
     )
-    result = fly_sitl(
-        helix_config,
-        duration_s,
-        lockstep=lockstep,
-        emulator_args=(*AUTOPILOT_ARGS[autopilot], *emulator_args),
-        timeout_s=duration_s * 3 + 60,
-        link=LINKS[link],
-    )
+    with temporary_workdir(keep=keep_logs) as work:
+        result = fly_sitl(
+            helix_config,
+            duration_s,
+            lockstep=lockstep,
+            emulator_args=(*AUTOPILOT_ARGS[autopilot], *emulator_args),
+            workdir=work,
+            timeout_s=duration_s * 3 + 60,
+            link=LINKS[link],
+        )
     summary = result.summary
     metrics = result.metrics
     return {
@@ -107,8 +110,8 @@ def _over_mavlink(
         "statuses": {k[6:]: v for k, v in metrics.items() if k.startswith("ticks_")},
         "final_position_m": metrics.get("final_position_m"),
         "daemon": {k: summary[k] for k in sorted(summary) if not isinstance(summary[k], dict)},
-        "flight_log": str(result.flight_log),
-        "logs": str(Path(result.workdir)),
+        "flight_log": str(result.flight_log) if keep_logs else None,
+        "logs": str(Path(result.workdir)) if keep_logs else None,
     }
 
 
@@ -126,7 +129,13 @@ def run_demo(args: argparse.Namespace) -> int:
         metrics = _in_process(config, args.duration)
     else:
         metrics = _over_mavlink(
-            config, args.duration, not args.realtime, faults, args.autopilot, args.link
+            config,
+            args.duration,
+            not args.realtime,
+            faults,
+            args.autopilot,
+            args.link,
+            keep_logs=args.keep_logs,
         )
     print(json.dumps({"reference": HELIX, "duration_s": args.duration, **metrics}, indent=1))
     return 0
@@ -162,5 +171,13 @@ def register(subparsers: Any) -> None:
         choices=("udp", "tcp", "pty"),
         default="udp",
         help="the daemon's link to the emulator (default udp; pty: a pty pair at 921600 baud)",
+    )
+    demo.add_argument(
+        "--keep-logs",
+        action="store_true",
+        help=(
+            "keep the flight's temporary directory (offboard-sim and daemon logs, flight CSV)"
+            " and print its path; without it the directory is removed after a good flight"
+        ),
     )
     demo.set_defaults(func=run_demo)

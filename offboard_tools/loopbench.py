@@ -23,6 +23,7 @@ latency is the processing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 from pathlib import Path
@@ -30,7 +31,13 @@ from typing import Any
 
 from offboard.config import Config, load_config
 from offboard.config.schema import OutputModeSetting
-from offboard_tools.sitl import AUTOPILOT_ARGS, SitlAutopilot, SitlLink, fly_sitl
+from offboard_tools.sitl import (
+    AUTOPILOT_ARGS,
+    SitlAutopilot,
+    SitlLink,
+    fly_sitl,
+    temporary_workdir,
+)
 
 OUTPUT_MODES: tuple[tuple[SitlAutopilot, OutputModeSetting], ...] = (
     ("generic", "actuator"),
@@ -52,16 +59,20 @@ def _fly(
         reference=dataclasses.replace(config.reference, kind="helix"),
         daemon=dataclasses.replace(config.daemon, output_mode=output_mode),
     )
-    workdir = Path(args.workdir) / f"{autopilot}-{output_mode}" if args.workdir else None
-    result = fly_sitl(
-        config,
-        args.duration,
-        lockstep=not args.realtime,
-        emulator_args=AUTOPILOT_ARGS[autopilot],
-        workdir=workdir,
-        timeout_s=args.duration * (1.5 if args.realtime else 0.5) + 60.0,
-        link=link,
-    )
+    with contextlib.ExitStack() as scratch:
+        if args.workdir:
+            workdir = Path(args.workdir) / f"{autopilot}-{output_mode}"
+        else:
+            workdir = scratch.enter_context(temporary_workdir())
+        result = fly_sitl(
+            config,
+            args.duration,
+            lockstep=not args.realtime,
+            emulator_args=AUTOPILOT_ARGS[autopilot],
+            workdir=workdir,
+            timeout_s=args.duration * (1.5 if args.realtime else 0.5) + 60.0,
+            link=link,
+        )
     s = result.summary
     return {
         "autopilot": autopilot,
@@ -106,7 +117,11 @@ def register(kinds: Any) -> None:
     loop.add_argument("--config", default=None, help="YAML config (default: built-in)")
     loop.add_argument("--duration", type=float, default=60.0, help="flight time, s (default 60)")
     loop.add_argument("--realtime", action="store_true", help="real time (reports tick jitter)")
-    loop.add_argument("--workdir", default=None, help="keep logs here (default: a temp dir)")
+    loop.add_argument(
+        "--workdir",
+        default=None,
+        help="keep logs here (default: a temporary directory, removed after)",
+    )
     loop.add_argument(
         "--link",
         choices=("udp", "tcp", "pty"),

@@ -20,6 +20,7 @@ import json
 import math
 import os
 import select
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -327,6 +328,21 @@ def daemon_vehicle_url(link: SitlLink, port: int, workdir: Path) -> str:
     return f"udpout:127.0.0.1:{port}"
 
 
+WORKDIR_PREFIX = "offboard-sitl-"
+"""Name prefix of the temporary directories of a flight without a ``workdir``."""
+
+
+@contextlib.contextmanager
+def temporary_workdir(keep: bool = False) -> Iterator[Path]:
+    """A new ``offboard-sitl-*`` directory in the system's temporary directory for the
+    block's flights: removed when the block ends, unless ``keep``, and kept when it ends
+    with an error (the logs there explain it; the error names them)."""
+    work = Path(tempfile.mkdtemp(prefix=WORKDIR_PREFIX))
+    yield work
+    if not keep:
+        shutil.rmtree(work, ignore_errors=True)
+
+
 def fly_sitl(
     config: Config,
     duration_s: float,
@@ -346,7 +362,8 @@ def fly_sitl(
         duration_s: flight time to fly, s.
         lockstep: lockstep (deterministic, fast) or real time.
         emulator_args: extra ``offboard-sim serve`` options (gusts, motor limits ...).
-        workdir: where logs go (default: a new temporary directory).
+        workdir: where logs go (default: a new temporary directory, left for the caller;
+            :func:`temporary_workdir` removes its own).
         emulator_config_path: the emulator's YAML config (None: its built-in defaults).
         after_s: tracking RMS is taken over flight times from this on, s.
         timeout_s: wall-clock bound on the whole run, s.
@@ -355,7 +372,7 @@ def fly_sitl(
     Raises:
         SitlError: a process failed to start or to finish in time.
     """
-    work = workdir or Path(tempfile.mkdtemp(prefix="offboard-sitl-"))
+    work = workdir or Path(tempfile.mkdtemp(prefix=WORKDIR_PREFIX))
     work.mkdir(parents=True, exist_ok=True)
     clock: Literal["lockstep", "realtime"] = "lockstep" if lockstep else "realtime"
     cfg = config.replace(
@@ -392,6 +409,7 @@ def fly_sitl(
 
 __all__ = [
     "PTY_BAUD",
+    "WORKDIR_PREFIX",
     "SitlError",
     "SitlLink",
     "SitlProcesses",
@@ -402,5 +420,6 @@ __all__ = [
     "flight_metrics",
     "fly_sitl",
     "sitl_processes",
+    "temporary_workdir",
     "write_config",
 ]

@@ -24,7 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from sim.experiments.parallel import DEFAULT_PROCESSES
     from sim.experiments.runner import ALL, EXPERIMENTS, STUDIES
 
-    parser.add_argument("name", choices=[*EXPERIMENTS, ALL, *STUDIES], help="experiment to run (listed below)")
+    parser.add_argument(
+        "name", choices=[*EXPERIMENTS, ALL, *STUDIES], help="experiment to run (listed below)"
+    )
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument(
         "--config",
