@@ -20,7 +20,19 @@ from offboard.config import Config, config_from_mapping, profile_config
 from offboard_tools.sitl import SitlError, config_to_mapping, sitl_processes
 from sim.config import emulator_config_from_mapping
 from sim.experiments.backend import InProcessBackend, UnsupportedFlightError
-from sim.experiments.claims import DIFFERS, PARTLY, REPRODUCED
+from sim.experiments.claims import (
+    ABOUT,
+    ABOUT_PARTLY,
+    DIFFERS,
+    PARTLY,
+    REPRODUCED,
+    Check,
+    Claim,
+    about,
+    flag,
+    judge,
+    ratio,
+)
 from sim.experiments.cli import main
 from sim.experiments.flights import RecordBuilder, StepAxis
 from sim.experiments.mavlink_backend import MavlinkBackend, config_mapping, loop_config
@@ -46,8 +58,21 @@ def _m(paper: ExperimentResult, key: str) -> FlightMetrics:
     return paper.metrics[key]
 
 
-def _claim_verdict(paper: ExperimentResult, key: str) -> str:
-    return next(c.verdict for c in paper.claims if c.key == key)
+def _claim(paper: ExperimentResult, key: str) -> Claim:
+    return next(c for c in paper.claims if c.key == key)
+
+
+def _check(claim: Claim, quantity: str, partly: bool = False) -> Check:
+    return next(c for c in (claim.partly_rule if partly else claim.rule) if c.quantity == quantity)
+
+
+def _follows_its_rule(claim: Claim) -> bool:
+    """The verdict the claim's checks give, recomputed here from their values and bounds."""
+    if all(c.low <= c.value <= c.high for c in claim.rule):
+        return claim.verdict == REPRODUCED
+    if claim.partly_rule and all(c.low <= c.value <= c.high for c in claim.partly_rule):
+        return claim.verdict == PARTLY
+    return claim.verdict == DIFFERS
 
 
 # --- 5.2: horizons ---------------------------------------------------------------------------
@@ -68,7 +93,9 @@ def test_n20_is_stable_but_least_damped_unlike_the_paper(paper: ExperimentResult
     n20, n30 = _m(paper, "mpc-x-step-N20-M5"), _m(paper, "mpc-x-step-N30-M5")
     assert n20.lost_at_s is None
     assert n20.step("x").overshoot_pct > n30.step("x").overshoot_pct
-    assert _claim_verdict(paper, "5.2-N20") == DIFFERS
+    lost = _check(_claim(paper, "5.2-N20"), "N=20 lost")
+    assert lost.value == float(n20.lost_at_s is not None)
+    assert (lost.low, lost.high) == (1.0, 1.0)  # the paper: unstable
 
 
 # --- 5.3: constraints and helix --------------------------------------------------------------
@@ -145,7 +172,110 @@ def test_motor_rate_peak_is_the_mpcs_in_the_first_second_the_bcs_after(
         rate = np.abs(np.diff(rec.command_rad_s, axis=0)) / rec.spec.period_s
         late[key] = float(np.max(rate[rec.time_s[1:] >= 1.0]))
     assert late["backstepping-xyz-step"] > late["mpc-xyz-step"]
-    assert _claim_verdict(paper, "5.5-motor-stress") == PARTLY
+
+
+def test_the_motor_stress_verdict_follows_the_whole_flight_ratios(paper: ExperimentResult) -> None:
+    """The paper: BC stresses the motors more. The rule: the BC's rate peak and RMS are both
+    at least the MPC's (reproduced), one of them is (partly)."""
+    bs, mpc = _m(paper, "backstepping-xyz-step"), _m(paper, "mpc-xyz-step")
+    claim = _claim(paper, "5.5-motor-stress")
+    peak = bs.motor_rate_peak_rad_s2 / mpc.motor_rate_peak_rad_s2
+    rms = bs.motor_rate_rms_rad_s2 / mpc.motor_rate_rms_rad_s2
+    assert _check(claim, "rate peak BC / MPC").value == pytest.approx(peak)
+    assert _check(claim, "rate RMS BC / MPC").value == pytest.approx(rms)
+    higher = (peak >= 1.0) + (rms >= 1.0)
+    expected = {2: REPRODUCED, 1: PARTLY, 0: DIFFERS}[higher]
+    assert claim.verdict == expected
+
+
+def test_the_unconstrained_angles_verdict_is_about_60_deg(paper: ExperimentResult) -> None:
+    rec = paper.records["mpc-5.3-unconstrained"]
+    before = rec.outputs[rec.time_s < 36.0]
+    tilt = float(np.degrees(np.max(np.abs(before[:, 3:5]))))
+    claim = _claim(paper, "5.3-unconstrained-angles")
+    (check,) = claim.rule
+    assert check.value == pytest.approx(tilt)
+    assert (check.low, check.high) == pytest.approx((60.0 * (1 - ABOUT), 60.0 * (1 + ABOUT)))
+    (partly,) = claim.partly_rule
+    assert (partly.low, partly.high) == pytest.approx(
+        (60.0 * (1 - ABOUT_PARTLY), 60.0 * (1 + ABOUT_PARTLY))
+    )
+    if abs(tilt - 60.0) <= 6.0:
+        assert claim.verdict == REPRODUCED
+    elif abs(tilt - 60.0) <= 15.0:
+        assert claim.verdict == PARTLY
+    else:
+        assert claim.verdict == DIFFERS
+
+
+def test_every_verdict_follows_its_stated_checks(paper: ExperimentResult) -> None:
+    for claim in paper.claims:
+        assert claim.rule, claim.key
+        assert _follows_its_rule(claim), claim.key
+    out = paper.files[0].parent
+    doc = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    for claim in doc["claims"]:
+        rule = all(c["passed"] for c in claim["rule"])
+        partly = bool(claim["partly_rule"]) and all(c["passed"] for c in claim["partly_rule"])
+        assert claim["verdict"] == (REPRODUCED if rule else PARTLY if partly else DIFFERS)
+    report = (out / "report.md").read_text(encoding="utf-8")
+    for claim in paper.claims:  # the checks printed beside each verdict
+        assert claim.rule_text().replace("|", "\\|") in report
+
+
+def test_the_rule_helpers() -> None:
+    inside, outside = Check("lost at", 38.6, 35.0, 45.0, "s"), Check("lost at", 50.0, 35.0, 45.0)
+    assert inside.passed
+    assert not outside.passed
+    assert not Check("n", math.nan, low=0.0).passed
+    assert inside.text() == "lost at 38.6 s, allowed 35 .. 45 s: pass"
+    assert judge((inside,)) == REPRODUCED
+    assert judge((outside,), (inside,)) == PARTLY
+    assert judge((outside,)) == DIFFERS
+    assert judge((outside,), (outside,)) == DIFFERS
+    near = about("peak", 49.7, 60.0, 0.10)
+    assert (near.low, near.high, near.passed) == (54.0, 66.0, False)
+    assert ratio("a / b", 3.0, 2.0).value == 1.5
+    assert ratio("a / b", 1.0, 0.0).value == math.inf
+    yes = flag("lost", True)
+    assert yes.passed
+    assert not flag("lost", True, wanted=False).passed
+    assert yes.text() == "lost: yes, needs yes: pass"
+
+
+def test_the_helix_section_has_its_tracking_table(paper: ExperimentResult) -> None:
+    report = (paper.files[0].parent / "report.md").read_text(encoding="utf-8")
+    section = report.split("## helix:")[1].split("\n## ")[0]
+    helix = _m(paper, "mpc-helix")
+    assert "RMS 3-D error after 10 s (mm)" in section
+    assert f"| MPC | {helix.tracking_rms_m * 1e3:.3f} | {helix.z_rms_m * 1e3:.3f} |" in section
+    assert "| Flight | Axis |" not in section  # no empty step table
+
+
+def test_the_motors_section_shows_the_rotors_not_the_backstepping_tables(
+    paper: ExperimentResult,
+) -> None:
+    report = (paper.files[0].parent / "report.md").read_text(encoding="utf-8")
+    sections = {s.split(":")[0]: s for s in report.split("\n## ")[1:]}
+    motors, backstepping = sections["motors"], sections["backstepping"]
+    assert "| Flight | Axis |" not in motors
+    assert "Rotor max 1..4 (RPM)" in motors
+    table_rows = [line for line in motors.splitlines() if line.startswith("| MPC")]
+    assert table_rows
+    assert not any(row in backstepping for row in table_rows)
+
+
+def test_roll_and_pitch_are_reported_as_peak_and_rms(paper: ExperimentResult) -> None:
+    mpc = _m(paper, "mpc-xyz-step")
+    rec = paper.records["mpc-xyz-step"]
+    roll = mpc.step("roll")
+    assert roll.peak_error == pytest.approx(float(np.degrees(np.max(np.abs(rec.outputs[:, 3])))))
+    rms = float(np.degrees(np.sqrt(np.mean(rec.outputs[:, 3] ** 2))))
+    assert roll.rms_error == pytest.approx(rms)
+    report = (paper.files[0].parent / "report.md").read_text(encoding="utf-8")
+    section = report.split("## backstepping:")[1].split("\n## ")[0]
+    row = next(line for line in section.splitlines() if line.startswith("| MPC | roll @ 0 s | "))
+    assert f"| - | {roll.peak_error:.2f} / {roll.rms_error:.2f} |" in row
 
 
 def test_motor_3_at_2700_rpm_mpc_converges_within_limit_backstepping_is_lost(

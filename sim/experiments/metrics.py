@@ -5,7 +5,9 @@ Definitions (all computed from the recorded true state and the commands):
 * rise time: 10 % to 90 % of the step, s;
 * settling time: from the step to the last time the output is outside a band of 2 % of the
   step size (at least 1 cm or 0.1 deg) around the target, s (None if it never settles);
-* overshoot: largest excursion beyond the target, in % of the step size;
+* overshoot: largest excursion beyond the target, in % of the step size (not reported for
+  roll and pitch, which return to zero while x and y move: their peak and RMS are);
+* peak and RMS error: largest |output - target| and its RMS over the window (m or deg);
 * steady-state error: mean |output - target| over the last second of the window (m or deg);
 * motor-speed rate: |W_i(k+1) - W_i(k)| / Ts of the commanded rotor speeds, rad/s^2;
 * band violation: how far roll or pitch went beyond the paper's +-5 deg band, deg;
@@ -42,6 +44,8 @@ class StepMetrics:
         settling_time_s: 2 % settling time after the step, or None if it never settles.
         overshoot_pct: overshoot in % of the step size.
         steady_state_error: mean absolute error over the last second of the window.
+        peak_error: largest |output - target| over the window.
+        rms_error: RMS of output - target over the window.
     """
 
     output: str
@@ -52,6 +56,8 @@ class StepMetrics:
     settling_time_s: float | None
     overshoot_pct: float
     steady_state_error: float
+    peak_error: float = 0.0
+    rms_error: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -164,6 +170,7 @@ def step_metrics(time_s: np.ndarray, values: np.ndarray, axis: StepAxis) -> Step
     overshoot = max(0.0, float(np.max(progress)) - 1.0) * 100.0
     last = t >= t[-1] - 1.0
     sse = float(np.mean(np.abs(y[last] - axis.target))) * scale
+    error = y - axis.target
     return StepMetrics(
         output=OUTPUT_LABELS[axis.output],
         at_s=axis.at_s,
@@ -173,6 +180,8 @@ def step_metrics(time_s: np.ndarray, values: np.ndarray, axis: StepAxis) -> Step
         settling_time_s=settling,
         overshoot_pct=overshoot,
         steady_state_error=sse,
+        peak_error=float(np.max(np.abs(error))) * scale,
+        rms_error=float(np.sqrt(np.mean(error**2))) * scale,
     )
 
 

@@ -10,7 +10,7 @@ import math
 import platform
 from typing import TYPE_CHECKING, Any
 
-from sim.experiments.claims import DIFFERS, PARTLY, REPRODUCED
+from sim.experiments.claims import ABOUT, ABOUT_PARTLY, DIFFERS, PARTLY, REPRODUCED
 from sim.experiments.metrics import FlightMetrics
 from sim.experiments.scenarios import CONTROLLER_LABELS, ROBUSTNESS_CASES
 
@@ -103,13 +103,19 @@ def md_escape(text: str) -> str:
 def claims_table(result: ExperimentResult) -> list[str]:
     """The claims as a markdown table."""
     lines = [
-        "| # | Where | The paper says | Paper | Ours | Verdict |",
-        "|---|---|---|---|---|---|",
+        "Each verdict follows from the checks beside it: reproduced when every check passes,"
+        ' partly when every check after "partly if" does, else differs. "About" a number of'
+        f" the paper allows +-{ABOUT:.0%} (+-{ABOUT_PARTLY:.0%} for partly).",
+        "",
+        "| # | Where | The paper says | Paper | Ours | Checks: measured, allowed, passed | "
+        "Verdict |",
+        "|---|---|---|---|---|---|---|",
     ]
     for i, c in enumerate(result.claims, start=1):
         lines.append(
             f"| {i} | {c.section} | {md_escape(c.paper)} | {md_escape(c.paper_value)} | "
-            f"{md_escape(c.ours)} | {VERDICT_MARK.get(c.verdict, c.verdict)} |"
+            f"{md_escape(c.ours)} | {md_escape(c.rule_text())} | "
+            f"{VERDICT_MARK.get(c.verdict, c.verdict)} |"
         )
     notes = [(i, c) for i, c in enumerate(result.claims, start=1) if c.note]
     if notes:
@@ -118,21 +124,73 @@ def claims_table(result: ExperimentResult) -> list[str]:
     return lines
 
 
-def flights_table(metrics: list[FlightMetrics]) -> list[str]:
-    """Step metrics (one row per flight and axis) and flight-level metrics."""
+REGULATED_OUTPUTS = ("roll", "pitch")
+"""Outputs that return to zero while others step: an overshoot in % of their small initial
+offset means nothing, so their peak and RMS are reported instead."""
+
+
+def step_table(metrics: list[FlightMetrics]) -> list[str]:
+    """Step metrics, one row per flight and axis (none: no rows, no table)."""
+    rows = []
+    for m in metrics:
+        for s in m.steps:
+            regulated = s.output in REGULATED_OUTPUTS
+            overshoot = "-" if regulated else format_number(s.overshoot_pct, 1)
+            peak = f"{s.peak_error:.2f} / {s.rms_error:.2f}" if regulated else "-"
+            rows.append(
+                f"| {m.label} | {s.output} @ {s.at_s:g} s | {format_number(s.rise_time_s)} | "
+                f"{format_number(s.settling_time_s)} | {overshoot} | {peak} | "
+                f"{s.steady_state_error:.3g} |"
+            )
+    if not rows:
+        return []
+    return [
+        "| Flight | Axis | Rise (s) | Settling (s) | Overshoot (%) | "
+        "Roll, pitch: peak / RMS (deg) | SS error (m/deg) |",
+        "|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
+def tracking_table(metrics: list[FlightMetrics]) -> list[str]:
+    """Tracking of a moving reference (the helix): RMS errors, final error, attitude."""
     lines = [
-        "| Flight | Axis | Rise (s) | Settling (s) | Overshoot (%) | SS error (m/deg) |",
+        "| Flight | RMS 3-D error after 10 s (mm) | RMS z error (mm) | Final position error "
+        "x, y, z (mm) | Peak roll / pitch (deg) | Band excess (deg) |",
         "|---|---|---|---|---|---|",
     ]
     for m in metrics:
-        for s in m.steps:
-            lines.append(
-                f"| {m.label} | {s.output} @ {s.at_s:g} s | {format_number(s.rise_time_s)} | "
-                f"{format_number(s.settling_time_s)} | {format_number(s.overshoot_pct, 1)} | "
-                f"{s.steady_state_error:.3g} |"
-            )
-    lines += [
-        "",
+        final = ", ".join(f"{e * 1e3:.3f}" for e in m.final_position_error_m)
+        lines.append(
+            f"| {m.label} | {m.tracking_rms_m * 1e3:.3f} | {m.z_rms_m * 1e3:.3f} | {final} | "
+            f"{m.peak_roll_deg:.2f} / {m.peak_pitch_deg:.2f} | {m.band_violation_deg:.2f} |"
+        )
+    return [*lines, ""]
+
+
+def rotor_table(metrics: list[FlightMetrics]) -> list[str]:
+    """What the rotors did: speed range per rotor, speed-rate peak and RMS, limit excess."""
+    lines = [
+        "| Flight | Rotor max 1..4 (RPM) | Rotor min 1..4 (RPM) | "
+        "Speed-rate peak / RMS (rad/s^2) | Beyond the limits (rad/s) |",
+        "|---|---|---|---|---|",
+    ]
+    rpm = 60.0 / (2.0 * math.pi)
+    for m in metrics:
+        top = ", ".join(f"{w * rpm:.0f}" for w in m.motor_max_rad_s)
+        low = ", ".join(f"{w * rpm:.0f}" for w in m.motor_min_rad_s)
+        lines.append(
+            f"| {m.label} | {top} | {low} | {m.motor_rate_peak_rad_s2:.0f} / "
+            f"{m.motor_rate_rms_rad_s2:.0f} | {m.motor_limit_violation_rad_s:.2f} |"
+        )
+    return [*lines, ""]
+
+
+def flights_table(metrics: list[FlightMetrics]) -> list[str]:
+    """Step metrics (one row per flight and axis, if any) and flight-level metrics."""
+    lines = [
+        *step_table(metrics),
         "| Flight | Lost at (s) | Peak roll / pitch (deg) | Band excess (deg) | "
         "Motor max (rad/s) | Motor-rate peak / RMS (rad/s^2) | Statuses | "
         "Solve p50 / p99 (ms) | Step p50 / p99 (ms) |",
@@ -166,10 +224,10 @@ def robustness_table(metrics: dict[str, FlightMetrics]) -> list[str]:
             if row is None:
                 cells.append("-")
                 continue
-            lost = f", LOST at {row['lost_at_s']:.1f} s" if row["lost_at_s"] is not None else ""
-            cells.append(
-                f"{row['helix_rms_m']:.4f} / {row['z_rms_m']:.4f}, {row['peak_tilt_deg']:.1f}{lost}"
-            )
+            numbers = f"{row['helix_rms_m']:.4f} / {row['z_rms_m']:.4f}, {row['peak_tilt_deg']:.1f}"
+            if row["lost_at_s"] is not None:  # its numbers are of the flight until the loss
+                numbers = f"**LOST at {row['lost_at_s']:.1f} s** (until then: {numbers})"
+            cells.append(numbers)
         lines.append(f"| {case} ({description}) | " + " | ".join(cells) + " |")
     return lines
 
@@ -223,8 +281,8 @@ def markdown(result: ExperimentResult, figure_note: str) -> str:
                 *robustness_explanations(result.metrics),
             ]
         else:
-            keys = result.flight_keys.get(name, ())
-            lines += [*flights_table([result.metrics[k] for k in keys]), ""]
+            flights = [result.metrics[k] for k in result.flight_keys.get(name, ())]
+            lines += experiment_tables(name, flights, result.experiments)
         for figure in experiment.figures:
             path = f"{figure}.png"
             if any(f.name == path for f in result.files):
@@ -239,6 +297,25 @@ def markdown(result: ExperimentResult, figure_note: str) -> str:
     if figure_note:
         lines += [f"_Figures: {figure_note}_", ""]
     return "\n".join(lines) + "\n"
+
+
+def experiment_tables(
+    name: str, flights: list[FlightMetrics], experiments: tuple[str, ...]
+) -> list[str]:
+    """The tables of experiment ``name``'s section: what that experiment is about, and
+    nothing another section of the same report already shows."""
+    if name == "motors" and "backstepping" in experiments:
+        return [
+            "Same flights as backstepping above (step responses and flight metrics there); "
+            "here what the rotors did.",
+            "",
+            *rotor_table(flights),
+        ]
+    if name == "motors":
+        return [*rotor_table(flights), *flights_table(flights), ""]
+    if all(not m.steps for m in flights):
+        return [*tracking_table(flights), *flights_table(flights), ""]
+    return [*flights_table(flights), ""]
 
 
 def robustness_explanations(metrics: dict[str, FlightMetrics]) -> list[str]:
@@ -284,6 +361,7 @@ def robustness_findings(metrics: dict[str, FlightMetrics]) -> list[str]:
 
 
 __all__ = [
+    "experiment_tables",
     "finite_or_none",
     "format_number",
     "markdown",
@@ -293,4 +371,7 @@ __all__ = [
     "robustness_findings",
     "robustness_rows",
     "robustness_table",
+    "rotor_table",
+    "step_table",
+    "tracking_table",
 ]
