@@ -203,9 +203,18 @@ def _motor_panels(plt: Any, recs: Sequence[FlightRecord], title: str) -> Any:
     return _finish(fig, axes, title)
 
 
+FIG8_WINDOW_S = 10.0
+"""Fig. 8 shows the first seconds, where the rotors move (they hold hover speed after)."""
+
+
 def _fig8(plt: Any, records: Records) -> Any | None:
     recs = [records[k] for k in ("mpc-xyz-step", "backstepping-xyz-step") if k in records]
-    return _motor_panels(plt, recs, "Fig. 8: rotor speed commands") if recs else None
+    if not recs:
+        return None
+    title = f"Fig. 8: rotor speed commands, the first {FIG8_WINDOW_S:g} s"
+    fig = _motor_panels(plt, recs, title)
+    fig.axes[0].set_xlim(0.0, FIG8_WINDOW_S)
+    return fig
 
 
 def _fig9(plt: Any, records: Records) -> Any | None:
@@ -275,14 +284,14 @@ def _robustness(plt: Any, records: Records) -> Any | None:
         offset = x + (i - 1) * width
         a.bar(offset, rms, width, label=label, color=colour)
         b.bar(offset, tilt, width, label=CONTROLLER_LABELS[kind], color=colour)
-        for position, lost_at in zip(offset, lost, strict=True):
+        for position, lost_at, peak in zip(offset, lost, tilt, strict=True):
             if lost_at is None:
                 continue
             a.bar(position, top - bottom, width, bottom=bottom, color="none", edgecolor=colour,
                   hatch="//", lw=1.0)  # fmt: skip
-            for ax, height in ((a, math.sqrt(top * bottom)), (b, 5.0)):
-                ax.text(position, height, f"lost at {lost_at:.1f} s", rotation=90, ha="center",
-                        va="bottom", fontsize=7, color=colour)  # fmt: skip
+            a.text(position, math.sqrt(top * bottom), f"lost at {lost_at:.1f} s", rotation=90,
+                   ha="center", va="center", fontsize=7, color="k")  # fmt: skip
+            b.text(position, peak + 1.0, "lost", ha="center", va="bottom", fontsize=7)
     a.set_ylim(bottom, top)
     for ax, name in (
         (a, "helix RMS error after 10 s (m, log)"),
