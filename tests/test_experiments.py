@@ -437,3 +437,37 @@ def test_record_builder_keeps_one_row_per_tick() -> None:
     assert record.backend == "test"
     assert record.wall_time_s == 1.5
     assert record.lost_at_s is None
+
+
+# --- the README quotes this run ------------------------------------------------------------------
+
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _readme_row(start: str) -> str:
+    text = README.read_text(encoding="utf-8")
+    return next(line for line in text.splitlines() if line.startswith(start))
+
+
+def test_the_readmes_paper_figures_are_this_runs(paper: ExperimentResult) -> None:
+    n70, n30 = _m(paper, "mpc-x-step-N70-M5"), _m(paper, "mpc-x-step-N30-M5")
+    row = _readme_row("| 10 m x step, paper profile, N = 70 / N = 30 |")
+    x70, x30 = n70.step("x"), n30.step("x")
+    assert f"overshoot {x70.overshoot_pct:.1f} % / {x30.overshoot_pct:.1f} %" in row
+    assert f"2 % settling {x70.settling_time_s:.1f} s" in row
+    assert f"roll/pitch ≤ {n70.peak_tilt_deg:.2f}°" in row
+    unc, con = _m(paper, "mpc-5.3-unconstrained"), _m(paper, "mpc-5.3-constrained")
+    row = _readme_row("| section 5.3 schedule, paper profile |")
+    assert unc.lost_at_s is not None
+    assert f"unconstrained lost at {unc.lost_at_s:.1f} s (peaks {unc.peak_tilt_deg:.0f}°)" in row
+    assert f"constrained peak {con.peak_tilt_deg:.2f}°" in row
+
+
+def test_the_readmes_claim_count_is_this_runs(paper: ExperimentResult) -> None:
+    verdicts = [c.verdict for c in paper.claims]
+    sentence = (
+        f"Of {len(verdicts)} claims, {verdicts.count(REPRODUCED)} reproduce, "
+        f"{verdicts.count(PARTLY)} partly and {verdicts.count(DIFFERS)} differ"
+    )
+    assert sentence in " ".join(README.read_text(encoding="utf-8").split())
