@@ -22,7 +22,7 @@ VERDICT_MARK = {REPRODUCED: "reproduced", PARTLY: "partly", DIFFERS: "**differs*
 FIGURE_CAPTIONS = {
     "fig3_horizons": "Fig. 3: 10 m x step, (a) N sweep at M = 5, (b) M sweep at N = 70",
     "fig4_constraints": "Fig. 4: section 5.3 schedule with and without the +-5 deg bands",
-    "fig5_helix": "Fig. 5: the helix in 3-D",
+    "fig5_helix": "Fig. 5: the helix in 3-D (reference dashed) and the distance from it",
     "fig6_pid": "Fig. 6: MPC and PID, 10 m z step from roll = pitch = -4 deg, yaw = 10 deg",
     "fig7_backstepping": "Fig. 7: MPC and backstepping, 10 m x, y, z steps",
     "fig8_motors": "Fig. 8: rotor speeds of MPC and backstepping",
