@@ -3,7 +3,7 @@
 Each subcommand lives in the module that owns its idea and registers itself here through a
 ``register(subparsers)`` function that sets ``func`` on its parser; ``func(args) -> int`` is
 the exit code. The flight software's own commands (``run``, ``mission``, ``status``, the
-operator commands ``arm`` .. ``clear``, ``identify``, ``service``) are imported here;
+operator commands ``arm`` .. ``clear``, ``identify``, ``service``, ``signing``) are imported here;
 the development tools (``demo``, ``bench``, in ``offboard_tools``) join through the
 ``offboard.commands`` entry-point group, so the flight package never imports them and an
 install without them simply lacks those subcommands.
@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     from offboard.daemon import run
     from offboard.mission import cli as mission
-    from offboard.operator import commands, identify, plot, status
+    from offboard.operator import commands, identify, plot, signing, status
     from offboard.service import cli as service
 
     parser = argparse.ArgumentParser(prog="offboard", description=__doc__.splitlines()[0])
@@ -43,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
         identify.register,
         plot.register,
         service.register,
+        signing.register,
     )
     for register in registrars:
         register(sub)

@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 from offboard.config import Config
+from offboard.config.schema import SigningConfig
 from offboard.core.model import X, Y, Z
 from offboard.errors import OffboardError
 from offboard.io.flightlog import model_reference, model_state, read_flight_log
@@ -337,6 +338,7 @@ def fly_sitl(
     after_s: float = 10.0,
     timeout_s: float = 120.0,
     link: SitlLink = "udp",
+    signing_key: Path | None = None,
 ) -> SitlResult:
     """Fly ``config`` (its reference) for ``duration_s`` of flight time over loopback UDP (or
     TCP, or a pty pair: ``link``, see :func:`sitl_processes`).
@@ -351,6 +353,9 @@ def fly_sitl(
         after_s: tracking RMS is taken over flight times from this on, s.
         timeout_s: wall-clock bound on the whole run, s.
         link: ``udp``, ``tcp`` or ``pty`` (see :func:`sitl_processes`).
+        signing_key: sign the vehicle link with the key in this file (mode 0600): the
+            emulator's ``--signing-key`` and the daemon's ``link.vehicle_signing`` (its
+            timestamps in ``workdir``); None: unsigned.
 
     Raises:
         SitlError: a process failed to start or to finish in time.
@@ -358,9 +363,13 @@ def fly_sitl(
     work = workdir or Path(tempfile.mkdtemp(prefix="offboard-sitl-"))
     work.mkdir(parents=True, exist_ok=True)
     clock: Literal["lockstep", "realtime"] = "lockstep" if lockstep else "realtime"
+    link_cfg = dataclasses.replace(config.link, gcs_url="none")
+    if signing_key is not None:
+        emulator_args = [*emulator_args, "--signing-key", str(signing_key)]
+        link_cfg = dataclasses.replace(link_cfg, vehicle_signing=SigningConfig(str(signing_key)))
     cfg = config.replace(
         daemon=dataclasses.replace(config.daemon, clock=clock, log_dir=str(work / "logs")),
-        link=dataclasses.replace(config.link, gcs_url="none"),
+        link=link_cfg,
         mission=dataclasses.replace(config.mission, storage_path=str(work / "mission.json")),
     )
     config_path = write_config(cfg, work / "offboard.yaml")

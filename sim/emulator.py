@@ -59,11 +59,13 @@ import select
 import socket
 import threading
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable
 from pathlib import Path
 
 from offboard.config import Config
 from offboard.errors import ConfigError, LinkError
+from offboard.io.counters import LinkCounters
+from offboard.io.link_signing import admit, sign_out
 from offboard.io.link_url import (
     SERVER_FORMS,
     LinkUrl,
@@ -73,8 +75,15 @@ from offboard.io.link_url import (
     parse_link_url,
 )
 from offboard.io.udp import MAX_DATAGRAM_BYTES, UdpUrl
-from offboard.mavlink.codec import VEHICLE_INPUTS, Encoder, Inbound, decode_datagram
+from offboard.mavlink.codec import (
+    VEHICLE_INPUTS,
+    Encoder,
+    ParsedDatagram,
+    decode_parsed,
+    parse_datagram,
+)
 from offboard.mavlink.messages import StatusText
+from offboard.mavlink.signing import LinkSigning
 from sim.config import EmulatorConfig
 from sim.linkfaults import FaultyQueue, LinkFaults
 from sim.stream_links import (
@@ -156,9 +165,9 @@ class UdpLink:
         """The socket's descriptor, for ``select``."""
         return [self.sock.fileno()]
 
-    def decode(self, data: bytes, types: Collection[str]) -> list[Inbound]:
+    def parse(self, data: bytes) -> ParsedDatagram:
         """One datagram (no parser state carried)."""
-        return decode_datagram(data, types)
+        return parse_datagram(data)
 
     def pump(self, now_s: float) -> None:
         """Nothing is paced on UDP."""
@@ -210,6 +219,8 @@ class Emulator:
         on_text: called with the sim time (s) and every STATUSTEXT the vehicle sends (before
             the link's faults: a dropped datagram is still reported here).
         pty_link: with a ``pty:`` URL, where to put a symlink to the pty's slave.
+        signing: MAVLink 2 signing on the link (the same rules as the daemon's,
+            :mod:`offboard.io.link_signing`); None: off.
 
     Raises:
         LinkError: the URL is malformed or the socket cannot be bound.
@@ -225,8 +236,14 @@ class Emulator:
         recorder: Callable[[StepRecord], None] | None = None,
         on_text: Callable[[float, StatusText], None] | None = None,
         pty_link: Path | None = None,
+        signing: LinkSigning | None = None,
     ):
         self.config = config
+        self.signing = signing
+        """MAVLink 2 signing on the link (None: off): everything sent is signed, and only
+        frames signed with its key (or on its allow-list) reach the vehicle."""
+        self.counters = LinkCounters()
+        """The link's signing counters (``rx_unsigned``, ``rx_bad_signature``, ...)."""
         self._on_text = on_text
         self.emulator_config = emu = EmulatorConfig() if emulator is None else emulator
         self.settings = VehicleSettings.from_config(config, emu, lockstep=lockstep)
@@ -357,17 +374,25 @@ class Emulator:
     def _flush(self) -> None:
         """Send what the vehicle has to say, through the downlink's faults."""
         downlink = self.downlink
+        frames = [f for f in map(self._frame, self._drain()) if f is not None]
         if not downlink.faults.active:
-            for message in self._drain():
-                self.link.send(self.encoder.pack(message))
+            for frame in frames:
+                self.link.send(frame)
             self.link.pump(time.monotonic())
             return
         now = time.monotonic()
-        for message in self._drain():
-            downlink.offer(self.encoder.pack(message), now)
+        for frame in frames:
+            downlink.offer(frame, now)
         for frame in downlink.due(now):
             self.link.send(frame)
         self.link.pump(now)
+
+    def _frame(self, message: Outbound) -> bytes | None:
+        """One message packed, and signed when signing is on (None: it cannot be)."""
+        frame = self.encoder.pack(message)
+        if self.signing is None:
+            return frame
+        return sign_out(self.signing, frame, self.counters)
 
     def _wait(self, timeout_s: float, watch_link: bool = True) -> bool:
         """Sleep until a datagram (if ``watch_link``), a stop request, a faulty link's next
@@ -402,7 +427,11 @@ class Emulator:
         one carried the lockstep command."""
         matched = False
         for datagram in self._received():
-            for message in self.link.decode(datagram, VEHICLE_INPUTS):
+            parsed = self.link.parse(datagram)
+            if self.signing is not None:
+                admitted = admit(self.signing, parsed.messages, self.counters)
+                parsed = ParsedDatagram(tuple(admitted), parsed.bad)
+            for message in decode_parsed(parsed, VEHICLE_INPUTS):
                 matched = self.vehicle.handle(message) or matched
         self._flush()
         return matched

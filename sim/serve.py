@@ -25,6 +25,7 @@ from typing import Any
 from offboard.config import load_config
 from offboard.config.declare import message_of
 from offboard.errors import ConfigError, OffboardError
+from offboard.io.signing_store import read_key
 from offboard.mavlink.messages import StatusText
 from offboard.mavlink.messages.enums import (
     MAV_SEVERITY_CRITICAL,
@@ -33,6 +34,7 @@ from offboard.mavlink.messages.enums import (
     MAV_SEVERITY_NOTICE,
     MAV_SEVERITY_WARNING,
 )
+from offboard.mavlink.signing import ALLOWABLE_UNSIGNED, DEFAULT_ALLOW_UNSIGNED, LinkSigning
 from sim.autopilots import AUTOPILOTS
 from sim.config import EmulatorConfig, load_emulator_config
 from sim.csvlog import CsvLog
@@ -185,6 +187,14 @@ def register(subparsers: Any) -> None:
         metavar="NAME=VALUE",
         help="initial value of one of the personality's parameters; repeatable",
     )
+    p.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help="sign the link with the MAVLink 2 key in FILE (64 hex characters, mode 0600;"
+        " `offboard signing keygen`): everything sent is signed, only signed frames accepted"
+        " (RADIO_STATUS also unsigned)",
+    )
     p.add_argument("--log", type=Path, help="CSV log of true state and commands")
     p.add_argument("--port-file", type=Path, help="write the actual UDP / TCP port here")
     p.add_argument(
@@ -267,9 +277,17 @@ def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT / SIGTERM; returns the exit code."""
     config = load_config(args.config)
     emu = emulator_config(args)
+    signing = emulator_signing(args.signing_key)
     log = CsvLog(args.log) if args.log else None
     try:
-        emulator = Emulator(config, emu, recorder=log, on_text=log_text, pty_link=args.pty_link)
+        emulator = Emulator(
+            config,
+            emu,
+            recorder=log,
+            on_text=log_text,
+            pty_link=args.pty_link,
+            signing=signing,
+        )
         try:
             return _serve(emulator, args.port_file)
         finally:
@@ -277,6 +295,19 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if log is not None:
             log.close()
+
+
+def emulator_signing(key_file: Path | None) -> LinkSigning | None:
+    """The emulator's signing with the key in ``key_file`` (None: off). Its timestamps start
+    from the wall clock (none are kept across runs: the emulator is a stand-in).
+
+    Raises:
+        ConfigError: the key file is refused (permissions, owner, content).
+    """
+    if key_file is None:
+        return None
+    key = read_key(key_file, "--signing-key")
+    return LinkSigning(key, 0, [ALLOWABLE_UNSIGNED[name] for name in DEFAULT_ALLOW_UNSIGNED])
 
 
 def log_text(time_s: float, message: StatusText) -> None:
@@ -300,6 +331,18 @@ def exit_summary(emulator: Emulator) -> str:
         f"{c.mode_changes}; touchdowns (m/s) {touchdowns}; link faults dropped "
         f"{emulator.downlink.dropped} of {emulator.downlink.offered} sent, "
         f"{emulator.uplink.dropped} of {emulator.uplink.offered} received{_paced(emulator)}"
+        f"{_signing(emulator)}"
+    )
+
+
+def _signing(emulator: Emulator) -> str:
+    """With signing on: what it refused."""
+    if emulator.signing is None:
+        return ""
+    c = emulator.counters
+    return (
+        f"; signing refused unsigned {c.rx_unsigned} / bad signature {c.rx_bad_signature} /"
+        f" replayed {c.rx_replayed}"
     )
 
 

@@ -32,14 +32,14 @@ import socket
 import time
 import tty
 from collections import deque
-from collections.abc import Callable, Collection
+from collections.abc import Callable
 from pathlib import Path
 from typing import Protocol
 
 from offboard.errors import LinkError
 from offboard.io.link_url import PtyUrl, SerialUrl, TcpUrl
 from offboard.io.uart import SerialTransport
-from offboard.mavlink.codec import Inbound, StreamParser, decode_parsed
+from offboard.mavlink.codec import ParsedDatagram, StreamParser
 
 TX_BUFFER_BYTES = 1024
 """The modelled UART transmit buffer: frames beyond it are dropped, bytes."""
@@ -154,8 +154,8 @@ class EmulatorLink(Protocol):
         """What waits (datagrams, or stream chunks in order), non-blocking."""
         ...
 
-    def decode(self, data: bytes, types: Collection[str]) -> list[Inbound]:
-        """One received datagram or chunk as typed values (a stream's parser keeps state)."""
+    def parse(self, data: bytes) -> ParsedDatagram:
+        """The frames of one received datagram or chunk (a stream's parser keeps state)."""
         ...
 
     def send(self, frame: bytes) -> None:
@@ -299,9 +299,9 @@ class TcpServerLink:
             out.append(data)
         return out
 
-    def decode(self, data: bytes, types: Collection[str]) -> list[Inbound]:
+    def parse(self, data: bytes) -> ParsedDatagram:
         """A chunk through the stream parser."""
-        return decode_parsed(self._parser.parse(data), types)
+        return self._parser.parse(data)
 
     def send(self, frame: bytes) -> None:
         """Send to the client (nobody connected: the frame is dropped, as UDP with no peer)."""
@@ -344,9 +344,9 @@ class _PacedStream:
         """A serial line has no port."""
         return 0
 
-    def decode(self, data: bytes, types: Collection[str]) -> list[Inbound]:
+    def parse(self, data: bytes) -> ParsedDatagram:
         """A chunk through the stream parser."""
-        return decode_parsed(self._parser.parse(data), types)
+        return self._parser.parse(data)
 
     def send(self, frame: bytes) -> None:
         """Queue a frame on the paced line (a full buffer drops it: ``paced.dropped``)."""

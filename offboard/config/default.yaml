@@ -77,6 +77,12 @@ link:                                      # the daemon's MAVLink endpoints (off
   gcs_targets: ["127.0.0.1:14550"]         # GCSs always sent to (QGC autoconnect); []: none
   gcs_broadcast: null                      # e.g. 192.168.1.255:14550 (SO_BROADCAST); null: off
   uid: 0                                   # AUTOPILOT_VERSION.uid; 0: from /etc/machine-id
+  gcs_signing: null                        # MAVLink 2 signing on the GCS link; null: off. E.g.:
+  #   key_file: /etc/offboard/gcs.key      #   64 hex chars (offboard signing keygen), mode 0600
+  #   allow_unsigned: [RADIO_STATUS]       #   accepted unsigned (RADIO_STATUS, RADIO, ADSB_VEHICLE)
+  #   timestamp_file: null                 #   null: signing-gcs.json beside mission.storage_path
+  #   link_id: 0                           #   the link id we sign with (0..255)
+  vehicle_signing: null                    # the same on the vehicle link (signing-vehicle.json)
 
 daemon:
   clock: realtime                          # realtime (monotonic 20 Hz) | lockstep (per state)

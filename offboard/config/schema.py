@@ -26,6 +26,7 @@ from typing import Any, Literal
 from offboard.config.declare import Section, bounds, parse, positive, require
 from offboard.errors import ConfigError
 from offboard.mavlink.motors import DAEMON_COMPONENT_ID
+from offboard.mavlink.signing import ALLOWABLE_UNSIGNED, DEFAULT_ALLOW_UNSIGNED
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 OUTPUT_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -241,6 +242,50 @@ class SolverConfig(Section):
 
 
 @dataclass(frozen=True)
+class SigningConfig(Section):
+    """MAVLink 2 signing on one link (``link.gcs_signing`` / ``link.vehicle_signing``).
+
+    With it, everything the link sends is signed, and it receives only frames signed with
+    the key and newer than the last of their stream (no replay), except the message types
+    of ``allow_unsigned`` (offboard/mavlink/signing.py, offboard/io/link_signing.py).
+
+    Attributes:
+        key_file: the secret key: a file holding 64 hex characters (32 bytes; ``offboard
+            signing keygen``) or 32 raw bytes, owned by the daemon's user and readable by
+            nobody else (mode 0600 or 0400: checked at start).
+        allow_unsigned: message types accepted unsigned, among RADIO_STATUS, RADIO and
+            ADSB_VEHICLE (those a radio or a traffic receiver injects and that the daemon
+            never acts on); default RADIO_STATUS; ``[]``: none.
+        timestamp_file: where the signing timestamps are kept across restarts (ours and
+            each peer's last: a replay after a restart is refused); null: ``signing-gcs.json``
+            / ``signing-vehicle.json`` beside ``mission.storage_path``.
+        link_id: the link id we sign with (0..255).
+    """
+
+    key_file: str = ""
+    allow_unsigned: tuple[str, ...] = DEFAULT_ALLOW_UNSIGNED
+    timestamp_file: str | None = None
+    link_id: int = field(default=0, metadata=bounds(0, 255))
+
+    def check(self) -> None:
+        """A key file is named; the allow-list holds only allowable message types, once."""
+        require(bool(self.key_file), "key_file", "name the key file (offboard signing keygen)")
+        for name in self.allow_unsigned:
+            known = ", ".join(ALLOWABLE_UNSIGNED)
+            require(
+                name in ALLOWABLE_UNSIGNED,
+                "allow_unsigned",
+                f"{name!r} may not be accepted unsigned (allowable: {known})",
+            )
+        require(
+            len(set(self.allow_unsigned)) == len(self.allow_unsigned),
+            "allow_unsigned",
+            "lists a message twice",
+        )
+        require(self.timestamp_file != "", "timestamp_file", "empty (null: the default)")
+
+
+@dataclass(frozen=True)
 class LinkConfig(Section):
     """The daemon's MAVLink endpoints and identity.
 
@@ -269,6 +314,8 @@ class LinkConfig(Section):
             that network, ``gcs_url: udpin:0.0.0.0:PORT``), or null: none.
         uid: AUTOPILOT_VERSION.uid, the installation's 64-bit id (1..2^64-1); 0: derived
             from /etc/machine-id (stable per installation; 0 if there is none).
+        gcs_signing, vehicle_signing: MAVLink 2 signing on the GCS link and on the vehicle
+            link (:class:`SigningConfig`); null: off (the default).
     """
 
     vehicle_url: str = "udpout:127.0.0.1:14560"
@@ -282,6 +329,8 @@ class LinkConfig(Section):
     gcs_targets: tuple[str, ...] = ("127.0.0.1:14550",)
     gcs_broadcast: str | None = None
     uid: int = field(default=0, metadata=bounds(0, 2**64 - 1))
+    gcs_signing: SigningConfig | None = None
+    vehicle_signing: SigningConfig | None = None
 
     def check(self) -> None:
         """Each GCS target and the broadcast address is ``HOST:PORT`` (port 1..65535)."""
@@ -782,6 +831,7 @@ __all__ = [
     "PIDConfig",
     "ReferenceConfig",
     "SafetyConfig",
+    "SigningConfig",
     "SolverConfig",
     "StepConfig",
     "VehicleConfig",

@@ -27,6 +27,7 @@ from offboard.mavlink.codec import (
     Encodable,
     decode_datagram,
     decode_message,
+    decode_setup_signing,
     decode_unknown_esc_status,
     raw_frame,
     sender_ids,
@@ -68,6 +69,7 @@ from offboard.mavlink.messages.param import (
     ParamValue,
 )
 from offboard.mavlink.messages.setpoint import BODY_RATES_MASK, AttitudeTarget
+from offboard.mavlink.messages.signing import MSG_ID_SETUP_SIGNING, SetupSigning
 
 FORWARDED_TO_GCS = frozenset(
     {
@@ -316,18 +318,33 @@ class GcsLink:
         self.latest_relayed: dict[int, RawFrame] = {}
         self.rejected = 0
         self.last_rejection = ""
+        self.setup_requests: list[SetupSigning] = []
+        """SETUP_SIGNING messages for our system received and not yet taken
+        (:meth:`take_setup_requests`)."""
 
     def fileno(self) -> int:
         """Descriptor for ``select``."""
         return self.endpoint.fileno()
 
+    def take_setup_requests(self) -> list[SetupSigning]:
+        """The SETUP_SIGNING messages received since the last call (for
+        :class:`offboard.daemon.signing.DaemonSigning`)."""
+        taken, self.setup_requests = self.setup_requests, []
+        return taken
+
     def receive(self) -> list[GcsInbound]:
         """GCS requests for our system (or broadcast) that the GCS handler should see.
 
-        Requests with invalid fields are counted in ``rejected`` and dropped.
+        Requests with invalid fields are counted in ``rejected`` and dropped. SETUP_SIGNING
+        messages for our system are kept aside in :attr:`setup_requests`.
         """
         out: list[GcsInbound] = []
         for msg, _, _ in self.endpoint.receive_timed():
+            if msg.get_msgId() == MSG_ID_SETUP_SIGNING:
+                request = decode_setup_signing(msg)
+                if request.target.system_id in (0, self.system_id):
+                    self.setup_requests.append(request)
+                continue
             try:
                 value = decode_message(msg, GCS_REQUESTS)
             except MessageError as err:

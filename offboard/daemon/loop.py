@@ -84,6 +84,7 @@ from offboard.daemon.seams import (
     reference_from_config,
 )
 from offboard.daemon.session_driver import SessionDriver
+from offboard.daemon.signing import DaemonSigning
 from offboard.daemon.stamp_age import StampAge
 from offboard.daemon.summary import RunSummary
 from offboard.daemon.timing import LatencyStats, RateLimiter
@@ -188,9 +189,12 @@ class Daemon:
         wakeup_fd: int | None = None,
         param_setup: ParamSetup | None = None,
         logs: RunLogs | None = None,
+        signing: DaemonSigning | None = None,
     ) -> None:
         self.config = config
         self.logs = logs
+        self.signing = signing or DaemonSigning()
+        """Both links' MAVLink 2 signing (offboard/daemon/signing.py; default: off)."""
         self.vehicle = vehicle
         self._gcs = gcs
         self.controller = controller
@@ -446,6 +450,7 @@ class Daemon:
                         continue
                     if self.identity is None or not self.identity.handle(msg):
                         self.driver.on_gcs(msg, now)
+                self._on_setup_signing()
                 self._greet_new_peers(now)
             self._housekeeping(now)
             self.gcs_map.poll(now)
@@ -654,7 +659,15 @@ class Daemon:
             gcs.send_statustext(severity, text)
 
     # ------------------------------------------------------------------ housekeeping
+    def _on_setup_signing(self) -> None:
+        """Apply or refuse the GCS's SETUP_SIGNING requests (offboard/core/setup_signing.py)."""
+        if self._gcs is None or not self._gcs.setup_requests:
+            return
+        requests = self._gcs.take_setup_requests()
+        self.signing.on_setup(requests, self.armed, self._gcs.send_statustext)
+
     def _housekeeping(self, now: float) -> None:
+        self.signing.poll(now)  # signing timestamps, saved every few seconds when changed
         if self.params is not None:  # after the tick: list slots, a rebuilt controller
             self.params.poll(now)
         if self.logs is not None:  # file faults: already logged, told once here
@@ -944,7 +957,9 @@ class Daemon:
                 self._gcs.send_statustext(int(event.severity), event.text)
 
     def close(self) -> None:
-        """Close the flight log, the links and the notify socket."""
+        """Save the signing timestamps; close the flight log, the links and the notify
+        socket."""
+        self.signing.close()
         if self.flight_log is not None:
             self.flight_log.close()
         self.vehicle.endpoint.close()
@@ -988,6 +1003,10 @@ class Daemon:
         summary.counters = {**self.safety.counters, **self.counters}
         if self.logs is not None:
             summary.counters.update(self.logs.counters())
+        links = [("vehicle", self.vehicle.endpoint.counters)]
+        if self._gcs is not None:
+            links.append(("gcs", self._gcs.endpoint.counters))
+        summary.counters.update(self.signing.counters(links))
         link = self.vehicle.endpoint.counters
         if link.link_drops:
             summary.counters["vehicle_link_drops"] = link.link_drops

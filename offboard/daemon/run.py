@@ -39,6 +39,7 @@ from offboard.daemon.logs import RunLogs
 from offboard.daemon.loop import Daemon
 from offboard.daemon.params import restore_parameters
 from offboard.daemon.seams import DaemonPort, GcsHandler, GcsHandlerFactory
+from offboard.daemon.signing import DaemonSigning
 from offboard.errors import LinkError
 from offboard.io.endpoint import Endpoint, open_endpoint, takes_targets
 from offboard.io.logsetup import setup_logging
@@ -46,6 +47,7 @@ from offboard.io.mission_store import MissionStore
 from offboard.io.notify import Notifier
 from offboard.io.param_store import ParamStore
 from offboard.io.write_faults import WriteFaults
+from offboard.mavlink.signing import LinkSigning
 
 _LOG = logging.getLogger("offboard.daemon.run")
 
@@ -105,7 +107,9 @@ def build_daemon(
 
     Raises:
         LinkError: an endpoint cannot be opened.
+        ConfigError: a signing key file or timestamp file is refused (its path named).
     """
+    signing = DaemonSigning.from_config(config)  # keys checked before anything is opened
     # a scripted controller is not rebuilt: MPC parameters then apply at the next start
     build = None if controller is not None else _controller_builder
     config, params = restore_parameters(config, ParamStore.for_config(config), build)
@@ -113,7 +117,13 @@ def build_daemon(
     logs = RunLogs.open(config, log_path=log_path)  # a log that cannot be written is reported
     tlog = logs.tlog
     try:
-        endpoint = open_endpoint(cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog)
+        endpoint = open_endpoint(
+            cfg.vehicle_url,
+            cfg.system_id,
+            cfg.component_id,
+            tlog,
+            signing=signing.for_link("vehicle"),
+        )
     except LinkError:
         if tlog is not None:
             tlog.close()
@@ -123,7 +133,7 @@ def build_daemon(
     gcs = None
     if cfg.gcs_url and cfg.gcs_url != "none":
         try:
-            gcs_endpoint = _open_gcs(config)
+            gcs_endpoint = _open_gcs(config, signing.for_link("gcs"))
         except LinkError:
             endpoint.close()
             logs.close()
@@ -141,6 +151,7 @@ def build_daemon(
         wakeup_fd=wakeup_fd,
         param_setup=params,
         logs=logs,
+        signing=signing,
     )
 
 
@@ -149,22 +160,24 @@ def _controller_builder(config: Config) -> FlightController:
     return make_flight_controller(config, time.perf_counter)
 
 
-def _open_gcs(config: Config) -> Endpoint:
+def _open_gcs(config: Config, signing: LinkSigning | None) -> Endpoint:
     """The GCS link's endpoint: ``link.gcs_url``, also sending to ``link.gcs_targets`` and
-    ``link.gcs_broadcast`` when it is a UDP one (a stream link has its one peer)."""
+    ``link.gcs_broadcast`` when it is a UDP one (a stream link has its one peer); signing
+    with ``signing`` (None: off)."""
     cfg = config.link
     if not takes_targets(cfg.gcs_url):
         if cfg.gcs_targets or cfg.gcs_broadcast:
             _LOG.warning(
                 "gcs targets ignored on a stream link", extra={"fields": {"url": cfg.gcs_url}}
             )
-        return open_endpoint(cfg.gcs_url, cfg.system_id, cfg.component_id)
+        return open_endpoint(cfg.gcs_url, cfg.system_id, cfg.component_id, signing=signing)
     return open_endpoint(
         cfg.gcs_url,
         cfg.system_id,
         cfg.component_id,
         targets=cfg.gcs_targets,
         broadcast=cfg.gcs_broadcast,
+        signing=signing,
     )
 
 

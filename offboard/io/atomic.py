@@ -30,11 +30,30 @@ def write_text_atomically(path: Path, text: str, durable: bool = True) -> None:
     Raises:
         OSError: the write failed; ``path`` is untouched and no temporary file is left.
     """
+    write_bytes_atomically(path, text.encode("utf-8"), durable)
+
+
+def write_bytes_atomically(
+    path: Path, data: bytes, durable: bool = True, mode: int | None = None
+) -> None:
+    """Replace ``path``'s content with ``data``, atomically (see :func:`write_text_atomically`).
+
+    Args:
+        mode: the file's permission bits (e.g. 0o600 for a key), set on the temporary file
+            from its creation, before anything is written to it; None: the umask's default.
+
+    Raises:
+        OSError: the write failed; ``path`` is untouched and no temporary file is left.
+    """
     tmp = temporary_path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "w", encoding="utf-8") as handle:
-            handle.write(text)
+        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
+        fd = os.open(tmp, flags, 0o666 if mode is None else mode)
+        with open(fd, "wb") as handle:
+            if mode is not None:
+                os.fchmod(handle.fileno(), mode)  # an older temporary file kept its mode
+            handle.write(data)
             handle.flush()
             if durable:
                 os.fsync(handle.fileno())
@@ -51,4 +70,4 @@ def write_text_atomically(path: Path, text: str, durable: bool = True) -> None:
         raise
 
 
-__all__ = ["temporary_path", "write_text_atomically"]
+__all__ = ["temporary_path", "write_bytes_atomically", "write_text_atomically"]

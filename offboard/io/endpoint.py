@@ -30,6 +30,7 @@ from offboard.io.uart import SerialTransport
 from offboard.io.udp import UdpEndpoint, UdpUrl
 from offboard.mavlink.codec import Encodable, Mavlink, MavlinkMessage
 from offboard.mavlink.messages import Peer
+from offboard.mavlink.signing import LinkSigning
 
 
 class Endpoint(Protocol):
@@ -43,6 +44,11 @@ class Endpoint(Protocol):
     @property
     def counters(self) -> LinkCounters:
         """Traffic counters (``rx_bad``, ``tx_errors``, ``link_drops`` ...)."""
+        ...
+
+    @property
+    def signing(self) -> LinkSigning | None:
+        """The link's signing state (None: signing off; :mod:`offboard.io.link_signing`)."""
         ...
 
     @property
@@ -101,6 +107,7 @@ def open_endpoint(
     tlog: BinaryIO | None = None,
     targets: Sequence[str] = (),
     broadcast: str | None = None,
+    signing: LinkSigning | None = None,
 ) -> Endpoint:
     """Open the endpoint of ``url`` (one of :data:`offboard.io.link_url.CLIENT_FORMS`).
 
@@ -112,6 +119,8 @@ def open_endpoint(
         targets, broadcast: UDP only (:class:`offboard.io.udp.UdpEndpoint`): ``HOST:PORT``
             addresses always sent to, and a broadcast one; a stream link has its one peer
             and ignores them (see :func:`takes_targets`).
+        signing: MAVLink 2 signing on this link (None: off): everything sent is signed, and
+            only frames signed with its key (or on its allow-list) are received.
 
     Raises:
         LinkError: the URL is not one of the accepted forms (the message lists them), or a UDP
@@ -120,12 +129,14 @@ def open_endpoint(
     """
     parsed = parse_link_url(url, CLIENT_FORMS)
     if isinstance(parsed, UdpUrl):
-        return UdpEndpoint(url, system_id, component_id, tlog, targets, broadcast)
+        return UdpEndpoint(url, system_id, component_id, tlog, targets, broadcast, signing)
     if isinstance(parsed, TcpUrl) and parsed.mode == "tcp":
-        return StreamEndpoint(parsed, TcpTransport(parsed), system_id, component_id, tlog)
-    if isinstance(parsed, SerialUrl):
-        return StreamEndpoint(parsed, SerialTransport(parsed), system_id, component_id, tlog)
-    raise LinkError(f"{url!r}: a server form (the emulator's), not a client's")
+        transport: TcpTransport | SerialTransport = TcpTransport(parsed)
+    elif isinstance(parsed, SerialUrl):
+        transport = SerialTransport(parsed)
+    else:
+        raise LinkError(f"{url!r}: a server form (the emulator's), not a client's")
+    return StreamEndpoint(parsed, transport, system_id, component_id, tlog, signing=signing)
 
 
 def takes_targets(url: str) -> bool:

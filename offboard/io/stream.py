@@ -22,6 +22,9 @@ socket (readable when the connect fails, or once the connected peer sends). A co
 succeeds to a silent peer is noticed by the next send or receive, and one that hangs is given
 up after :data:`CONNECT_TIMEOUT_S` the same way.
 
+With a :class:`~offboard.mavlink.signing.LinkSigning`, every frame sent is signed and only
+signed, fresh frames (or those on its allow-list) are received (:mod:`offboard.io.link_signing`).
+
 Sends are written at once; what the kernel does not take (a full socket buffer, a serial line
 slower than the traffic) waits in a buffer of :data:`TX_BACKLOG_BYTES`, written before the
 next frame; a frame that does not fit is dropped and counted in ``tx_errors``.
@@ -37,10 +40,12 @@ from collections.abc import Callable
 from typing import BinaryIO, Literal, Protocol
 
 from offboard.io.counters import LinkCounters
+from offboard.io.link_signing import admit, sign_out
 from offboard.io.link_url import SerialUrl, TcpUrl, url_text
 from offboard.io.retry_timer import RetryTimer
 from offboard.mavlink.codec import Encodable, Encoder, Mavlink, MavlinkMessage, StreamParser
 from offboard.mavlink.messages import Peer
+from offboard.mavlink.signing import LinkSigning
 
 RETRY_S = 1.0
 """A link that is down is tried again this often, s."""
@@ -117,6 +122,7 @@ class StreamEndpoint:
         tlog: optional binary file receiving every read and every frame sent, tlog format
             (a big-endian 64-bit microsecond wall-clock stamp before each chunk).
         clock: monotonic clock for the retries, s.
+        signing: sign what is sent and refuse what is not signed with its key (None: off).
 
     Raises:
         LinkError: the retry timer cannot be created.
@@ -130,8 +136,11 @@ class StreamEndpoint:
         component_id: int,
         tlog: BinaryIO | None = None,
         clock: Callable[[], float] = time.monotonic,
+        signing: LinkSigning | None = None,
     ) -> None:
         self.url = url
+        self.signing = signing
+        """The link's signing state (None: signing off)."""
         self.system_id = system_id
         self.component_id = component_id
         self.counters = LinkCounters()
@@ -296,7 +305,10 @@ class StreamEndpoint:
             parsed = self._parser.parse(data)
             self.counters.rx_bad += len(parsed.bad)
             self.counters.rx_messages += len(parsed.messages)
-            out.extend((msg, read_ns, read_ns) for msg in parsed.messages)
+            messages = parsed.messages
+            if self.signing is not None:
+                messages = tuple(admit(self.signing, messages, self.counters, read_ns))
+            out.extend((msg, read_ns, read_ns) for msg in messages)
         return out
 
     # ------------------------------------------------------------------ sending
@@ -312,7 +324,13 @@ class StreamEndpoint:
         return self.send_bytes(self.encoder.pack_mavlink(msg))
 
     def send_bytes(self, data: bytes) -> bool:
-        """Send an already packed frame; False (counted in ``tx_errors``) if it was dropped."""
+        """Send an already packed frame (signed first when signing is on); False (counted in
+        ``tx_errors``, or ``tx_unsigned_dropped`` if it cannot be signed) if it was dropped."""
+        if self.signing is not None:
+            signed = sign_out(self.signing, data, self.counters)
+            if signed is None:
+                return False
+            data = signed
         if self.state != "up":
             self._service()
         if self.state != "up" or not self._write(data):

@@ -20,6 +20,10 @@ GCS does not reach another), and a peer that spoke MAVLink 1 gets MAVLink 1 fram
 (:func:`offboard.mavlink.codec.frame_as_v1`; a message with no MAVLink 1 form, such as
 PROTOCOL_VERSION, goes as MAVLink 2).
 
+With a :class:`~offboard.mavlink.signing.LinkSigning` (``signing``), every frame sent is
+signed and only signed, fresh frames (or those on its allow-list) are received
+(:mod:`offboard.io.link_signing`); a datagram with none of those teaches no peer.
+
 The arrival time of a datagram is the kernel's receive timestamp where Linux gives one
 (``SO_TIMESTAMPNS``), so the daemon can time a state from arrival to command departure.
 """
@@ -36,6 +40,7 @@ from typing import BinaryIO, Literal
 
 from offboard.errors import LinkError
 from offboard.io.counters import LinkCounters
+from offboard.io.link_signing import admit, sign_out
 from offboard.io.peer_book import Address, PeerBook
 from offboard.mavlink.codec import (
     DatagramParser,
@@ -48,6 +53,7 @@ from offboard.mavlink.codec import (
     sender_ids,
 )
 from offboard.mavlink.messages import Peer
+from offboard.mavlink.signing import LinkSigning
 
 MAX_PEERS = 8
 SO_TIMESTAMPNS = 35
@@ -116,6 +122,7 @@ class UdpEndpoint:
         targets: ``HOST:PORT`` addresses always sent to, spoken to or not.
         broadcast: a ``HOST:PORT`` broadcast address (e.g. ``192.168.1.255:14550``) also
             sent to, with SO_BROADCAST; None: none.
+        signing: sign what is sent and refuse what is not signed with its key (None: off).
 
     Raises:
         LinkError: the URL or an address is bad, or the socket cannot be opened.
@@ -129,8 +136,11 @@ class UdpEndpoint:
         tlog: BinaryIO | None = None,
         targets: Sequence[str] = (),
         broadcast: str | None = None,
+        signing: LinkSigning | None = None,
     ) -> None:
         self.url = parse_url(url)
+        self.signing = signing
+        """The link's signing state (None: signing off)."""
         self.system_id = system_id
         self.component_id = component_id
         self.counters = LinkCounters()
@@ -222,17 +232,20 @@ class UdpEndpoint:
                     sec, nsec = _TIMESPEC.unpack_from(payload)
                     arrival_ns = sec * 1_000_000_000 + nsec
             self.counters.rx_datagrams += 1
-            if self.url.mode == "udpin":
-                self._learn_peer(addr)
             if self._tlog is not None:
                 self._write_tlog(data)
             parsed = self._parser.parse(data)
             self.counters.rx_bad += len(parsed.bad)
             self.counters.rx_messages += len(parsed.messages)
-            for msg in parsed.messages:
+            messages: Sequence[MavlinkMessage] = parsed.messages
+            if self.signing is not None:
+                messages = admit(self.signing, messages, self.counters, read_ns)
+            if self.url.mode == "udpin" and (messages or self.signing is None):
+                self._learn_peer(addr)
+            for msg in messages:
                 system_id, component_id = sender_ids(msg)
                 self.book.learn(addr, system_id, component_id, is_v1(msg))
-            out.extend((msg, arrival_ns, read_ns) for msg in parsed.messages)
+            out.extend((msg, arrival_ns, read_ns) for msg in messages)
 
     def _learn_peer(self, addr: tuple[str, int]) -> None:
         if self._peers and self._peers[0] == addr:
@@ -271,7 +284,12 @@ class UdpEndpoint:
 
     def _send_to(self, data: bytes, peers: Sequence[Address]) -> bool:
         """Send ``data`` (a MAVLink 2 frame) to ``peers``, as MAVLink 1 to those that speak
-        it."""
+        it; signed first when signing is on (then as MAVLink 2 to every peer)."""
+        if self.signing is not None:
+            signed = sign_out(self.signing, data, self.counters)
+            if signed is None:
+                return False
+            data = signed
         delivered = False
         as_v1: bytes | None = None
         for peer in peers:

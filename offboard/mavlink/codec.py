@@ -120,6 +120,7 @@ from offboard.mavlink.messages.param import (
     ParamValue,
 )
 from offboard.mavlink.messages.setpoint import AttitudeTarget
+from offboard.mavlink.messages.signing import SetupSigning
 
 MavlinkMessage = Any
 """A pymavlink message object (pymavlink ships no type information)."""
@@ -455,6 +456,15 @@ def decode_statustext(msg: MavlinkMessage) -> StatusText:
     """STATUSTEXT (#253) -> :class:`StatusText` (text stripped of NULs and non-printables,
     severity clamped to 0..7)."""
     return StatusText(severity=max(0, min(7, int(msg.severity))), text=_text(msg.text))
+
+
+def decode_setup_signing(msg: MavlinkMessage) -> SetupSigning:
+    """SETUP_SIGNING (#256) -> :class:`SetupSigning`, with whether the frame was verified
+    signed (:func:`is_signed`)."""
+    key = bytes(int(b) & 0xFF for b in msg.secret_key)
+    return SetupSigning(
+        source_of(msg), _target(msg), key, int(msg.initial_timestamp), is_signed(msg)
+    )
 
 
 def decode_command_long(msg: MavlinkMessage) -> CommandLong:
@@ -1146,6 +1156,30 @@ def is_v1(msg: MavlinkMessage) -> bool:
     return bytes(msg.get_msgbuf())[:1] == bytes([_STX_V1])
 
 
+def frame_of(msg: MavlinkMessage) -> bytes:
+    """The frame a received message came in, as it was on the wire (signature included)."""
+    return bytes(msg.get_msgbuf())
+
+
+def is_signed(msg: MavlinkMessage) -> bool:
+    """Whether a received message was signed and its signature verified with the link's key.
+
+    True only for a message an endpoint with signing on (``link.gcs_signing`` /
+    ``link.vehicle_signing``, :mod:`offboard.io.link_signing`) checked and accepted as signed:
+    good signature, fresh timestamp. False for a message accepted unsigned (the link's
+    allow-list, or signing off), and for anything parsed elsewhere (our parsers carry no
+    key, so pymavlink never marks a message signed by itself).
+    """
+    return bool(getattr(msg, "_signed", False))
+
+
+def mark_signed(msg: MavlinkMessage, link_id: int) -> None:
+    """Record on a received message that its signature was verified (see :func:`is_signed`);
+    pymavlink's own ``_signed`` / ``_link_id`` attributes, read by ``get_signed()``."""
+    msg._signed = True
+    msg._link_id = link_id
+
+
 class Encoder:
     """Packs typed values (and pymavlink messages) into MAVLink 2 frames.
 
@@ -1243,11 +1277,15 @@ __all__ = [
     "decode_message",
     "decode_mission_reply",
     "decode_parsed",
+    "decode_setup_signing",
     "decode_statustext",
     "decode_unknown_esc_status",
     "encode",
     "frame_as_v1",
+    "frame_of",
+    "is_signed",
     "is_v1",
+    "mark_signed",
     "new_mavlink",
     "parse_datagram",
     "raw_frame",

@@ -37,6 +37,7 @@ from offboard.mission.client import (
 )
 from offboard.mission.files import MissionFileError, load_items, wpl_text
 from offboard.operator.link import DEFAULT_URL
+from offboard.operator.signing import add_signing_option, signing_option
 from offboard.operator.telemetry import BURST_S, STREAM_WAIT_S, Telemetry
 
 PROG = "offboard mission"
@@ -67,6 +68,7 @@ def _client(args: argparse.Namespace) -> MissionClient:
         target_component=args.target_component,
         timeout_s=args.timeout,
         retries=args.retries,
+        signing=signing_option(args.signing_key),
     )
 
 
@@ -274,6 +276,7 @@ def register(subparsers: Any) -> None:
             help=f"{timeout_help} ({timeout_s:g})",
         )
         p.add_argument("--retries", type=int, default=5)
+        add_signing_option(p)
         return p
 
     p = client_parser("upload", "upload a YAML or QGC WPL 110 mission file")

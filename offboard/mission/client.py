@@ -35,6 +35,7 @@ from offboard.mavlink.messages.mission import (
     RequestListIn,
 )
 from offboard.mavlink.motors import DAEMON_COMPONENT_ID
+from offboard.mavlink.signing import LinkSigning
 from offboard.operator.link import GroundLink
 from offboard.operator.telemetry import Telemetry
 
@@ -105,6 +106,7 @@ class MissionClient:
         timeout_s: wait per request before re-sending, s.
         retries: re-sends of one request before giving up.
         clock: monotonic clock, s.
+        signing: MAVLink 2 signing with the daemon's GCS key (None: unsigned).
     """
 
     def __init__(
@@ -115,9 +117,10 @@ class MissionClient:
         timeout_s: float = 1.5,
         retries: int = 5,
         clock: Callable[[], float] = time.monotonic,
+        signing: LinkSigning | None = None,
     ) -> None:
         self._target = Peer(target_system, target_component)
-        self._ground = GroundLink(url, self._target, clock)
+        self._ground = GroundLink(url, self._target, clock, signing)
         self.target_system = target_system
         self.target_component = target_component
         self._me = self._ground.me

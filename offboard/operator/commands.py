@@ -42,6 +42,7 @@ from offboard.mavlink.messages.enums import (
     command_result_name,
 )
 from offboard.operator.link import DEFAULT_URL, CommandOutcome, GroundLink
+from offboard.operator.signing import add_signing_option, signing_option
 from offboard.operator.telemetry import Text
 
 RESEND_S = 1.5
@@ -139,7 +140,7 @@ def report(outcome: CommandOutcome, prog: str, url: str, timeout_s: float) -> in
 def run_operator_command(args: argparse.Namespace) -> int:
     """Send the command ``args.operator_command`` names and report its outcome."""
     spec: OperatorCommand = args.operator_command
-    with GroundLink(args.url) as link:
+    with GroundLink(args.url, signing=signing_option(args.signing_key)) as link:
         outcome = link.command(
             spec.command,
             spec.params(args),
@@ -152,11 +153,12 @@ def run_operator_command(args: argparse.Namespace) -> int:
 
 
 def add_link_options(parser: argparse.ArgumentParser, timeout_s: float, timeout_help: str) -> None:
-    """``--url`` and ``--timeout``, as every operator command takes them."""
+    """``--url``, ``--timeout`` and ``--signing-key``, as every operator command takes them."""
     parser.add_argument("--url", default=DEFAULT_URL, help=f"the daemon's GCS link ({DEFAULT_URL})")
     parser.add_argument(
         "--timeout", type=positive_number, default=timeout_s, help=f"{timeout_help} ({timeout_s:g})"
     )
+    add_signing_option(parser)
 
 
 def register(subparsers: Any) -> None:

@@ -50,6 +50,7 @@ from offboard.mavlink.motors import (
     DAEMON_COMPONENT_ID,
     VEHICLE_COMPONENT_ID,
 )
+from offboard.mavlink.signing import LinkSigning
 from offboard.operator.telemetry import Telemetry, Text
 
 DEFAULT_URL = "udpout:127.0.0.1:14551"
@@ -130,16 +131,23 @@ class GroundLink:
         url: where the daemon's GCS link listens, e.g. ``udpout:127.0.0.1:14551``.
         daemon: the daemon's ids; its vehicle is the same system, component 1.
         clock: monotonic clock, s.
+        signing: sign what we send and take only what is signed with its key (the daemon's
+            ``link.gcs_signing`` key; :func:`offboard.io.signing_store.client_signing`);
+            None: unsigned.
 
     Raises:
         LinkError: the URL is bad or the socket cannot be opened.
     """
 
     def __init__(
-        self, url: str, daemon: Peer = DAEMON, clock: Callable[[], float] = time.monotonic
+        self,
+        url: str,
+        daemon: Peer = DAEMON,
+        clock: Callable[[], float] = time.monotonic,
+        signing: LinkSigning | None = None,
     ) -> None:
         self.url = url
-        self._link = open_endpoint(url, CLI_SYSTEM_ID, CLI_COMPONENT_ID)
+        self._link = open_endpoint(url, CLI_SYSTEM_ID, CLI_COMPONENT_ID, signing=signing)
         self.me = self._link.identity
         self.daemon = daemon
         self.vehicle = Peer(daemon.system_id, VEHICLE_COMPONENT_ID)

@@ -31,6 +31,7 @@ from typing import Any
 from offboard.cliutil import EXIT_NO_ANSWER, EXIT_OK, positive_number
 from offboard.operator.commands import add_link_options
 from offboard.operator.link import GroundLink
+from offboard.operator.signing import signing_option
 from offboard.operator.telemetry import BURST_S, STREAM_WAIT_S, StatusReport, status_report
 
 PROG = "offboard status"
@@ -141,7 +142,7 @@ def _not_heard(url: str, within: str) -> int:
 
 def run_status(args: argparse.Namespace) -> int:
     """``offboard status``: once, or ``--watch``."""
-    with GroundLink(args.url) as link:
+    with GroundLink(args.url, signing=signing_option(args.signing_key)) as link:
         start_s = link.now()
         end_s = start_s + args.duration if args.duration is not None else math.inf
         link.heartbeat()
