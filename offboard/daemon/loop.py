@@ -664,7 +664,7 @@ class Daemon:
         if self._gcs is None or not self._gcs.setup_requests:
             return
         requests = self._gcs.take_setup_requests()
-        self.signing.on_setup(requests, self.armed, self._gcs.send_statustext)
+        self.signing.on_setup(requests, self.armed, self.status_text)
 
     def _housekeeping(self, now: float) -> None:
         self.signing.poll(now)  # signing timestamps, saved every few seconds when changed
