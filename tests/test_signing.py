@@ -339,7 +339,7 @@ def test_two_signed_endpoints_over_loopback_and_an_unsigned_one_refused() -> Non
     try:
         client.send_mavlink(client.mav.heartbeat_encode(6, 8, 0, 0, 4))
         stranger.send_mavlink(stranger.mav.heartbeat_encode(6, 8, 0, 0, 4))
-        got = _receive(server, 2)
+        got = _receive(server, 2, 0.3)  # the signed one only
         assert len(got) == 1
         assert is_signed(got[0])
         assert server.counters.rx_unsigned == 1
