@@ -38,6 +38,7 @@ from offboard.mission.client import (
 )
 from offboard.mission.files import MissionFileError, load_items, wpl_text
 from offboard.operator.link import DEFAULT_URL
+from offboard.operator.signing import add_signing_option, signing_option
 from offboard.operator.telemetry import BURST_S, STREAM_WAIT_S, Telemetry
 
 PROG = "offboard mission"
@@ -68,6 +69,7 @@ def _client(args: argparse.Namespace) -> MissionClient:
         target_component=args.target_component,
         timeout_s=args.timeout,
         retries=args.retries,
+        signing=signing_option(args.signing_key),
     )
 
 
@@ -277,6 +279,7 @@ def register(subparsers: Any) -> None:
         )
         p.add_argument("--timeout", type=positive_number, default=timeout_s, help=timeout_help)
         p.add_argument("--retries", type=int, default=5, help="re-sends of an unanswered request")
+        add_signing_option(p)
         return p
 
     p = client_parser("upload", "upload a YAML or QGC WPL 110 mission file")
