@@ -77,6 +77,10 @@ link:                                      # the daemon's MAVLink endpoints (off
   gcs_targets: ["127.0.0.1:14550"]         # GCSs always sent to (QGC autoconnect); []: none
   gcs_broadcast: null                      # e.g. 192.168.1.255:14550 (SO_BROADCAST); null: off
   uid: 0                                   # AUTOPILOT_VERSION.uid; 0: from /etc/machine-id
+  gcs_allowed_sysids: [255, 245]           # who may command: QGC / MAVProxy / offboard mission, MAVSDK
+  gcs_anyone_may_command: false            # true: any sysid may command (closed bench networks only)
+  vehicle_bind: auto                       # udpout: HOST[:PORT] to bind; auto: the route's address (127.0.0.1 on loopback)
+  vehicle_peer: null                       # udpin: the one HOST:PORT taken (e.g. PX4 SITL 127.0.0.1:14580); null: anyone
 
 daemon:
   clock: realtime                          # realtime (monotonic 20 Hz) | lockstep (per state)

@@ -269,6 +269,19 @@ class LinkConfig(Section):
             that network, ``gcs_url: udpin:0.0.0.0:PORT``), or null: none.
         uid: AUTOPILOT_VERSION.uid, the installation's 64-bit id (1..2^64-1); 0: derived
             from /etc/machine-id (stable per installation; 0 if there is none).
+        gcs_allowed_sysids: system ids (1..255, at least one) whose missions, commands and
+            parameter writes the GCS link takes (:mod:`offboard.core.authority`); default
+            255 (QGroundControl, MAVProxy, ``offboard mission``) and 245 (MAVSDK). Anyone
+            may read and receive telemetry.
+        gcs_anyone_may_command: take missions, commands and parameter writes from any
+            system id (a closed bench network only; ``gcs_allowed_sysids`` then unused).
+        vehicle_bind: ``udpout`` vehicle links: ``HOST`` or ``HOST:PORT`` the socket binds
+            (port 0 or none: an ephemeral one); ``auto``: the local address of the route to
+            the vehicle (127.0.0.1 for a vehicle on loopback), an ephemeral port.
+        vehicle_peer: ``udpin`` vehicle links: the one ``HOST:PORT`` datagrams are taken
+            from (e.g. PX4 SITL's ``127.0.0.1:14580``); null: anyone (unpinned, warned at
+            start). A ``udpout`` link is always pinned to its target, a TCP or serial link
+            has one peer by nature.
     """
 
     vehicle_url: str = "udpout:127.0.0.1:14560"
@@ -282,16 +295,33 @@ class LinkConfig(Section):
     gcs_targets: tuple[str, ...] = ("127.0.0.1:14550",)
     gcs_broadcast: str | None = None
     uid: int = field(default=0, metadata=bounds(0, 2**64 - 1))
+    gcs_allowed_sysids: tuple[int, ...] = field(default=(255, 245), metadata=IDS)
+    gcs_anyone_may_command: bool = False
+    vehicle_bind: str = "auto"
+    vehicle_peer: str | None = None
 
     def check(self) -> None:
-        """Each GCS target and the broadcast address is ``HOST:PORT`` (port 1..65535)."""
+        """Each GCS target, the broadcast address and the vehicle peer is ``HOST:PORT``
+        (port 1..65535); the vehicle bind is ``auto``, ``HOST`` or ``HOST:PORT``; some
+        system id may command."""
         named = [("gcs_targets", t) for t in self.gcs_targets]
         if self.gcs_broadcast is not None:
             named.append(("gcs_broadcast", self.gcs_broadcast))
+        if self.vehicle_peer is not None:
+            named.append(("vehicle_peer", self.vehicle_peer))
         for key, text in named:
             host, sep, port = text.rpartition(":")
             good = bool(sep and host) and port.isdigit() and 0 < int(port) <= 65535
             require(good, key, f"{text!r} is not HOST:PORT (port 1..65535)")
+        if self.vehicle_bind != "auto":
+            host, sep, port = self.vehicle_bind.rpartition(":")
+            good = (bool(host) and port.isdigit() and int(port) <= 65535) if sep else bool(port)
+            require(good, "vehicle_bind", f"{self.vehicle_bind!r} is not auto, HOST or HOST:PORT")
+        require(
+            bool(self.gcs_allowed_sysids) or self.gcs_anyone_may_command,
+            "gcs_allowed_sysids",
+            "empty: nobody could command (set gcs_anyone_may_command: true to let anyone)",
+        )
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,12 @@ The vehicle link also types ESC_STATUS into :class:`MeasuredRotors`: rotor speed
 ``channel - index`` of the ESC_STATUS whose ``index`` block holds the channels; the four
 channels must lie in one block of four), each checked finite and within 0..2x the motor's
 maximum speed, else the message is counted in ``rejected``.
+
+The GCS link applies the authorisation policy (:mod:`offboard.core.authority`) to every
+message, once, before any handler sees it: a write (mission upload, command, PARAM_SET) from
+a sender the policy does not trust comes out of :meth:`GcsLink.receive` as :class:`Refused`,
+for the daemon to answer DENIED (:mod:`offboard.daemon.refusals`); a trusted sender's address
+is kept in the endpoint's peer table against floods (:meth:`Endpoint.trust`).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
 
+from offboard.core.authority import DEFAULT_ALLOWED_SYSIDS, GcsAuthority, Kind, kind_of
 from offboard.daemon.stream_rates import MSG_ID_DEBUG_VECT, MSG_ID_NAMED_VALUE_FLOAT, StreamRates
 from offboard.errors import MessageError
 from offboard.io.endpoint import Endpoint
@@ -25,6 +32,7 @@ from offboard.mavlink.codec import (
     GCS_REQUESTS,
     VEHICLE_TELEMETRY,
     Encodable,
+    MavlinkMessage,
     decode_datagram,
     decode_message,
     decode_unknown_esc_status,
@@ -122,6 +130,26 @@ GcsRequest = CommandLong | CommandInt | Incoming
 GcsInbound = GcsRequest | ParamRequestRead | ParamRequestList | ParamSet
 """What the daemon takes from ground stations (parameter requests go to its parameter
 service, :mod:`offboard.daemon.params`; the rest to the session or the GCS handler)."""
+
+
+@dataclass(frozen=True)
+class Refused:
+    """A ground-station message the authorisation policy refused.
+
+    Attributes:
+        value: the message (its ``source`` is who asked).
+        kind: what it asked (a mission write, a command, a parameter write).
+        reason: why, e.g. ``command from sysid 200: not authorised``.
+    """
+
+    value: GcsInbound
+    kind: Kind
+    reason: str
+
+
+def is_signed(msg: MavlinkMessage) -> bool:
+    """Whether ``msg`` came with a valid MAVLink 2 signature (pymavlink's ``_signed``)."""
+    return bool(getattr(msg, "_signed", False))
 
 
 def _our_heartbeat(
@@ -304,30 +332,48 @@ class GcsLink:
         endpoint: the endpoint (usually ``udpin``, with fixed GCS targets).
         system_id: our system id (GCS requests for other systems are ignored).
         rates: the streams' intervals ground stations set (:mod:`.stream_rates`).
+        authority: who may write (default: the default system ids, no signing).
 
     The latest relayed frame of each kind is kept in :attr:`latest_relayed` (for
     MAV_CMD_REQUEST_MESSAGE, :mod:`.identity`).
     """
 
-    def __init__(self, endpoint: Endpoint, system_id: int, rates: StreamRates | None = None):
+    def __init__(
+        self,
+        endpoint: Endpoint,
+        system_id: int,
+        rates: StreamRates | None = None,
+        authority: GcsAuthority | None = None,
+    ):
         self.endpoint = endpoint
         self.system_id = system_id
         self.rates = rates or StreamRates()
+        self.authority = authority or GcsAuthority.of(DEFAULT_ALLOWED_SYSIDS)
         self.latest_relayed: dict[int, RawFrame] = {}
         self.rejected = 0
         self.last_rejection = ""
+        self.refused = 0
+        """Writes refused by the authorisation policy."""
 
     def fileno(self) -> int:
         """Descriptor for ``select``."""
         return self.endpoint.fileno()
 
-    def receive(self) -> list[GcsInbound]:
-        """GCS requests for our system (or broadcast) that the GCS handler should see.
+    def receive(self) -> list[GcsInbound | Refused]:
+        """GCS requests for our system (or broadcast): those the policy allows, for the
+        handlers; the writes it refuses as :class:`Refused`, counted in ``refused``.
 
-        Requests with invalid fields are counted in ``rejected`` and dropped.
+        Every message from a trusted sender (any kind, HEARTBEAT included) keeps its address
+        among the endpoint's trusted peers. Requests with invalid fields are counted in
+        ``rejected`` and dropped.
         """
-        out: list[GcsInbound] = []
+        out: list[GcsInbound | Refused] = []
+        authority = self.authority
         for msg, _, _ in self.endpoint.receive_timed():
+            system_id, component_id = sender_ids(msg)
+            signed = is_signed(msg)
+            if authority.trusts(system_id, signed):
+                self.endpoint.trust(Peer(system_id, component_id))
             try:
                 value = decode_message(msg, GCS_REQUESTS)
             except MessageError as err:
@@ -336,8 +382,15 @@ class GcsLink:
                 continue
             if not isinstance(value, GcsInbound):
                 continue
-            if value.target.system_id in (0, self.system_id):
+            if value.target.system_id not in (0, self.system_id):
+                continue
+            kind = kind_of(value)
+            decision = authority.decide(system_id, signed, kind)
+            if decision.allowed:
                 out.append(value)
+            else:
+                self.refused += 1
+                out.append(Refused(value, kind, decision.reason))
         return out
 
     def relay(self, frame: RawFrame) -> bool:
@@ -404,6 +457,8 @@ __all__ = [
     "GcsLink",
     "GcsRequest",
     "MeasuredRotors",
+    "Refused",
     "VehicleLink",
     "VehicleMessage",
+    "is_signed",
 ]

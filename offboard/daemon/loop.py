@@ -67,11 +67,13 @@ from offboard.core.session.ramps import hold_plan
 from offboard.core.session.standard_modes import heartbeat_custom_mode
 from offboard.core.session.transitions import COMMANDING
 from offboard.core.state import CompleteState, StateAssembler
+from offboard.core.vehicle_clock import Judgement, VehicleClock
 from offboard.daemon.gcs_map import GcsMap
 from offboard.daemon.identity import GcsIdentity
-from offboard.daemon.links import GcsLink, MeasuredRotors, VehicleLink
+from offboard.daemon.links import GcsLink, MeasuredRotors, Refused, VehicleLink
 from offboard.daemon.logs import RunLogs
 from offboard.daemon.params import ParamRequest, ParamService, ParamSetup
+from offboard.daemon.refusals import Refusals
 from offboard.daemon.rotors import RotorTracker
 from offboard.daemon.seams import (
     BasicGcsHandler,
@@ -124,8 +126,6 @@ _LOG = logging.getLogger("offboard.daemon.loop")
 HEARTBEAT_PERIOD_S = 1.0
 STREAM_REQUEST_TRIES = 3
 STREAM_RETRY_S = 1.0
-VEHICLE_RESTART_MS = 1000
-"""A state stamp this far behind the last one means the vehicle restarted."""
 WAITING_REPORT_S = 3.0
 """While no vehicle is heard, a 'waiting for the vehicle' line goes out this often, s."""
 STOP_LIMIT_S = 2.0
@@ -234,6 +234,8 @@ class Daemon:
         self.limiter: RateLimiter | None = None
         skew_ms = 0 if self.lockstep else round(self.period_s * 1000 / 2)
         self.assembler = StateAssembler(skew_ms)
+        self.vehicle_clock = VehicleClock()
+        """Which state stamps to believe; a restart only when the vehicle confirms it."""
         self.latest: CompleteState | None = None
         self.heartbeat: Heartbeat | None = None
         self.heartbeat_s: float | None = None
@@ -286,8 +288,12 @@ class Daemon:
         """The vehicle on the GCS's map and the session's modes (offboard/daemon/gcs_map.py)."""
         self.identity: GcsIdentity | None = None
         """Answers AUTOPILOT_VERSION, PROTOCOL_VERSION and stream-rate requests."""
+        self.refusals: Refusals | None = None
+        """Answers the GCS writes the authorisation policy refused."""
         if gcs is not None:
             self.identity = GcsIdentity(config, gcs, lambda: self.profile.mode == "attitude_rate")
+            unchanged = self.params.unchanged if self.params is not None else None
+            self.refusals = Refusals(config.link, gcs, unchanged)
 
     # ------------------------------------------------------------------ DaemonPort
     @property
@@ -438,6 +444,10 @@ class Daemon:
                 self._to_relay.clear()
             if gcs_fd in readable and self._gcs is not None:
                 for msg in self._gcs.receive():
+                    if isinstance(msg, Refused):  # the authorisation policy said no
+                        if self.refusals is not None:
+                            self.refusals.refuse(msg, now)
+                        continue
                     if isinstance(msg, ParamRequest):
                         if self.params is not None:
                             self.params.on_message(msg, now)
@@ -511,11 +521,11 @@ class Daemon:
         for raw, value, arrival_ns, read_ns in received:
             self._to_relay.append(raw)
             if isinstance(value, StampedAttitude | StampedPosition):
-                last = self.assembler.last_stamp_ms
-                if last is not None and value.time_boot_ms < last - VEHICLE_RESTART_MS:
-                    self._on_vehicle_restart(now, last, value.time_boot_ms)
-                if last is not None and last - VEHICLE_RESTART_MS <= value.time_boot_ms < last:
-                    continue  # old, reordered
+                judgement = self.vehicle_clock.judge(value.time_boot_ms)
+                if judgement in (Judgement.REORDERED, Judgement.OUTLIER):
+                    continue  # old, reordered; or a time base the vehicle did not confirm
+                if judgement is not Judgement.IN_ORDER:
+                    self._on_time_base(now, judgement)
                 if not self.lockstep:
                     self.stamp_age.observe(value.time_boot_ms * 1e-3, now)
                 state = self.assembler.add(value, arrival_ns, now, read_ns)
@@ -549,6 +559,19 @@ class Daemon:
                 },
             )
         return fresh
+
+    def _on_time_base(self, now: float, judgement: Judgement) -> None:
+        """The vehicle confirmed a new time base (:mod:`offboard.core.vehicle_clock`): a
+        restart, or a forward jump of its clock (the state assembly starts over)."""
+        last_ms = self.vehicle_clock.previous_ms or 0
+        new_ms = self.vehicle_clock.last_ms or 0
+        if judgement is Judgement.RESTART:
+            self._on_vehicle_restart(now, last_ms, new_ms)
+            return
+        self.counters["vehicle_time_jumps"] += 1
+        self.stamp_age.reset()
+        self.assembler.reset()
+        _LOG.warning("vehicle time jump", extra={"fields": {"from_ms": last_ms, "to_ms": new_ms}})
 
     def _on_vehicle_restart(self, now: float, last_ms: int, new_ms: int) -> None:
         self.rotors.reset()
@@ -592,6 +615,9 @@ class Daemon:
             _LOG.info("vehicle armed" if beat.armed else "vehicle disarmed")
         self.heartbeat = beat
         self.heartbeat_s = now
+        judgement = self.vehicle_clock.heartbeat()
+        if judgement is not None:
+            self._on_time_base(now, judgement)
         if not self.vehicle_seen or self.session.state is SessionState.DISCONNECTED:
             self.vehicle_seen = True
             self._stream_tries = 0
@@ -986,9 +1012,15 @@ class Daemon:
         summary.rx_rejected = self.vehicle.rejected
         summary.rx_bad = self.vehicle.endpoint.counters.rx_bad
         summary.counters = {**self.safety.counters, **self.counters}
+        if self.vehicle_clock.outliers:
+            summary.counters["vehicle_stamp_outliers"] = self.vehicle_clock.outliers
         if self.logs is not None:
             summary.counters.update(self.logs.counters())
         link = self.vehicle.endpoint.counters
+        if link.rx_foreign:
+            summary.counters["vehicle_rx_foreign"] = link.rx_foreign
+        if self.refusals is not None and self.refusals.count:
+            summary.counters["gcs_refused"] = self.refusals.count
         if link.link_drops:
             summary.counters["vehicle_link_drops"] = link.link_drops
             summary.counters["vehicle_link_reconnects"] = link.link_reconnects

@@ -181,6 +181,19 @@ class ParamService:
         else:
             self._set(msg, component)
 
+    def unchanged(self, msg: ParamSet) -> None:
+        """Answer a PARAM_SET that is not taken (refused before it got here: not
+        authorised) with the parameter's PARAM_VALUE as it is; nothing for a name we do
+        not have or a component we do not answer for."""
+        component = self._component(msg.target)
+        if component is None:
+            return
+        try:
+            index = index_of(msg.param_id)
+        except KeyError:
+            return
+        self._send(PARAMS[index], component)
+
     def _read(self, msg: ParamRequestRead, component: int) -> None:
         if msg.index >= 0:
             if msg.index < len(PARAMS):

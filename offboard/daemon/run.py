@@ -27,10 +27,11 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, BinaryIO
 
 from offboard.cliutil import run_cli
 from offboard.config import Config, load_config
+from offboard.core.authority import GcsAuthority
 from offboard.core.control.base import Controller
 from offboard.core.control.flight import FlightController, make_flight_controller
 from offboard.daemon.gcs import MissionGcsHandler
@@ -45,6 +46,7 @@ from offboard.io.logsetup import setup_logging
 from offboard.io.mission_store import MissionStore
 from offboard.io.notify import Notifier
 from offboard.io.param_store import ParamStore
+from offboard.io.udp import UdpEndpoint
 from offboard.io.write_faults import WriteFaults
 
 _LOG = logging.getLogger("offboard.daemon.run")
@@ -113,7 +115,7 @@ def build_daemon(
     logs = RunLogs.open(config, log_path=log_path)  # a log that cannot be written is reported
     tlog = logs.tlog
     try:
-        endpoint = open_endpoint(cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog)
+        endpoint = _open_vehicle(config, tlog)
     except LinkError:
         if tlog is not None:
             tlog.close()
@@ -128,7 +130,8 @@ def build_daemon(
             endpoint.close()
             logs.close()
             raise
-        gcs = GcsLink(gcs_endpoint, cfg.system_id)
+        allowed = () if cfg.gcs_anyone_may_command else cfg.gcs_allowed_sysids
+        gcs = GcsLink(gcs_endpoint, cfg.system_id, authority=GcsAuthority.of(allowed))
     notifier = Notifier.from_environ(dict(os.environ) if environ is None else environ, os.getpid())
     return Daemon(
         config,
@@ -147,6 +150,22 @@ def build_daemon(
 def _controller_builder(config: Config) -> FlightController:
     """The configured flight controller (timed on ``time.perf_counter``), for a rebuild."""
     return make_flight_controller(config, time.perf_counter)
+
+
+def _open_vehicle(config: Config, tlog: BinaryIO | None) -> Endpoint:
+    """The vehicle link's endpoint: a UDP one pinned to its one peer (the ``udpout`` target,
+    bound to ``link.vehicle_bind``; the ``link.vehicle_peer`` of a ``udpin`` one)."""
+    cfg = config.link
+    bind = None if cfg.vehicle_bind == "auto" else cfg.vehicle_bind
+    endpoint = open_endpoint(
+        cfg.vehicle_url, cfg.system_id, cfg.component_id, tlog, bind=bind, peer=cfg.vehicle_peer
+    )
+    if isinstance(endpoint, UdpEndpoint) and endpoint.pinned_peer is None:
+        _LOG.warning(
+            "vehicle link not pinned: any address may speak as the vehicle (set link.vehicle_peer)",
+            extra={"fields": {"url": cfg.vehicle_url}},
+        )
+    return endpoint
 
 
 def _open_gcs(config: Config) -> Endpoint:

@@ -18,6 +18,9 @@ class LinkCounters:
         link_drops: times a stream link went away (a TCP peer closed or reset, a serial
             device vanished); always 0 on UDP.
         link_reconnects: times a stream link came back after a drop.
+        rx_foreign: datagrams dropped unread because they came from another address than
+            the link's one peer (a pinned UDP link: the ``udpout`` target, or the
+            configured peer of a ``udpin`` one); always 0 on a stream.
     """
 
     rx_datagrams: int = 0
@@ -27,6 +30,7 @@ class LinkCounters:
     tx_errors: int = 0
     link_drops: int = 0
     link_reconnects: int = 0
+    rx_foreign: int = 0
 
 
 __all__ = ["LinkCounters"]

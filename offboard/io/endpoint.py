@@ -81,6 +81,11 @@ class Endpoint(Protocol):
         """Encode a typed value and send it; False if nobody got it."""
         ...
 
+    def trust(self, sender: Peer) -> None:
+        """Keep the address ``sender`` was heard from among the peers a flood of new ones
+        cannot push out (UDP; a stream has its one peer anyway)."""
+        ...
+
     def send_mavlink(self, msg: MavlinkMessage) -> bool:
         """Send a pymavlink message built with :attr:`mav`."""
         ...
@@ -101,6 +106,8 @@ def open_endpoint(
     tlog: BinaryIO | None = None,
     targets: Sequence[str] = (),
     broadcast: str | None = None,
+    bind: str | None = None,
+    peer: str | None = None,
 ) -> Endpoint:
     """Open the endpoint of ``url`` (one of :data:`offboard.io.link_url.CLIENT_FORMS`).
 
@@ -112,6 +119,9 @@ def open_endpoint(
         targets, broadcast: UDP only (:class:`offboard.io.udp.UdpEndpoint`): ``HOST:PORT``
             addresses always sent to, and a broadcast one; a stream link has its one peer
             and ignores them (see :func:`takes_targets`).
+        bind, peer: UDP only: the address a ``udpout`` link binds, the one peer a ``udpin``
+            link is pinned to (:class:`offboard.io.udp.UdpEndpoint`); a stream ignores them
+            (a TCP connection and a serial device have one peer by nature).
 
     Raises:
         LinkError: the URL is not one of the accepted forms (the message lists them), or a UDP
@@ -120,7 +130,7 @@ def open_endpoint(
     """
     parsed = parse_link_url(url, CLIENT_FORMS)
     if isinstance(parsed, UdpUrl):
-        return UdpEndpoint(url, system_id, component_id, tlog, targets, broadcast)
+        return UdpEndpoint(url, system_id, component_id, tlog, targets, broadcast, bind, peer)
     if isinstance(parsed, TcpUrl) and parsed.mode == "tcp":
         return StreamEndpoint(parsed, TcpTransport(parsed), system_id, component_id, tlog)
     if isinstance(parsed, SerialUrl):

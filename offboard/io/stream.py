@@ -260,6 +260,9 @@ class StreamEndpoint:
         readable, _, _ = select.select([self._timer.fileno()], [], [], 0.0)
         return bool(readable)
 
+    def trust(self, sender: Peer) -> None:
+        """Nothing: a stream has its one peer (nothing can push it out)."""
+
     # ------------------------------------------------------------------ receiving
     def receive(self) -> list[tuple[MavlinkMessage, int]]:
         """Every complete message waiting, with its arrival time (see :meth:`receive_timed`)."""

@@ -7,10 +7,22 @@ One of the endpoints behind :class:`offboard.io.endpoint.Endpoint` (open any of 
 The endpoint moves frames; :mod:`offboard.mavlink.codec` parses each datagram (no parser
 state carried from one datagram to the next) and packs each value. Two modes:
 
-* ``udpout:HOST:PORT`` sends to HOST:PORT (from an ephemeral port) and hears the replies;
-  we must talk first so that the peer learns our address;
-* ``udpin:HOST:PORT`` binds HOST:PORT and answers whoever sent to it (up to
-  :data:`MAX_PEERS` peers, most recent first). Port 0 binds an ephemeral port.
+* ``udpout:HOST:PORT`` sends to HOST:PORT and hears the replies, from that address only
+  (the link is *pinned*: a datagram from any other address or port is counted in
+  ``counters.rx_foreign`` and dropped unread). The socket is bound to ``bind``
+  (``HOST[:PORT]``), by default to the local address the route to HOST leaves from
+  (127.0.0.1 for a loopback HOST), on an ephemeral port; we must talk first so that the
+  peer learns our address;
+* ``udpin:HOST:PORT`` binds HOST:PORT and answers whoever sent to it, or, given a ``peer``
+  (``HOST:PORT``), is pinned to that one peer as a ``udpout`` link is. Port 0 binds an
+  ephemeral port.
+
+The peers a ``udpin`` link answers are kept flood-proof: a peer :meth:`UdpEndpoint.trust`
+names (the daemon trusts a ground station that sent an authorised message,
+:mod:`offboard.core.authority`) keeps its place among up to :data:`MAX_TRUSTED` trusted
+ones; every other address that sent a MAVLink message shares a pool of :data:`POOL_SIZE`
+(most recent first). A flood of new source ports only churns the pool: the trusted peers
+and the fixed targets keep receiving, and the tables stay bounded.
 
 Either mode may also send to fixed ``targets`` (``HOST:PORT``: a ground station that listens
 and waits to be spoken to, as QGroundControl does on 14550) and to a ``broadcast`` address
@@ -30,6 +42,7 @@ import errno
 import socket
 import struct
 import time
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import BinaryIO, Literal
@@ -49,7 +62,11 @@ from offboard.mavlink.codec import (
 )
 from offboard.mavlink.messages import Peer
 
-MAX_PEERS = 8
+MAX_TRUSTED = 8
+"""Trusted peers kept (the least recently heard of them forgotten first)."""
+POOL_SIZE = 8
+"""Untrusted peers answered (most recent first): a telemetry viewer, a GCS not yet trusted."""
+MAX_PEERS = MAX_TRUSTED + POOL_SIZE
 SO_TIMESTAMPNS = 35
 """Linux ``SO_TIMESTAMPNS`` (= ``SCM_TIMESTAMPNS``; the socket module does not export it)."""
 _TIMESPEC = struct.Struct("@ll")
@@ -90,6 +107,41 @@ def parse_url(url: str) -> UdpUrl:
     return UdpUrl(mode, parts[1], port)
 
 
+def parse_bind(text: str) -> Address:
+    """``HOST`` or ``HOST:PORT`` (port 0..65535; none: 0, an ephemeral one) to bind.
+
+    Raises:
+        LinkError: not of that form, or the host does not resolve.
+    """
+    host, sep, port_text = text.rpartition(":")
+    if not sep:
+        host, port_text = text, "0"
+    if not host or not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
+        raise LinkError(f"bad bind address {text!r} (expected HOST or HOST:PORT)")
+    try:
+        return socket.gethostbyname(host), int(port_text)
+    except OSError as err:
+        raise LinkError(f"cannot resolve {text!r}: {err}") from err
+
+
+def route_source(peer: Address) -> str:
+    """The local address datagrams to ``peer`` leave from (the routing table's answer;
+    nothing is sent).
+
+    Raises:
+        LinkError: no route to ``peer``.
+    """
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.connect(peer)
+        host: str = probe.getsockname()[0]
+    except OSError as err:
+        raise LinkError(f"no route to {peer[0]}:{peer[1]}: {err.strerror or err}") from err
+    finally:
+        probe.close()
+    return host
+
+
 def parse_address(text: str) -> Address:
     """``HOST:PORT`` (an IPv4 address or a host name, port 1..65535) as a socket address.
 
@@ -116,6 +168,9 @@ class UdpEndpoint:
         targets: ``HOST:PORT`` addresses always sent to, spoken to or not.
         broadcast: a ``HOST:PORT`` broadcast address (e.g. ``192.168.1.255:14550``) also
             sent to, with SO_BROADCAST; None: none.
+        bind: ``udpout`` only: ``HOST[:PORT]`` to bind (None: the local address of the route
+            to the target, an ephemeral port).
+        peer: ``udpin`` only: the one ``HOST:PORT`` heard and answered (None: anyone).
 
     Raises:
         LinkError: the URL or an address is bad, or the socket cannot be opened.
@@ -129,6 +184,8 @@ class UdpEndpoint:
         tlog: BinaryIO | None = None,
         targets: Sequence[str] = (),
         broadcast: str | None = None,
+        bind: str | None = None,
+        peer: str | None = None,
     ) -> None:
         self.url = parse_url(url)
         self.system_id = system_id
@@ -137,7 +194,12 @@ class UdpEndpoint:
         self._tlog = tlog
         self.encoder = Encoder(system_id, component_id)
         self._parser = DatagramParser()
-        self._peers: list[tuple[str, int]] = []
+        self._peers: list[Address] = []
+        """Untrusted peers heard, most recent first (at most :data:`POOL_SIZE`)."""
+        self._trusted: OrderedDict[Address, None] = OrderedDict()
+        """Trusted peers, the most recently heard last (at most :data:`MAX_TRUSTED`)."""
+        self._pinned: Address | None = None
+        """The one address heard (a pinned link), or None: anyone."""
         self.book = PeerBook()
         """Where each component was heard, in which MAVLink version."""
         fixed = [parse_address(t) for t in targets]
@@ -146,16 +208,28 @@ class UdpEndpoint:
         self._fixed: tuple[Address, ...] = tuple(dict.fromkeys(fixed))
         try:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        except OSError as err:
+            raise LinkError(f"cannot open {url}: {err.strerror or err}") from err
+        try:
             self._sock.setblocking(False)
             if self.url.mode == "udpin":
                 self._sock.bind((self.url.host, self.url.port))
+                if peer is not None:
+                    self._pinned = parse_address(peer)
             else:
-                self._peers = [(socket.gethostbyname(self.url.host), self.url.port)]
-                self._sock.bind(("0.0.0.0", 0))
+                self._pinned = (socket.gethostbyname(self.url.host), self.url.port)
+                local = parse_bind(bind) if bind is not None else (route_source(self._pinned), 0)
+                self._sock.bind(local)
+            if self._pinned is not None:
+                self._trusted[self._pinned] = None
             if broadcast is not None:
                 self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_BROADCAST, 1)
         except OSError as err:
+            self._sock.close()
             raise LinkError(f"cannot open {url}: {err.strerror or err}") from err
+        except LinkError:
+            self._sock.close()
+            raise
         self._cmsg_size = 0
         try:
             self._sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
@@ -183,12 +257,47 @@ class UdpEndpoint:
         return port
 
     @property
+    def local_address(self) -> Address:
+        """The address and UDP port we are bound to."""
+        host, port = self._sock.getsockname()
+        return str(host), int(port)
+
+    @property
+    def pinned_peer(self) -> Address | None:
+        """The one address this link hears and answers (None: anyone)."""
+        return self._pinned
+
+    @property
     def peers(self) -> tuple[tuple[str, int], ...]:
-        """Addresses we send to: those heard (most recent first), then the fixed targets
-        and the broadcast address."""
-        if not self._fixed:
-            return tuple(self._peers)
-        return tuple(dict.fromkeys([*self._peers, *self._fixed]))
+        """Addresses we send to: the trusted peers (the most recently heard first), those
+        heard in the pool (most recent first), then the fixed targets and the broadcast
+        address."""
+        return tuple(dict.fromkeys([*reversed(self._trusted), *self._peers, *self._fixed]))
+
+    @property
+    def trusted_peers(self) -> tuple[Address, ...]:
+        """The trusted peers, the most recently heard first."""
+        return tuple(reversed(self._trusted))
+
+    def trust(self, sender: Peer) -> None:
+        """Keep the address ``sender`` (a component) was last heard from among the trusted
+        peers: a flood of new source ports cannot push it out (see the module docstring).
+        Nothing on a pinned link (its one peer is always kept) or for a component never
+        heard."""
+        if self._pinned is not None:
+            return
+        where = self.book.route(sender) if sender.component_id else None
+        if where is None:
+            return
+        address = where[0]
+        if address in self._trusted:
+            self._trusted.move_to_end(address)
+            return
+        if address in self._peers:
+            self._peers.remove(address)
+        self._trusted[address] = None
+        while len(self._trusted) > MAX_TRUSTED:
+            self._trusted.popitem(last=False)
 
     def fileno(self) -> int:
         """The socket's descriptor, for ``select``."""
@@ -222,25 +331,33 @@ class UdpEndpoint:
                     sec, nsec = _TIMESPEC.unpack_from(payload)
                     arrival_ns = sec * 1_000_000_000 + nsec
             self.counters.rx_datagrams += 1
-            if self.url.mode == "udpin":
-                self._learn_peer(addr)
+            if self._pinned is not None and addr != self._pinned:
+                self.counters.rx_foreign += 1
+                continue
             if self._tlog is not None:
                 self._write_tlog(data)
             parsed = self._parser.parse(data)
             self.counters.rx_bad += len(parsed.bad)
             self.counters.rx_messages += len(parsed.messages)
+            if parsed.messages and self._pinned is None:
+                self._learn_peer(addr)
             for msg in parsed.messages:
                 system_id, component_id = sender_ids(msg)
                 self.book.learn(addr, system_id, component_id, is_v1(msg))
             out.extend((msg, arrival_ns, read_ns) for msg in parsed.messages)
 
-    def _learn_peer(self, addr: tuple[str, int]) -> None:
+    def _learn_peer(self, addr: Address) -> None:
+        """A MAVLink message came from ``addr``: a trusted peer moves up among the trusted,
+        any other to the front of the pool (the pool's oldest forgotten)."""
+        if addr in self._trusted:
+            self._trusted.move_to_end(addr)
+            return
         if self._peers and self._peers[0] == addr:
             return
         if addr in self._peers:
             self._peers.remove(addr)
         self._peers.insert(0, addr)
-        del self._peers[MAX_PEERS:]
+        del self._peers[POOL_SIZE:]
 
     def _write_tlog(self, data: bytes) -> None:
         if self._tlog is not None:
@@ -257,7 +374,7 @@ class UdpEndpoint:
         target = getattr(value, "target", None)
         to = self.book.route(target if isinstance(target, Peer) else None)
         peers = self.peers
-        if to is not None and self.url.mode == "udpout":
+        if to is not None and self._pinned is not None:
             to = tuple(a for a in to if a in peers) or None  # only ever the configured peer
         return self._send_to(self.encoder.pack(value, sender), peers if to is None else to)
 
@@ -302,9 +419,13 @@ class UdpEndpoint:
 
 __all__ = [
     "MAX_DATAGRAM_BYTES",
+    "MAX_TRUSTED",
+    "POOL_SIZE",
     "LinkCounters",
     "UdpEndpoint",
     "UdpUrl",
     "parse_address",
+    "parse_bind",
     "parse_url",
+    "route_source",
 ]
