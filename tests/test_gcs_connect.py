@@ -262,9 +262,21 @@ def test_a_mavlink1_ground_station_is_answered_in_mavlink1(rig: Rig) -> None:
 
 
 def test_set_message_interval_thins_a_relayed_stream(rig: Rig) -> None:
-    gcs = Station(rig.gcs_port, system_id=252)
+    # stream rates are the link's: only an authorised sysid (245: MAVSDK's) sets them
+    stranger = Station(rig.gcs_port, system_id=252)
+    gcs = Station(rig.gcs_port, system_id=245)
     interval = mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
     try:
+        deadline = time.monotonic() + 20.0
+        while stranger.wait(of("HEARTBEAT", 191), 0.3) is None:  # the daemon is up
+            assert time.monotonic() < deadline, "no daemon"
+            stranger.heartbeat()
+        stranger.send(
+            stranger.mav.command_long_encode(1, 1, interval, 0, 30, 200_000, 0, 0, 0, 0, 0)
+        )
+        refused = stranger.wait(ack_of(interval), 2.0)
+        assert refused is not None
+        assert refused.result == mavlink2.MAV_RESULT_DENIED
         gcs.heartbeat()
         gcs.send(gcs.mav.command_long_encode(1, 1, interval, 0, 30, 200_000, 0, 0, 0, 0, 0))
         ack = gcs.wait(ack_of(interval), 2.0)
@@ -288,6 +300,7 @@ def test_set_message_interval_thins_a_relayed_stream(rig: Rig) -> None:
         assert ack.result == mavlink2.MAV_RESULT_UNSUPPORTED
     finally:
         gcs.close()
+        stranger.close()
 
 
 def test_mavsdk_reads_the_version_and_empty_fence_and_rally(rig: Rig) -> None:

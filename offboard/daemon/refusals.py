@@ -9,9 +9,11 @@ one gets its protocol's refusal, to the sender only (the link routes a reply by 
   MISSION_ACK MAV_MISSION_DENIED;
 * a PARAM_SET: the parameter's PARAM_VALUE as it is (the protocol's "not changed").
 
-and every ground station gets a STATUSTEXT naming the sender's system id, at most one every
-:data:`TEXT_PERIOD_S` (a flood of refused writes cannot flood the operator), as the log gets
-one line (with the number refused since the last one). The text is not replayed to ground
+and every ground station gets a STATUSTEXT naming the sender's system id: for each system id
+a burst of :data:`TEXT_BURST`, then at most one every :data:`TEXT_PERIOD_S`, and for all of
+them together at most :data:`TOTAL_BURST`, then one every :data:`TOTAL_PERIOD_S` (a flood of
+refused writes, from any number of ids, cannot flood the operator); the log gets the same
+lines (with the number refused since the last one). The text is not replayed to ground
 stations that connect later (the daemon's latest STATUSTEXT is).
 """
 
@@ -38,8 +40,40 @@ from offboard.mavlink.messages.param import ParamSet
 
 _LOG = logging.getLogger("offboard.daemon.refusals")
 
+TEXT_BURST = 8
+"""Refusal STATUSTEXTs (and log lines) about one system id that may go out at once."""
 TEXT_PERIOD_S = 1.0
-"""At most one refusal STATUSTEXT (and one log line) this often, s."""
+"""Beyond the burst, at most one refusal STATUSTEXT about one system id this often, s."""
+TOTAL_BURST = 16
+"""Refusal STATUSTEXTs about any system ids that may go out at once."""
+TOTAL_PERIOD_S = 0.5
+"""Beyond that burst, at most one refusal STATUSTEXT this often, s."""
+
+
+class TokenBucket:
+    """At most ``burst`` at once, then one every ``period_s`` (times: monotonic s)."""
+
+    def __init__(self, burst: int, period_s: float) -> None:
+        self.burst = float(burst)
+        self.period_s = period_s
+        self._tokens = float(burst)
+        self._at_s: float | None = None
+
+    def _refill(self, now: float) -> None:
+        if self._at_s is not None:
+            gained = max(0.0, now - self._at_s) / self.period_s
+            self._tokens = min(self.burst, self._tokens + gained)
+        self._at_s = now
+
+    def ready(self, now: float) -> bool:
+        """Whether one may go now (nothing taken)."""
+        self._refill(now)
+        return self._tokens >= 1.0
+
+    def take(self, now: float) -> None:
+        """One goes now."""
+        self._refill(now)
+        self._tokens = max(0.0, self._tokens - 1.0)
 
 
 def describe(refused: Refused) -> str:
@@ -78,7 +112,9 @@ class Refusals:
         self._link = link
         self._gcs = gcs
         self._param_value = param_value
-        self._next_text_s = 0.0
+        self._total = TokenBucket(TOTAL_BURST, TOTAL_PERIOD_S)
+        self._per_sysid: dict[int, TokenBucket] = {}
+        """One bucket per system id (at most 255)."""
         self._unreported = 0
         self.count = 0
         """Writes refused."""
@@ -108,10 +144,14 @@ class Refusals:
         elif isinstance(value, ParamSet) and self._param_value is not None:
             self._param_value(value)
         self._unreported += 1
-        if now < self._next_text_s:
-            return
-        self._next_text_s = now + TEXT_PERIOD_S
         system_id = value.source.system_id
+        bucket = self._per_sysid.get(system_id)
+        if bucket is None:
+            bucket = self._per_sysid[system_id] = TokenBucket(TEXT_BURST, TEXT_PERIOD_S)
+        if not (bucket.ready(now) and self._total.ready(now)):
+            return
+        bucket.take(now)
+        self._total.take(now)
         _LOG.warning(
             "gcs write refused",
             extra={
@@ -130,4 +170,12 @@ class Refusals:
         self._gcs.send_statustext(Severity.WARNING, text)
 
 
-__all__ = ["TEXT_PERIOD_S", "Refusals", "describe"]
+__all__ = [
+    "TEXT_BURST",
+    "TEXT_PERIOD_S",
+    "TOTAL_BURST",
+    "TOTAL_PERIOD_S",
+    "Refusals",
+    "TokenBucket",
+    "describe",
+]

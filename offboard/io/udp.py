@@ -67,6 +67,9 @@ MAX_TRUSTED = 8
 POOL_SIZE = 8
 """Untrusted peers answered (most recent first): a telemetry viewer, a GCS not yet trusted."""
 MAX_PEERS = MAX_TRUSTED + POOL_SIZE
+READ_BURST = 16
+"""Datagrams one :meth:`UdpEndpoint.receive_timed` reads at most: under a flood the rest
+wait for the next call (the socket stays readable), so the control loop keeps its ticks."""
 SO_TIMESTAMPNS = 35
 """Linux ``SO_TIMESTAMPNS`` (= ``SCM_TIMESTAMPNS``; the socket module does not export it)."""
 _TIMESPEC = struct.Struct("@ll")
@@ -313,14 +316,15 @@ class UdpEndpoint:
         Both times are on the ``time.time_ns`` clock: the arrival is the kernel's receive
         timestamp of the datagram where the system gives one (Linux ``SO_TIMESTAMPNS``), else
         the time ``recvmsg`` returned, which is the read time. Garbage, bad CRCs and truncated
-        frames are counted in ``counters.rx_bad`` and dropped.
+        frames are counted in ``counters.rx_bad`` and dropped. At most :data:`READ_BURST`
+        datagrams are read per call (the rest stay waiting, the socket readable).
         """
         out: list[tuple[MavlinkMessage, int, int]] = []
-        while True:
+        for _ in range(READ_BURST):
             try:
                 data, ancillary, _, addr = self._sock.recvmsg(MAX_DATAGRAM_BYTES, self._cmsg_size)
             except BlockingIOError:
-                return out
+                break
             except OSError as err:  # e.g. ECONNREFUSED from an ICMP error: nothing to read
                 if err.errno in (errno.ECONNREFUSED, errno.ECONNRESET):
                     continue
@@ -345,6 +349,7 @@ class UdpEndpoint:
                 system_id, component_id = sender_ids(msg)
                 self.book.learn(addr, system_id, component_id, is_v1(msg))
             out.extend((msg, arrival_ns, read_ns) for msg in parsed.messages)
+        return out
 
     def _learn_peer(self, addr: Address) -> None:
         """A MAVLink message came from ``addr``: a trusted peer moves up among the trusted,
