@@ -67,7 +67,7 @@ MAX_TRUSTED = 8
 POOL_SIZE = 8
 """Untrusted peers answered (most recent first): a telemetry viewer, a GCS not yet trusted."""
 MAX_PEERS = MAX_TRUSTED + POOL_SIZE
-READ_BURST = 16
+READ_BURST = 8
 """Datagrams one :meth:`UdpEndpoint.receive_timed` reads at most: under a flood the rest
 wait for the next call (the socket stays readable), so the control loop keeps its ticks."""
 SO_TIMESTAMPNS = 35
