@@ -83,6 +83,10 @@ link:                                      # the daemon's MAVLink endpoints (off
   #   timestamp_file: null                 #   null: signing-gcs.json beside mission.storage_path
   #   link_id: 0                           #   the link id we sign with (0..255)
   vehicle_signing: null                    # the same on the vehicle link (signing-vehicle.json)
+  gcs_allowed_sysids: [255, 245]           # who may command: QGC / MAVProxy / offboard mission, MAVSDK
+  gcs_anyone_may_command: false            # true: any sysid may command (closed bench networks only)
+  vehicle_bind: auto                       # udpout: HOST[:PORT] to bind; auto: the route's address (127.0.0.1 on loopback)
+  vehicle_peer: null                       # udpin: the one HOST:PORT taken (e.g. PX4 SITL 127.0.0.1:14580); null: anyone
 
 daemon:
   clock: realtime                          # realtime (monotonic 20 Hz) | lockstep (per state)

@@ -27,10 +27,11 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, BinaryIO
 
 from offboard.cliutil import run_cli
 from offboard.config import Config, load_config
+from offboard.core.authority import GcsAuthority
 from offboard.core.control.base import Controller
 from offboard.core.control.flight import FlightController, make_flight_controller
 from offboard.daemon.gcs import MissionGcsHandler
@@ -46,6 +47,7 @@ from offboard.io.logsetup import setup_logging
 from offboard.io.mission_store import MissionStore
 from offboard.io.notify import Notifier
 from offboard.io.param_store import ParamStore
+from offboard.io.udp import UdpEndpoint
 from offboard.io.write_faults import WriteFaults
 from offboard.mavlink.signing import LinkSigning
 
@@ -109,7 +111,13 @@ def build_daemon(
         LinkError: an endpoint cannot be opened.
         ConfigError: a signing key file or timestamp file is refused (its path named).
     """
-    signing = DaemonSigning.from_config(config)  # keys checked before anything is opened
+    link = config.link
+    allowed = () if link.gcs_anyone_may_command else link.gcs_allowed_sysids
+    authority = GcsAuthority.of(allowed, signing_on=link.gcs_signing is not None)
+    # keys checked before anything is opened; SETUP_SIGNING only from who may command
+    signing = DaemonSigning.from_config(
+        config, authorised=lambda sender: authority.trusts(sender.system_id, signed=True)
+    )
     # a scripted controller is not rebuilt: MPC parameters then apply at the next start
     build = None if controller is not None else _controller_builder
     config, params = restore_parameters(config, ParamStore.for_config(config), build)
@@ -117,14 +125,7 @@ def build_daemon(
     logs = RunLogs.open(config, log_path=log_path)  # a log that cannot be written is reported
     tlog = logs.tlog
     try:
-        endpoint = open_endpoint(
-            cfg.vehicle_url,
-            cfg.system_id,
-            cfg.component_id,
-            tlog,
-            signing=signing.for_link("vehicle"),
-            departure_stamps=True,
-        )
+        endpoint = _open_vehicle(config, tlog, signing.for_link("vehicle"))
     except LinkError:
         if tlog is not None:
             tlog.close()
@@ -139,7 +140,7 @@ def build_daemon(
             endpoint.close()
             logs.close()
             raise
-        gcs = GcsLink(gcs_endpoint, cfg.system_id)
+        gcs = GcsLink(gcs_endpoint, cfg.system_id, authority=authority)
     notifier = Notifier.from_environ(dict(os.environ) if environ is None else environ, os.getpid())
     return Daemon(
         config,
@@ -159,6 +160,30 @@ def build_daemon(
 def _controller_builder(config: Config) -> FlightController:
     """The configured flight controller (timed on ``time.perf_counter``), for a rebuild."""
     return make_flight_controller(config, time.perf_counter)
+
+
+def _open_vehicle(config: Config, tlog: BinaryIO | None, signing: LinkSigning | None) -> Endpoint:
+    """The vehicle link's endpoint: a UDP one pinned to its one peer (the ``udpout`` target,
+    bound to ``link.vehicle_bind``; the ``link.vehicle_peer`` of a ``udpin`` one), signing with
+    ``signing`` (None: off), the commands stamped as they leave."""
+    cfg = config.link
+    bind = None if cfg.vehicle_bind == "auto" else cfg.vehicle_bind
+    endpoint = open_endpoint(
+        cfg.vehicle_url,
+        cfg.system_id,
+        cfg.component_id,
+        tlog,
+        signing=signing,
+        departure_stamps=True,
+        bind=bind,
+        peer=cfg.vehicle_peer,
+    )
+    if isinstance(endpoint, UdpEndpoint) and endpoint.pinned_peer is None:
+        _LOG.warning(
+            "vehicle link not pinned: any address may speak as the vehicle (set link.vehicle_peer)",
+            extra={"fields": {"url": cfg.vehicle_url}},
+        )
+    return endpoint
 
 
 def _open_gcs(config: Config, signing: LinkSigning | None) -> Endpoint:

@@ -26,6 +26,9 @@ class LinkCounters:
             stream, or a new stream's more than a minute behind ours (a replay).
         tx_unsigned_dropped: frames not sent because they could not be signed (a MAVLink 1
             frame relayed onto a signing link).
+        rx_foreign: datagrams dropped unread because they came from another address than
+            the link's one peer (a pinned UDP link: the ``udpout`` target, or the
+            configured peer of a ``udpin`` one); always 0 on a stream.
     """
 
     rx_datagrams: int = 0
@@ -40,6 +43,7 @@ class LinkCounters:
     rx_bad_signature: int = 0
     rx_replayed: int = 0
     tx_unsigned_dropped: int = 0
+    rx_foreign: int = 0
 
     @property
     def rx_refused(self) -> int:

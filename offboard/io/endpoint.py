@@ -93,6 +93,11 @@ class Endpoint(Protocol):
         time the send returned."""
         ...
 
+    def trust(self, sender: Peer) -> None:
+        """Keep the address ``sender`` was heard from among the peers a flood of new ones
+        cannot push out (UDP; a stream has its one peer anyway)."""
+        ...
+
     def send_mavlink(self, msg: MavlinkMessage) -> bool:
         """Send a pymavlink message built with :attr:`mav`."""
         ...
@@ -115,6 +120,8 @@ def open_endpoint(
     broadcast: str | None = None,
     signing: LinkSigning | None = None,
     departure_stamps: bool = False,
+    bind: str | None = None,
+    peer: str | None = None,
 ) -> Endpoint:
     """Open the endpoint of ``url`` (one of :data:`offboard.io.link_url.CLIENT_FORMS`).
 
@@ -130,6 +137,9 @@ def open_endpoint(
             only frames signed with its key (or on its allow-list) are received.
         departure_stamps: UDP only: :meth:`Endpoint.send_timed` gives the kernel's transmit
             stamps (:mod:`offboard.io.departure`).
+        bind, peer: UDP only: the address a ``udpout`` link binds, the one peer a ``udpin``
+            link is pinned to (:class:`offboard.io.udp.UdpEndpoint`); a stream ignores them
+            (a TCP connection and a serial device have one peer by nature).
 
     Raises:
         LinkError: the URL is not one of the accepted forms (the message lists them), or a UDP
@@ -147,6 +157,8 @@ def open_endpoint(
             broadcast,
             signing=signing,
             departure_stamps=departure_stamps,
+            bind=bind,
+            peer=peer,
         )
     if isinstance(parsed, TcpUrl) and parsed.mode == "tcp":
         transport: TcpTransport | SerialTransport = TcpTransport(parsed)
