@@ -334,14 +334,18 @@ def test_unsigned_wrongly_signed_and_replayed_packets_of_every_kind_are_refused(
         f"\nrefused on the GCS link: unsigned {c['gcs_rx_unsigned']}, bad signature"
         f" {c['gcs_rx_bad_signature']}, replayed {c['gcs_rx_replayed']}; on the vehicle link:"
         f" unsigned {c['vehicle_rx_unsigned']}, bad signature {c['vehicle_rx_bad_signature']},"
-        f" replayed {c['vehicle_rx_replayed']}"
+        f" replayed {c['vehicle_rx_replayed']}, from another address {c['vehicle_rx_foreign']}"
     )
     assert c["gcs_rx_unsigned"] == unsigned
     assert c["gcs_rx_bad_signature"] == bad
     assert c["gcs_rx_replayed"] == replayed
-    assert c["vehicle_rx_unsigned"] == len(states)
-    assert c["vehicle_rx_bad_signature"] == len(states)
-    assert c["vehicle_rx_replayed"] == len(recorded)
+    # The vehicle link is pinned to the emulator's address: a spoof from another port is
+    # dropped unread (rx_foreign) before its signature is even looked at; the signature
+    # checks themselves are tested over loopback endpoints in test_signing.py.
+    assert c["vehicle_rx_foreign"] == 2 * len(states) + len(recorded)
+    assert c["vehicle_rx_unsigned"] == 0
+    assert c["vehicle_rx_bad_signature"] == 0
+    assert c["vehicle_rx_replayed"] == 0
     assert c["vehicle_arms"] == 1  # only the signed GCS's arm
     assert c["signing_setup_refused"] == 1
     assert c.get("signing_keys_replaced", 0) == 0
