@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from offboard.config import Config
 from offboard.core.control.base import ControlInputError, ControlStatus
+from offboard.core.control.batch import BatchMPC, batchable
 from offboard.core.control.flight import FlightController, make_flight_controller
 from offboard.core.model import N_INPUTS, PHI, THETA, FloatArray, X, Y, Z
 from sim.campaign.batch_plant import BatchPlant
@@ -34,6 +35,8 @@ from sim.campaign.spec import PARAMETER_NAMES, CampaignSpec
 
 POOL_CAPACITY = 600
 """Idle controllers a pool keeps (each MPC holds about 0.6-0.8 MB)."""
+Tracer = Callable[[int, FloatArray, "list[ControlStatus | None]"], None]
+"""What :func:`fly_chunk` reports each tick to a tracer: tick, commands, statuses."""
 _RESULT_FLOATS = (
     "lost_at_s",
     "tracking_rms_m",
@@ -136,8 +139,17 @@ def fly_chunk(
     indices: Sequence[int],
     pool: ControllerPool,
     references: References | None = None,
+    *,
+    batched: bool = True,
+    trace: Tracer | None = None,
 ) -> ChunkResult:
-    """Fly the flights ``indices`` of ``spec`` together; their results in that order."""
+    """Fly the flights ``indices`` of ``spec`` together; their results in that order.
+
+    ``batched``: step the MPC flights of one configuration and reference together
+    (:class:`~offboard.core.control.batch.BatchMPC`; False: every flight by itself, the
+    same flights). ``trace`` is called after every tick's controllers with the tick number,
+    the commands ``(B, 4)`` and each flight's status (None: not flown that tick).
+    """
     refs = references if references is not None else References(spec)
     flights = [campaign_flight(spec, i, refs) for i in indices]
     n = len(flights)
@@ -159,8 +171,10 @@ def fly_chunk(
     now_rows = np.stack([previews.now[f.reference_index] for f in flights], axis=1)  # K, B, 6
     horizons = [c.horizon for c in controllers]
     steps = [c.step for c in controllers]
+    batches = _batches(flights, controllers, tables) if batched else []
+    batched = {i for b in batches for i in b.members}
     commands = hover.copy()
-    active = list(range(n))
+    active = [i for i in range(n) if i not in batched]
     alive = np.ones(n, dtype=bool)
     lost_at = np.full(n, math.nan)
     degraded = np.zeros(n, dtype=np.int64)
@@ -197,9 +211,23 @@ def fly_chunk(
             lost_at[lost_now] = t
             alive &= ~lost_now
             active = [i for i in active if alive[i]]
-        if not active:
+            batches = _still_flying(batches, alive)
+        if not active and not batches:
             break
         measured = plant.measure()
+        statuses: list[ControlStatus | None] = [None] * n
+        for b in batches:
+            tick = b.mpc.step(measured[b.members], b.table[k + 1 : k + 1 + b.horizon], t)
+            commands[b.members] = tick.u
+            degraded[b.members] += tick.degraded
+            if trace is not None:
+                for i, status in zip(b.members, tick.status, strict=True):
+                    statuses[i] = status
+            if np.any(tick.failed):
+                lost_at[b.members[tick.failed]] = t
+                alive[b.members[tick.failed]] = False
+        if batches:
+            batches = _still_flying(batches, alive)
         for i in active:
             try:
                 result = steps[i](measured[i], tables[i][k + 1 : k + 1 + horizons[i]], 0.0, t)
@@ -207,10 +235,13 @@ def fly_chunk(
                 lost_at[i], alive[i] = t, False
                 continue
             commands[i] = result.u
+            statuses[i] = result.status
             if result.status not in good:
                 degraded[i] += 1
+        if trace is not None:
+            trace(k, commands.copy(), statuses)
         active = [i for i in active if alive[i]]
-        total_ticks += len(active)
+        total_ticks += len(active) + sum(len(b.members) for b in batches)
         plant.advance(commands, period)
     for f, c in zip(flights, controllers, strict=True):
         if spec.controllers[f.controller_index].estimates == "config":  # else one per flight
@@ -220,6 +251,53 @@ def fly_chunk(
                  peak_tilt, final_error, degraded),
         total_ticks,
     )  # fmt: skip
+
+
+class _Batch:
+    """Flights of one configuration and one reference stepped together (same preview table).
+
+    Attributes:
+        members: their positions in the chunk.
+        mpc: their controllers, batched.
+        table: their reference table; horizon: its rows per preview.
+    """
+
+    def __init__(self, members: list[int], mpc: BatchMPC, table: FloatArray, horizon: int):
+        self.members = np.array(members, dtype=np.intp)
+        self.mpc = mpc
+        self.table = table
+        self.horizon = horizon
+
+
+def _batches(
+    flights: Sequence[CampaignFlight],
+    controllers: Sequence[FlightController],
+    tables: Sequence[FloatArray],
+) -> list[_Batch]:
+    """The chunk's MPC flights grouped by configuration and reference; the other flights
+    step one by one. A batchable flight is always batched, even alone: a flight's result
+    must not depend on the chunk that flies it (batched arithmetic rounds otherwise)."""
+    groups: dict[tuple[Config, int], list[int]] = {}
+    for i, f in enumerate(flights):
+        if batchable(f.config):
+            groups.setdefault((f.config, f.reference_index), []).append(i)
+    return [
+        _Batch(m, BatchMPC([controllers[i] for i in m]), tables[m[0]], controllers[m[0]].horizon)
+        for m in groups.values()
+    ]
+
+
+def _still_flying(batches: list[_Batch], alive: np.ndarray) -> list[_Batch]:
+    """The batches without their lost flights (and without batches left empty)."""
+    out = []
+    for b in batches:
+        kept = alive[b.members]
+        if not np.all(kept):
+            b.mpc.keep(kept)
+            b.members = b.members[kept]
+        if len(b.members):
+            out.append(b)
+    return out
 
 
 def _columns(

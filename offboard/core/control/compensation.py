@@ -146,16 +146,24 @@ class DelayCompensator:
         out: FloatArray = self._x_bar + self._advance(dx, du, end - start)
         return out
 
-    def _advance(self, dx: FloatArray, du: FloatArray, duration_s: float) -> FloatArray:
-        """Deviation ``dx`` after ``duration_s`` of the command deviation ``du`` (ZOH)."""
+    def transition(self, duration_s: float) -> tuple[FloatArray, FloatArray] | None:
+        """The ZOH ``(A, B)`` of the model over ``duration_s`` rounded to :data:`QUANTUM_S`
+        (cached), or None when that rounds to nothing."""
         steps = round(duration_s / QUANTUM_S)
         if steps <= 0:
-            return dx
+            return None
         cached = self._cache.get(steps)
         if cached is None:
             cached = self.model.discretise(steps * QUANTUM_S)
             self._cache[steps] = cached
-        a, b = cached
+        return cached
+
+    def _advance(self, dx: FloatArray, du: FloatArray, duration_s: float) -> FloatArray:
+        """Deviation ``dx`` after ``duration_s`` of the command deviation ``du`` (ZOH)."""
+        transition = self.transition(duration_s)
+        if transition is None:
+            return dx
+        a, b = transition
         out: FloatArray = a.dot(dx) + b.dot(du)  # .dot: half the call overhead of @
         return out
 

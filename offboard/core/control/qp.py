@@ -97,6 +97,9 @@ class QPSolver(abc.ABC):
         self._h = np.zeros((0, 0))
         self._a = np.zeros((0, 0))
         self._residual = Residual(self._a)
+        self.active_rows = 0
+        """Constraints in the working set the next solve starts from (a warm start; 0 for a
+        backend that starts every solve cold)."""
 
     def setup(self, h: FloatArray, a: FloatArray) -> None:
         """Fix the Hessian (n x n, positive definite) and the constraint matrix (m x n)."""
@@ -172,6 +175,7 @@ class DaqpSolver(QPSolver):
     def forget(self) -> None:
         """Empty the working set (what the first solve after setup starts from)."""
         self._model.update(sense=np.zeros(self._a.shape[0], dtype=np.int32))
+        self.active_rows = 0
 
     def _solve(
         self, f: FloatArray, lower: FloatArray, upper: FloatArray
@@ -182,11 +186,12 @@ class DaqpSolver(QPSolver):
         solve_time_s = float(info["solve_time"])
         if flag == DAQP_INFEASIBLE:
             # Reset the working set so the next solve does not start from a bad one.
-            self._model.update(sense=np.zeros(self._a.shape[0], dtype=np.int32))
+            self.forget()
             return None, iterations, solve_time_s, True
         if flag < 0:
-            self._model.update(sense=np.zeros(self._a.shape[0], dtype=np.int32))
+            self.forget()
             return None, iterations, solve_time_s, False
+        self.active_rows = int(np.count_nonzero(info["lam"]))
         return np.ascontiguousarray(x, dtype=float), iterations, solve_time_s, False
 
 
