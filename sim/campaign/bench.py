@@ -1,9 +1,11 @@
 """``offboard-sim campaign bench``: campaign throughput and scaling, as JSON.
 
-* ``flights_per_s_per_core``: 40-s flights of the flight profile's MPC (10 m x step, small
-  delay, lag and mass perturbations that all survive) flown by one chunk in this process,
-  after a warm-up chunk has built the controllers (a campaign builds them once per worker);
-  per wall second and per CPU second of this process.
+* ``throughput``: 40-s flights of the flight profile's MPC (10 m x step, small delay, lag and
+  mass perturbations that all survive) flown by one chunk of ``--flights`` (its MPCs stepped
+  together), after a warm-up chunk has built the controllers (a campaign builds them once
+  per worker); per wall second and per CPU second. It runs in a child process whose BLAS
+  and OpenMP use one thread, as a campaign worker's do (Dask's nanny sets the same
+  variables): the figure is per core.
 * ``scaling``: the same kind of campaign (``scaling_flights`` flights) through the engine on
   a LocalCluster of 1 worker, then of 2; ``ratio`` = 1-worker time / 2-worker time, timed
   from the first task to the last result (cluster start-up excluded, controller builds
@@ -15,8 +17,11 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -27,7 +32,9 @@ import yaml
 
 from sim.campaign.spec import CampaignSpec, spec_from_text
 
-BENCH_CHUNK = 200
+BENCH_CHUNK = 500
+ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""The environment of a campaign worker's numerical libraries: one thread each."""
 
 
 def bench_spec_text(samples: int, duration_s: float, chunk: int = BENCH_CHUNK) -> str:
@@ -52,7 +59,31 @@ def bench_spec_text(samples: int, duration_s: float, chunk: int = BENCH_CHUNK) -
 
 
 def throughput(flights: int, duration_s: float) -> dict[str, Any]:
-    """Flights per second on one core (this process), after a warm-up chunk."""
+    """Flights per second on one core, after a warm-up chunk (in a child process with
+    :data:`ONE_THREAD`, unless this one already has it).
+
+    Raises:
+        CampaignError: the child process failed.
+    """
+    if all(os.environ.get(k) == v for k, v in ONE_THREAD.items()):
+        return _throughput_here(flights, duration_s)
+    from sim.campaign.engine import CampaignError
+
+    child = subprocess.run(
+        [sys.executable, "-m", "sim.campaign.bench", str(flights), repr(duration_s)],
+        env={**os.environ, **ONE_THREAD},
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if child.returncode != 0:
+        raise CampaignError(f"the throughput benchmark failed: {child.stderr.strip()[-2000:]}")
+    figures: dict[str, Any] = json.loads(child.stdout)
+    return figures
+
+
+def _throughput_here(flights: int, duration_s: float) -> dict[str, Any]:
+    """:func:`throughput` in this process."""
     from sim.campaign.runner import ControllerPool, fly_chunk
 
     spec = spec_from_text(bench_spec_text(2 * flights, duration_s, flights))
@@ -130,3 +161,6 @@ def run_bench(
 
 
 __all__ = ["bench_spec_text", "run_bench", "scaling", "throughput"]
+
+if __name__ == "__main__":  # the child process of :func:`throughput`: FLIGHTS DURATION_S
+    print(json.dumps(_throughput_here(int(sys.argv[1]), float(sys.argv[2]))))

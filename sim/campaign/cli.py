@@ -49,7 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-report", action="store_true", help="do not write the report")
     parser.add_argument("--no-plots", action="store_true", help="report without figures")
     parser.add_argument(
-        "--flights", type=int, default=200, help="bench: flights of the throughput figure"
+        "--flights",
+        type=int,
+        default=500,
+        help="bench: flights of the throughput figure (one chunk)",
     )
     parser.add_argument("--duration", type=float, default=40.0, help="bench: flight length, s")
     parser.add_argument(

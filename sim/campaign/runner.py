@@ -33,8 +33,9 @@ from sim.campaign.batch_plant import BatchPlant
 from sim.campaign.flights import CampaignFlight, References, campaign_flight
 from sim.campaign.spec import PARAMETER_NAMES, CampaignSpec
 
-POOL_CAPACITY = 600
-"""Idle controllers a pool keeps (each MPC holds about 0.6-0.8 MB)."""
+POOL_CAPACITY = 500
+"""Idle controllers a pool keeps (each MPC holds about 0.9 MB): one default chunk's, which
+the next chunk of the same spec takes again, so a worker holds about one chunk's."""
 Tracer = Callable[[int, FloatArray, "list[ControlStatus | None]"], None]
 """What :func:`fly_chunk` reports each tick to a tracer: tick, commands, statuses."""
 _RESULT_FLOATS = (
@@ -172,9 +173,9 @@ def fly_chunk(
     horizons = [c.horizon for c in controllers]
     steps = [c.step for c in controllers]
     batches = _batches(flights, controllers, tables) if batched else []
-    batched = {i for b in batches for i in b.members}
+    in_batch = {int(i) for b in batches for i in b.members}
     commands = hover.copy()
-    active = [i for i in range(n) if i not in batched]
+    active = [i for i in range(n) if i not in in_batch]
     alive = np.ones(n, dtype=bool)
     lost_at = np.full(n, math.nan)
     degraded = np.zeros(n, dtype=np.int64)

@@ -114,7 +114,9 @@ CONTROLLER_KINDS = ("mpc", "pid", "backstepping")
 ESTIMATES = ("config", "truth")
 STEP_AXES = {"x": 0, "y": 1, "z": 2}
 MAX_SAMPLES = 10_000_000
-DEFAULT_CHUNK_FLIGHTS = 200
+DEFAULT_CHUNK_FLIGHTS = 500
+"""Flights per chunk by default: the batched plant and MPC cost per flight falls with the
+batch up to about this (about 0.9 MB of controller per flight: 0.5 GB per worker)."""
 
 
 @dataclass(frozen=True)

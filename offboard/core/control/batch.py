@@ -325,9 +325,8 @@ class BatchMPC:
 
         if self._watch:
             moved = u * u - self._u_prev * self._u_prev
-            self._predicted_dy = (
-                _rows(free[:, : self._n_x], self._one_step_dx_t)
-                + _rows(moved, self._one_step_squared_t)
+            self._predicted_dy = _rows(free[:, : self._n_x], self._one_step_dx_t) + _rows(
+                moved, self._one_step_squared_t
             )
             self._has_prediction[:] = True
         self._plan_du = np.where(common[:, None], du, self._plan_du)
