@@ -1,8 +1,12 @@
-"""Fly a chunk of campaign flights: one batched plant, one controller per flight.
+"""Fly a chunk of campaign flights: one batched plant, the MPCs batched, one controller each.
 
 Each flight of the chunk has its own controller behind today's interface
 (:func:`offboard.core.control.flight.make_flight_controller`: the MPC, PID or backstepping);
-the plants of the whole chunk advance together in one :class:`~sim.campaign.batch_plant.BatchPlant`.
+the plants of the whole chunk advance together in one :class:`~sim.campaign.batch_plant.BatchPlant`,
+and the MPC flights of one configuration (``estimates: config``) and one reference step
+together in a :class:`~offboard.core.control.batch.BatchMPC`, which flies each tick that is
+not the common one (relaxed, shifted, LQR, a refused state) through the flight's own
+controller.
 The closed loop is :class:`sim.experiments.backend.InProcessBackend`'s: each tick the
 controller gets the measured state and the preview from ``t + lead``, its command is held
 for one period; a flight is lost (and stops) once the true state is not finite, roll or
@@ -172,7 +176,7 @@ def fly_chunk(
     now_rows = np.stack([previews.now[f.reference_index] for f in flights], axis=1)  # K, B, 6
     horizons = [c.horizon for c in controllers]
     steps = [c.step for c in controllers]
-    batches = _batches(flights, controllers, tables) if batched else []
+    batches = _batches(spec, flights, controllers, tables) if batched else []
     in_batch = {int(i) for b in batches for i in b.members}
     commands = hover.copy()
     active = [i for i in range(n) if i not in in_batch]
@@ -271,16 +275,22 @@ class _Batch:
 
 
 def _batches(
+    spec: CampaignSpec,
     flights: Sequence[CampaignFlight],
     controllers: Sequence[FlightController],
     tables: Sequence[FloatArray],
 ) -> list[_Batch]:
-    """The chunk's MPC flights grouped by configuration and reference; the other flights
-    step one by one. A batchable flight is always batched, even alone: a flight's result
-    must not depend on the chunk that flies it (batched arithmetic rounds otherwise)."""
+    """The chunk's MPC flights that keep their config's estimates, grouped by configuration
+    and reference; the other flights step one by one (``estimates: truth`` gives each flight
+    its own configuration: a batch of one costs more than the flight alone).
+
+    Whether a flight is batched depends on the flight alone, never on the chunk: batched
+    arithmetic rounds otherwise, and a flight's result must not depend on the chunk that
+    flies it (so a batchable flight is batched even when it is its batch's only one)."""
     groups: dict[tuple[Config, int], list[int]] = {}
     for i, f in enumerate(flights):
-        if batchable(f.config):
+        own = spec.controllers[f.controller_index].estimates == "config"
+        if own and batchable(f.config):
             groups.setdefault((f.config, f.reference_index), []).append(i)
     return [
         _Batch(m, BatchMPC([controllers[i] for i in m]), tables[m[0]], controllers[m[0]].horizon)
