@@ -33,6 +33,7 @@ import yaml
 from sim.campaign.spec import CampaignSpec, spec_from_text
 
 BENCH_CHUNK = 500
+SCALING_CHUNKS = 16
 ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 """The environment of a campaign worker's numerical libraries: one thread each."""
 
@@ -124,8 +125,11 @@ def _engine_time(spec: CampaignSpec, text: str, workers: int) -> dict[str, Any]:
 
 
 def scaling(flights: int, duration_s: float) -> dict[str, Any]:
-    """The same campaign on 1 worker, then 2; their time ratio."""
-    chunk = min(BENCH_CHUNK, max(1, flights // 8))
+    """The same campaign on 1 worker, then 2; their time ratio.
+
+    In :data:`SCALING_CHUNKS` chunks: the 2 workers finish within a chunk of each other,
+    and a chunk's time is what one worker slowed by anything else on the machine adds."""
+    chunk = min(BENCH_CHUNK, max(1, flights // SCALING_CHUNKS))
     text = bench_spec_text(flights, duration_s, chunk)
     spec = spec_from_text(text)
     one = _engine_time(spec, text, 1)

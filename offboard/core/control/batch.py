@@ -273,7 +273,8 @@ class BatchMPC:
             lower, upper = self._lower0 - shift, self._upper0 - shift
             rows = _rows(du, self._constraints_t)
             feasible = np.all((rows >= lower) & (rows <= upper), axis=1)
-            finite = np.all(np.isfinite(states), axis=1) & np.isfinite(preview).all()
+            # The MPC refuses a carried state or a preview that is not finite (per flight).
+            finite = np.all(np.isfinite(x), axis=1) & np.isfinite(preview).all()
             feasible &= np.all(np.isfinite(du), axis=1)
         per_flight = ~finite
         if self._watch:
