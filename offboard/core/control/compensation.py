@@ -70,7 +70,8 @@ class DelayCompensator:
         self._x_bar = model.x_bar
         self._u_bar = model.u_bar
         keep = math.ceil((max_lead_s + actuator_delay_s) / period_s) + 4
-        # (effect time s, command rad/s, command - u_bar rad/s), in effect-time order.
+        # (effect time s, command rad/s, command - u_bar rad/s), in effect-time order. This
+        # history and the rotor estimate are mirrored by offboard/core/control/batch.py.
         self._history: deque[tuple[float, FloatArray, FloatArray]] = deque(maxlen=keep)
         self._cache: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._rotor_time_s = -math.inf

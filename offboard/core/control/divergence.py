@@ -79,7 +79,7 @@ class DivergenceWatchdog:
         self.error_attitude_deg = 0.0
         self.trips = 0
         self._held = 0
-        self._diverged = False
+        self._diverged = False  # the filter and these: mirrored by control/batch.py
 
     @property
     def diverged(self) -> bool:

@@ -324,6 +324,9 @@ class MPC:
         self._input_gain = np.ones(nu)
         self.lqr = HoverLQR(self.model, self.u_min, self.u_max)
         self.n_states = self.model.n_states
+        # The state a tick carries to the next (x(k-1), u(k-1), the last plan and the ticks
+        # since it, the watchdog's prediction): offboard/core/control/batch.py reads and
+        # writes it for campaigns' batched ticks; keep the two in step.
         self._x_prev[:] = self.model.xi_bar
         self._u_prev[:] = self.model.u_bar
         self._last_plan: MPCPrediction | None = None
