@@ -246,12 +246,15 @@ def test_a_batch_refuses_flights_it_cannot_step_together() -> None:
         BatchMPC([flight, later])
 
 
-@pytest.mark.parametrize("profile", ["flight", "paper"])
+@pytest.mark.parametrize("profile", ["flight", "paper", "rates"])
 def test_a_batch_tick_equals_the_per_flight_ticks_across_the_yaw_seam(profile: str) -> None:
     """Open loop (no closed loop to carry rounding on): states whose yaw sits just past -pi
     against a yaw reference just below +pi (the reference is moved by a whole turn), with
-    a non-finite state among them (that flight's controller refuses it, as per flight)."""
-    config = profile_config(profile)
+    a non-finite state among them (that flight's controller refuses it, as per flight).
+    ``rates``: the flight profile with roll and pitch rates as outputs (8, preview padded)."""
+    config = profile_config("flight" if profile == "rates" else profile)
+    if profile == "rates":
+        config = config.replace(mpc=dataclasses.replace(config.mpc, rate_weights=(10.0, 10.0)))
     rng = np.random.default_rng(11)
     alone = [make_flight_controller(config, _zero_clock) for _ in range(4)]
     together = [make_flight_controller(config, _zero_clock) for _ in range(4)]

@@ -40,7 +40,7 @@ from sim.campaign.spec import PARAMETER_NAMES, CampaignSpec
 POOL_CAPACITY = 500
 """Idle controllers a pool keeps (each MPC holds about 0.9 MB): one default chunk's, which
 the next chunk of the same spec takes again, so a worker holds about one chunk's."""
-Tracer = Callable[[int, FloatArray, "list[ControlStatus | None]"], None]
+Tracer = Callable[[int, FloatArray, list[ControlStatus | None]], None]
 """What :func:`fly_chunk` reports each tick to a tracer: tick, commands, statuses."""
 _RESULT_FLOATS = (
     "lost_at_s",
