@@ -8,7 +8,8 @@ carried over the delay with the rotor estimate, the linear term f = K [Delta x, 
 the bounds.
 
 The QP is strictly convex: where its unconstrained minimiser dU* = -H^-1 f satisfies every
-row exactly, it is the optimum (which DAQP returns to solver precision). A tick is *common*
+row exactly, it is the optimum (which DAQP returns to solver precision; another backend
+returns it to its own tolerance, so its flights agree to that). A tick is *common*
 for a flight when its state is finite, the divergence watchdog (if enabled) neither holds
 nor trips, and either dU* is feasible or the flight's own hard-QP solver (the per-flight
 path's) solves the tick: the MPC's answer is then ``optimal`` with that plan. Any other tick
