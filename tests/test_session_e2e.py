@@ -46,7 +46,7 @@ CONFIG = Config()
 
 
 GROUND_STARTS = 12
-PARALLEL = 4
+PARALLEL = 6
 ALTITUDE_M = 5.0
 HOLD_S = 5.0
 """The tests' ground starts climb to 5 m and hold 5 s (the whole ramp, hold and landing, at
@@ -54,7 +54,7 @@ half the wall time of ``offboard-sim trials ground-starts``' 10 m and 10 s)."""
 
 
 def test_twelve_ground_starts_take_off_hold_land_and_disarm(tmp_path: Path) -> None:
-    """12 times: arm, takeoff to 5 m, hold 5 s, land, disarm (4 at a time, real time; 20 at 10 m
+    """12 times: arm, takeoff to 5 m, hold 5 s, land, disarm (6 at a time, real time; 20 at 10 m
     and 10 s: ``offboard-sim trials ground-starts --count 20``)."""
     flights = run_parallel(
         [
