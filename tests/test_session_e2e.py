@@ -10,8 +10,10 @@ from __future__ import annotations
 import functools
 import os
 import signal
-import threading
+from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -51,11 +53,30 @@ ALTITUDE_M = 5.0
 HOLD_S = 5.0
 """The tests' ground starts climb to 5 m and hold 5 s (the whole ramp, hold and landing, at
 half the wall time of ``offboard-sim trials ground-starts``' 10 m and 10 s)."""
+BESIDE_TIMEOUT_S = 300.0
 
 
-def test_twelve_ground_starts_take_off_hold_land_and_disarm(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def beside(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Future[Any]]]:
+    """The failsafe and crash watches (60 s each) and the lossy arming cycles, started at once
+    in threads: they fly beside the ground starts, which ask for them first. Each is an
+    emulator and a daemon mostly waiting; run one after the other they took 130 s of CI."""
+    root = tmp_path_factory.mktemp("beside")
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        yield {
+            "failsafe": pool.submit(_failsafe_then_watch, root / "failsafe"),
+            "crash": pool.submit(_crash_then_watch, root / "crash"),
+            "loss 0.05": pool.submit(arming, root / "arming-0.05", 0.05, tries=20),
+            "loss 0.2": pool.submit(arming, root / "arming-0.2", 0.2, tries=20),
+        }
+
+
+def test_twelve_ground_starts_take_off_hold_land_and_disarm(
+    tmp_path: Path, beside: dict[str, Future[Any]]
+) -> None:
     """12 times: arm, takeoff to 5 m, hold 5 s, land, disarm (6 at a time, real time; 20 at 10 m
-    and 10 s: ``offboard-sim trials ground-starts --count 20``)."""
+    and 10 s: ``offboard-sim trials ground-starts --count 20``); the watches and the arming
+    cycles of ``beside`` fly meanwhile."""
     flights = run_parallel(
         [
             functools.partial(ground_start, tmp_path / f"start-{i:02d}", ALTITUDE_M, HOLD_S)
@@ -80,20 +101,14 @@ def test_twelve_ground_starts_take_off_hold_land_and_disarm(tmp_path: Path) -> N
         assert flight.touchdown_m_s <= CONFIG.session.land_speed_m_s + 0.2
 
 
-def test_twenty_arms_at_5_and_20_percent_loss_never_fail_safe(tmp_path: Path) -> None:
+def test_twenty_arms_at_5_and_20_percent_loss_never_fail_safe(
+    beside: dict[str, Future[Any]],
+) -> None:
     """20 arm/disarm cycles at 5 % and at 20 % datagram loss on the vehicle link (both ways):
     no command-loss failsafe between an ARM and the first command."""
-    results: dict[str, ArmingFigures] = {}
-
-    def lossy(loss: float) -> None:
-        results[f"loss {loss}"] = arming(tmp_path / f"arming-{loss}", loss, tries=20)
-
-    threads = [threading.Thread(target=lossy, args=(loss,)) for loss in (0.05, 0.2)]
-    for thread in threads:
-        thread.start()
-    for thread in threads:
-        thread.join(300.0)
-    assert len(results) == 2
+    results: dict[str, ArmingFigures] = {
+        name: beside[name].result(BESIDE_TIMEOUT_S) for name in ("loss 0.05", "loss 0.2")
+    }
     for name, figures in results.items():
         print(f"{name}: {figures}")
         assert figures.error == ""
@@ -114,8 +129,9 @@ def _up(link: GroundLink, altitude_m: float) -> FlightWatch:
     return watch
 
 
-def _failsafe_then_watch(workdir: Path, out: dict[str, object]) -> None:
+def _failsafe_then_watch(workdir: Path) -> dict[str, object]:
     """Take off, freeze the daemon past the vehicle's command-loss timeout, let it go."""
+    out: dict[str, object] = {}
     with on_the_ground(workdir, ()) as (sitl, link):
         watch = _up(link, 3.0)
         os.kill(sitl.daemon.pid, signal.SIGSTOP)  # the daemon hangs: no commands for 1.5 s
@@ -128,12 +144,15 @@ def _failsafe_then_watch(workdir: Path, out: dict[str, object]) -> None:
         watch_until(link, watch, lambda t: False, 60.0)  # 60 s in which nobody asks to arm
         out["failsafe_session"] = session_state(link.telemetry)
         out["failsafe_events"] = EmulatorEvents.read(sitl.emulator_err)
+    return out
 
 
-def _crash_then_watch(workdir: Path, out: dict[str, object]) -> None:
+def _crash_then_watch(workdir: Path) -> dict[str, object]:
     """Take off; a motor fails in the hover; the vehicle falls; nobody arms for 60 s; then an
-    operator clears the latch and may arm again."""
-    with on_the_ground(workdir, ("--motor-failure", "1@14")) as (sitl, link):
+    operator clears the latch and may arm again. (The motor fails 30 s after the emulator
+    starts: started beside the ground starts, a daemon took 12.5 s to come up.)"""
+    out: dict[str, object] = {}
+    with on_the_ground(workdir, ("--motor-failure", "1@30")) as (sitl, link):
         watch = _up(link, 4.0)
         out["crash_state"] = watch_until(
             link, watch, lambda t: session_state(t) is SessionState.CRASHED, 30.0
@@ -146,23 +165,17 @@ def _crash_then_watch(workdir: Path, out: dict[str, object]) -> None:
         out["standby_after_clear"] = watch_until(
             link, watch, lambda t: session_state(t) is SessionState.STANDBY, 3.0
         )
+    return out
 
 
-def test_no_automatic_arm_after_a_vehicle_failsafe_or_a_crash(tmp_path: Path) -> None:
-    out: dict[str, object] = {}
-
-    def crash_case() -> None:
-        try:
-            _crash_then_watch(tmp_path / "crash", out)
-        except AssertionError as err:  # shown by the main thread
-            out["crash_error"] = err
-
-    crash = threading.Thread(target=crash_case)
-    crash.start()
-    _failsafe_then_watch(tmp_path / "failsafe", out)
-    crash.join(200.0)
+def test_no_automatic_arm_after_a_vehicle_failsafe_or_a_crash(
+    beside: dict[str, Future[Any]],
+) -> None:
+    out = {
+        **beside["failsafe"].result(BESIDE_TIMEOUT_S),
+        **beside["crash"].result(BESIDE_TIMEOUT_S),
+    }
     print(f"\n{out}")
-    assert "crash_error" not in out, out["crash_error"]
     assert out["failsafe_state"] is True  # the daemon saw the vehicle's failsafe
     assert out["failsafe_landed"] is True
     assert out["failsafe_session"] is SessionState.STANDBY
