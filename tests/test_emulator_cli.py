@@ -60,7 +60,7 @@ def _stop(proc: subprocess.Popen[str], signum: int) -> int:
     return proc.wait(timeout=5.0)
 
 
-def test_lockstep_subprocess_is_20x_faster_than_real_time_and_logs(tmp_path: Path) -> None:
+def test_lockstep_subprocess_is_not_paced_by_the_wall_clock_and_logs(tmp_path: Path) -> None:
     log = tmp_path / "flight.csv"
     with offboard_sim(tmp_path, "--lockstep", "--log", str(log)) as (proc, port, summary):
         assert f"port {port}" in summary
@@ -81,7 +81,10 @@ def test_lockstep_subprocess_is_20x_faster_than_real_time_and_logs(tmp_path: Pat
         assert sim_s == pytest.approx(steps * 0.05)
         speedup = sim_s / wall_s
         print(f"lockstep speed-up over real time: {speedup:.1f}x")
-        assert speedup >= 20.0
+        # Not paced by the wall clock (real time would be 1x). The figure itself is the host's
+        # speed: 20-40x on a fast host, 11-15x on a slow or loaded one (`offboard-sim bench`
+        # prints it); a bound at its level failed whenever the host ran slow.
+        assert speedup >= 5.0
         assert position.z == pytest.approx(-10.0, abs=1e-2)
         client.close()
         assert _stop(proc, signal.SIGTERM) == 0
