@@ -49,6 +49,7 @@ from offboard.mavlink.messages.mission import (
     SetCurrentIn,
     StatusTextOut,
 )
+from offboard.mavlink.messages.setpoint import AttitudeTarget
 
 ENCODER_IDS = (1, 191)
 
@@ -373,3 +374,164 @@ def test_the_name_helpers_spell_the_dialects_names() -> None:
     assert enums.severity_name(9) == "MAV_SEVERITY_9"
     assert enums.command_name(300) == "MAV_CMD_MISSION_START"
     assert enums.command_result_name(4) == "MAV_RESULT_FAILED"
+
+
+# ------------------------------------------------------------------------------ the lean paths
+def _fields_of(msg: Any) -> dict[str, Any]:
+    """Everything a pymavlink message carries (its header as a dict; NaN spelled out, so
+    that equal messages compare equal)."""
+    out: dict[str, Any] = {}
+    for key, value in vars(msg).items():
+        if key == "_header":
+            value = vars(value)
+        elif isinstance(value, float) and math.isnan(value):
+            value = "nan"
+        out[key] = value
+    return out
+
+
+state_float = st.one_of(
+    st.just(0.0), f32, st.sampled_from([math.nan, math.inf, -math.inf, -0.0, 1e30])
+)
+state_frames = st.one_of(
+    st.builds(
+        lambda seq, ids, t, v: _packed(mavlink2.MAVLink_attitude_message(t, *v), seq, ids),
+        u8, st.tuples(u8, u8), u32, st.lists(state_float, min_size=6, max_size=6),
+    ),
+    st.builds(
+        lambda seq, ids, t, v: _packed(
+            mavlink2.MAVLink_local_position_ned_message(t, *v), seq, ids
+        ),
+        u8, st.tuples(u8, u8), u32, st.lists(state_float, min_size=6, max_size=6),
+    ),
+    st.builds(
+        lambda t, rpm, index: codec.Encoder(1, 1).pack(EscStatus(t, rpm, index)),
+        u64, st.tuples(i32, i32, i32, i32), u8,
+    ),
+)  # fmt: skip
+
+
+def _packed(msg: Any, seq: int, ids: tuple[int, int]) -> bytes:
+    mav = mavlink2.MAVLink(None, ids[0], ids[1])
+    mav.seq = seq
+    return bytes(msg.pack(mav))
+
+
+def _mutated(frame: bytes, how: int, where: int, byte: int) -> bytes:
+    """A damaged copy: a flipped bit, cut short, a byte more, a changed length or flags
+    byte, two frames in one datagram, or as MAVLink 1."""
+    data = bytearray(frame)
+    at = where % len(data)
+    if how == 0:
+        data[at] ^= 1 << (byte % 8)
+    elif how == 1:
+        del data[at:]
+    elif how == 2:
+        data.insert(at, byte)
+    elif how == 3:
+        data[1] = byte
+    elif how == 4:
+        data[2] = byte  # incompat flags (1: signed)
+    elif how == 5:
+        data += frame
+    elif how == 6:
+        return codec.frame_as_v1(frame) or frame
+    elif how == 7:  # compat flags, the CRC made good again (pymavlink takes them)
+        data[3] = byte
+        msg_id = data[7] | data[8] << 8 | data[9] << 16
+        kind = mavlink2.mavlink_map.get(msg_id)
+        crc = mavlink2.x25crc(bytes(data[1:-2]))
+        crc.accumulate(bytes([kind.crc_extra if kind else codec.ESC_STATUS_CRC_EXTRA]))
+        data[-2:] = crc.crc.to_bytes(2, "little")
+    return bytes(data)
+
+
+def _check_lean_against_pymavlink(data: bytes) -> bool:
+    """The lean parse of ``data`` (if it takes it) is what pymavlink's parse gives, and the
+    daemon's parser (lean first) gives what pymavlink gives; True if the lean path took it."""
+    reference = codec.parse_datagram(data)  # pymavlink's parser alone
+    lean = codec.parse_lean(data)
+    if lean is not None:
+        assert reference.bad == ()
+        assert len(reference.messages) == 1
+        assert type(lean) is type(reference.messages[0])
+        assert _fields_of(lean) == _fields_of(reference.messages[0])
+    through = codec.DatagramParser().parse(data)
+    assert through.bad == reference.bad
+    assert [_fields_of(m) for m in through.messages] == [_fields_of(m) for m in reference.messages]
+    return lean is not None
+
+
+@settings(max_examples=150, deadline=None)
+@given(state_frames)
+def test_the_lean_parser_builds_the_state_messages_as_pymavlink_does(frame: bytes) -> None:
+    """Valid (and MAVLink-2-trimmed) ATTITUDE, LOCAL_POSITION_NED and ESC_STATUS frames take
+    the lean path, and come out as pymavlink's own parse makes them; so do the decoded
+    values and the refusals of non-finite or out-of-range fields."""
+    assert _check_lean_against_pymavlink(frame)
+    msg = codec.parse_lean(frame)
+    reference = codec.parse_datagram(frame).messages[0]
+    outcome: list[Any] = []
+    for m in (msg, reference):
+        try:
+            outcome.append(codec.decode_message(m, codec.VEHICLE_TELEMETRY))
+        except MessageError as err:
+            outcome.append(str(err))
+    assert repr(outcome[0]) == repr(outcome[1])
+
+
+@settings(max_examples=250, deadline=None)
+@given(state_frames, st.integers(0, 7), st.integers(0, 10_000), u8)
+def test_the_lean_parser_leaves_every_damaged_frame_to_pymavlink(
+    frame: bytes, how: int, where: int, byte: int
+) -> None:
+    """Bad CRCs, truncations, wrong lengths, flags, two frames, MAVLink 1: whatever the lean
+    parser takes is pymavlink's message, the rest is pymavlink's to refuse (same bad list)."""
+    _check_lean_against_pymavlink(_mutated(frame, how, where, byte))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=0, max_size=80))
+def test_the_lean_parser_takes_no_random_bytes_pymavlink_would_not(data: bytes) -> None:
+    _check_lean_against_pymavlink(data)
+    _check_lean_against_pymavlink(bytes([0xFD, len(data) % 256, 0, 0]) + data)
+
+
+def test_the_lean_parser_takes_nothing_but_the_state_messages() -> None:
+    mav = mavlink2.MAVLink(None, 1, 1)
+    heartbeat = mavlink2.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(mav)
+    assert codec.parse_lean(bytes(heartbeat)) is None
+    assert codec.DatagramParser().parse(bytes(heartbeat)).messages[0].get_type() == "HEARTBEAT"
+
+
+controls = st.one_of(st.just(0.0), f32, st.sampled_from([math.nan, math.inf, -0.0]))
+setpoints = st.one_of(
+    st.builds(
+        ActuatorTarget,
+        st.builds(Peer, u8, u8), st.builds(Peer, u8, u8), u64, u8,
+        st.tuples(*[controls] * 8),
+    ),
+    st.builds(
+        AttitudeTarget,
+        st.builds(Peer, u8, u8), st.builds(Peer, u8, u8), u32, u8,
+        st.tuples(*[controls] * 4), st.tuples(*[controls] * 3), controls,
+    ),
+)  # fmt: skip
+
+
+@settings(max_examples=100, deadline=None)
+@given(setpoints, u8, st.one_of(st.none(), st.builds(Peer, u8, u8)))
+def test_commands_are_packed_bit_for_bit_as_pymavlink_packs_them(
+    value: ActuatorTarget | AttitudeTarget, seq: int, sender: Peer | None
+) -> None:
+    """SET_ACTUATOR_CONTROL_TARGET and SET_ATTITUDE_TARGET, built without pymavlink's
+    message: the same bytes as its encode and pack (trimmed zeros, CRC, header, sequence)."""
+    encoder = codec.Encoder(*ENCODER_IDS)
+    encoder.mav.seq = seq
+    frame = encoder.pack(value, sender)
+    who = sender or value.source
+    mav = codec.new_mavlink(who.system_id, who.component_id)
+    mav.seq = seq
+    assert frame == bytes(codec.encode(mav, value).pack(mav))
+    assert encoder.mav.seq == (seq + 1) % 256
+    assert (encoder.mav.srcSystem, encoder.mav.srcComponent) == ENCODER_IDS

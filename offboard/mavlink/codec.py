@@ -210,12 +210,86 @@ def parse_datagram(data: bytes) -> ParsedDatagram:
     return _parse_with(_robust_parser(), data)
 
 
+@dataclass(frozen=True)
+class _LeanType:
+    """What the lean parser needs of one pymavlink message type without array fields."""
+
+    cls: Any
+    crc_extra: bytes
+    unpacker: struct.Struct
+    orders: tuple[int, ...]
+
+
+def _lean_type(cls: Any) -> _LeanType:
+    return _LeanType(cls, bytes([cls.crc_extra]), cls.unpacker, tuple(cls.orders))
+
+
+_LEAN_TYPES: dict[int, _LeanType] = {
+    t.cls.id: t
+    for t in (
+        _lean_type(mavlink2.MAVLink_attitude_message),
+        _lean_type(mavlink2.MAVLink_local_position_ned_message),
+    )
+    if sum(t.cls.lengths) == len(t.cls.lengths)  # (no array fields: none to regroup)
+}
+"""The state messages the lean parser builds: ATTITUDE and LOCAL_POSITION_NED."""
+_LEAN_UNKNOWN_IDS = frozenset({MSG_ID_ESC_STATUS})
+"""Ids pymavlink's common dialect does not know that the lean parser hands on as
+``MAVLink_unknown`` (as pymavlink does: their CRC is checked where they are decoded)."""
+
+
+def parse_lean(data: bytes) -> MavlinkMessage | None:
+    """The one message of a datagram that is exactly one unsigned MAVLink 2 frame of a state
+    message (ATTITUDE, LOCAL_POSITION_NED, ESC_STATUS), built as pymavlink's parser builds it
+    (same type, fields, header, frame bytes) without its byte-by-byte parse; None for any
+    other datagram (another id, MAVLink 1, signed, several frames, a length or CRC that does
+    not check, an empty or over-long payload): parse that with :class:`DatagramParser`.
+
+    Whatever it returns, pymavlink's parser returns for the same bytes (one message, no bad
+    data); whatever pymavlink would refuse it leaves to pymavlink, so refusals are counted
+    as before.
+    """
+    size = len(data)
+    if size <= _V2_OVERHEAD or data[0] != _STX_V2 or data[2] != 0:
+        return None  # (incompat flags 0: unsigned, nothing unknown)
+    length = data[1]
+    if size != length + _V2_OVERHEAD:
+        return None
+    msg_id = data[7] | data[8] << 8 | data[9] << 16
+    lean = _LEAN_TYPES.get(msg_id)
+    if lean is None:
+        if msg_id in _LEAN_UNKNOWN_IDS:
+            return mavlink2.MAVLink_unknown(msg_id, bytearray(data))
+        return None
+    unpacker = lean.unpacker
+    if length > unpacker.size:
+        return None  # (extensions this dialect does not know: pymavlink's parser cuts them)
+    crc = mavlink2.x25crc(data[1 : size - 2])
+    crc.accumulate(lean.crc_extra)
+    received_crc = data[size - 2] | data[size - 1] << 8
+    if crc.crc != received_crc:
+        return None
+    payload = data[_V2_HEADER.size : size - 2]
+    if length < unpacker.size:  # MAVLink 2 trims trailing zeros: put them back
+        payload = payload + bytes(unpacker.size - length)
+    fields = unpacker.unpack(payload)
+    msg = lean.cls(*(fields[i] for i in lean.orders))
+    buf = bytearray(data)
+    msg._signed = False
+    msg._msgbuf = buf
+    msg._payload = buf[6:-2]  # (pymavlink's slice, kept as it is)
+    msg._crc = received_crc
+    msg._header = mavlink2.MAVLink_header(msg_id, 0, data[3], length, data[4], data[5], data[6])
+    return msg
+
+
 class DatagramParser:
     """Parses datagram after datagram with no state carried from one to the next.
 
     One robust parser is reused while datagrams parse cleanly (the common case costs no
     parser construction); after a datagram that left bytes behind or held bad data the
-    parser is replaced by a fresh one.
+    parser is replaced by a fresh one. A datagram that is one state message (the daemon's
+    latency path) is built by :func:`parse_lean` without pymavlink's parse.
     """
 
     def __init__(self) -> None:
@@ -223,6 +297,9 @@ class DatagramParser:
 
     def parse(self, data: bytes) -> ParsedDatagram:
         """Every frame of one datagram."""
+        lean = parse_lean(data)
+        if lean is not None:
+            return ParsedDatagram((lean,), ())
         parsed = _parse_with(self._parser, data)
         if parsed.bad:
             self._parser = _robust_parser()
@@ -388,6 +465,21 @@ def decode_attitude(msg: MavlinkMessage) -> StampedAttitude:
             pitch +-pi/2) or a body rate beyond 100 rad/s.
     """
     pi = math.pi + ANGLE_SLACK_RAD
+    half_pi = math.pi / 2 + ANGLE_SLACK_RAD
+    rate = MAX_BODY_RATE_RAD_S
+    roll, pitch, yaw = float(msg.roll), float(msg.pitch), float(msg.yaw)
+    p, q, r = float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)
+    # One chained check on the common path (NaN and inf fail it); else field by field below,
+    # which names the first bad one.
+    if (
+        -pi <= roll <= pi
+        and -half_pi <= pitch <= half_pi
+        and -pi <= yaw <= pi
+        and -rate <= p <= rate
+        and -rate <= q <= rate
+        and -rate <= r <= rate
+    ):
+        return StampedAttitude(int(msg.time_boot_ms), AttitudeFRD(roll, pitch, yaw, p, q, r))
     return StampedAttitude(
         time_boot_ms=int(msg.time_boot_ms),
         attitude=AttitudeFRD(
@@ -408,6 +500,17 @@ def decode_local_position(msg: MavlinkMessage) -> StampedPosition:
         MessageError: a non-finite field, a position beyond 1000 km or a speed beyond 1 km/s.
     """
     p, v = MAX_POSITION_M, MAX_VELOCITY_M_S
+    x, y, z = float(msg.x), float(msg.y), float(msg.z)
+    vx, vy, vz = float(msg.vx), float(msg.vy), float(msg.vz)
+    if (  # the common path in one check (as decode_attitude)
+        -p <= x <= p
+        and -p <= y <= p
+        and -p <= z <= p
+        and -v <= vx <= v
+        and -v <= vy <= v
+        and -v <= vz <= v
+    ):
+        return StampedPosition(int(msg.time_boot_ms), LocalPositionNED(x, y, z, vx, vy, vz))
     return StampedPosition(
         time_boot_ms=int(msg.time_boot_ms),
         position=LocalPositionNED(
@@ -1180,6 +1283,43 @@ def mark_signed(msg: MavlinkMessage, link_id: int) -> None:
     msg._link_id = link_id
 
 
+_ACTUATOR_TARGET = mavlink2.MAVLink_set_actuator_control_target_message
+_ATTITUDE_TARGET = mavlink2.MAVLink_set_attitude_target_message
+_ACTUATOR_TARGET_CRC_EXTRA = bytes([_ACTUATOR_TARGET.crc_extra])
+_ATTITUDE_TARGET_CRC_EXTRA = bytes([_ATTITUDE_TARGET.crc_extra])
+_CRC = struct.Struct("<H")
+
+
+def _setpoint_frame(mav: Mavlink, value: ActuatorTarget | AttitudeTarget) -> bytes:
+    """The unsigned MAVLink 2 frame of a command (SET_ACTUATOR_CONTROL_TARGET or
+    SET_ATTITUDE_TARGET) with ``mav``'s header, byte for byte what pymavlink's encode and
+    pack give (its struct, its zero trimming, its CRC), without building its message."""
+    t = value.target
+    if isinstance(value, ActuatorTarget):
+        c = value.controls
+        msg_id, crc_extra = _ACTUATOR_TARGET.id, _ACTUATOR_TARGET_CRC_EXTRA
+        payload = _ACTUATOR_TARGET.unpacker.pack(
+            value.time_usec, c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7],
+            value.group_mlx, t.system_id, t.component_id,
+        )  # fmt: skip
+    else:
+        q, r = value.q_wxyz, value.body_rates_frd_rad_s
+        msg_id, crc_extra = _ATTITUDE_TARGET.id, _ATTITUDE_TARGET_CRC_EXTRA
+        payload = _ATTITUDE_TARGET.unpacker.pack(
+            value.time_boot_ms, q[0], q[1], q[2], q[3], r[0], r[1], r[2], value.thrust,
+            t.system_id, t.component_id, value.type_mask,
+        )  # fmt: skip
+    payload = payload.rstrip(b"\x00") or payload[:1]  # (MAVLink 2: trailing zeros cut, 1 kept)
+    frame = _V2_HEADER.pack(
+        _STX_V2, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+        msg_id & 0xFFFF, msg_id >> 16,
+    ) + payload  # fmt: skip
+    crc = mavlink2.x25crc(frame[1:])
+    crc.accumulate(crc_extra)
+    out: bytes = frame + _CRC.pack(crc.crc)
+    return out
+
+
 class Encoder:
     """Packs typed values (and pymavlink messages) into MAVLink 2 frames.
 
@@ -1207,6 +1347,8 @@ class Encoder:
         if sender is not None:
             mav.srcSystem, mav.srcComponent = sender.system_id, sender.component_id
         try:
+            if isinstance(value, ActuatorTarget | AttitudeTarget) and not mav.signing.sign_outgoing:
+                return self._advance(_setpoint_frame(mav, value))
             if isinstance(value, EscStatus):
                 return self._advance(self._esc_status(value))
             if isinstance(value, AvailableMode | CurrentMode):
