@@ -94,10 +94,16 @@ def wrap_pi(angle_rad: float) -> float:
 def state_from_mavlink(attitude: AttitudeFRD, position: LocalPositionNED) -> FloatArray:
     """The model-frame 12-vector state from ATTITUDE and LOCAL_POSITION_NED."""
     phi, theta, psi = attitude.roll_rad, -attitude.pitch_rad, -attitude.yaw_rad
-    pqr_flu = np.array(
-        [attitude.rollspeed_rad_s, -attitude.pitchspeed_rad_s, -attitude.yawspeed_rad_s]
-    )
-    phid, thetad, psid = euler_rates_from_body_rates(phi, theta, pqr_flu)
+    # euler_rates_from_body_rates inlined on scalars (the same operations in the same order:
+    # the same bits), without its two small arrays: this runs on every state received
+    p = float(attitude.rollspeed_rad_s)
+    q = float(-attitude.pitchspeed_rad_s)
+    r = float(-attitude.yawspeed_rad_s)
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    cth, tth = math.cos(theta), math.tan(theta)
+    phid = p + sphi * tth * q + cphi * tth * r
+    thetad = cphi * q - sphi * r
+    psid = (sphi * q + cphi * r) / cth
     xi = np.empty(N_STATES)
     xi[X], xi[XD] = position.x_m, position.vx_m_s
     xi[Y], xi[YD] = -position.y_m, -position.vy_m_s

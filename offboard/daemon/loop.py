@@ -154,6 +154,19 @@ _SYSTEM_STATUS = {
 """Our HEARTBEAT's MAV_STATE in each session state (ACTIVE when commanding)."""
 
 
+def _same_source(a: ReferenceSource, b: ReferenceSource) -> bool:
+    """Whether two pure references are the same time function (the configured one shifted
+    to the same start, or the same session plan)."""
+    if a is b:
+        return True
+    return (
+        isinstance(a, ShiftedReference)
+        and isinstance(b, ShiftedReference)
+        and a.source is b.source
+        and a.start_s == b.start_s
+    )
+
+
 class Daemon:
     """The offboard control loop.
 
@@ -276,6 +289,9 @@ class Daemon:
         """Real time: ages from the vehicle's stamps, the link's delay included."""
         self.rotors = RotorTracker(self.period_s, self.lockstep, self.stamp_age)
         self._sources: dict[int, StaticReference] = {}
+        self._prepared: tuple[ReferenceSource, float, FloatArray] | None = None
+        """Lockstep: the next tick's preview, computed after the last send (source, from
+        which session time, the rows)."""
         self._last_text: StatusText | None = None
         self._greeted: set[tuple[str, int]] = set()
         self._greet_due = False
@@ -856,7 +872,7 @@ class Daemon:
             source = self._source(plan, view)
             try:
                 lead_s = self.controller.lead_s(age_s)
-                pv = source.preview(t_s + lead_s, self.period_s, self.controller.horizon)
+                pv = self._preview(source, t_s + lead_s)
                 rotor_rad_s, rotor_age_s = (
                     self.rotors.for_state(now, current, age_s) if self._use_rotors else (None, 0.0)
                 )
@@ -936,7 +952,33 @@ class Daemon:
                 session=self.session.state.value,
                 command_latency_s=latency_ns * 1e-9 if sent_rad_s is not None else None,
             )
+        if commanding and self.lockstep:
+            self._prepare_preview(source, current.time_boot_ms)
         self.report(tuple(events), now)
+
+    def _preview(self, source: ReferenceSource, t_s: float) -> FloatArray:
+        """The tick's preview from ``t_s`` (session s): the one :meth:`_prepare_preview`
+        computed after the last send when it was for the same source and time, else now."""
+        prepared = self._prepared
+        self._prepared = None
+        if prepared is not None:
+            prepared_source, prepared_t_s, rows = prepared
+            if prepared_t_s == t_s and _same_source(prepared_source, source):
+                return rows
+        return source.preview(t_s, self.period_s, self.controller.horizon)
+
+    def _prepare_preview(self, source: ReferenceSource, stamp_ms: int) -> None:
+        """Lockstep, after the send: the next tick's preview, for the state one period after
+        ``stamp_ms`` (the emulator's next stamp), off the next tick's latency path. Only for
+        the pure configured or session references (a time function: the same rows whenever
+        computed); a mission's reference is asked at its tick."""
+        if not isinstance(source, StaticReference | ShiftedReference) or self._origin_ms is None:
+            return
+        next_ms = stamp_ms + round(self.period_s * 1000)
+        t_s = self._time_offset_s + (next_ms - self._origin_ms) / 1000.0  # as _session_t
+        t_s += self.controller.lead_s(0.0)  # (lockstep: the state's age is 0)
+        rows = source.preview(t_s, self.period_s, self.controller.horizon)
+        self._prepared = (source, t_s, rows)
 
     def _send(self, current: CompleteState, setpoint: Setpoint) -> int:
         """Send ``setpoint`` stamped with ``current``'s time; returns ns from the state's

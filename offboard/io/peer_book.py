@@ -26,10 +26,16 @@ class PeerBook:
     def __init__(self) -> None:
         self._where: OrderedDict[tuple[int, int], Address] = OrderedDict()
         self._v1: dict[Address, bool] = {}
+        self._last: tuple[Address, int, int, bool] | None = None
+        """The last :meth:`learn`'s arguments: learning them again changes nothing."""
 
     def learn(self, address: Address, system_id: int, component_id: int, v1: bool) -> None:
         """A frame from ``(system_id, component_id)`` arrived from ``address`` (``v1``: in a
         MAVLink 1 frame)."""
+        learned = (address, system_id, component_id, v1)
+        if learned == self._last:
+            return  # (the same sender again, from the same address: already the latest)
+        self._last = learned
         key = (system_id, component_id)
         self._where[key] = address
         self._where.move_to_end(key)

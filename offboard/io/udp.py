@@ -217,6 +217,8 @@ class UdpEndpoint:
         """Trusted peers, the most recently heard last (at most :data:`MAX_TRUSTED`)."""
         self._pinned: Address | None = None
         """The one address heard (a pinned link), or None: anyone."""
+        self._pinned_peers: tuple[Address, ...] = ()
+        """A pinned link's :attr:`peers` (the pinned address, then the fixed targets)."""
         self.book = PeerBook()
         """Where each component was heard, in which MAVLink version."""
         fixed = [parse_address(t) for t in targets]
@@ -239,6 +241,8 @@ class UdpEndpoint:
                 self._sock.bind(local)
             if self._pinned is not None:
                 self._trusted[self._pinned] = None
+                # (a pinned link learns no other peer: its peers never change)
+                self._pinned_peers = tuple(dict.fromkeys([self._pinned, *self._fixed]))
             if broadcast is not None:
                 self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_BROADCAST, 1)
         except OSError as err:
@@ -294,6 +298,8 @@ class UdpEndpoint:
         """Addresses we send to: the trusted peers (the most recently heard first), those
         heard in the pool (most recent first), then the fixed targets and the broadcast
         address."""
+        if self._pinned is not None:
+            return self._pinned_peers
         return tuple(dict.fromkeys([*reversed(self._trusted), *self._peers, *self._fixed]))
 
     @property
