@@ -535,3 +535,9 @@ def test_commands_are_packed_bit_for_bit_as_pymavlink_packs_them(
     assert frame == bytes(codec.encode(mav, value).pack(mav))
     assert encoder.mav.seq == (seq + 1) % 256
     assert (encoder.mav.srcSystem, encoder.mav.srcComponent) == ENCODER_IDS
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=0, max_size=300))
+def test_the_checksum_is_pymavlinks(data: bytes) -> None:
+    assert codec.x25_crc(data) == mavlink2.x25crc(data).crc

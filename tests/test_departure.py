@@ -88,3 +88,18 @@ def test_without_stamps_the_departure_is_when_the_send_returned() -> None:
     finally:
         daemon.close()
         vehicle.close()
+
+
+def test_a_stamp_left_over_is_not_taken_for_the_next_commands_departure(
+    pair: tuple[UdpEndpoint, UdpEndpoint],
+) -> None:
+    """The queue is not drained before a command goes (one system call less on the latency
+    path): an earlier frame's stamp still there is read past, never returned."""
+    vehicle, daemon = pair
+    daemon._sock.sendmsg([b"\xfd"], departure.STAMP_REQUEST, 0, ("127.0.0.1", vehicle.local_port))
+    time.sleep(0.002)
+    before_ns = time.time_ns()
+    departed_ns = daemon.send_timed(_command(daemon))
+    assert departed_ns is not None
+    assert before_ns <= departed_ns <= time.time_ns()
+    assert not _readable(daemon)  # (both stamps read)

@@ -179,7 +179,7 @@ class SafetyMonitor:
 
     def state_faults(self, state: FloatArray) -> tuple[Fault, ...]:
         """Faults of the state itself: non-finite or outside the envelope (model frame)."""
-        if not np.all(np.isfinite(state)):
+        if not all(map(math.isfinite, np.asarray(state).tolist())):  # (cheaper than np.isfinite)
             return (Fault.NON_FINITE_STATE,)
         faults: list[Fault] = []
         if max(abs(float(state[PHI])), abs(float(state[THETA]))) > self._max_tilt_rad:

@@ -265,6 +265,8 @@ class Daemon:
         self._answered_stamp_ms: int | None = None
         self._last_command: tuple[int, Setpoint] | None = None
         self._u_last: FloatArray | None = None
+        self._u_last_thrust_fraction = 0.0
+        """The last command's collective thrust over the hover thrust."""
         self._origin_ms: int | None = None
         self._time_offset_s = 0.0
         self.session_time_s: float | None = None
@@ -804,7 +806,7 @@ class Daemon:
     def _thrust_fraction(self) -> float | None:
         if self._u_last is None or not self.commanding:
             return None
-        return float(np.sum(np.square(self._u_last))) / self._hover_thrust
+        return self._u_last_thrust_fraction
 
     def _source(self, plan: TickPlan, view: TickView) -> ReferenceSource:
         """The reference the tick flies."""
@@ -896,6 +898,10 @@ class Daemon:
                 latency_ns = self._send(current, setpoint)
                 sent_ns = current.arrival_ns + latency_ns
                 self._u_last = result.u
+                # (for the next tick's session, computed now: after the send)
+                self._u_last_thrust_fraction = (
+                    float(np.sum(np.square(result.u))) / self._hover_thrust
+                )
                 commanding = True
                 self.commanded_ticks += 1
                 if self._first_command_s is None:

@@ -10,9 +10,11 @@ the stamp back on the socket's error queue.
 
 Only the frames sent with :data:`STAMP_REQUEST` are stamped (a per-message control message):
 the socket is set to report software stamps and to return the stamp alone
-(``SOF_TIMESTAMPING_OPT_TSONLY``), and :func:`read_departure_ns` drains the error queue. An
-error queue left full would keep ``select`` waking (it reports the socket readable) and would
-count against the receive buffer: :func:`drain` empties it.
+(``SOF_TIMESTAMPING_OPT_TSONLY``), and :func:`read_departures_since_ns` reads the stamps of
+the frames just sent from the error queue, past any older one left there (no drain before a
+send: one system call less on the latency path). An error queue left full would keep
+``select`` waking (it reports the socket readable) and would count against the receive
+buffer: :func:`drain` empties it (the endpoint does when it is woken with nothing to read).
 """
 
 from __future__ import annotations
@@ -75,6 +77,36 @@ def read_departure_ns(sock: socket.socket) -> int | None:
     return latest
 
 
+def read_departures_since_ns(sock: socket.socket, since_ns: int, count: int) -> int | None:
+    """The latest transmit stamp at or after ``since_ns`` (ns, ``time.time_ns`` clock) of the
+    ``count`` frames just sent, or None if none of them has one yet.
+
+    Reads the error queue until ``count`` such stamps came (loopback stamps a frame before
+    its send returns: no read is wasted on an empty queue) or the queue is empty; older
+    stamps (left over from earlier sends) are read past. What is left is drained by the next
+    call, or by :func:`drain`.
+    """
+    latest: int | None = None
+    found = 0
+    for _ in range(MAX_DRAINED):
+        try:
+            _, ancillary, _, _ = sock.recvmsg(1, _ERRQUEUE_CMSG_SPACE, socket.MSG_ERRQUEUE)
+        except (BlockingIOError, InterruptedError):
+            break
+        except OSError:
+            break  # (an ICMP error queued by the kernel: nothing of ours)
+        for level, kind, payload in ancillary:
+            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPING:
+                sec, nsec = _TIMESPEC.unpack_from(payload)
+                stamp_ns = sec * 1_000_000_000 + nsec
+                if (sec or nsec) and stamp_ns >= since_ns:
+                    latest = stamp_ns if latest is None else max(latest, stamp_ns)
+                    found += 1
+        if found >= count:
+            break
+    return latest
+
+
 def drain(sock: socket.socket) -> None:
     """Empty ``sock``'s error queue (stamps that came after their frame's send was timed)."""
     read_departure_ns(sock)
@@ -87,4 +119,5 @@ __all__ = [
     "drain",
     "enable",
     "read_departure_ns",
+    "read_departures_since_ns",
 ]

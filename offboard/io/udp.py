@@ -251,6 +251,8 @@ class UdpEndpoint:
         except LinkError:
             self._sock.close()
             raise
+        self._stamped_frames = 0
+        """Frames the last send asked the kernel to stamp (one per peer it reached)."""
         self._cmsg_size = 0
         try:
             self._sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
@@ -345,11 +347,14 @@ class UdpEndpoint:
         datagrams are read per call (the rest stay waiting, the socket readable).
         """
         out: list[tuple[MavlinkMessage, int, int]] = []
-        for _ in range(READ_BURST):
+        for burst in range(READ_BURST):
             try:
                 data, ancillary, _, addr = self._sock.recvmsg(MAX_DATAGRAM_BYTES, self._cmsg_size)
             except BlockingIOError:
-                if self.departure_stamps:
+                # Woken with nothing to read: a transmit stamp left on the error queue (it
+                # keeps select waking). Not after datagrams were read (no system call wasted
+                # on the latency path): one left then wakes the next call, which drains it.
+                if self.departure_stamps and burst == 0:
                     departure.drain(self._sock)
                 break
             except OSError as err:  # e.g. ECONNREFUSED from an ICMP error: nothing to read
@@ -416,12 +421,18 @@ class UdpEndpoint:
         ``departure_stamps`` and the kernel gives one, else the time the send returned.
         """
         stamped = self.departure_stamps
-        if stamped:
-            departure.drain(self._sock)
-        if not self._send_to(self.encoder.pack(value), self._destinations(value), stamped):
+        frame = self.encoder.pack(value)
+        # Stamps older than this are an earlier send's (read past, not drained first: one
+        # system call less on the latency path).
+        sent_from_ns = time.time_ns()
+        if not self._send_to(frame, self._destinations(value), stamped):
             return None
         returned_ns = time.time_ns()
-        left_ns = departure.read_departure_ns(self._sock) if stamped else None
+        left_ns = (
+            departure.read_departures_since_ns(self._sock, sent_from_ns, self._stamped_frames)
+            if stamped
+            else None
+        )
         return returned_ns if left_ns is None else left_ns
 
     def _destinations(self, value: Encodable) -> Sequence[Address]:
@@ -453,6 +464,7 @@ class UdpEndpoint:
             data = signed
         delivered = False
         as_v1: bytes | None = None
+        self._stamped_frames = 0
         for peer in peers:
             frame = data
             if self.book.speaks_v1(peer):
@@ -462,6 +474,7 @@ class UdpEndpoint:
             try:
                 if stamped:
                     self._sock.sendmsg([frame], departure.STAMP_REQUEST, 0, peer)
+                    self._stamped_frames += 1
                 else:
                     self._sock.sendto(frame, peer)
             except OSError:

@@ -37,6 +37,7 @@ MAVLink 2 frame (the endpoint remembers each peer's version, :mod:`offboard.io.p
 
 from __future__ import annotations
 
+import binascii
 import math
 import struct
 from collections.abc import Callable, Collection, Sequence
@@ -210,18 +211,46 @@ def parse_datagram(data: bytes) -> ParsedDatagram:
     return _parse_with(_robust_parser(), data)
 
 
+_REVERSED_BITS = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+"""Each byte with its bits in reverse order."""
+
+
+def x25_crc(data: bytes) -> int:
+    """MAVLink's checksum (X.25, CRC-16/MCRF4XX) of ``data``, as pymavlink's ``x25crc``.
+
+    The reflected CRC is the standard library's unreflected CRC-CCITT (``binascii.crc_hqx``)
+    of the bit-reversed bytes, bit-reversed: one C call, no checksum object.
+    """
+    crc = binascii.crc_hqx(data.translate(_REVERSED_BITS), 0xFFFF)
+    return _REVERSED_BITS[crc & 0xFF] << 8 | _REVERSED_BITS[crc >> 8]
+
+
 @dataclass(frozen=True)
 class _LeanType:
-    """What the lean parser needs of one pymavlink message type without array fields."""
+    """What the lean parser needs of one pymavlink message type without array fields.
+
+    Attributes:
+        cls: the pymavlink message class.
+        crc_extra: its CRC extra byte.
+        unpacker: its payload struct.
+        orders: wire field -> constructor argument order.
+        names: the constructor's field names, in order.
+        template: the attributes a message of the class gets from its constructor (the
+            fields' values and header replaced per message).
+    """
 
     cls: Any
     crc_extra: bytes
     unpacker: struct.Struct
     orders: tuple[int, ...]
+    names: tuple[str, ...]
+    template: dict[str, Any]
 
 
 def _lean_type(cls: Any) -> _LeanType:
-    return _LeanType(cls, bytes([cls.crc_extra]), cls.unpacker, tuple(cls.orders))
+    names = tuple(cls.fieldnames)
+    template = dict(vars(cls(*([0] * len(names)))))
+    return _LeanType(cls, bytes([cls.crc_extra]), cls.unpacker, tuple(cls.orders), names, template)
 
 
 _LEAN_TYPES: dict[int, _LeanType] = {
@@ -264,22 +293,26 @@ def parse_lean(data: bytes) -> MavlinkMessage | None:
     unpacker = lean.unpacker
     if length > unpacker.size:
         return None  # (extensions this dialect does not know: pymavlink's parser cuts them)
-    crc = mavlink2.x25crc(data[1 : size - 2])
-    crc.accumulate(lean.crc_extra)
     received_crc = data[size - 2] | data[size - 1] << 8
-    if crc.crc != received_crc:
+    if x25_crc(data[1 : size - 2] + lean.crc_extra) != received_crc:
         return None
     payload = data[_V2_HEADER.size : size - 2]
     if length < unpacker.size:  # MAVLink 2 trims trailing zeros: put them back
         payload = payload + bytes(unpacker.size - length)
     fields = unpacker.unpack(payload)
-    msg = lean.cls(*(fields[i] for i in lean.orders))
+    # What the class's constructor sets, without running it (the test compares every
+    # attribute with pymavlink's own message)
+    attributes = dict(lean.template)
+    attributes.update(zip(lean.names, [fields[i] for i in lean.orders], strict=True))
     buf = bytearray(data)
-    msg._signed = False
-    msg._msgbuf = buf
-    msg._payload = buf[6:-2]  # (pymavlink's slice, kept as it is)
-    msg._crc = received_crc
-    msg._header = mavlink2.MAVLink_header(msg_id, 0, data[3], length, data[4], data[5], data[6])
+    attributes["_msgbuf"] = buf
+    attributes["_payload"] = buf[6:-2]  # (pymavlink's slice, kept as it is)
+    attributes["_crc"] = received_crc
+    attributes["_header"] = mavlink2.MAVLink_header(
+        msg_id, 0, data[3], length, data[4], data[5], data[6]
+    )
+    msg = lean.cls.__new__(lean.cls)
+    msg.__dict__.update(attributes)
     return msg
 
 
@@ -877,9 +910,8 @@ def decode_esc_status(frame: bytes) -> EscStatus | None:
     if len(frame) != _V2_HEADER.size + length + 2:
         return None
     payload = frame[_V2_HEADER.size : _V2_HEADER.size + length]
-    crc = mavlink2.x25crc(frame[1 : _V2_HEADER.size] + payload)
-    crc.accumulate(bytes([ESC_STATUS_CRC_EXTRA]))
-    if struct.unpack("<H", frame[-2:])[0] != crc.crc:
+    crc = x25_crc(frame[1 : _V2_HEADER.size] + payload + bytes([ESC_STATUS_CRC_EXTRA]))
+    if struct.unpack("<H", frame[-2:])[0] != crc:
         return None
     padded = payload[: _ESC_STATUS_PAYLOAD.size].ljust(_ESC_STATUS_PAYLOAD.size, b"\x00")
     fields = _ESC_STATUS_PAYLOAD.unpack(padded)
@@ -1314,9 +1346,7 @@ def _setpoint_frame(mav: Mavlink, value: ActuatorTarget | AttitudeTarget) -> byt
         _STX_V2, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
         msg_id & 0xFFFF, msg_id >> 16,
     ) + payload  # fmt: skip
-    crc = mavlink2.x25crc(frame[1:])
-    crc.accumulate(crc_extra)
-    out: bytes = frame + _CRC.pack(crc.crc)
+    out: bytes = frame + _CRC.pack(x25_crc(frame[1:] + crc_extra))
     return out
 
 
