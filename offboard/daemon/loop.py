@@ -154,6 +154,21 @@ _SYSTEM_STATUS = {
 """Our HEARTBEAT's MAV_STATE in each session state (ACTIVE when commanding)."""
 
 
+def collect_ahead() -> None:
+    """After a command went out: run the collection the allocator would soon run by itself
+    (generation 0 once half its threshold is allocated; 1 and 2 as often as the collector's
+    own thresholds ask), so that it does not fall inside the next tick's latency (a young
+    collection costs about 0.2 ms on a slow host)."""
+    young, middle, old = gc.get_count()
+    young_limit, middle_limit, old_limit = gc.get_threshold()
+    if young_limit <= 0 or young < young_limit // 2:
+        return  # (the collector off, or not due for a while)
+    generation = 0
+    if middle >= middle_limit:
+        generation = 2 if old >= old_limit else 1
+    gc.collect(generation)
+
+
 def _same_source(a: ReferenceSource, b: ReferenceSource) -> bool:
     """Whether two pure references are the same time function (the configured one shifted
     to the same start, or the same session plan)."""
@@ -961,6 +976,8 @@ class Daemon:
         if commanding and self.lockstep:
             self._prepare_preview(source, current.time_boot_ms)
         self.report(tuple(events), now)
+        if commanding:
+            collect_ahead()
 
     def _preview(self, source: ReferenceSource, t_s: float) -> FloatArray:
         """The tick's preview from ``t_s`` (session s): the one :meth:`_prepare_preview`
