@@ -303,10 +303,13 @@ def test_state_assembler_pairs_equal_stamps() -> None:
     att = StampedAttitude(100, AttitudeFRD(0.1, 0.0, 0.0, 0.0, 0.0, 0.0))
     pos = StampedPosition(100, LocalPositionNED(1.0, 2.0, -10.0, 0.0, 0.0, 0.0))
     old = StampedPosition(50, LocalPositionNED(0.0, 0.0, -10.0, 0.0, 0.0, 0.0))
+    assert not asm.half
     assert asm.add(att, 1, 0.0) is None
+    assert asm.half  # (the loop reads the other half before anything else)
     assert asm.add(old, 2, 0.0) is None
     state = asm.add(pos, 3, 0.5)
     assert state is not None
+    assert not asm.half
     assert state.time_boot_ms == 100
     assert state.arrival_ns == 3
     assert list(state.state[[0, 2, 4, 6]]) == pytest.approx([1.0, -2.0, 10.0, 0.1])

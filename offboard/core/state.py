@@ -49,6 +49,12 @@ class StateAssembler:
         self._position: StampedPosition | None = None
         self.last_stamp_ms: int | None = None
 
+    @property
+    def half(self) -> bool:
+        """Whether one message of a state is in and its other half not yet (lockstep: the
+        emulator sends the other at once)."""
+        return (self._attitude is None) != (self._position is None)
+
     def reset(self) -> None:
         """Forget everything (the vehicle restarted)."""
         self._attitude = None

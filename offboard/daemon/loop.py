@@ -299,6 +299,8 @@ class Daemon:
         self._first_command_s: float | None = None
         self._next_rejection_log_s = 0.0
         self._to_relay: list[RawFrame] = []
+        self._awaited_half = False
+        """The last loop went back to ``select`` for the other half of a state."""
         self.vehicle.measure_rotors(self._channels, self._motor_max)
         self._use_rotors = controller.compensator.rotor_states
         self.state_age = LatencyStats()
@@ -468,6 +470,8 @@ class Daemon:
             fresh: CompleteState | None = None
             if vehicle_fd in readable:
                 fresh = self._on_vehicle(now)
+                if self._await_other_half(fresh):
+                    continue  # (its datagram is on its way: read it before anything else)
             if self.lockstep:
                 self._lockstep_step(now, fresh)
             elif self.limiter is not None and self.limiter.due(now):
@@ -501,6 +505,14 @@ class Daemon:
                 with contextlib.suppress(BlockingIOError):
                     os.read(self.wakeup_fd, 512)
         return self._finish(reason)
+
+    def _await_other_half(self, fresh: CompleteState | None) -> bool:
+        """Lockstep: whether to go back to ``select`` at once for the other half of a state
+        (ATTITUDE in, LOCAL_POSITION_NED a few microseconds behind) rather than do the
+        loop's other work first, which would delay its command; never twice in a row."""
+        wait = self.lockstep and fresh is None and self.assembler.half and not self._awaited_half
+        self._awaited_half = wait
+        return wait
 
     def _timeout(self, now: float) -> float:
         deadlines = [self._next_heartbeat_s, now + 0.5, self._stop_limit_s, self.gcs_map.next_due_s]
