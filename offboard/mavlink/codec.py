@@ -341,6 +341,7 @@ class DatagramParser:
 
 _STX_V1 = 0xFE
 _STX_V2 = 0xFD
+_STX_V1_BYTE = bytes([_STX_V1])
 _V1_OVERHEAD = 8
 """MAVLink 1: STX, len, seq, sysid, compid, msgid, then the payload and a 2-byte CRC."""
 _V2_OVERHEAD = 12
@@ -1288,7 +1289,7 @@ def frame_as_v1(frame: bytes) -> bytes | None:
 
 def is_v1(msg: MavlinkMessage) -> bool:
     """Whether a received message came in a MAVLink 1 frame."""
-    return bytes(msg.get_msgbuf())[:1] == bytes([_STX_V1])
+    return msg.get_msgbuf()[:1] == _STX_V1_BYTE
 
 
 def frame_of(msg: MavlinkMessage) -> bytes:

@@ -233,9 +233,11 @@ class MissionService:
 
     def keep_progress(self) -> None:
         """Persist the current item and whether the mission flies, when they change."""
+        if not self.mission.count:
+            return  # (no mission: nothing to keep, no Progress built every tick)
         ex = self.executor
         progress = Progress(self.mission.opaque_id, ex.current_seq, ex.state == MissionState.ACTIVE)
-        if progress != self._kept_progress and self.mission.count:
+        if progress != self._kept_progress:
             self._kept_progress = progress
             self._store.save_progress(progress)
 
