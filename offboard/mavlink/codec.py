@@ -1289,7 +1289,7 @@ def frame_as_v1(frame: bytes) -> bytes | None:
 
 def is_v1(msg: MavlinkMessage) -> bool:
     """Whether a received message came in a MAVLink 1 frame."""
-    return msg.get_msgbuf()[:1] == _STX_V1_BYTE
+    return bool(msg.get_msgbuf()[:1] == _STX_V1_BYTE)
 
 
 def frame_of(msg: MavlinkMessage) -> bytes:
