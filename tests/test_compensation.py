@@ -77,6 +77,8 @@ def mpc_config(
         slack_weight=1.0e4,
         slack_linear_weight=1.0e3,
         max_shifted_ticks=4,
+        move_steps=(),
+        translation_increment_gain=1.0,
         actuator_delay_s=actuator_delay_s,
         motor_time_constant_s=motor_time_constant_s,
     )

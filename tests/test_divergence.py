@@ -42,10 +42,13 @@ def paper_tuning(**safety: object) -> Config:
     mpc = dataclasses.replace(
         base.mpc,
         input_weights=(0.01,) * 4,
+        output_weights=(9.5, 9.5, 3000.0, 0.0, 0.0, 10.0),
         prediction_horizon=70,
         control_horizon=5,
         actuator_delay_s=0.0,
         motor_time_constant_s=0.0,
+        move_steps=(),
+        translation_increment_gain=1.0,
     )
     watchdog = {"divergence_enabled": True, **safety}
     return base.replace(

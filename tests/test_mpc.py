@@ -60,23 +60,26 @@ def test_unconstrained_step_equals_the_closed_form() -> None:
     )
 
 
+@pytest.mark.parametrize("move_steps", [(), (0, 2, 4, 8, 16)])
 @settings(max_examples=25, deadline=None)
 @given(
     st.lists(st.floats(-5, 5), min_size=20, max_size=20),
     st.lists(st.floats(-0.2, 0.2), min_size=12, max_size=12),
 )
 def test_condensed_prediction_equals_rolling_the_incremental_model(
-    moves: list[float], dx_list: list[float]
+    move_steps: tuple[int, ...], moves: list[float], dx_list: list[float]
 ) -> None:
     model = prediction_model(CONFIG)
-    pred = CondensedPrediction.build(model, 70, 5)
+    pred = CondensedPrediction.build(model, 70, 5, move_steps)
     du = np.array(moves)
     dx = np.array(dx_list)
     y = model.c @ (model.xi_bar + np.arange(12) * 0.01)
+    starts = list(move_steps or range(5))
     rolled = []
     d_state, out = dx.copy(), y.copy()
     for i in range(70):
-        d_u = du[4 * i : 4 * i + 4] if i < 5 else np.zeros(4)
+        j = starts.index(i) if i in starts else None  # the move made at step i, if any
+        d_u = du[4 * j : 4 * j + 4] if j is not None else np.zeros(4)
         d_state = model.a @ d_state + model.b @ d_u
         out = out + model.c @ d_state
         rolled.append(out)
@@ -142,26 +145,33 @@ class FailingSolver(DaqpSolver):
         return super().solve(f, lower, upper)
 
 
-def test_solver_failure_shifts_the_previous_plan_then_falls_back_to_lqr() -> None:
-    mpc = MPC(CONFIG, clock=time.perf_counter, solver=FailingSolver(ok_solves=1))
+@pytest.mark.parametrize("profile", ["paper", "flight"])
+def test_solver_failure_shifts_the_previous_plan_then_falls_back_to_lqr(profile: str) -> None:
+    config = profile_config(profile).replace(controller="mpc")
+    mpc_config = dataclasses.replace(config.mpc, max_shifted_ticks=6, motor_time_constant_s=0.0)
+    config = config.replace(mpc=mpc_config)
+    mpc = MPC(config, clock=time.perf_counter, solver=FailingSolver(ok_solves=1))
     xi, u = hover_trim(PARAMS, 10.0)
     mpc.reset(xi, u)
-    preview = hold_preview(x=5.0)
+    preview = hold_preview(x=5.0, n=mpc.horizon)
     first = mpc.step(xi, preview)
     assert first.status is ControlStatus.OPTIMAL
     assert first.planned_inputs is not None
+    # the plan's input on step k: its latest move at or before k (moves one step apart on
+    # the paper profile; at steps 0, 2, 4, 8, 16 with the flight profile's move blocking)
+    steps = mpc.move_steps
     statuses = []
-    for k in range(1, 8):
+    for k in range(1, 10):
         result = mpc.step(xi, preview)
         statuses.append(result.status)
         if result.status is ControlStatus.SHIFTED:
-            np.testing.assert_allclose(result.u, first.planned_inputs[min(k, 4)])
+            held = max(j for j, step in enumerate(steps) if step <= k)
+            np.testing.assert_allclose(result.u, first.planned_inputs[held])
         assert "injected" in result.reason
         assert np.all(result.u >= PARAMS.u_min_rad_s)
         assert np.all(result.u <= PARAMS.u_max_rad_s)
-    max_shifted = CONFIG.mpc.max_shifted_ticks
-    assert statuses[:max_shifted] == [ControlStatus.SHIFTED] * max_shifted
-    assert statuses[max_shifted:] == [ControlStatus.FALLBACK] * (7 - max_shifted)
+    assert statuses[:6] == [ControlStatus.SHIFTED] * 6
+    assert statuses[6:] == [ControlStatus.FALLBACK] * 3
 
 
 def test_failure_without_any_plan_goes_straight_to_fallback() -> None:
@@ -232,3 +242,42 @@ def test_a_heading_crossing_180_degrees_is_a_small_increment() -> None:
     assert result.status is ControlStatus.OPTIMAL
     # A small yaw correction, not full bang-bang on the yaw pairs.
     assert np.max(np.abs(result.u - u)) < 15.0
+
+
+# ------------------------------------------------------------- the increment observer
+def observer_mpc(gain: float) -> MPC:
+    config = CONFIG.replace(mpc=dataclasses.replace(CONFIG.mpc, translation_increment_gain=gain))
+    return MPC(config, clock=time.perf_counter)
+
+
+def test_the_increment_observer_blends_the_measured_and_the_predicted_increment() -> None:
+    mpc = observer_mpc(0.4)
+    xi, u = hover_trim(PARAMS, 10.0)
+    mpc.reset(xi, u)
+    first = mpc.step(xi, hold_preview(x=1.0))
+    moved = first.u - u  # the move the model carries into the next increment
+    measured = xi.copy()
+    measured[[0, 1, 2, 5]] += [0.03, -0.02, 0.01, 0.02]  # x, xd, y, zd jump (noise)
+    measured[[PHI, THETA]] += 0.01  # attitude: passed as measured
+    model = mpc.model
+    predicted = model.a @ np.zeros(12) + model.b @ moved  # Delta x(k-1) = 0 from the hover
+    expected = measured.copy()
+    expected[:6] = xi[:6] + 0.4 * (measured[:6] - xi[:6]) + 0.6 * predicted[:6]
+    np.testing.assert_allclose(mpc.observed_state(measured), expected, atol=1e-12)
+    # the paper's gain 1 feeds on the measured state itself
+    plain = observer_mpc(1.0)
+    assert plain.increment_gain is None
+
+
+def test_the_increment_observer_converges_to_a_constant_measured_state() -> None:
+    # offset-free: a vehicle held still where the model says it should move (the model's
+    # error) is seen where it is, not where the model would put it
+    mpc = observer_mpc(0.5)
+    xi, u = hover_trim(PARAMS, 10.0)
+    mpc.reset(xi, u)
+    held = xi.copy()
+    held[[0, 2, 4]] += [0.5, -0.3, 0.2]
+    for _ in range(200):
+        seen = mpc.observed_state(held)
+        mpc.step(held, hold_preview(0.5, -0.3, 10.2))
+    np.testing.assert_allclose(seen[:6], held[:6], atol=1e-6)

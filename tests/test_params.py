@@ -100,7 +100,8 @@ def test_a_good_set_gives_a_validated_config() -> None:
     assert rho.config.mpc.input_weights == (500.0,) * 4
     mu = check_set(config, "MPC_MU_Z", 100.0, REAL32, in_flight=False)
     assert isinstance(mu, Accepted)
-    assert mu.config.mpc.output_weights == (9.5, 9.5, 100.0, 0.0, 0.0, 10.0)
+    mu_x, mu_y, _, mu_roll, mu_pitch, mu_yaw = config.mpc.output_weights
+    assert mu.config.mpc.output_weights == (mu_x, mu_y, 100.0, mu_roll, mu_pitch, mu_yaw)
     n = check_set(config, "MPC_N", 60.0, REAL32, in_flight=False)
     assert isinstance(n, Accepted)
     assert n.config.mpc.prediction_horizon == 60

@@ -46,6 +46,8 @@ def realtime_mpc(actuator_delay_s: float = ACTUATOR_DELAY_S, **changes: Any) -> 
         prediction_model="derived",
         hover_altitude_m=10.0,
         max_shifted_ticks=4,
+        move_steps=(),
+        translation_increment_gain=1.0,
         actuator_delay_s=actuator_delay_s,
         motor_time_constant_s=0.0,
     )

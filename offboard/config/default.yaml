@@ -21,7 +21,7 @@ mpc:
   period_s: 0.05                           # Ts
   prediction_horizon: 90                   # N
   control_horizon: 5                       # M
-  output_weights: [9.5, 9.5, 3000, 0, 0, 10] # mu for [x, y, z, roll, pitch, yaw]
+  output_weights: [25, 25, 3000, 0, 0, 10]  # mu for [x, y, z, roll, pitch, yaw]
   rate_weights: [0.0, 0.0]                 # mu on roll and pitch rates (outputs when > 0)
   input_weights: [1000, 1000, 1000, 1000]  # rho
   output_constraints:                      # the "fictitious" bands (deg for angles, m for x/y/z)
@@ -35,6 +35,8 @@ mpc:
   actuator_delay_s: 0.01                   # command sent -> rotors act (link, autopilot, ESC), s
   motor_time_constant_s: 0.01              # rotor lag tau, s; > 0: rotor speeds as MPC states
   schedule_input_matrix: false             # B re-linearised at the rotor speeds (12-state only)
+  move_steps: [0, 2, 4, 8, 16]             # prediction step of each move (blocking); []: 0..M-1
+  translation_increment_gain: 0.4          # measured share of the x/y/z increment (1: measured)
 
 solver:
   backend: daqp                            # daqp (persistent fast path) | any qpsolvers name

@@ -18,6 +18,7 @@ real vehicle could use.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -174,13 +175,25 @@ class MPCConfig(Section):
         schedule_input_matrix: re-linearise B at the last applied rotor speeds each tick (B
             scaled column-wise by W / W_hover; the 12-state model only: with rotor states
             the rotor-to-body coupling sits in A, which is not rescheduled).
+        move_steps: the step of the prediction (0: this tick) at which each of the M moves
+            is made, the input held in between (move blocking); strictly increasing from 0,
+            each 0..1000 steps, the M-th < N. M smaller than their number takes the first M,
+            larger continues one step apart after the last; ``[]``: every move one step
+            apart (0 .. M - 1, the paper's).
+        translation_increment_gain: g in (0, 1]: the state increment Delta x the MPC feeds
+            on has its translational part (x, y, z and their rates) blended as g times the
+            measured increment plus 1 - g times the model's A Delta x(k-1) + B Delta u(k-1)
+            (a fixed-gain observer of the increment: differencing white sensor noise
+            doubles its power, and the prediction carries an increment on for N steps).
+            The attitude part stays measured (its lag costs delay margin). Still offset
+            free: at rest both increments are zero. 1: the measured increment (the paper's).
     """
 
     period_s: float = field(default=0.05, metadata=bounds(0.001, 1.0, "s"))
     prediction_horizon: int = field(default=90, metadata=bounds(1, 1000, "steps"))
     control_horizon: int = field(default=5, metadata=bounds(1, 1000, "steps"))
     output_weights: tuple[float, float, float, float, float, float] = field(
-        default=(9.5, 9.5, 3000, 0, 0, 10), metadata=bounds(0.0, 1e6)
+        default=(25.0, 25.0, 3000, 0, 0, 10), metadata=bounds(0.0, 1e6)
     )
     rate_weights: tuple[float, float] = field(default=(0.0, 0.0), metadata=bounds(0.0, 1e6))
     input_weights: tuple[float, float, float, float] = field(
@@ -197,9 +210,21 @@ class MPCConfig(Section):
     actuator_delay_s: float = field(default=0.01, metadata=bounds(0.0, 0.5, "s"))
     motor_time_constant_s: float = field(default=0.01, metadata=bounds(0.0, 0.5, "s"))
     schedule_input_matrix: bool = False
+    move_steps: tuple[int, ...] = field(default=(0, 2, 4, 8, 16), metadata=bounds(0, 1000, "steps"))
+    translation_increment_gain: float = field(default=0.4, metadata=positive(1.0))
+
+    @property
+    def move_schedule(self) -> tuple[int, ...]:
+        """The step (0: this tick) of each of the M moves: the first M of ``move_steps``,
+        continued one step apart past its last (``()``: 0, 1, .., M - 1)."""
+        steps = list(self.move_steps[: self.control_horizon])
+        while len(steps) < self.control_horizon:
+            steps.append(steps[-1] + 1 if steps else 0)
+        return tuple(steps)
 
     def check(self) -> None:
-        """M <= N; one band per output; rotor states only on the derived model."""
+        """M <= N; moves from step 0, increasing, within N; one band per output; rotor
+        states only on the derived model."""
         require(
             not self.schedule_input_matrix or self.motor_time_constant_s == 0.0,
             "schedule_input_matrix",
@@ -214,6 +239,19 @@ class MPCConfig(Section):
             self.control_horizon <= self.prediction_horizon,
             "control_horizon",
             f"M = {self.control_horizon} > N = {self.prediction_horizon}",
+        )
+        steps = self.move_steps
+        require(not steps or steps[0] == 0, "move_steps", "the first move is at step 0")
+        require(
+            all(a < b for a, b in itertools.pairwise(steps)),
+            "move_steps",
+            "steps must increase",
+        )
+        last = self.move_schedule[-1]
+        require(
+            last < self.prediction_horizon,
+            "move_steps",
+            f"move at step {last} >= N = {self.prediction_horizon}",
         )
         names = [c.output for c in self.output_constraints]
         require(len(set(names)) == len(names), "output_constraints", "duplicate output")
@@ -789,9 +827,12 @@ PAPER_MPC: Mapping[str, Any] = {
     "input_weights": (0.01, 0.01, 0.01, 0.01),
     "actuator_delay_s": 0.0,
     "motor_time_constant_s": 0.0,
+    "move_steps": (),
+    "translation_increment_gain": 1.0,
 }
-"""The paper's MPC (section 5: N = 70, M = 5, rho = 0.01, mu = (1, 1, 1, 0, 0, 10)), no
-delay or rotor-lag compensation: what ``offboard-sim experiment paper`` flies."""
+"""The paper's MPC (section 5: N = 70, M = 5 moves one step apart, rho = 0.01, mu = (1, 1, 1,
+0, 0, 10), the measured state increment), no delay or rotor-lag compensation: what
+``offboard-sim experiment paper`` flies."""
 
 PROFILES: Mapping[str, Mapping[str, Mapping[str, Any]]] = {
     "flight": {},

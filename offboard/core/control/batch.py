@@ -46,7 +46,7 @@ from offboard.core.control.base import ControlInputError, ControlStatus
 from offboard.core.control.compensation import QUANTUM_S, DelayCompensator
 from offboard.core.control.divergence import DivergenceVerdict
 from offboard.core.control.flight import FlightController
-from offboard.core.control.mpc import MPC, YAW_OUTPUT, MPCPrediction
+from offboard.core.control.mpc import MPC, TRANSLATION, YAW_OUTPUT, MPCPrediction
 from offboard.core.control.qp import QPSolution, QPSolver
 from offboard.core.model import N_OUTPUTS, PSI, FloatArray
 from offboard.errors import OffboardError, SolverError
@@ -175,6 +175,8 @@ class BatchMPC:
             [int(np.flatnonzero(row)[0]) for row in m.model.c], dtype=np.intp
         )
         self._u_min, self._u_max = m.u_min, m.u_max
+        self._increment_gain = m.increment_gain
+        self._a_t, self._b_t = m._a_t, m._b_t
         self._ref = np.zeros((m.horizon, n_y))
         self._watch = m.watchdog is not None
         self._dx_outputs = m._dx_outputs
@@ -190,6 +192,8 @@ class BatchMPC:
 
         b, nu = len(flights), m.control_horizon * n_in
         self._x_prev = np.zeros((b, n_x))
+        self._dx_prev = np.zeros((b, n_x))
+        self._move_prev = np.zeros((b, n_in))
         self._u_prev = np.zeros((b, n_in))
         self._plan_du = np.zeros((b, nu))
         self._plan_u_prev = np.zeros((b, n_in))
@@ -238,7 +242,8 @@ class BatchMPC:
         self.flights = [f for f, k in zip(self.flights, kept, strict=True) if k]
         self._mpcs = [m for m, k in zip(self._mpcs, kept, strict=True) if k]
         for name in (
-            "_x_prev", "_u_prev", "_plan_du", "_plan_u_prev", "_plan_free", "_has_plan",
+            "_x_prev", "_dx_prev", "_move_prev", "_u_prev", "_plan_du", "_plan_u_prev",
+            "_plan_free", "_has_plan",
             "_since_plan", "_warm", "_rotor", "_error_position_m",
             "_error_attitude_deg", "_diverged", "_held", "_trips", "_predicted_dy",
             "_has_prediction", "_verdict_batched",
@@ -258,6 +263,8 @@ class BatchMPC:
         with np.errstate(all="ignore"):  # a flight whose state is not finite goes per flight
             rotor = self._rotors_at(now_s)
             x = self._carry(states, rotor, now_s, now_s + self._lead_s)
+            if self._increment_gain is not None:
+                x = self._observed(x)
             dx = x - self._x_prev
             dx[:, PSI] = _wrap(dx[:, PSI])
             free = np.empty((b, self._n_free))
@@ -280,6 +287,13 @@ class BatchMPC:
             finite = np.all(np.isfinite(x), axis=1) & np.isfinite(preview).all()
             feasible &= np.all(np.isfinite(du), axis=1)
         per_flight = ~finite
+        # The watchdog's state before this tick: a flight that goes per flight for its solver
+        # (after the watchdog's batched update) must update it there once, from this state.
+        watched_before = (
+            self._error_position_m.copy(),
+            self._error_attitude_deg.copy(),
+            self._verdict_batched.copy(),
+        )
         if self._watch:
             per_flight |= self._watch_tick(free, finite)
         # The flights' own solvers solve where dU* is not feasible, and where a solver starts
@@ -307,6 +321,9 @@ class BatchMPC:
         failed = np.zeros(b, dtype=bool)
         outsiders = np.flatnonzero(per_flight)
         for i in outsiders:
+            self._error_position_m[i] = watched_before[0][i]
+            self._error_attitude_deg[i] = watched_before[1][i]
+            self._verdict_batched[i] = watched_before[2][i]
             self._store(int(i))
             flight = self.flights[i]
             mpc = self._mpcs[i]
@@ -339,6 +356,8 @@ class BatchMPC:
         self._has_plan |= common
         self._since_plan[common] = 0
         self._x_prev = np.where(common[:, None], x, self._x_prev)
+        self._dx_prev = np.where(common[:, None], dx, self._dx_prev)
+        self._move_prev = np.where(common[:, None], u - self._u_prev, self._move_prev)
         self._u_prev = u
         self._rotor = rotor
         self._rotor_time_s = now_s
@@ -367,6 +386,20 @@ class BatchMPC:
         self._error_position_m = np.where(update, position_m, self._error_position_m)
         self._error_attitude_deg = np.where(update, attitude_deg, self._error_attitude_deg)
         self._verdict_batched |= update
+        return out
+
+    def _observed(self, x: FloatArray) -> FloatArray:
+        """:meth:`MPC.observed_state` over the batch (rows that are not finite unchanged)."""
+        g = self._increment_gain
+        if g is None:
+            return x
+        t = TRANSLATION
+        measured = x[:, t] - self._x_prev[:, t]
+        predicted = (_rows(self._dx_prev, self._a_t) + _rows(self._move_prev, self._b_t))[:, t]
+        observed = x.copy()
+        observed[:, t] = self._x_prev[:, t] + g * measured + (1.0 - g) * predicted
+        finite = np.all(np.isfinite(x), axis=1)
+        out: FloatArray = np.where(finite[:, None], observed, x)
         return out
 
     def _rotors_at(self, time_s: float) -> FloatArray:
@@ -433,6 +466,8 @@ class BatchMPC:
         comp._rotor_time_s = self._rotor_time_s
         comp._rotor_rad_s = self._rotor[i].copy()
         mpc._x_prev[:] = self._x_prev[i]
+        mpc._dx_prev[:] = self._dx_prev[i]
+        mpc._move_prev[:] = self._move_prev[i]
         mpc._u_prev[:] = self._u_prev[i]
         mpc._last_plan = (
             MPCPrediction(
@@ -465,6 +500,8 @@ class BatchMPC:
         comp = flight.compensator
         self._rotor[i] = comp._rotor_rad_s
         self._x_prev[i] = mpc._x_prev
+        self._dx_prev[i] = mpc._dx_prev
+        self._move_prev[i] = mpc._move_prev
         self._u_prev[i] = mpc._u_prev
         plan = mpc._last_plan
         self._has_plan[i] = plan is not None

@@ -25,6 +25,7 @@ when the measured outputs leave the one-step prediction of the previous tick.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 from dataclasses import dataclass
 
@@ -40,6 +41,7 @@ from offboard.core.control.qp import QPSolver, make_solver
 from offboard.core.model import (
     N_OUTPUTS,
     PSI,
+    ZD,
     FloatArray,
     LinearModel,
     VehicleParams,
@@ -50,6 +52,8 @@ from offboard.core.model import (
 from offboard.errors import InfeasibleError, SolverError
 
 YAW_OUTPUT = 5
+TRANSLATION = slice(0, ZD + 1)
+"""The translational states x, xd, y, yd, z, zd (``mpc.translation_increment_gain``)."""
 
 _INPUT_ERRORS = {
     _tick.BAD_STATE: "state must be a finite 12-vector",
@@ -95,11 +99,23 @@ class CondensedPrediction:
     gamma: FloatArray
 
     @classmethod
-    def build(cls, model: LinearModel, horizon: int, control_horizon: int) -> CondensedPrediction:
-        """Build G, S_dx and Gamma for prediction horizon N and control horizon M."""
+    def build(
+        cls,
+        model: LinearModel,
+        horizon: int,
+        control_horizon: int,
+        move_steps: tuple[int, ...] = (),
+    ) -> CondensedPrediction:
+        """Build G, S_dx and Gamma for prediction horizon N and control horizon M.
+
+        ``move_steps``: the prediction step (0 .. N - 1) at which each of the M moves is made,
+        the input held in between; default ``()``: one move a step, 0 .. M - 1 (eq. 9).
+        Block (i, j) of G is then the step response S_{i - t_j} from the move's step t_j.
+        """
         a, b, c = model.a, model.b, model.c
         q, n = c.shape
         p = b.shape[1]
+        steps = move_steps or tuple(range(control_horizon))
         ca_powers = np.empty((horizon + 1, q, n))  # C A^t, t = 0..N
         ca_powers[0] = c
         for t in range(1, horizon + 1):
@@ -107,9 +123,9 @@ class CondensedPrediction:
         step_response = np.cumsum(ca_powers[:horizon] @ b, axis=0)  # S_k = sum_{t<=k} C A^t B
         free = np.cumsum(ca_powers[1:], axis=0)  # sum_{t=1}^{i+1} C A^t
         g = np.zeros((horizon * q, control_horizon * p))
-        for i in range(horizon):
-            for j in range(min(i + 1, control_horizon)):
-                g[i * q : (i + 1) * q, j * p : (j + 1) * p] = step_response[i - j]
+        for j, start in enumerate(steps):
+            for i in range(start, horizon):
+                g[i * q : (i + 1) * q, j * p : (j + 1) * p] = step_response[i - start]
         return cls(
             g=g,
             s_dx=free.reshape(horizon * q, n),
@@ -184,7 +200,8 @@ class MPCPrediction:
 
     @property
     def inputs_rad_s(self) -> FloatArray | None:
-        """M x 4 planned rotor speeds u(k..k+M-1), rad/s; None when not ``solved``."""
+        """M x 4 planned rotor speeds from each move on (``mpc.move_steps``; u(k..k+M-1)
+        without move blocking), rad/s; None when not ``solved``."""
         if self.solved and self._inputs is None:
             moves = self.increments_rad_s.reshape(-1, self.u_prev_rad_s.size)
             self._inputs = self.u_prev_rad_s + np.cumsum(moves, axis=0)
@@ -228,7 +245,11 @@ class MPC:
         self.n_inputs = n_in
         nu = self.control_horizon * n_in
 
-        self.prediction = CondensedPrediction.build(self.model, self.horizon, self.control_horizon)
+        self.move_steps = mpc.move_schedule
+        """The prediction step of each of the M moves (0 .. M - 1 without move blocking)."""
+        self.prediction = CondensedPrediction.build(
+            self.model, self.horizon, self.control_horizon, self.move_steps
+        )
         g = self.prediction.g
         weights = (*mpc.output_weights, *mpc.rate_weights)[: self.model.c.shape[0]]
         wy = np.tile(np.asarray(weights, dtype=float), self.horizon)
@@ -329,6 +350,14 @@ class MPC:
         # writes it for campaigns' batched ticks; keep the two in step.
         self._x_prev[:] = self.model.xi_bar
         self._u_prev[:] = self.model.u_bar
+        # The increment observer (mpc.translation_increment_gain < 1): the increment fed to
+        # the last tick, Delta x(k-1), and the move applied then, u(k-1) - u(k-2).
+        gain = mpc.translation_increment_gain
+        self.increment_gain: float | None = gain if gain < 1.0 else None
+        self._dx_prev = np.zeros(n_x)
+        self._move_prev = np.zeros(n_in)
+        self._a_t = np.ascontiguousarray(self.model.a.T)
+        self._b_t = np.ascontiguousarray(self.model.b.T)
         self._last_plan: MPCPrediction | None = None
         self._ticks_since_plan = 0
         # The divergence watchdog compares y(k) - y(k-1) (the output rows of Delta x(k), yaw
@@ -365,6 +394,9 @@ class MPC:
         deviation = state - m.xi_bar - m.b @ (u_prev - m.u_bar)
         self._x_prev[:] = m.xi_bar + np.linalg.solve(m.a, deviation)
         self._u_prev[:] = u_prev
+        self._dx_prev[:] = state - self._x_prev
+        self._dx_prev[PSI] = _tick.wrap_pi(float(self._dx_prev[PSI]))
+        self._move_prev[:] = 0.0
         self._last_plan = None
         self._ticks_since_plan = 0
         self._predicted_dy = None
@@ -391,6 +423,8 @@ class MPC:
             ControlInputError: ``state`` or ``preview`` is malformed or not finite.
         """
         xi = np.ascontiguousarray(state, dtype=float)
+        if self.increment_gain is not None and xi.shape == self._x_prev.shape:
+            xi = self.observed_state(xi)
         if self.n_outputs > N_OUTPUTS:
             padded = self._preview_buffer
             if np.shape(preview) != (self.horizon, N_OUTPUTS):
@@ -459,6 +493,8 @@ class MPC:
             applied[: self.n_inputs] = u - u_prev
             prediction = MPCPrediction(applied, u_prev, free, False, self.prediction, gain)
             self._u_prev[:] = u
+        self._dx_prev[:] = free[: self.n_states]
+        self._move_prev[:] = u - u_prev
         if self.watchdog is not None:
             squared_move = u * u - u_prev * u_prev
             self._predicted_dy = (
@@ -473,6 +509,33 @@ class MPC:
             reason=reason,
             prediction=prediction,
         )
+
+    def observed_state(self, state: FloatArray) -> FloatArray:
+        """``state`` with its translational part replaced by the increment observer's.
+
+        With g = ``mpc.translation_increment_gain``, the translational part of the increment
+        becomes g (x(k) - x(k-1)) + (1 - g) (A Delta x(k-1) + B Delta u(k-1)): the measured
+        increment blended with the one the model predicts from the last tick's increment
+        and move (x(k-1) is the state the last tick fed on). The attitude, the yaw and any
+        rotor states are passed as measured. A non-finite state is passed unchanged (the
+        tick refuses it).
+        """
+        if not np.all(np.isfinite(state)):
+            return state
+        g = self.increment_gain
+        if g is None:
+            return state
+        x_prev = self._x_prev
+        measured = state[TRANSLATION] - x_prev[TRANSLATION]
+        # vector-matrix products with A' and B', as the batched path computes them (same
+        # rounding: offboard/core/control/batch.py)
+        predicted = (
+            np.matmul(self._dx_prev[None, :], self._a_t)[0]
+            + np.matmul(self._move_prev[None, :], self._b_t)[0]
+        )[TRANSLATION]
+        out = state.copy()
+        out[TRANSLATION] = x_prev[TRANSLATION] + g * measured + (1.0 - g) * predicted
+        return out
 
     def _scheduled(self, u_prev: FloatArray) -> FloatArray:
         """Re-linearise B at the rotor speeds last applied: the QP's matrices for this tick.
@@ -502,11 +565,13 @@ class MPC:
         return gain
 
     def _shifted_move(self, plan: MPCPrediction) -> FloatArray:
-        """The move of the last solved ``plan`` that falls on this tick (held after M)."""
+        """The input the last solved ``plan`` holds on this tick (its latest move so far,
+        held after the last)."""
         inputs = plan.inputs_rad_s
         if inputs is None:  # never: only solved plans are kept
             raise SolverError("no_plan", "the kept plan was not a solved one")
-        move: FloatArray = inputs[min(self._ticks_since_plan, self.control_horizon - 1)]
+        index = bisect.bisect_right(self.move_steps, self._ticks_since_plan) - 1
+        move: FloatArray = inputs[index]
         return move
 
     def _solve_relaxed(
