@@ -23,13 +23,14 @@ from typing import Any
 
 import numpy as np
 
-from offboard.config import Config, load_config, profile_config
+from offboard.config import Config, MPCConfig, load_config, profile_config
 from offboard.core.control.base import ControlResult
 from offboard.core.control.flight import FlightController, make_flight_controller
 from offboard.core.control.mpc import MPC
 from offboard.core.control.qp import QPSolution, QPSolver, make_solver
 from offboard.core.model import FloatArray, VehicleParams, hover_trim
 from offboard.core.reference import Helix, Reference, Step, Steps, preview
+from offboard.errors import ConfigError
 
 
 class RecordingSolver(QPSolver):
@@ -295,6 +296,15 @@ def bench_rotor_lag_case(config: Config, backend: str, ticks: int, passes: int) 
     }
 
 
+def _with_horizons(mpc: MPCConfig, n: int, m: int) -> MPCConfig:
+    """``mpc`` at N = ``n``, M = ``m``: its ``move_steps`` where the M moves fit in N,
+    else moves one step apart (a blocked schedule that does not fit is refused)."""
+    try:
+        return dataclasses.replace(mpc, prediction_horizon=n, control_horizon=m)
+    except ConfigError:
+        return dataclasses.replace(mpc, prediction_horizon=n, control_horizon=m, move_steps=())
+
+
 def run_mpc_bench(args: argparse.Namespace) -> int:
     """Print the MPC benchmark as JSON on stdout."""
     base = profile_config("paper") if args.config is None else load_config(args.config)
@@ -309,9 +319,7 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
     grid = [(n, m) for n in (20, 30, 50, 70, 90) for m in (3, 5, 10)]
     report: dict[str, Any] = {"cases": []}
     for n, m in grid:
-        config = base.replace(
-            mpc=dataclasses.replace(base.mpc, prediction_horizon=n, control_horizon=m)
-        )
+        config = base.replace(mpc=_with_horizons(base.mpc, n, m))
         chosen = (
             backends
             if (n, m) == (70, 5) or args.all_backends_everywhere
@@ -321,7 +329,15 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
         ticks = args.ticks if (n, m) == (70, 5) else max(100, args.ticks // 2)
         with _quiet_solvers():
             figures = bench_case(config, chosen, ticks, args.passes if (n, m) == (70, 5) else 1)
-        report["cases"].append({"N": n, "M": m, "ticks": ticks, "backends": figures})
+        report["cases"].append(
+            {
+                "N": n,
+                "M": m,
+                "move_steps": list(config.mpc.move_schedule),
+                "ticks": ticks,
+                "backends": figures,
+            }
+        )
     main = next(c for c in report["cases"] if (c["N"], c["M"]) == (70, 5))["backends"]
     fastest = min(main, key=lambda b: main[b]["bare_solve"]["p99_us"])
     ours = main.get("daqp", main[fastest])

@@ -130,22 +130,32 @@ class MPCConfig(Section):
     """The condensed incremental MPC of paper eqs. 5-12.
 
     The defaults are the flight profile (README, 'Flight profile'), chosen by the robustness
-    study ``offboard-sim experiment margins`` (survival first, then the tracking targets):
+    study ``offboard-sim experiment margins`` (survival first, then the tracking targets;
+    13 of 13 of issue 11's targets pass):
 
-    * rho = 1000 with mu_x = mu_y = 9.5: what matters is their ratio rho / mu_xy = 105.
-      Lower ratios settle faster but lose cases (100: the 60 + 60 ms step at 0.7 x
-      estimates; 33: also the noisy 20 + 30 ms step; the paper's 0.01: 5 ms of delay);
-      higher ones settle slower (111: the noisy 20 + 30 ms + mass 1.1 x step in 12.05 s,
-      125: 12.3 s, 1000: 17 s with 15 cm of helix RMS).
-    * mu_z = 3000: the helix's climb is tracked to 3 mm RMS (5 mm at mu_z = 100).
-    * no roll/pitch-rate outputs (rate_weights 0): every rate weight tried (10, 100)
-      slowed the step and raised the helix RMS without saving any case.
-    * N = 90, M = 5: N = 120 doubles the helix error; M = 10 settles sooner (8.3 s) but
-      loses the 60 + 60 ms combination.
+    * move blocking, ``move_steps`` (0, 2, 4, 8, 16): the M = 5 moves spread over 0.8 s
+      instead of the first 0.25 s. With moves one step apart the plan holds its last input
+      for the rest of the horizon, so it cannot plan the braking of a step: the 10 m step
+      overshot 5.4 % and settled (2 %) in 9.45 s at best, and every faster tuning tried
+      (rho / mu_xy below 105, M = 6..10, N, tilt or tilt-rate weights) lost the 60 + 60 ms
+      step with 0.7 x estimates. Blocked, it overshoots 3.4 % and settles in 8.1 s.
+    * ``translation_increment_gain`` 0.4: blocked moves alone let 2.5 x more sensor noise
+      into the helix (5.9 cm of x error against 2.3 cm; the 20 + 30 ms + noise + mass 1.1 x
+      helix 8-18 cm RMS against the 5 cm target, whatever rho or mu). The increment
+      observer takes 0.4 of the measured x, y, z increment and 0.6 of the model's
+      prediction of it: 2.4 cm there. 0.6 passed the screening too; 0.5 and 0.7 lost the
+      40 + 40 ms + noise + mass 1.3 x + inertia 1.4 x step at one estimate, and 0.3 settles
+      the example step in 12.2 s (> 12 s).
+    * rho = 1000 with mu_x = mu_y = 25 (ratio 40): mu_xy 20 lost the step at 60 ms of delay
+      with 1.3 x estimates, 30 the 40 + 40 ms combination at 0.7 x (observer gain 0.5).
+    * mu_z = 3000, yaw 10: the nominal helix is tracked to 1.35 mm RMS.
+    * no roll/pitch outputs (output weights 0, rate_weights 0): no tilt or tilt-rate
+      weight tried (10 .. 3000) helped: each slowed the step or raised the helix RMS.
+    * N = 90: N = 70 or 80 overshoot 7-11 %, N = 100 and more let more noise into the
+      helix (measured with moves one step apart).
     * actuator_delay_s = motor_time_constant_s = 0.01: small on purpose. The study flies
       every perturbation with the estimates at 0.7..1.3 x the truth; with the fixed
-      estimates whatever the truth, over-estimating hurts more than under-estimating
-      (at this tuning, 20 ms + 30 ms lost 25 of the study's 64 flights, 10 + 10 ms lost 6).
+      estimates whatever the truth, over-estimating hurts more than under-estimating.
       Set them to your vehicle's figures.
 
     The paper's own values are the ``paper`` profile (:data:`PROFILES`).

@@ -39,6 +39,8 @@ PROFILE_FIELDS = (
     "rate_weights",
     "prediction_horizon",
     "control_horizon",
+    "move_steps",
+    "translation_increment_gain",
     "actuator_delay_s",
     "motor_time_constant_s",
 )

@@ -176,7 +176,7 @@ class BatchMPC:
         )
         self._u_min, self._u_max = m.u_min, m.u_max
         self._increment_gain = m.increment_gain
-        self._a_t, self._b_t = m._a_t, m._b_t
+        self._observer_t = m._observer_t
         self._ref = np.zeros((m.horizon, n_y))
         self._watch = m.watchdog is not None
         self._dx_outputs = m._dx_outputs
@@ -389,17 +389,15 @@ class BatchMPC:
         return out
 
     def _observed(self, x: FloatArray) -> FloatArray:
-        """:meth:`MPC.observed_state` over the batch (rows that are not finite unchanged)."""
+        """:meth:`MPC.observed_state` over the batch."""
         g = self._increment_gain
         if g is None:
             return x
         t = TRANSLATION
-        measured = x[:, t] - self._x_prev[:, t]
-        predicted = (_rows(self._dx_prev, self._a_t) + _rows(self._move_prev, self._b_t))[:, t]
-        observed = x.copy()
-        observed[:, t] = self._x_prev[:, t] + g * measured + (1.0 - g) * predicted
-        finite = np.all(np.isfinite(x), axis=1)
-        out: FloatArray = np.where(finite[:, None], observed, x)
+        out = x.copy()
+        out[:, t] *= g
+        out[:, t] += _rows(np.hstack((self._dx_prev, self._move_prev)), self._observer_t)
+        out[:, t] += self._x_prev[:, t] * (1.0 - g)
         return out
 
     def _rotors_at(self, time_s: float) -> FloatArray:

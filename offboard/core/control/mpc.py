@@ -354,10 +354,15 @@ class MPC:
         # the last tick, Delta x(k-1), and the move applied then, u(k-1) - u(k-2).
         gain = mpc.translation_increment_gain
         self.increment_gain: float | None = gain if gain < 1.0 else None
-        self._dx_prev = np.zeros(n_x)
-        self._move_prev = np.zeros(n_in)
-        self._a_t = np.ascontiguousarray(self.model.a.T)
-        self._b_t = np.ascontiguousarray(self.model.b.T)
+        # [Delta x(k-1), Delta u(k-1)] and (1 - g) times the translational rows of [A B],
+        # transposed.
+        self._observer_in = np.zeros(n_x + n_in)
+        self._dx_prev = self._observer_in[:n_x]
+        self._move_prev = self._observer_in[n_x:]
+        self._observer_t = np.ascontiguousarray(
+            (1.0 - gain) * np.hstack([self.model.a, self.model.b])[TRANSLATION].T
+        )
+        self._observer_scratch = np.zeros(ZD + 1)
         self._last_plan: MPCPrediction | None = None
         self._ticks_since_plan = 0
         # The divergence watchdog compares y(k) - y(k-1) (the output rows of Delta x(k), yaw
@@ -494,7 +499,7 @@ class MPC:
             prediction = MPCPrediction(applied, u_prev, free, False, self.prediction, gain)
             self._u_prev[:] = u
         self._dx_prev[:] = free[: self.n_states]
-        self._move_prev[:] = u - u_prev
+        np.subtract(u, u_prev, out=self._move_prev)
         if self.watchdog is not None:
             squared_move = u * u - u_prev * u_prev
             self._predicted_dy = (
@@ -517,24 +522,21 @@ class MPC:
         becomes g (x(k) - x(k-1)) + (1 - g) (A Delta x(k-1) + B Delta u(k-1)): the measured
         increment blended with the one the model predicts from the last tick's increment
         and move (x(k-1) is the state the last tick fed on). The attitude, the yaw and any
-        rotor states are passed as measured. A non-finite state is passed unchanged (the
-        tick refuses it).
+        rotor states are passed as measured (a state that is not finite stays so: the tick
+        refuses it).
         """
-        if not np.all(np.isfinite(state)):
-            return state
         g = self.increment_gain
         if g is None:
             return state
-        x_prev = self._x_prev
-        measured = state[TRANSLATION] - x_prev[TRANSLATION]
-        # vector-matrix products with A' and B', as the batched path computes them (same
-        # rounding: offboard/core/control/batch.py)
-        predicted = (
-            np.matmul(self._dx_prev[None, :], self._a_t)[0]
-            + np.matmul(self._move_prev[None, :], self._b_t)[0]
-        )[TRANSLATION]
+        # g x(k) + (1 - g) (A Delta x(k-1) + B Delta u(k-1)) + (1 - g) x(k-1) on the
+        # translation, in place; the batched path computes the same (batch.py)
         out = state.copy()
-        out[TRANSLATION] = x_prev[TRANSLATION] + g * measured + (1.0 - g) * predicted
+        translation = out[TRANSLATION]
+        translation *= g
+        translation += self._observer_in @ self._observer_t
+        scratch = self._observer_scratch
+        np.multiply(self._x_prev[TRANSLATION], 1.0 - g, out=scratch)
+        translation += scratch
         return out
 
     def _scheduled(self, u_prev: FloatArray) -> FloatArray:
