@@ -77,9 +77,7 @@ def test_nominal_step_and_helix_meet_the_nominal_rules(flown: dict[str, FlightMe
     assert step.overshoot_pct <= targets.NOMINAL_OVERSHOOT_PCT
     assert step.peak_tilt_deg <= targets.NOMINAL_PEAK_TILT_DEG
     assert step.settling_s is not None
-    # The chosen profile settles in 9.45 s, over the 9 s target (README, 'Flight profile'):
-    # asserted here only within the combination's bound.
-    assert step.settling_s <= targets.COMBINATION_SETTLING_S
+    assert step.settling_s <= targets.NOMINAL_SETTLING_S
     assert helix.rms_m <= targets.NOMINAL_HELIX_RMS_M
 
 
