@@ -12,8 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from offboard.config import Config, profile_config
+from offboard.core.control import _tick
 from offboard.core.control.base import ControlInputError, ControlStatus
-from offboard.core.control.mpc import MPC, CondensedPrediction, prediction_model
+from offboard.core.control.mpc import MPC, TRANSLATION, CondensedPrediction, prediction_model
 from offboard.core.control.qp import DaqpSolver, QPSolution
 from offboard.core.model import PHI, THETA, FloatArray, VehicleParams, hover_trim
 from offboard.errors import SolverError
@@ -281,3 +282,59 @@ def test_the_increment_observer_converges_to_a_constant_measured_state() -> None
         seen = mpc.observed_state(held)
         mpc.step(held, hold_preview(0.5, -0.3, 10.2))
     np.testing.assert_allclose(seen[:6], held[:6], atol=1e-6)
+
+
+def _numpy_observed(mpc: MPC, state: FloatArray) -> FloatArray:
+    """MPC.observed_state's numpy formula (its docstring), as the batched path computes it."""
+    g = mpc.increment_gain
+    assert g is not None
+    out = state.copy()
+    out[TRANSLATION] *= g
+    out[TRANSLATION] += mpc._observer_in @ mpc._observer_t
+    out[TRANSLATION] += mpc._x_prev[TRANSLATION] * (1.0 - g)
+    return out
+
+
+def test_the_compiled_increment_observer_equals_the_numpy_formula() -> None:
+    mpc = observer_mpc(0.4)
+    rng = np.random.default_rng(7)
+    n_x = mpc._x_prev.size
+    for _ in range(200):
+        state = rng.normal(size=n_x) * rng.choice([1e-3, 1.0, 1e3])
+        mpc._x_prev[:] = rng.normal(size=n_x) * 10.0
+        mpc._observer_in[:] = rng.normal(size=mpc._observer_in.size) * rng.choice([1e-3, 1.0])
+        expected = _numpy_observed(mpc, state)
+        kept = state.copy()
+        seen = mpc.observed_state(state)
+        np.testing.assert_array_equal(state, kept)  # the measured state is left alone
+        assert seen is not state
+        np.testing.assert_array_equal(seen[6:], state[6:])  # bitwise: passed as measured
+        scale = np.abs(state[:6]) + np.abs(mpc._x_prev[:6]) + 1.0
+        np.testing.assert_allclose(seen[:6] / scale, expected[:6] / scale, rtol=0, atol=1e-12)
+        # in place over the state itself, and the same arithmetic as the fresh array
+        inplace = state.copy()
+        _tick.observe(inplace, inplace, mpc._x_prev, mpc._observer_in, mpc._observer_t, 0.4)
+        np.testing.assert_array_equal(inplace, seen)
+    # a non-finite state passes through (the tick refuses it)
+    state = np.zeros(n_x)
+    state[1] = np.nan
+    assert np.isnan(mpc.observed_state(state)[1])
+    with pytest.raises(ValueError, match="observe"):
+        _tick.observe(
+            np.zeros(3), np.zeros(n_x), mpc._x_prev, mpc._observer_in, mpc._observer_t, 0.4
+        )
+
+
+def test_a_tick_records_its_increment_and_move_for_the_observer() -> None:
+    mpc = observer_mpc(0.4)
+    xi, u = hover_trim(PARAMS, 10.0)
+    mpc.reset(xi, u)
+    mpc.step(xi, hold_preview(x=1.0))
+    moved = xi.copy()
+    moved[[0, 2]] += [0.01, -0.02]
+    expected_xi = mpc.observed_state(moved)
+    u_prev = mpc.u_prev
+    result = mpc.step(moved, hold_preview(x=1.0))
+    np.testing.assert_array_equal(mpc._x_prev, expected_xi)  # x(k-1): the observed state
+    np.testing.assert_array_equal(mpc._dx_prev, result.prediction.free[:12])
+    np.testing.assert_array_equal(mpc._move_prev, result.u - u_prev)

@@ -25,6 +25,17 @@
  *     u(k) = clip(u(k-1) + du[:p], u_min, u_max), written over v[:p]; du must be finite
  *     (qp.py's residual check refuses any other solution before it gets here)
  *
+ * observe(out, state, x_prev, observer_in, observer_t, gain) -> out
+ *   The MPC's increment observer (MPC.observed_state), for observer_t of m x t:
+ *     out = state;  out[:t] = g state[:t] + observer_in @ observer_t + (1 - g) x_prev[:t]
+ *   in numpy's order, term by term: (g s_i + sum_j in_j T_ji) + x_prev_i (1 - g), the sum
+ *   over j in index order (numpy's BLAS may sum it otherwise: equal to a few ulps). out and
+ *   state have one size n >= t; out may be state. A non-finite state passes through.
+ *
+ * record(observer_in, dx, u, u_prev)
+ *   observer_in = [dx[:n] | u - u_prev], n = len(observer_in) - len(u): the increment and
+ *   the move a tick leaves to the next one's observer.
+ *
  * Residual(a).max_violation(x, lower, upper) -> float
  *   max(0, max_i max(lower_i - (a x)_i, (a x)_i - upper_i)); +inf when x is not finite,
  *   NaN when a bound is NaN.
@@ -654,6 +665,100 @@ static PyTypeObject ResidualType = {
     .tp_new = PyType_GenericNew,
 };
 
+/* ------------------------------ increment observer --------------------------------- */
+
+static PyObject *module_observe(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)module;
+    if (nargs != 6) {
+        PyErr_SetString(PyExc_TypeError,
+                        "observe(out, state, x_prev, observer_in, observer_t, gain) takes 6 "
+                        "arguments");
+        return NULL;
+    }
+    const double g = PyFloat_AsDouble(args[5]);
+    if (g == -1.0 && PyErr_Occurred()) {
+        return NULL;
+    }
+    Py_buffer ob = {0}, sb = {0}, xb = {0}, ib = {0}, tb = {0};
+    PyObject *result = NULL;
+    if (get_f64(args[0], &ob, 1, 1, ANY, ANY, "out") < 0 || get_f64(args[1], &sb, 0, 1, ANY, ANY, "state") < 0 ||
+        get_f64(args[2], &xb, 0, 1, ANY, ANY, "x_prev") < 0 ||
+        get_f64(args[3], &ib, 0, 1, ANY, ANY, "observer_in") < 0 ||
+        get_f64(args[4], &tb, 0, 2, ANY, ANY, "observer_t") < 0) {
+        goto done;
+    }
+    const Py_ssize_t n = sb.shape[0], m = tb.shape[0], t = tb.shape[1];
+    if (ob.shape[0] != n || ib.shape[0] != m || t > n || t > xb.shape[0]) {
+        PyErr_SetString(PyExc_ValueError,
+                        "observe: out and state must have one size n, observer_in the rows m "
+                        "of observer_t (m x t), and t <= n, t <= len(x_prev)");
+        goto done;
+    }
+    double *out = ob.buf;
+    const double *state = sb.buf, *x_prev = xb.buf, *in = ib.buf, *tt = tb.buf;
+    const double h = 1.0 - g; /* as Python computes 1.0 - g */
+    /* Everything reads one element before writing it: out may be state itself. */
+    memmove(out, state, sizeof(double) * (size_t)n);
+    for (Py_ssize_t i = 0; i < t; i++) {
+        double sum = 0.0; /* (observer_in @ observer_t)[i], summed in index order */
+        for (Py_ssize_t j = 0; j < m; j++) {
+            sum += in[j] * tt[j * t + i];
+        }
+        double value = out[i] * g;
+        value += sum;
+        value += x_prev[i] * h;
+        out[i] = value;
+    }
+    Py_INCREF(args[0]);
+    result = args[0];
+
+done:
+    PyBuffer_Release(&tb);
+    PyBuffer_Release(&ib);
+    PyBuffer_Release(&xb);
+    PyBuffer_Release(&sb);
+    PyBuffer_Release(&ob);
+    return result;
+}
+
+static PyObject *module_record(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)module;
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "record(observer_in, dx, u, u_prev) takes 4 arguments");
+        return NULL;
+    }
+    Py_buffer ib = {0}, db = {0}, ub = {0}, pb = {0};
+    PyObject *result = NULL;
+    if (get_f64(args[0], &ib, 1, 1, ANY, ANY, "observer_in") < 0 ||
+        get_f64(args[1], &db, 0, 1, ANY, ANY, "dx") < 0 || get_f64(args[2], &ub, 0, 1, ANY, ANY, "u") < 0 ||
+        get_f64(args[3], &pb, 0, 1, ANY, ANY, "u_prev") < 0) {
+        goto done;
+    }
+    const Py_ssize_t p = ub.shape[0], n = ib.shape[0] - p;
+    if (n < 0 || db.shape[0] < n || pb.shape[0] != p) {
+        PyErr_SetString(PyExc_ValueError,
+                        "record: observer_in must be n + p long, dx at least n, u and u_prev p");
+        goto done;
+    }
+    double *in = ib.buf;
+    const double *dx = db.buf, *u = ub.buf, *u_prev = pb.buf;
+    memmove(in, dx, sizeof(double) * (size_t)n);
+    for (Py_ssize_t i = 0; i < p; i++) {
+        in[n + i] = u[i] - u_prev[i];
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+
+done:
+    PyBuffer_Release(&pb);
+    PyBuffer_Release(&ub);
+    PyBuffer_Release(&db);
+    PyBuffer_Release(&ib);
+    return result;
+}
+
 /* --------------------------------- module ------------------------------------------ */
 
 static PyObject *module_wrap_pi(PyObject *module, PyObject *arg)
@@ -669,6 +774,12 @@ static PyObject *module_wrap_pi(PyObject *module, PyObject *arg)
 static PyMethodDef module_methods[] = {
     {"wrap_pi", module_wrap_pi, METH_O,
      "wrap_pi(angle) -> float: the angle wrapped to [-pi, pi), as Tick wraps yaw."},
+    {"observe", (PyCFunction)(void (*)(void))module_observe, METH_FASTCALL,
+     "observe(out, state, x_prev, observer_in, observer_t, gain) -> out\n\nout = state, "
+     "then out[:t] = g state[:t] + observer_in @ observer_t + (1 - g) x_prev[:t]."},
+    {"record", (PyCFunction)(void (*)(void))module_record, METH_FASTCALL,
+     "record(observer_in, dx, u, u_prev)\n\nobserver_in = [dx[:n], u - u_prev] (n = "
+     "len(observer_in) - len(u))."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -13,6 +13,21 @@ NOT_FINITE_PREVIEW: int
 def wrap_pi(angle: float, /) -> float:
     """The angle wrapped to [-pi, pi), exactly as ``offboard.core.frames.wrap_pi``."""
 
+def observe(
+    out: FloatArray,
+    state: FloatArray,
+    x_prev: FloatArray,
+    observer_in: FloatArray,
+    observer_t: FloatArray,
+    gain: float,
+    /,
+) -> FloatArray:
+    """``out`` = ``state`` with ``out[:t]`` = g state[:t] + observer_in @ observer_t
+    + (1 - g) x_prev[:t] (observer_t m x t), numpy's order; returns ``out``."""
+
+def record(observer_in: FloatArray, dx: FloatArray, u: FloatArray, u_prev: FloatArray, /) -> None:
+    """``observer_in`` = [dx[:n], u - u_prev] with n = len(observer_in) - len(u)."""
+
 class Tick:
     """The MPC's per-tick linear term and bounds; holds the caller's work arrays."""
 

@@ -362,7 +362,7 @@ class MPC:
         self._observer_t = np.ascontiguousarray(
             (1.0 - gain) * np.hstack([self.model.a, self.model.b])[TRANSLATION].T
         )
-        self._observer_scratch = np.zeros(ZD + 1)
+        self._observed = np.zeros(n_x)  # step's observed state; read only within the tick
         self._last_plan: MPCPrediction | None = None
         self._ticks_since_plan = 0
         # The divergence watchdog compares y(k) - y(k-1) (the output rows of Delta x(k), yaw
@@ -428,8 +428,13 @@ class MPC:
             ControlInputError: ``state`` or ``preview`` is malformed or not finite.
         """
         xi = np.ascontiguousarray(state, dtype=float)
-        if self.increment_gain is not None and xi.shape == self._x_prev.shape:
-            xi = self.observed_state(xi)
+        g = self.increment_gain
+        if g is not None and xi.shape == self._x_prev.shape:
+            # into the preallocated buffer: prepare copies it into x(k-1) and the fallback
+            # LQR copies it, nothing keeps it past this tick
+            xi = _tick.observe(
+                self._observed, xi, self._x_prev, self._observer_in, self._observer_t, g
+            )
         if self.n_outputs > N_OUTPUTS:
             padded = self._preview_buffer
             if np.shape(preview) != (self.horizon, N_OUTPUTS):
@@ -498,8 +503,8 @@ class MPC:
             applied[: self.n_inputs] = u - u_prev
             prediction = MPCPrediction(applied, u_prev, free, False, self.prediction, gain)
             self._u_prev[:] = u
-        self._dx_prev[:] = free[: self.n_states]
-        np.subtract(u, u_prev, out=self._move_prev)
+        # Delta x(k) and u(k) - u(k-1) for the next tick's observer: [_dx_prev, _move_prev]
+        _tick.record(self._observer_in, free, u, u_prev)
         if self.watchdog is not None:
             squared_move = u * u - u_prev * u_prev
             self._predicted_dy = (
@@ -524,19 +529,34 @@ class MPC:
         and move (x(k-1) is the state the last tick fed on). The attitude, the yaw and any
         rotor states are passed as measured (a state that is not finite stays so: the tick
         refuses it).
+
+        Compiled (``_tick.observe``, into a new array here, into a preallocated one in
+        :meth:`step`); in numpy, term by term in the same order (the batched path computes
+        this, batch.py), with ``_observer_in`` = [Delta x(k-1), u(k-1) - u(k-2)] and
+        ``_observer_t`` = (1 - g) [A B][TRANSLATION]' ((n + 4) x 6)::
+
+            out = state.copy()
+            out[TRANSLATION] *= g
+            out[TRANSLATION] += self._observer_in @ self._observer_t
+            out[TRANSLATION] += self._x_prev[TRANSLATION] * (1.0 - g)
+
+        The compiled product sums in index order; numpy's BLAS may order it otherwise, so
+        the two agree to an ulp or so of the translation (tests/test_mpc.py checks 1e-12).
+
+        Args:
+            state: the measured state xi(k) in the model frame (m, m/s, rad, rad/s; rotor
+                speeds rad/s past the 12), at least the 6 translational states long.
+
+        Returns:
+            A new array: ``state`` with x, xd, y, yd, z, zd observed (m, m/s).
         """
         g = self.increment_gain
         if g is None:
             return state
-        # g x(k) + (1 - g) (A Delta x(k-1) + B Delta u(k-1)) + (1 - g) x(k-1) on the
-        # translation, in place; the batched path computes the same (batch.py)
-        out = state.copy()
-        translation = out[TRANSLATION]
-        translation *= g
-        translation += self._observer_in @ self._observer_t
-        scratch = self._observer_scratch
-        np.multiply(self._x_prev[TRANSLATION], 1.0 - g, out=scratch)
-        translation += scratch
+        xi = np.ascontiguousarray(state, dtype=float)
+        out: FloatArray = _tick.observe(
+            np.empty_like(xi), xi, self._x_prev, self._observer_in, self._observer_t, g
+        )
         return out
 
     def _scheduled(self, u_prev: FloatArray) -> FloatArray:
