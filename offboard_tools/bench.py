@@ -6,6 +6,11 @@ hover, then the helix) for each (N, M) and backend and reports the whole MPC ste
 It also times the step with the rotor-lag prediction (16 states, ``mpc.motor_time_constant_s``
 > 0) behind the FlightController's delay compensation: the compensation alone, the MPC step
 and the whole tick, each against the bare solve of that flight's QPs.
+
+The (N, M) grid flies the configuration's 12-state MPC (its delay and rotor-lag estimates
+set to 0: the states recorded are the plant's 12); the rotor-lag case flies the
+configuration's own estimates where it has rotor states (the flight profile), else
+:data:`ACTUATOR_DELAY_S` and :data:`ROTOR_LAG_S`.
 """
 
 from __future__ import annotations
@@ -318,8 +323,9 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
     slow = {"qpsolvers:osqp", "qpsolvers:clarabel", "qpsolvers:piqp", "qpsolvers:proxqp"}
     grid = [(n, m) for n in (20, 30, 50, 70, 90) for m in (3, 5, 10)]
     report: dict[str, Any] = {"cases": []}
+    twelve_states = dataclasses.replace(base.mpc, actuator_delay_s=0.0, motor_time_constant_s=0.0)
     for n, m in grid:
-        config = base.replace(mpc=_with_horizons(base.mpc, n, m))
+        config = base.replace(mpc=_with_horizons(twelve_states, n, m))
         chosen = (
             backends
             if (n, m) == (70, 5) or args.all_backends_everywhere
@@ -354,13 +360,12 @@ def run_mpc_bench(args: argparse.Namespace) -> int:
             ours["step"]["p50_us"] / main[fastest]["bare_solve"]["p50_us"], 2
         ),
     }
+    own = base.mpc.motor_time_constant_s > 0.0
     lag_config = base.replace(
         mpc=dataclasses.replace(
-            base.mpc,
-            prediction_horizon=70,
-            control_horizon=5,
-            actuator_delay_s=ACTUATOR_DELAY_S,
-            motor_time_constant_s=ROTOR_LAG_S,
+            _with_horizons(base.mpc, 70, 5),
+            actuator_delay_s=base.mpc.actuator_delay_s if own else ACTUATOR_DELAY_S,
+            motor_time_constant_s=base.mpc.motor_time_constant_s if own else ROTOR_LAG_S,
         )
     )
     lag_backend = "daqp" if "daqp" in backends else backends[0]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -21,3 +22,24 @@ def test_bench_mpc_prints_figures_for_every_case(capsys: pytest.CaptureFixture[s
     # The same QPs through qpsolvers' DAQP give the same commands as the persistent path.
     assert main_case["qpsolvers:daqp"]["max_command_difference_vs_first_rad_s"] < 1e-3
     assert report["summary_N70_M5"]["fastest_bare_backend"] in main_case
+
+
+def test_bench_mpc_takes_a_flight_profile_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The flight profile has rotor states: the grid flies its 12-state MPC, the rotor-lag
+    case its own estimates (a 16-state config used to stop the bench with a shape error)."""
+    config = tmp_path / "flight.yaml"
+    config.write_text(
+        "profile: flight\nmpc: {actuator_delay_s: 0.02, motor_time_constant_s: 0.04}\n"
+    )
+    argv = ["bench", "mpc", "--ticks", "20", "--backends", "daqp", "--config", str(config)]
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out)
+    lag = report["rotor_lag_N70_M5"]
+    assert (lag["model_states"], lag["actuator_delay_s"], lag["motor_time_constant_s"]) == (
+        16,
+        0.02,
+        0.04,
+    )
+    assert report["summary_N70_M5"]["step_p99_us"] > 0
