@@ -3,7 +3,8 @@
 Each flight of one batch has its own parameters and options (delay, lag, wind and seeded
 gusts, pulses, seeded noise, per-motor limits, a motor failure, ground contact); the same
 command sequence drives the batch and, one flight at a time, ``sim.plant.Plant``. States,
-rotor speeds, measurements (noise seeds) and touchdowns must agree.
+rotor speeds, measurements (noise seeds) and touchdowns must agree; the same flights batched
+in another order must give the same numbers exactly.
 """
 
 from __future__ import annotations
@@ -86,6 +87,10 @@ def test_batch_follows_the_scalar_plant_flight_by_flight() -> None:
     options = [o for _, o, _ in cases]
     states = np.array([s for _, _, s in cases])
     batch = BatchPlant(params, states, options)
+    # The same flights in the other order, with one of them twice: each flight's numbers must
+    # not depend on the batch it is in, nor on its place in it (bit for bit).
+    order = [*reversed(range(len(cases))), 3]
+    shuffled = BatchPlant([params[i] for i in order], states[order], [options[i] for i in order])
     scalars = [Plant(p, np.array(s), o) for p, (_, o, s) in zip(params, cases, strict=True)]
     hover = NOMINAL.hover_speed_rad_s
     highest_takeoff_m = 0.0
@@ -96,6 +101,9 @@ def test_batch_follows_the_scalar_plant_flight_by_flight() -> None:
             np.testing.assert_allclose(measured[i], plant.measure(), rtol=0, atol=1e-9)
             plant.advance(commands[i], PERIOD_S)
         batch.advance(commands, PERIOD_S)
+        shuffled.advance(commands[order], PERIOD_S)
+        assert np.array_equal(shuffled.state, batch.state[order], equal_nan=True)
+        assert np.array_equal(shuffled.omega_rad_s, batch.omega_rad_s[order])
         for i, plant in enumerate(scalars):
             np.testing.assert_allclose(batch.state[i], plant.state, rtol=0, atol=1e-9)
             np.testing.assert_allclose(batch.omega_rad_s[i], plant.omega_rad_s, atol=1e-9)

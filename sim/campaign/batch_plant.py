@@ -1,7 +1,9 @@
-"""The RK4 plant of :mod:`sim.plant`, vectorised over a batch of flights with numpy.
+"""The RK4 plant of :mod:`sim.plant`, vectorised over a batch of flights.
 
-Same physics, same operation order, one flight per column: :class:`BatchPlant` holds B
-flights, each with its own true parameters (:class:`~offboard.core.model.VehicleParams`) and
+Same physics, same operation order, one flight per column: the RK4 substep of every flight
+in one compiled call (:mod:`sim.campaign._rk4`, flight by flight in registers, half the time
+of a campaign when it was numpy), the delays, disturbances, noise, failures and ground
+contact in numpy around it. :class:`BatchPlant` holds B flights, each with its own true parameters (:class:`~offboard.core.model.VehicleParams`) and
 :class:`~sim.plant.PlantOptions` (motor lag, input delay, wind and seeded gusts, scheduled
 pulses, seeded sensor noise, motor failures, ground contact); every flight of the batch
 advances by the same duration at the same plant times (the campaign's lockstep ticks). Column
@@ -39,6 +41,7 @@ from offboard.core.model import (
     Z,
 )
 from offboard.errors import OffboardError
+from sim.campaign import _rk4
 from sim.plant import PlantOptions, Touchdown
 
 _SETTLED = np.array((Z, XD, YD, ZD, PHI, PHID, THETA, THETAD, PSID), dtype=np.intp)
@@ -96,31 +99,23 @@ class _Params:
         self.izz_minus_ixx = self.izz_kg_m2 - self.ixx_kg_m2
         self.u_min = np.array([p.motor_min_rad_s for p in params], dtype=float).T.copy()
         self.u_max = np.array([p.motor_max_rad_s for p in params], dtype=float).T.copy()
-
-
-def batch_dynamics(xi: FloatArray, w: FloatArray, p: _Params) -> FloatArray:
-    """:func:`offboard.core.model.dynamics` for ``(12, B)`` states and ``(4, B)`` rotor speeds.
-
-    The arithmetic is the scalar function's, term by term, so a column agrees with it to
-    rounding; the trigonometry runs once over the three angles of every flight.
-    """
-    w2 = np.square(w)
-    a = p.b * (w2[0] + w2[1] + w2[2] + w2[3]) / p.mass_kg
-    angles = xi[PHI:N_STATES:2]  # phi, theta, psi (rows 6, 8, 10)
-    cos, sin = np.cos(angles), np.sin(angles)
-    cphi, cth, cpsi = cos
-    sphi, _sth, spsi = sin
-    cphi_sth = cphi * sin[1]
-    out = np.empty_like(xi)
-    out[0:N_STATES:2] = xi[1:N_STATES:2]  # d(position, angle)/dt = (velocity, rate)
-    out[XD] = (cphi_sth * cpsi + sphi * spsi) * a
-    out[YD] = (cphi_sth * spsi - sphi * cpsi) * a
-    out[ZD] = cphi * cth * a - p.gravity_m_s2
-    phid, thetad, psid = xi[PHID], xi[THETAD], xi[PSID]
-    out[PHID] = (thetad * psid * p.iyy_minus_izz + p.lb * (w2[3] - w2[1])) / p.ixx_kg_m2
-    out[THETAD] = (phid * psid * p.izz_minus_ixx + p.lb * (w2[2] - w2[0])) / p.iyy_kg_m2
-    out[PSID] = p.d * (w2[0] - w2[1] + w2[2] - w2[3]) / p.izz_kg_m2
-    return out
+        self.packed = np.ascontiguousarray(
+            np.stack(
+                [
+                    self.b,
+                    self.mass_kg,
+                    self.gravity_m_s2,
+                    self.ixx_kg_m2,
+                    self.iyy_kg_m2,
+                    self.izz_kg_m2,
+                    self.lb,
+                    self.d,
+                    self.iyy_minus_izz,
+                    self.izz_minus_ixx,
+                ]
+            )
+        )
+        """The parameters as ``_rk4.substep`` takes them, ``(10, B)`` (see ``_rk4.c``)."""
 
 
 class BatchPlant:
@@ -182,6 +177,7 @@ class BatchPlant:
             raise BatchPlantError("motor_time_constant_s and input_delay_s must be >= 0")
         self._tau = tau
         self._lag = tau > 0.0
+        self._lag_flag = self._lag.astype(float)
         self._tau_safe = np.where(self._lag, tau, 1.0)
         self._some_lag = bool(np.any(self._lag))
         self._no_rotor_rate = np.zeros((N_INPUTS, n))
@@ -357,30 +353,29 @@ class BatchPlant:
     ) -> None:
         """One RK4 substep of rigid body (+ rotors with a lag), then ground contact."""
         p = self._p
-        force_m_s2 = force / p.mass_kg if self._disturbed else None
-        torque_rad_s2 = torque / self._inertia if self._disturbed else None
+        force_m_s2 = np.ascontiguousarray(force / p.mass_kg) if self._disturbed else None
+        torque_rad_s2 = np.ascontiguousarray(torque / self._inertia) if self._disturbed else None
         lag, tau = self._lag, self._tau_safe
         w0 = np.where(lag, self._w, command) if self._some_lag else command
         resting = self._on_ground.copy()
         if np.any(resting):
             resting &= ~(p.b * np.sum(np.square(w0), axis=0) > p.weight_n)
-
-        def derivative(x: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
-            dx = batch_dynamics(x, w, p)
-            if force_m_s2 is not None and torque_rad_s2 is not None:
-                dx[XD : N_STATES // 2 : 2] += force_m_s2  # rows xd, yd, zd
-                dx[PHID:N_STATES:2] += torque_rad_s2  # rows phid, thetad, psid
-            if not self._some_lag:
-                return dx, self._no_rotor_rate
-            return dx, np.where(lag, (command - w) / tau, 0.0)
-
         x0 = self._x
-        k1x, k1w = derivative(x0, w0)
-        k2x, k2w = derivative(x0 + 0.5 * dt * k1x, w0 + 0.5 * dt * k1w)
-        k3x, k3w = derivative(x0 + 0.5 * dt * k2x, w0 + 0.5 * dt * k2w)
-        k4x, k4w = derivative(x0 + dt * k3x, w0 + dt * k3w)
-        x = x0 + (dt / 6.0) * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        w = w0 + (dt / 6.0) * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+        x = np.empty((N_STATES, self.size))
+        w = np.empty((N_INPUTS, self.size))
+        _rk4.substep(
+            x0,
+            np.ascontiguousarray(w0),
+            np.ascontiguousarray(command),
+            self._lag_flag if self._some_lag else None,
+            tau,
+            p.packed,
+            dt,
+            force_m_s2,
+            torque_rad_s2,
+            x,
+            w,
+        )
         if np.any(resting):
             x = np.where(resting, x0, x)
             rotor_rest = np.where(lag, command + (self._w - command) * rest, command)
@@ -396,4 +391,4 @@ class BatchPlant:
         self._w = w
 
 
-__all__ = ["BatchPlant", "BatchPlantError", "batch_dynamics"]
+__all__ = ["BatchPlant", "BatchPlantError"]
