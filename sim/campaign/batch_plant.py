@@ -3,14 +3,15 @@
 Same physics, same operation order, one flight per column: the RK4 substep of every flight
 in one compiled call (:mod:`sim.campaign._rk4`, flight by flight in registers, half the time
 of a campaign when it was numpy), the delays, disturbances, noise, failures and ground
-contact in numpy around it. :class:`BatchPlant` holds B flights, each with its own true parameters (:class:`~offboard.core.model.VehicleParams`) and
+contact in numpy around it. :class:`BatchPlant` holds B flights, each with its own true
+parameters (:class:`~offboard.core.model.VehicleParams`) and
 :class:`~sim.plant.PlantOptions` (motor lag, input delay, wind and seeded gusts, scheduled
 pulses, seeded sensor noise, motor failures, ground contact); every flight of the batch
-advances by the same duration at the same plant times (the campaign's lockstep ticks). Column
-``i`` of a batch follows ``sim.plant.Plant(params[i], states[i], options[i])`` to rounding
-(the tests hold it to 1e-9 flight by flight): the random gusts and the sensor noise come from
-each flight's own generator, seeded as the scalar plant seeds it, drawn in blocks (numpy's
-generators give the same numbers drawn in blocks as one by one).
+advances by the same duration at the same plant times (the campaign's lockstep ticks).
+Column ``i`` of a batch follows ``sim.plant.Plant(params[i], states[i], options[i])`` to
+rounding (the tests hold it to 1e-9 flight by flight): the random gusts and the sensor noise
+come from each flight's own generator, seeded as the scalar plant seeds it, drawn in blocks
+(numpy's generators give the same numbers drawn in blocks as one by one).
 
 Internally states are stored state-major, ``(12, B)``, so each state component is one
 contiguous vector over the batch; the public arrays are flight-major, ``(B, 12)`` and
