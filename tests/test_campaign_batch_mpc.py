@@ -22,7 +22,9 @@ from offboard.config import profile_config
 from offboard.core.control.base import ControlStatus
 from offboard.core.control.batch import BatchError, BatchMPC
 from offboard.core.control.flight import FlightController, make_flight_controller
+from offboard.core.control.mpc import MPC
 from offboard.core.model import PSI, FloatArray, Z
+from offboard.errors import ConfigError
 from sim.campaign.batch_plant import BatchPlant
 from sim.campaign.runner import ChunkResult, ControllerPool, _zero_clock, fly_chunk
 from sim.campaign.spec import CampaignSpec, ControllerSpec, spec_from_text
@@ -288,3 +290,50 @@ def test_a_batch_tick_equals_the_per_flight_ticks_across_the_yaw_seam(profile: s
             batch.keep(~tick.failed)
             states = np.delete(states, 2, axis=0)
             alone = [a for i, a in enumerate(alone) if i != 2]
+
+
+@pytest.mark.parametrize("profile", ["flight", "paper"])
+def test_an_mpc_built_from_shared_parts_flies_as_one_built_whole(profile: str) -> None:
+    """The pool builds a configuration's later MPCs from the first one's read-only parts
+    (model, condensed prediction, LQR): they are the ones a whole build makes, and per
+    flight, through the QP's constrained ticks (a 10 m step), the commands and statuses
+    are the same bits."""
+    config = profile_config(profile)
+    whole = make_flight_controller(config, _zero_clock)
+    first = make_flight_controller(config, _zero_clock)
+    if not isinstance(first.controller, MPC) or not isinstance(whole.controller, MPC):
+        raise TypeError("the profile flies an MPC")
+    parts = first.controller.shared_parts()
+    law = MPC(config, clock=_zero_clock, parts=parts)
+    shared = make_flight_controller(config, _zero_clock, law)
+    built = whole.controller
+    assert np.array_equal(built.lqr.gain, parts.lqr.gain)
+    assert np.array_equal(built.prediction.g, parts.prediction.g)
+    assert np.array_equal(built.prediction.s_dx, parts.prediction.s_dx)
+    assert np.array_equal(built.model.a, parts.model.a)
+    assert np.array_equal(built.hessian, law.hessian)
+    with pytest.raises(ValueError, match="read-only"):
+        parts.prediction.g[0, 0] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        parts.lqr.gain[0, 0] = 1.0
+    other = profile_config("paper" if profile == "flight" else "flight")
+    with pytest.raises(ConfigError, match="same config"):
+        MPC(other, clock=_zero_clock, parts=parts)
+    rng = np.random.default_rng(3)
+    state = np.zeros(12)
+    state[Z] = 10.0
+    hover = np.full(4, 620.0)
+    whole.reset(state, hover, 0.0)
+    shared.reset(state, hover, 0.0)
+    preview = np.zeros((whole.horizon, 6))
+    preview[:, 0] = 10.0
+    preview[:, 2] = 10.0
+    constrained = 0
+    for k in range(40):
+        state = state + 0.01 * rng.standard_normal(12)
+        a = whole.step(state, preview, 0.0, 0.05 * k)
+        b = shared.step(state, preview, 0.0, 0.05 * k)
+        assert np.array_equal(a.u, b.u)
+        assert a.status == b.status
+        constrained += built._solver.active_rows > 0
+    assert constrained > 0

@@ -32,6 +32,7 @@ from offboard.config import Config
 from offboard.core.control.base import ControlInputError, ControlStatus
 from offboard.core.control.batch import BatchMPC, batchable
 from offboard.core.control.flight import FlightController, make_flight_controller
+from offboard.core.control.mpc import MPC, MPCParts
 from offboard.core.model import N_INPUTS, PHI, THETA, FloatArray, X, Y, Z
 from sim.campaign.batch_plant import BatchPlant
 from sim.campaign.flights import CampaignFlight, References, campaign_flight
@@ -40,6 +41,8 @@ from sim.campaign.spec import PARAMETER_NAMES, CampaignSpec
 POOL_CAPACITY = 500
 """Idle controllers a pool keeps (each MPC holds about 0.9 MB): one default chunk's, which
 the next chunk of the same spec takes again, so a worker holds about one chunk's."""
+PARTS_CAPACITY = 16
+"""Configurations whose shared MPC parts a pool keeps (the most recently built)."""
 Tracer = Callable[[int, FloatArray, list[ControlStatus | None]], None]
 """What :func:`fly_chunk` reports each tick to a tracer: tick, commands, statuses."""
 _RESULT_FLOATS = (
@@ -59,6 +62,10 @@ def _zero_clock() -> float:
 class ControllerPool:
     """Controllers by configuration, built once and reused after a reset (thread-safe).
 
+    The MPCs of one configuration share its model, condensed prediction and LQR
+    (:class:`~offboard.core.control.mpc.MPCParts`, read-only): the first is built whole,
+    the others from its parts (a third of the time; the same controller bit for bit).
+
     Args:
         capacity: idle controllers kept at most; past it a returned one is dropped.
     """
@@ -67,6 +74,7 @@ class ControllerPool:
         self._capacity = capacity
         self._idle: dict[Config, list[FlightController]] = {}
         self._count = 0
+        self._parts: dict[Config, MPCParts] = {}
         self._lock = threading.Lock()
         self.built = 0
         """Controllers built so far."""
@@ -79,7 +87,22 @@ class ControllerPool:
                 self._count -= 1
                 return idle.pop()
             self.built += 1
-        return make_flight_controller(config, _zero_clock)
+            parts = self._parts.get(config)
+        if parts is None:
+            controller = make_flight_controller(config, _zero_clock)
+            if isinstance(controller.controller, MPC):
+                self._keep_parts(controller.controller.shared_parts())
+            return controller
+        return make_flight_controller(
+            config, _zero_clock, MPC(config, clock=_zero_clock, parts=parts)
+        )
+
+    def _keep_parts(self, parts: MPCParts) -> None:
+        with self._lock:
+            self._parts.pop(parts.config, None)
+            self._parts[parts.config] = parts
+            while len(self._parts) > PARTS_CAPACITY:
+                del self._parts[next(iter(self._parts))]
 
     def give(self, config: Config, controller: FlightController) -> None:
         """Return a controller for reuse."""

@@ -47,7 +47,7 @@ from offboard.core.model import (
     output_matrix,
     paper_model,
 )
-from offboard.errors import InfeasibleError, SolverError
+from offboard.errors import ConfigError, InfeasibleError, SolverError
 
 YAW_OUTPUT = 5
 
@@ -191,6 +191,30 @@ class MPCPrediction:
         return self._inputs
 
 
+@dataclass(frozen=True)
+class MPCParts:
+    """What an MPC builds that depends on its configuration alone and is never written after
+    construction: the prediction model, the condensed prediction and the hover LQR (together
+    about 70 % of a build, the LQR's Riccati solve most of it). MPCs of one configuration
+    may share them (campaigns build hundreds); their arrays are made read-only, so a write
+    through any of them raises instead of reaching the others.
+
+    Attributes:
+        config: the configuration they were built for.
+        model, prediction, lqr: the shared objects.
+    """
+
+    config: Config
+    model: LinearModel
+    prediction: CondensedPrediction
+    lqr: HoverLQR
+
+
+def _read_only(*arrays: FloatArray) -> None:
+    for a in arrays:
+        a.flags.writeable = False
+
+
 class MPC:
     """The paper's MPC, matrices built once.
 
@@ -201,6 +225,12 @@ class MPC:
             from ``config.solver.backend``.
         clock: monotonic seconds, used only to time solves against ``solver.deadline_s``
             (the shell passes ``time.perf_counter``; the core reads no clock itself).
+        parts: the shared parts of another MPC of ``config`` (:meth:`shared_parts`), used
+            instead of building them again (``model`` must then be None); the MPC is the
+            same, bit for bit, as one built without them.
+
+    Raises:
+        ConfigError: ``parts`` were built for another configuration, or with ``model``.
     """
 
     def __init__(
@@ -211,10 +241,16 @@ class MPC:
         relaxed_solver: QPSolver | None = None,
         *,
         clock: Clock,
+        parts: MPCParts | None = None,
     ):
         mpc = config.mpc
+        if parts is not None and (parts.config != config or model is not None):
+            raise ConfigError("shared MPC parts must come from an MPC of the same config only")
         self.config = config
-        self.model = model if model is not None else prediction_model(config)
+        if parts is not None:
+            self.model = parts.model
+        else:
+            self.model = model if model is not None else prediction_model(config)
         self.horizon = mpc.prediction_horizon
         self.control_horizon = mpc.control_horizon
         self.period_s = mpc.period_s
@@ -228,7 +264,11 @@ class MPC:
         self.n_inputs = n_in
         nu = self.control_horizon * n_in
 
-        self.prediction = CondensedPrediction.build(self.model, self.horizon, self.control_horizon)
+        self.prediction = (
+            parts.prediction
+            if parts is not None
+            else CondensedPrediction.build(self.model, self.horizon, self.control_horizon)
+        )
         g = self.prediction.g
         weights = (*mpc.output_weights, *mpc.rate_weights)[: self.model.c.shape[0]]
         wy = np.tile(np.asarray(weights, dtype=float), self.horizon)
@@ -322,7 +362,7 @@ class MPC:
         self._preview_buffer = np.zeros((self.horizon, n_y))
         self._schedule = mpc.schedule_input_matrix
         self._input_gain = np.ones(nu)
-        self.lqr = HoverLQR(self.model, self.u_min, self.u_max)
+        self.lqr = parts.lqr if parts is not None else HoverLQR(self.model, self.u_min, self.u_max)
         self.n_states = self.model.n_states
         # The state a tick carries to the next (x(k-1), u(k-1), the last plan and the ticks
         # since it, the watchdog's prediction): offboard/core/control/batch.py reads and
@@ -347,6 +387,15 @@ class MPC:
             g[:N_OUTPUTS, :n_in] / (2.0 * self.model.u_bar)
         )
         self._predicted_dy: FloatArray | None = None
+
+    def shared_parts(self) -> MPCParts:
+        """This MPC's configuration-only parts, for other MPCs of its config to share (their
+        arrays become read-only, this MPC's included: none of them is written after
+        construction)."""
+        m, pred, lqr = self.model, self.prediction, self.lqr
+        _read_only(m.a, m.b, m.c, m.xi_bar, m.u_bar, pred.g, pred.s_dx, pred.gamma)
+        _read_only(lqr.gain, lqr.u_bar, lqr.u_min, lqr.u_max)
+        return MPCParts(self.config, m, pred, lqr)
 
     @property
     def u_prev(self) -> FloatArray:
