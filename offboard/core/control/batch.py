@@ -285,20 +285,22 @@ class BatchMPC:
         # The flights' own solvers solve where dU* is not feasible, and where a solver starts
         # from a working set that is not empty (as the per-flight path would have it solve).
         errors: dict[int, SolverError] = {}
-        f_ref: FloatArray | None = None
-        for i in np.flatnonzero(~(feasible & ~self._warm) & ~per_flight):
-            if f_ref is None:
-                f_ref = self._k_ref @ ref.ravel()
-            f = free[i] @ self._k_free_t + f_ref
-            if turned[i]:
-                f = f + turns[i] * self._k_yaw
-            solver = self._mpcs[i]._solver
-            try:
-                du[i] = solver.solve(f, lower[i], upper[i]).x
-            except SolverError as err:
-                errors[int(i)] = err
-                per_flight[i] = True
-            self._warm[i] = solver.active_rows > 0
+        solving = np.flatnonzero(~(feasible & ~self._warm) & ~per_flight)
+        if len(solving):
+            # Their linear terms f = K z, each row the same vector-matrix product (and the
+            # same bits) as the flight's own ``free @ K`` would be, in one call.
+            fs = _rows(free[solving], self._k_free_t) + self._k_ref @ ref.ravel()
+            for j in np.flatnonzero(turned[solving]).tolist():
+                fs[j] = fs[j] + turns[solving[j]] * self._k_yaw
+            mpcs, warm = self._mpcs, self._warm
+            for j, member in enumerate(solving.tolist()):
+                solver = mpcs[member]._solver
+                try:
+                    du[member] = solver.solve(fs[j], lower[member], upper[member]).x
+                except SolverError as err:
+                    errors[member] = err
+                    per_flight[member] = True
+                warm[member] = solver.active_rows > 0
         common = ~per_flight
 
         u = np.clip(self._u_prev + du[:, :n_in], self._u_min, self._u_max)
