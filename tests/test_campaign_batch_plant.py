@@ -9,6 +9,7 @@ in another order must give the same numbers exactly.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -91,6 +92,19 @@ def test_batch_follows_the_scalar_plant_flight_by_flight() -> None:
     # not depend on the batch it is in, nor on its place in it (bit for bit).
     order = [*reversed(range(len(cases))), 3]
     shuffled = BatchPlant([params[i] for i in order], states[order], [options[i] for i in order])
+    # Flights without wind, pulses, failures or ground advance all their substeps in one
+    # compiled call: the same numbers as the substep-by-substep path of the whole batch.
+    plain = [0, 1, 2, 4]
+    undisturbed = [
+        dataclasses.replace(options[i], ground=False, wind=None, gusts=()) for i in plain
+    ]
+    quiet = BatchPlant([params[i] for i in plain], states[plain], undisturbed)
+    mixed = [*plain, 3, 5, 6, 7]  # with flights that need the substep-by-substep path
+    loud = BatchPlant(
+        [params[i] for i in mixed],
+        states[mixed],
+        [*undisturbed, *(options[i] for i in mixed[len(plain) :])],
+    )
     scalars = [Plant(p, np.array(s), o) for p, (_, o, s) in zip(params, cases, strict=True)]
     hover = NOMINAL.hover_speed_rad_s
     highest_takeoff_m = 0.0
@@ -102,6 +116,10 @@ def test_batch_follows_the_scalar_plant_flight_by_flight() -> None:
             plant.advance(commands[i], PERIOD_S)
         batch.advance(commands, PERIOD_S)
         shuffled.advance(commands[order], PERIOD_S)
+        quiet.advance(commands[plain], PERIOD_S)
+        loud.advance(commands[mixed], PERIOD_S)
+        assert np.array_equal(quiet.state, loud.state[: len(plain)])
+        assert np.array_equal(quiet.omega_rad_s, loud.omega_rad_s[: len(plain)])
         assert np.array_equal(shuffled.state, batch.state[order], equal_nan=True)
         assert np.array_equal(shuffled.omega_rad_s, batch.omega_rad_s[order])
         for i, plant in enumerate(scalars):

@@ -23,6 +23,13 @@
  *                    (None: none; given together with accel)
  *   x_out   (12, B)  written: the states after the substep
  *   w_out   (4, B)   written: the rotor speeds after the substep
+ *
+ * substeps(x0, w0, targets, lag, tau, params, dt, x_out, w_out) -> None
+ *   S substeps of flights without disturbances or ground contact, one after the other, as
+ *   S calls of substep would make them: substep k flies targets[k] (S, 4, B), rad/s, as its
+ *   command; a flight without a lag starts each substep with its rotors at that command, one
+ *   with a lag from where the previous substep left them (w0 for the first).
+ *
  * Every array is C-contiguous float64. Nothing is allocated, nothing touches a clock.
  */
 #define PY_SSIZE_T_CLEAN
@@ -74,6 +81,54 @@ static void derivative(const double *x, const double *w, const double *command, 
     }
     for (int i = 0; i < N_W; i++) {
         dw[i] = lag ? (command[i] - w[i]) / tau : 0.0;
+    }
+}
+
+static Params load_params(const double *ps, Py_ssize_t n, Py_ssize_t j)
+{
+    const Params p = {
+        ps[P_B * n + j],   ps[P_MASS * n + j], ps[P_G * n + j],  ps[P_IXX * n + j],
+        ps[P_IYY * n + j], ps[P_IZZ * n + j],  ps[P_LB * n + j], ps[P_D * n + j],
+        ps[P_IYY_IZZ * n + j], ps[P_IZZ_IXX * n + j],
+    };
+    return p;
+}
+
+/* One RK4 substep of one flight, in place: x (12) and w (4) from the substep's start to its
+ * end, the command c in force (BatchPlant._substep's arithmetic, in its order). */
+static void rk4(double *x, double *w, const double *c, int lag, double tau, const Params *p,
+                const double *accel, const double *alpha, double dt)
+{
+    double xs[N_X], ws[N_W];
+    double k1x[N_X], k2x[N_X], k3x[N_X], k4x[N_X], k1w[N_W], k2w[N_W], k3w[N_W], k4w[N_W];
+    const double half = 0.5 * dt, sixth = dt / 6.0;
+    derivative(x, w, c, lag, tau, p, accel, alpha, k1x, k1w);
+    for (int i = 0; i < N_X; i++) {
+        xs[i] = x[i] + half * k1x[i];
+    }
+    for (int i = 0; i < N_W; i++) {
+        ws[i] = w[i] + half * k1w[i];
+    }
+    derivative(xs, ws, c, lag, tau, p, accel, alpha, k2x, k2w);
+    for (int i = 0; i < N_X; i++) {
+        xs[i] = x[i] + half * k2x[i];
+    }
+    for (int i = 0; i < N_W; i++) {
+        ws[i] = w[i] + half * k2w[i];
+    }
+    derivative(xs, ws, c, lag, tau, p, accel, alpha, k3x, k3w);
+    for (int i = 0; i < N_X; i++) {
+        xs[i] = x[i] + dt * k3x[i];
+    }
+    for (int i = 0; i < N_W; i++) {
+        ws[i] = w[i] + dt * k3w[i];
+    }
+    derivative(xs, ws, c, lag, tau, p, accel, alpha, k4x, k4w);
+    for (int i = 0; i < N_X; i++) {
+        x[i] = x[i] + sixth * (k1x[i] + 2.0 * k2x[i] + 2.0 * k3x[i] + k4x[i]);
+    }
+    for (int i = 0; i < N_W; i++) {
+        w[i] = w[i] + sixth * (k1w[i] + 2.0 * k2w[i] + 2.0 * k3w[i] + k4w[i]);
     }
 }
 
@@ -140,18 +195,10 @@ static PyObject *module_substep(PyObject *module, PyObject *const *args, Py_ssiz
     const double *xs = x0.buf, *ws = w0.buf, *cs = cmd.buf, *lags = lag.buf, *taus = tau.buf,
                  *ps = par.buf, *accs = acc.buf, *alps = alp.buf;
     double *xout = xo.buf, *wout = wo.buf;
-    const double half = 0.5 * dt, sixth = dt / 6.0;
     for (Py_ssize_t j = 0; j < n; j++) {
-        double x[N_X], w[N_W], c[N_W], xs2[N_X], ws2[N_W];
-        double k1x[N_X], k2x[N_X], k3x[N_X], k4x[N_X], k1w[N_W], k2w[N_W], k3w[N_W], k4w[N_W];
-        double a[3], al[3];
-        const Params p = {
-            ps[P_B * n + j],   ps[P_MASS * n + j], ps[P_G * n + j],  ps[P_IXX * n + j],
-            ps[P_IYY * n + j], ps[P_IZZ * n + j],  ps[P_LB * n + j], ps[P_D * n + j],
-            ps[P_IYY_IZZ * n + j], ps[P_IZZ_IXX * n + j],
-        };
+        double x[N_X], w[N_W], c[N_W], a[3], al[3];
+        const Params p = load_params(ps, n, j);
         const int lag_j = has_lag && lags[j] != 0.0;
-        const double tau_j = taus[j];
         for (int i = 0; i < N_X; i++) {
             x[i] = xs[i * n + j];
         }
@@ -168,33 +215,12 @@ static PyObject *module_substep(PyObject *module, PyObject *const *args, Py_ssiz
             a_p = a;
             al_p = al;
         }
-        derivative(x, w, c, lag_j, tau_j, &p, a_p, al_p, k1x, k1w);
+        rk4(x, w, c, lag_j, taus[j], &p, a_p, al_p, dt);
         for (int i = 0; i < N_X; i++) {
-            xs2[i] = x[i] + half * k1x[i];
+            xout[i * n + j] = x[i];
         }
         for (int i = 0; i < N_W; i++) {
-            ws2[i] = w[i] + half * k1w[i];
-        }
-        derivative(xs2, ws2, c, lag_j, tau_j, &p, a_p, al_p, k2x, k2w);
-        for (int i = 0; i < N_X; i++) {
-            xs2[i] = x[i] + half * k2x[i];
-        }
-        for (int i = 0; i < N_W; i++) {
-            ws2[i] = w[i] + half * k2w[i];
-        }
-        derivative(xs2, ws2, c, lag_j, tau_j, &p, a_p, al_p, k3x, k3w);
-        for (int i = 0; i < N_X; i++) {
-            xs2[i] = x[i] + dt * k3x[i];
-        }
-        for (int i = 0; i < N_W; i++) {
-            ws2[i] = w[i] + dt * k3w[i];
-        }
-        derivative(xs2, ws2, c, lag_j, tau_j, &p, a_p, al_p, k4x, k4w);
-        for (int i = 0; i < N_X; i++) {
-            xout[i * n + j] = x[i] + sixth * (k1x[i] + 2.0 * k2x[i] + 2.0 * k3x[i] + k4x[i]);
-        }
-        for (int i = 0; i < N_W; i++) {
-            wout[i * n + j] = w[i] + sixth * (k1w[i] + 2.0 * k2w[i] + 2.0 * k3w[i] + k4w[i]);
+            wout[i * n + j] = w[i];
         }
     }
     Py_INCREF(Py_None);
@@ -214,10 +240,92 @@ done:
     return result;
 }
 
+enum { S_X0, S_W0, S_TARGETS, S_LAG, S_TAU, S_PARAMS, S_DT, S_XOUT, S_WOUT, S_ARGS };
+
+static PyObject *module_substeps(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)module;
+    if (nargs != S_ARGS) {
+        PyErr_SetString(PyExc_TypeError, "substeps() takes 9 arguments");
+        return NULL;
+    }
+    const double dt = PyFloat_AsDouble(args[S_DT]);
+    if (dt == -1.0 && PyErr_Occurred()) {
+        return NULL;
+    }
+    Py_buffer x0 = {0}, w0 = {0}, tg = {0}, lag = {0}, tau = {0}, par = {0}, xo = {0}, wo = {0};
+    PyObject *result = NULL;
+    const int has_lag = args[S_LAG] != Py_None;
+    if (PyObject_GetBuffer(args[S_TARGETS], &tg, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        return NULL;
+    }
+    if (!(tg.itemsize == 8 && tg.format != NULL && strcmp(tg.format, "d") == 0 &&
+          tg.ndim == 3 && tg.shape[1] == N_W)) {
+        PyErr_SetString(PyExc_ValueError, "targets: expected a C-contiguous float64 (S, 4, B)");
+        PyBuffer_Release(&tg);
+        return NULL;
+    }
+    const Py_ssize_t steps = tg.shape[0], n = tg.shape[2];
+    if (get_f64(args[S_X0], &x0, 0, N_X, n, "x0") < 0 ||
+        get_f64(args[S_W0], &w0, 0, N_W, n, "w0") < 0 ||
+        (has_lag && get_f64(args[S_LAG], &lag, 0, 0, n, "lag") < 0) ||
+        get_f64(args[S_TAU], &tau, 0, 0, n, "tau") < 0 ||
+        get_f64(args[S_PARAMS], &par, 0, N_P, n, "params") < 0 ||
+        get_f64(args[S_XOUT], &xo, 1, N_X, n, "x_out") < 0 ||
+        get_f64(args[S_WOUT], &wo, 1, N_W, n, "w_out") < 0) {
+        goto done;
+    }
+    const double *xs = x0.buf, *ws = w0.buf, *ts = tg.buf, *lags = lag.buf, *taus = tau.buf,
+                 *ps = par.buf;
+    double *xout = xo.buf, *wout = wo.buf;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        double x[N_X], w[N_W], c[N_W];
+        const Params p = load_params(ps, n, j);
+        const int lag_j = has_lag && lags[j] != 0.0;
+        for (int i = 0; i < N_X; i++) {
+            x[i] = xs[i * n + j];
+        }
+        for (int i = 0; i < N_W; i++) {
+            w[i] = ws[i * n + j];
+        }
+        for (Py_ssize_t k = 0; k < steps; k++) {
+            for (int i = 0; i < N_W; i++) {
+                c[i] = ts[(k * N_W + i) * n + j];
+                if (!lag_j) {
+                    w[i] = c[i]; /* without a lag the rotors start each substep at the command */
+                }
+            }
+            rk4(x, w, c, lag_j, taus[j], &p, NULL, NULL, dt);
+        }
+        for (int i = 0; i < N_X; i++) {
+            xout[i * n + j] = x[i];
+        }
+        for (int i = 0; i < N_W; i++) {
+            wout[i * n + j] = w[i];
+        }
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+
+done:
+    PyBuffer_Release(&wo);
+    PyBuffer_Release(&xo);
+    PyBuffer_Release(&par);
+    PyBuffer_Release(&tau);
+    PyBuffer_Release(&lag);
+    PyBuffer_Release(&tg);
+    PyBuffer_Release(&w0);
+    PyBuffer_Release(&x0);
+    return result;
+}
+
 static PyMethodDef module_methods[] = {
     {"substep", (PyCFunction)(void (*)(void))module_substep, METH_FASTCALL,
      "substep(x0, w0, command, lag, tau, params, dt, accel, alpha, x_out, w_out) -> None\n\n"
      "One RK4 substep of every flight of a batch (see _rk4.c)."},
+    {"substeps", (PyCFunction)(void (*)(void))module_substeps, METH_FASTCALL,
+     "substeps(x0, w0, targets, lag, tau, params, dt, x_out, w_out) -> None\n\n"
+     "S undisturbed RK4 substeps of every flight of a batch (see _rk4.c)."},
     {NULL, NULL, 0, NULL},
 };
 

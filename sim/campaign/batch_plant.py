@@ -227,6 +227,8 @@ class BatchPlant:
                 self._fail_at[f.motor_index, i] = min(self._fail_at[f.motor_index, i], f.at_s)
         self._any_failure = bool(np.any(np.isfinite(self._fail_at)))
         self._disturbed = bool(np.any(self._windy)) or slots > 0
+        self._plain = not (self._any_failure or self._disturbed or np.any(self._ground))
+        """No disturbance, motor failure or ground contact: :meth:`_advance_plain` flies."""
         first = self._p
         self._inertia = np.stack([first.ixx_kg_m2, first.iyy_kg_m2, first.izz_kg_m2])
         # Sensor noise.
@@ -287,6 +289,9 @@ class BatchPlant:
         steps = self.substeps
         dt = duration_s / steps
         decay, spread, rest = self._exponentials(dt)
+        if self._plain:
+            self._advance_plain(steps, dt)
+            return
         with np.errstate(all="ignore"):  # a lost flight may overflow; the runner drops it
             for _ in range(steps):
                 mid = self.time_s + 0.5 * dt
@@ -301,6 +306,28 @@ class BatchPlant:
                     force = torque = self._no_force
                 self._substep(target, force, torque, dt, rest)
                 self.time_s += dt
+
+    def _advance_plain(self, steps: int, dt: float) -> None:
+        """:meth:`advance`'s substeps in one compiled call, for batches without disturbances,
+        motor failures or ground contact (the same arithmetic as substep by substep)."""
+        targets = []
+        for _ in range(steps):
+            targets.append(self._delayed_command(self.time_s + 0.5 * dt))
+            self.time_s += dt
+        x = np.empty((N_STATES, self.size))
+        w = np.empty((N_INPUTS, self.size))
+        _rk4.substeps(
+            self._x,
+            np.ascontiguousarray(self._w),
+            np.ascontiguousarray(np.stack(targets)),
+            self._lag_flag if self._some_lag else None,
+            self._tau_safe,
+            self._p.packed,
+            dt,
+            x,
+            w,
+        )
+        self._x, self._w = x, w
 
     def _remember(self, command: FloatArray) -> None:
         """Keep the commands that may still take effect (at least the newest)."""
