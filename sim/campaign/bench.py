@@ -13,6 +13,10 @@
 * ``campaign`` (with ``--campaign-flights N``): a whole campaign of N such flights on the
   default LocalCluster, wall time from the start (cluster start-up included) and the largest
   worker peak RSS.
+
+Each engine figure also gives the CPU seconds the workers spent flying their chunks (controller
+builds included) and flights per such second: unlike the wall times, they hardly move when
+other work shares the machine.
 """
 
 from __future__ import annotations
@@ -120,6 +124,8 @@ def _engine_time(spec: CampaignSpec, text: str, workers: int) -> dict[str, Any]:
         "fly_time_s": round(summary.fly_time_s, 2),
         "wall_time_s": round(summary.wall_time_s, 2),
         "flights_per_s": round(summary.flights_flown / summary.fly_time_s, 2),
+        "worker_cpu_s": round(summary.cpu_time_s, 2),
+        "flights_per_worker_cpu_s": round(summary.flights_flown / max(summary.cpu_time_s, 1e-9), 2),
         "peak_worker_rss_mb": round(summary.peak_worker_rss_bytes / 1e6, 1),
     }
 
