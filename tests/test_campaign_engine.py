@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import signal
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,6 +22,7 @@ from sim.campaign.engine import (
     Progress,
     chunk_count,
     chunk_indices,
+    keep_freed_memory,
     read_results,
     run_campaign,
 )
@@ -158,3 +160,9 @@ def test_a_killed_workers_flights_are_flown_elsewhere(
     assert summary.complete
     assert summary.flights_flown == spec.flights
     _same(read_results(tmp_path), expected)
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="mallopt is glibc's")
+def test_a_workers_allocator_keeps_freed_memory() -> None:
+    """Workers undo the nanny's MALLOC_TRIM_THRESHOLD_ (1.5x a chunk's CPU): glibc takes it."""
+    assert keep_freed_memory()

@@ -16,6 +16,7 @@ controllers in a :class:`ControllerPoolPlugin` (built once per configuration, re
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 import os
@@ -43,6 +44,35 @@ WORKER_MEMORY_LIMIT = "2GiB"
 """The nanny restarts a worker past this (the target is under 1 GB; this is the backstop)."""
 
 
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_THRESHOLD = -3
+MMAP_THRESHOLD_BYTES = 32 << 20
+"""Allocations from this size up are mapped apart (glibc's largest mmap threshold)."""
+TRIM_THRESHOLD_BYTES = 256 << 20
+"""Free memory a worker keeps at the top of its heap before giving it back, bytes."""
+
+
+def keep_freed_memory() -> bool:
+    """Let this process's allocator reuse freed memory (glibc; False where not applied).
+
+    Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``: every free past 64 KB
+    goes back to the OS and glibc stops raising its mmap threshold, so each tick's numpy
+    temporaries of a 500-flight chunk (up to about 1 MB) are mapped, faulted in page by page
+    and unmapped again: a chunk took 1.5x the CPU (measured: 43 against 73-80 flights of 40 s
+    per CPU second with this). A worker's memory is bounded by its chunk whatever it keeps.
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    mallopt = getattr(libc, "mallopt", None)
+    if mallopt is None:
+        return False
+    mapped = mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+    trimmed = mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+    return bool(mapped) and bool(trimmed)
+
+
 class CampaignError(OffboardError):
     """A campaign cannot run here (another spec's results directory, a failed chunk)."""
 
@@ -56,7 +86,9 @@ class ControllerPoolPlugin(WorkerPlugin):
         self.pool: ControllerPool | None = None  # made on the worker (a pool does not pickle)
 
     def setup(self, worker: Any) -> None:
-        """A fresh pool per worker (the plugin is copied to each)."""
+        """A fresh pool per worker (the plugin is copied to each), and an allocator that
+        keeps freed memory (:func:`keep_freed_memory`)."""
+        keep_freed_memory()
         self.pool = ControllerPool()
 
 
@@ -361,6 +393,7 @@ __all__ = [
     "chunk_indices",
     "done_chunks",
     "fly_chunk_task",
+    "keep_freed_memory",
     "peak_rss_bytes",
     "progress_bar",
     "read_results",
