@@ -58,22 +58,34 @@ def enable(sock: socket.socket) -> bool:
     return True
 
 
+def _next_entry_ns(sock: socket.socket) -> list[int] | None:
+    """The transmit stamps (ns, ``time.time_ns`` clock) of the next entry of ``sock``'s error
+    queue, in order; None when the queue is empty (or holds an ICMP error: nothing of ours)."""
+    try:
+        _, ancillary, _, _ = sock.recvmsg(1, _ERRQUEUE_CMSG_SPACE, socket.MSG_ERRQUEUE)
+    except (BlockingIOError, InterruptedError):
+        return None
+    except OSError:
+        return None  # (an ICMP error queued by the kernel)
+    stamps: list[int] = []
+    for level, kind, payload in ancillary:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPING:
+            sec, nsec = _TIMESPEC.unpack_from(payload)
+            if sec or nsec:
+                stamps.append(sec * 1_000_000_000 + nsec)
+    return stamps
+
+
 def read_departure_ns(sock: socket.socket) -> int | None:
     """Empty ``sock``'s error queue; the latest transmit stamp in it, ns (``time.time_ns``
     clock), or None if it held none."""
     latest: int | None = None
     for _ in range(MAX_DRAINED):
-        try:
-            _, ancillary, _, _ = sock.recvmsg(1, _ERRQUEUE_CMSG_SPACE, socket.MSG_ERRQUEUE)
-        except (BlockingIOError, InterruptedError):
+        stamps = _next_entry_ns(sock)
+        if stamps is None:
             break
-        except OSError:
-            break  # (an ICMP error queued by the kernel: nothing of ours)
-        for level, kind, payload in ancillary:
-            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPING:
-                sec, nsec = _TIMESPEC.unpack_from(payload)
-                if sec or nsec:
-                    latest = sec * 1_000_000_000 + nsec
+        if stamps:
+            latest = stamps[-1]
     return latest
 
 
@@ -89,19 +101,13 @@ def read_departures_since_ns(sock: socket.socket, since_ns: int, count: int) -> 
     latest: int | None = None
     found = 0
     for _ in range(MAX_DRAINED):
-        try:
-            _, ancillary, _, _ = sock.recvmsg(1, _ERRQUEUE_CMSG_SPACE, socket.MSG_ERRQUEUE)
-        except (BlockingIOError, InterruptedError):
+        stamps = _next_entry_ns(sock)
+        if stamps is None:
             break
-        except OSError:
-            break  # (an ICMP error queued by the kernel: nothing of ours)
-        for level, kind, payload in ancillary:
-            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPING:
-                sec, nsec = _TIMESPEC.unpack_from(payload)
-                stamp_ns = sec * 1_000_000_000 + nsec
-                if (sec or nsec) and stamp_ns >= since_ns:
-                    latest = stamp_ns if latest is None else max(latest, stamp_ns)
-                    found += 1
+        for stamp_ns in stamps:
+            if stamp_ns >= since_ns:
+                latest = stamp_ns if latest is None else max(latest, stamp_ns)
+                found += 1
         if found >= count:
             break
     return latest
