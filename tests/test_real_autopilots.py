@@ -35,7 +35,6 @@ from offboard_tools.sitl import AUTOPILOT_ARGS, SitlError, SitlLink, SitlResult,
 from sim.trials import run_parallel
 
 AUTOPILOTS = ("px4", "ardupilot")
-LINKS: tuple[SitlLink, ...] = ("udp", "tcp", "pty")
 HELIX_S = 22.0
 STEP_S = 15.0
 STEP_AT_S = 2.0
@@ -82,10 +81,17 @@ class Flight:
         return f"{self.autopilot}-{self.link}-{self.kind}"
 
 
-FLIGHTS = tuple(Flight(a, "udp", "helix") for a in AUTOPILOTS) + tuple(
-    Flight(a, link, "step") for a in AUTOPILOTS for link in LINKS
+FLIGHTS = (
+    *(Flight(a, "udp", "helix") for a in AUTOPILOTS),
+    *(Flight(a, "udp", "step") for a in AUTOPILOTS),
+    Flight("px4", "tcp", "step"),
+    Flight("ardupilot", "pty", "step"),
 )
-PARALLEL = 4
+"""Both autopilots on UDP (helix and step), TCP and the pty each with one of them (the links'
+own lockstep tests fly both: tests/test_links_e2e.py)."""
+PARALLEL = 3
+"""Flights at once: two rounds; four at once (eight Python processes with 400 Hz rate loops
+on two cores) starved an emulator into a 158 ms old state on a slow host."""
 
 
 def _fly(flight: Flight, root: Path) -> SitlResult | str:
