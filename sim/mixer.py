@@ -26,6 +26,7 @@ Pure: numbers in, numbers out.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +37,7 @@ ROLL_PITCH_SIGNS = np.array([[0.0, -1.0], [-1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
 """d s_i / d(roll, pitch) in units of tau / (2 L b): motor 4 (left) rolls right-down (+x)."""
 YAW_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])
 """d s_i / d(yaw) in units of tau_z / (4 d): motors 1 and 3 (clockwise) push +z."""
+_YAW_SIGNS = tuple(float(v) for v in YAW_SIGNS)
 
 
 @dataclass(frozen=True)
@@ -60,18 +62,18 @@ class MixResult:
         return self.roll_pitch_scale < 1.0 or self.yaw_scale < 1.0
 
 
-def _largest_fitting_scale(delta: FloatArray, range_sq: FloatArray) -> float:
+def _largest_fitting_scale(delta: Sequence[float], range_sq: Sequence[float]) -> float:
     """Largest k in [0, 1] such that some collective c keeps c + k delta_i in [0, range_i]."""
     k = 1.0
-    for i in range(len(delta)):
-        for j in range(len(delta)):
-            spread = delta[j] - delta[i]
+    for di in delta:
+        for dj, range_j in zip(delta, range_sq, strict=True):
+            spread = dj - di
             if spread > 0.0:
-                k = min(k, float(range_sq[j]) / spread)
+                k = min(k, range_j / spread)
     return max(0.0, k)
 
 
-def mix(thrust_n: float, torque_flu_n_m: FloatArray, params: VehicleParams) -> MixResult:
+def mix(thrust_n: float, torque_flu_n_m: Sequence[float], params: VehicleParams) -> MixResult:
     """Rotor speeds for a collective thrust and body torques, saturated per motor.
 
     Args:
@@ -81,36 +83,46 @@ def mix(thrust_n: float, torque_flu_n_m: FloatArray, params: VehicleParams) -> M
 
     Returns:
         The :class:`MixResult` (priorities in the module's docstring).
+
+    The arithmetic is the allocation's on four floats (the emulator runs it at 250-400 Hz:
+    numpy's per-call cost on 4-vectors was most of the emulator's time).
     """
     b, d, arm = params.thrust_coefficient_n_s2, params.drag_coefficient_n_m_s2, params.arm_length_m
-    hi_sq = np.square(params.u_max_rad_s)
-    lo_sq = np.square(params.u_min_rad_s)
-    range_sq = hi_sq - lo_sq
-    tau = np.asarray(torque_flu_n_m, dtype=float)
-    roll_pitch = ROLL_PITCH_SIGNS @ (tau[:2] / (2.0 * arm * b))
+    hi_sq = [float(w) * float(w) for w in params.u_max_rad_s]
+    lo_sq = [float(w) * float(w) for w in params.u_min_rad_s]
+    range_sq = [hi - lo for hi, lo in zip(hi_sq, lo_sq, strict=True)]
+    tau_x, tau_y, tau_z = (float(v) for v in torque_flu_n_m)
+    scale = 2.0 * arm * b
+    roll, pitch = tau_x / scale, tau_y / scale
+    # ROLL_PITCH_SIGNS: motor 1 -pitch, 2 -roll, 3 +pitch, 4 +roll
+    roll_pitch = [-pitch, -roll, pitch, roll]
     k_rp = _largest_fitting_scale(roll_pitch, range_sq)
-    roll_pitch = k_rp * roll_pitch
+    roll_pitch = [k_rp * v for v in roll_pitch]
     # Collectives (offset above each motor's minimum) that keep every motor in range.
-    c_lo = float(np.max(-roll_pitch))
-    c_hi = float(np.min(range_sq - roll_pitch))
-    base = max(thrust_n, 0.0) / (4.0 * b) - float(np.mean(lo_sq))
+    c_lo = max(-v for v in roll_pitch)
+    c_hi = min(r - v for r, v in zip(range_sq, roll_pitch, strict=True))
+    base = max(thrust_n, 0.0) / (4.0 * b) - (lo_sq[0] + lo_sq[1] + lo_sq[2] + lo_sq[3]) / 4.0
     collective = min(max(base, c_lo), max(c_lo, c_hi))
-    squares = lo_sq + collective + roll_pitch
-    yaw = YAW_SIGNS * (float(tau[2]) / (4.0 * d))
+    squares = [lo + collective + v for lo, v in zip(lo_sq, roll_pitch, strict=True)]
+    yaw_each = tau_z / (4.0 * d)
+    yaw = [sign * yaw_each for sign in _YAW_SIGNS]
     k_yaw = 1.0
-    for i in range(len(yaw)):
-        if yaw[i] > 0.0:
-            k_yaw = min(k_yaw, float(hi_sq[i] - squares[i]) / float(yaw[i]))
-        elif yaw[i] < 0.0:
-            k_yaw = min(k_yaw, float(squares[i] - lo_sq[i]) / float(-yaw[i]))
+    for y, square, hi, lo in zip(yaw, squares, hi_sq, lo_sq, strict=True):
+        if y > 0.0:
+            k_yaw = min(k_yaw, (hi - square) / y)
+        elif y < 0.0:
+            k_yaw = min(k_yaw, (square - lo) / -y)
     k_yaw = max(0.0, k_yaw)
-    squares = np.clip(squares + k_yaw * yaw, lo_sq, hi_sq)
-    omega: FloatArray = np.sqrt(squares)
+    squares = [
+        min(max(square + k_yaw * y, lo), hi)
+        for square, y, lo, hi in zip(squares, yaw, lo_sq, hi_sq, strict=True)
+    ]
+    omega: FloatArray = np.sqrt(np.array(squares))
     return MixResult(
         omega_rad_s=omega,
         roll_pitch_scale=k_rp,
         yaw_scale=k_yaw,
-        thrust_n=b * float(np.sum(squares)),
+        thrust_n=b * (squares[0] + squares[1] + squares[2] + squares[3]),
     )
 
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,15 +127,15 @@ class RateLoop:
         self.params = params
         self.gains = gains or RateGains()
         self.f_max_n = max_thrust_n(params)
-        self._inertia = np.array([params.ixx_kg_m2, params.iyy_kg_m2, params.izz_kg_m2])
-        self._integral = np.zeros(3)
-        self._last_rate: FloatArray | None = None
+        self._inertia = (params.ixx_kg_m2, params.iyy_kg_m2, params.izz_kg_m2)
+        self._integral = [0.0, 0.0, 0.0]
+        self._last_rate: tuple[float, ...] | None = None
         self.last: MixResult | None = None
         """The latest mix (what was cut), ``None`` before the first step."""
 
     def reset(self) -> None:
         """Forget the integrators and the derivative's memory (take-over, landed)."""
-        self._integral = np.zeros(3)
+        self._integral = [0.0, 0.0, 0.0]
         self._last_rate = None
 
     def step(
@@ -148,31 +149,57 @@ class RateLoop:
             thrust: normalised collective thrust, 0..1 (clamped).
             dt_s: time step, s (> 0).
         """
-        setpoint = FRD_TO_FLU * np.asarray(rates_frd_rad_s, dtype=float)
-        omega = measured_body_rates_flu(xi)
-        error = setpoint - omega
-        derivative = np.zeros(3) if self._last_rate is None else (omega - self._last_rate) / dt_s
+        # On floats (the emulator runs this at 250-400 Hz: numpy's per-call cost on
+        # 3-vectors was most of its time), the same operations in the same order.
+        set_p, set_q, set_r = (float(v) for v in rates_frd_rad_s)
+        setpoint = (set_p, -set_q, -set_r)  # FRD -> FLU
+        omega = _body_rates_flu(xi)
+        error = tuple(s - w for s, w in zip(setpoint, omega, strict=True))
+        last = self._last_rate
+        derivative = (
+            (0.0, 0.0, 0.0)
+            if last is None
+            else tuple((w - w0) / dt_s for w, w0 in zip(omega, last, strict=True))
+        )
         self._last_rate = omega
-        alpha = np.zeros(3)
-        for axis, g in enumerate(self.gains.axes()):
-            integral_rad_s2 = g.i_per_s2 * float(self._integral[axis])
-            alpha[axis] = g.p_per_s * error[axis] + integral_rad_s2 - g.d * derivative[axis]
-        torque = self._inertia * alpha + np.cross(omega, self._inertia * omega)
+        terms = zip(self.gains.axes(), error, self._integral, derivative, strict=True)
+        alpha = [g.p_per_s * e + g.i_per_s2 * i - g.d * dw for g, e, i, dw in terms]
+        ix, iy, iz = self._inertia
+        p, q, r = omega
+        hx, hy, hz = ix * p, iy * q, iz * r  # J omega; then omega x J omega
+        torque = (
+            ix * alpha[0] + (q * hz - r * hy),
+            iy * alpha[1] + (r * hx - p * hz),
+            iz * alpha[2] + (p * hy - q * hx),
+        )
         thrust_n = min(max(float(thrust), 0.0), 1.0) * self.f_max_n
         result = mix(thrust_n, torque, self.params)
         self.last = result
         self._integrate(error, dt_s, result)
         return result.omega_rad_s
 
-    def _integrate(self, error: FloatArray, dt_s: float, result: MixResult) -> None:
+    def _integrate(self, error: Sequence[float], dt_s: float, result: MixResult) -> None:
         """Advance the integrators, frozen on an axis the mixer cut, clamped to the limits."""
         kept = (result.roll_pitch_scale, result.roll_pitch_scale, result.yaw_scale)
         for axis, g in enumerate(self.gains.axes()):
             if kept[axis] < 1.0 or g.i_per_s2 <= 0.0:
                 continue
             limit = g.i_limit_rad_s2 / g.i_per_s2
-            value = float(self._integral[axis]) + float(error[axis]) * dt_s
+            value = self._integral[axis] + error[axis] * dt_s
             self._integral[axis] = min(max(value, -limit), limit)
+
+
+def _body_rates_flu(xi: FloatArray) -> tuple[float, float, float]:
+    """:func:`measured_body_rates_flu` on floats (the same operations in the same order)."""
+    phi, theta = float(xi[PHI]), float(xi[THETA])
+    phid, thetad, psid = float(xi[PHID]), float(xi[THETAD]), float(xi[PSID])
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(theta), math.cos(theta)
+    return (
+        phid - sth * psid,
+        cphi * thetad + sphi * cth * psid,
+        -sphi * thetad + cphi * cth * psid,
+    )
 
 
 __all__ = [
