@@ -25,7 +25,6 @@ import math
 import numpy as np
 
 from offboard.core.autopilots.base import OutputMode
-from offboard.core.frames import body_rates_from_euler_rates
 from offboard.core.model import (
     N_STATES,
     PHI,
@@ -77,6 +76,10 @@ class AttitudeRateEncoder:
         self._x_bar = model.xi_bar.copy()
         self._rows_bar = model.xi_bar[rows].copy()
         self._u_bar = model.u_bar.copy()
+        # The same rows as one product on [state, rotors] (what :meth:`control` runs on
+        # every tick: fewer numpy calls on small vectors)
+        self._ab = np.ascontiguousarray(np.hstack((self._a, self._b)))
+        self._z_bar = np.concatenate((self._x_bar, self._u_bar))
         self.hover_throttle = hover_throttle
         weight_n = params.mass_kg * params.gravity_m_s2
         self._thrust_per_w2 = (
@@ -109,17 +112,27 @@ class AttitudeRateEncoder:
 
     def control(self, u_rad_s: FloatArray, state: FloatArray) -> RateSetpoint | None:
         """Body rates FRD of x(k+1) and the thrust of ``u_rad_s`` (None: the hover throttle
-        is not known, or the command is not finite)."""
+        is not known, or the command is not finite).
+
+        The rows of :meth:`predicted` as one product (the latency path: numpy's cost is
+        per call on vectors this small); equal to it to rounding.
+        """
         per_w2 = self._thrust_per_w2
         if per_w2 is None:
             return None
-        u = np.asarray(u_rad_s, dtype=float)
-        x1 = self.predicted(u, np.asarray(state, dtype=float))
-        p, q, r = body_rates_from_euler_rates(float(x1[0]), float(x1[1]), x1[2:5])
-        thrust = per_w2 * float(u.dot(u))
+        z = np.concatenate((state[:N_STATES], u_rad_s))
+        phi, theta, phid, thetad, psid = (self._rows_bar + self._ab.dot(z - self._z_bar)).tolist()
+        sphi, cphi = math.sin(phi), math.cos(phi)
+        sth, cth = math.sin(theta), math.cos(theta)
+        # body_rates_from_euler_rates on floats
+        p = phid - sth * psid
+        q = cphi * thetad + sphi * cth * psid
+        r = -sphi * thetad + cphi * cth * psid
+        w0, w1, w2, w3 = z[N_STATES:].tolist()
+        thrust = per_w2 * (w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3)
         if not (math.isfinite(thrust) and math.isfinite(p + q + r)):
             return None
-        return RateSetpoint((float(p), float(-q), float(-r)), min(max(thrust, 0.0), 1.0))
+        return RateSetpoint((p, -q, -r), min(max(thrust, 0.0), 1.0))
 
 
 __all__ = ["AttitudeRateEncoder"]
