@@ -49,8 +49,30 @@ from offboard.core.model import (
     Z,
     dynamics,
 )
+from sim import _rk4
 
 Vector3 = tuple[float, float, float]
+
+_LAGGED = np.ones(1)
+"""``_rk4.substep``'s lag flag of a plant with a motor lag."""
+
+
+def _packed_params(p: VehicleParams) -> FloatArray:
+    """The parameters as ``_rk4.substep`` takes them, ``(10, 1)`` (see ``sim/_rk4.c``)."""
+    b = p.thrust_coefficient_n_s2
+    values = (
+        b,
+        p.mass_kg,
+        p.gravity_m_s2,
+        p.ixx_kg_m2,
+        p.iyy_kg_m2,
+        p.izz_kg_m2,
+        p.arm_length_m * b,
+        p.drag_coefficient_n_m_s2,
+        p.iyy_kg_m2 - p.izz_kg_m2,
+        p.izz_kg_m2 - p.ixx_kg_m2,
+    )
+    return np.array(values, dtype=float).reshape(10, 1)
 
 
 @dataclass(frozen=True)
@@ -274,7 +296,7 @@ class Plant:
             raise ValueError("motor_time_constant_s and input_delay_s must be >= 0")
         if any(not 0 <= f.motor_index < N_INPUTS for f in self.options.motor_failures):
             raise ValueError("a motor failure's motor_index must be 0..3")
-        self.state = np.array(state, dtype=float).reshape(N_STATES)
+        self.state: FloatArray = np.array(state, dtype=float).reshape(N_STATES)
         self.time_s = float(time_s)
         if omega_rad_s is None:
             airborne = self.state[Z] > 0.0
@@ -293,6 +315,8 @@ class Plant:
         noise = self.options.noise
         self._noise_rng = np.random.default_rng(noise.seed if noise else 0)
         self._on_ground = self.options.ground and self.state[Z] <= 0.0
+        self._packed = _packed_params(params)
+        self._packed_for = params
 
     @property
     def landed(self) -> bool:
@@ -377,28 +401,44 @@ class Plant:
         return out
 
     def _substep(self, command: FloatArray, disturbance: _Disturbance, dt_s: float) -> None:
-        """One RK4 substep of rigid body (+ rotors with a lag), then ground contact."""
+        """One RK4 substep of rigid body (+ rotors with a lag), then ground contact.
+
+        Compiled (:mod:`sim._rk4`, a batch of one): the RK4 of :func:`dynamics` term by term,
+        the same bits as through numpy (``tests/test_plant.py``), about 40x faster.
+        """
         p = self.params
         tau = self.options.motor_time_constant_s
-        extra = np.zeros(N_STATES)
-        extra[[XD, YD, ZD]] = disturbance.force_n / p.mass_kg
-        inertia = np.array([p.ixx_kg_m2, p.iyy_kg_m2, p.izz_kg_m2])
-        extra[[PHID, THETAD, PSID]] = disturbance.torque_n_m / inertia
-
-        def derivative(xi: FloatArray, omega: FloatArray) -> tuple[FloatArray, FloatArray]:
-            omega_dot = (command - omega) / tau if tau > 0.0 else np.zeros(N_INPUTS)
-            return dynamics(xi, omega, p) + extra, omega_dot
-
         if self._on_ground and not self._lifts_off(command if tau <= 0.0 else self.omega_rad_s):
             self._rest_on_ground(command, dt_s)
             return
-        xi, w = self.state, command if tau <= 0.0 else self.omega_rad_s
-        k1x, k1w = derivative(xi, w)
-        k2x, k2w = derivative(xi + 0.5 * dt_s * k1x, w + 0.5 * dt_s * k1w)
-        k3x, k3w = derivative(xi + 0.5 * dt_s * k2x, w + 0.5 * dt_s * k2w)
-        k4x, k4w = derivative(xi + dt_s * k3x, w + dt_s * k3w)
-        self.state = xi + (dt_s / 6.0) * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        self.omega_rad_s = w + (dt_s / 6.0) * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+        if self._packed_for is not p:
+            self._packed = _packed_params(p)
+            self._packed_for = p
+        command = np.ascontiguousarray(command, dtype=float)
+        w0 = command if tau <= 0.0 else np.ascontiguousarray(self.omega_rad_s, dtype=float)
+        x_out: FloatArray = np.empty(N_STATES)
+        w_out: FloatArray = np.empty(N_INPUTS)
+        disturbed = disturbance.force_n.any() or disturbance.torque_n_m.any()
+        accel = alpha = None
+        if disturbed:
+            inertia = np.array([p.ixx_kg_m2, p.iyy_kg_m2, p.izz_kg_m2])
+            accel = (np.asarray(disturbance.force_n, dtype=float) / p.mass_kg).reshape(3, 1)
+            alpha = (np.asarray(disturbance.torque_n_m, dtype=float) / inertia).reshape(3, 1)
+        _rk4.substep(
+            np.ascontiguousarray(self.state, dtype=float).reshape(N_STATES, 1),
+            w0.reshape(N_INPUTS, 1),
+            command.reshape(N_INPUTS, 1),
+            _LAGGED if tau > 0.0 else None,
+            np.array([tau if tau > 0.0 else 1.0]),
+            self._packed,
+            dt_s,
+            accel,
+            alpha,
+            x_out.reshape(N_STATES, 1),
+            w_out.reshape(N_INPUTS, 1),
+        )
+        self.state = x_out
+        self.omega_rad_s = w_out
         self._on_ground = False
         if self.options.ground and self.state[Z] <= 0.0:
             self._touch_down()

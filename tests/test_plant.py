@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from offboard.config import VehicleConfig
-from offboard.core.model import PHI, THETA, XD, ZD, VehicleParams, X, Z, hover_trim
+from offboard.core.model import PHI, THETA, XD, ZD, VehicleParams, X, Z, dynamics, hover_trim
 from sim.plant import (
     GustEvent,
     MotorFailure,
@@ -196,3 +196,56 @@ def test_motor_failure_index_is_checked(nominal: VehicleParams) -> None:
     xi, _ = hover_trim(nominal)
     with pytest.raises(ValueError, match="motor_index"):
         Plant(nominal, xi, PlantOptions(motor_failures=(MotorFailure(4, 0.0),)))
+
+
+def _numpy_substep(
+    xi: np.ndarray,
+    omega: np.ndarray,
+    command: np.ndarray,
+    tau_s: float,
+    extra: np.ndarray,
+    dt_s: float,
+    p: VehicleParams,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The reference: RK4 of ``dynamics`` (+ a disturbance) and the rotor lag, in numpy."""
+
+    def derivative(x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w_dot = (command - w) / tau_s if tau_s > 0.0 else np.zeros(4)
+        return dynamics(x, w, p) + extra, w_dot
+
+    w = command if tau_s <= 0.0 else omega
+    k1x, k1w = derivative(xi, w)
+    k2x, k2w = derivative(xi + 0.5 * dt_s * k1x, w + 0.5 * dt_s * k1w)
+    k3x, k3w = derivative(xi + 0.5 * dt_s * k2x, w + 0.5 * dt_s * k2w)
+    k4x, k4w = derivative(xi + dt_s * k3x, w + dt_s * k3w)
+    x_next = xi + (dt_s / 6.0) * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+    w_next = w + (dt_s / 6.0) * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+    return x_next, w_next
+
+
+@pytest.mark.parametrize("tau_s", [0.0, 0.03])
+@pytest.mark.parametrize("disturbed", [False, True])
+def test_the_compiled_substep_gives_the_bits_of_the_numpy_rk4(
+    nominal: VehicleParams, tau_s: float, disturbed: bool
+) -> None:
+    rng = np.random.default_rng(7)
+    inertia = np.array([nominal.ixx_kg_m2, nominal.iyy_kg_m2, nominal.izz_kg_m2])
+    u_max = np.array(nominal.u_max_rad_s)
+    for _ in range(200):
+        xi = rng.normal(0.0, 0.5, 12)
+        xi[Z] = 10.0
+        omega = u_max * rng.uniform(0.3, 0.9, 4)
+        command = u_max * rng.uniform(0.3, 0.9, 4)
+        gusts: tuple[GustEvent, ...] = ()
+        extra = np.zeros(12)
+        if disturbed:  # a pulse of force and torque acting over the substep
+            force, torque = rng.normal(0.0, 1.0, 3), rng.normal(0.0, 0.01, 3)
+            gusts = (GustEvent(0.0, 1.0, tuple(force), tuple(torque)),)
+            extra[[XD, 3, ZD]] = force / nominal.mass_kg
+            extra[[7, 9, 11]] = torque / inertia
+        options = PlantOptions(substeps=1, motor_time_constant_s=tau_s, gusts=gusts)
+        one = Plant(nominal, xi.copy(), options, omega_rad_s=omega.copy())
+        one.advance(command, 0.005)
+        x_ref, w_ref = _numpy_substep(xi, omega, command, tau_s, extra, 0.005, nominal)
+        assert np.array_equal(one.state, x_ref)
+        assert np.array_equal(one.omega_rad_s, w_ref)

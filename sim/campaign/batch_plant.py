@@ -1,7 +1,7 @@
 """The RK4 plant of :mod:`sim.plant`, vectorised over a batch of flights.
 
 Same physics, same operation order, one flight per column: the RK4 substep of every flight
-in one compiled call (:mod:`sim.campaign._rk4`, flight by flight in registers, half the time
+in one compiled call (:mod:`sim._rk4`, flight by flight in registers, half the time
 of a campaign when it was numpy), the delays, disturbances, noise, failures and ground
 contact in numpy around it. :class:`BatchPlant` holds B flights, each with its own true
 parameters (:class:`~offboard.core.model.VehicleParams`) and
@@ -42,7 +42,7 @@ from offboard.core.model import (
     Z,
 )
 from offboard.errors import OffboardError
-from sim.campaign import _rk4
+from sim import _rk4
 from sim.plant import PlantOptions, Touchdown
 
 _SETTLED = np.array((Z, XD, YD, ZD, PHI, PHID, THETA, THETAD, PSID), dtype=np.intp)

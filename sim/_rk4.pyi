@@ -1,4 +1,4 @@
-"""Type stub of the batched plant's compiled RK4 substep (``_rk4.c``; its header is the spec)."""
+"""Type stub of the plant's compiled RK4 substep (``_rk4.c``; its header is the spec)."""
 
 from offboard.core.model import FloatArray
 

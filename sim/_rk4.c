@@ -1,5 +1,6 @@
 /*
- * sim.campaign._rk4 -- one RK4 substep of the batched plant (batch_plant.py), compiled.
+ * sim._rk4 -- one RK4 substep of the plant, compiled: the batched plant's
+ * (sim/campaign/batch_plant.py) and, as a batch of one, the scalar plant's (sim/plant.py).
  *
  * Through numpy a substep is about 150 array operations over the batch: at a campaign's
  * 500 flights each costs its call overhead plus a pass over memory, together about half of
@@ -7,7 +8,9 @@
  * flight. The arithmetic is batch_plant.batch_dynamics's and BatchPlant._substep's term by
  * term, in the same order (built with -ffp-contract=off: no fused multiply-add), with the C
  * library's sin and cos (math.sin / math.cos, as sim.plant's scalar model uses), so a
- * flight's result does not depend on the batch it is in, nor on its place in it.
+ * flight's result does not depend on the batch it is in, nor on its place in it. The scalar
+ * plant's numpy RK4 (offboard.core.model.dynamics) gives the same bits
+ * (tests/test_plant.py); the emulator's plant runs here, 40x faster than through numpy.
  *
  * substep(x0, w0, command, lag, tau, params, dt, accel, alpha, x_out, w_out) -> None
  *   x0      (12, B)  states, state-major (one row per state component), model frame, SI
@@ -331,7 +334,7 @@ static PyMethodDef module_methods[] = {
 
 static struct PyModuleDef rk4_module = {
     PyModuleDef_HEAD_INIT,
-    .m_name = "sim.campaign._rk4",
+    .m_name = "sim._rk4",
     .m_doc = "One RK4 substep of the batched plant, compiled (see _rk4.c).",
     .m_size = -1,
     .m_methods = module_methods,
