@@ -55,9 +55,10 @@ def _fly(
     output_mode: OutputModeSetting,
     link: SitlLink,
 ) -> dict[str, Any]:
+    busy_poll_s = config.daemon.busy_poll_s if args.busy_poll_s is None else args.busy_poll_s
     config = config.replace(
         reference=dataclasses.replace(config.reference, kind="helix"),
-        daemon=dataclasses.replace(config.daemon, output_mode=output_mode),
+        daemon=dataclasses.replace(config.daemon, output_mode=output_mode, busy_poll_s=busy_poll_s),
     )
     with contextlib.ExitStack() as scratch:
         if args.workdir:
@@ -79,6 +80,7 @@ def _fly(
         "output_mode": output_mode,
         "clock": s["clock"],
         "link": link,
+        "busy_poll_s": config.daemon.busy_poll_s,
         "flight_time_s": s["flight_time_s"],
         "commanded_ticks": s["commanded_ticks"],
         "latency_p50_ms": s["latency_p50_ms"],
@@ -145,6 +147,13 @@ def register(kinds: Any) -> None:
         "--every-output-mode",
         action="store_true",
         help="fly actuator and motor_speed (generic), attitude_rate (px4, ardupilot) in turn",
+    )
+    loop.add_argument(
+        "--busy-poll-s",
+        type=float,
+        default=None,
+        help="daemon.busy_poll_s: the daemon polls this long before it sleeps, s (default: "
+        "the config's, 0 built in; 0.05 keeps it polling between states)",
     )
     loop.set_defaults(func=run_loop_bench)
 

@@ -269,3 +269,18 @@ def test_the_daemon_reconnects_when_the_vehicle_link_comes_back(
             for stream in (daemon.stdout, daemon.stderr):
                 if stream is not None:
                     stream.close()
+
+
+def test_a_busy_polling_daemon_flies_the_same_lockstep_flight(
+    udp_flight: SitlResult, tmp_path: Path
+) -> None:
+    # daemon.busy_poll_s: the loop polls its links before it sleeps (offboard.io.waiting); the
+    # states it answers and the commands it sends are the same, tick for tick.
+    base = _step_config()
+    config = base.replace(daemon=dataclasses.replace(base.daemon, busy_poll_s=0.05))
+    result = fly_sitl(config, FLIGHT_S, workdir=tmp_path, after_s=0.0, timeout_s=60, link="udp")
+    s = result.summary
+    print(f"\nbusy poll: latency p50 {s['latency_p50_ms']} p99 {s['latency_p99_ms']} ms")
+    assert s["commanded_ticks"] == udp_flight.summary["commanded_ticks"]
+    assert s["rx_bad"] == 0
+    assert _trajectory(result) == _trajectory(udp_flight)

@@ -449,6 +449,11 @@ class DaemonConfig(Section):
             written once it alone reaches the bound.
         log_keep: at most this many runs' logs are kept in ``log_dir``, the current one
             included (1..100 000).
+        busy_poll_s: before each wait the loop polls its links without sleeping for up to
+            this long, s (0..1; 0: it sleeps at once). A sleeping CPU wakes slowly, and the
+            latency path pays for it (:mod:`offboard.io.waiting`); polling costs a core while
+            it polls. 0.05 covers the gap between lockstep states and between 50 Hz
+            real-time ones (the core stays busy).
     """
 
     clock: Literal["realtime", "lockstep"] = "realtime"
@@ -461,6 +466,7 @@ class DaemonConfig(Section):
     tlog: bool = False
     log_max_mb: float = field(default=1024.0, metadata=bounds(1.0, 1e6, "MB"))
     log_keep: int = field(default=100, metadata=bounds(1, 100_000, "runs"))
+    busy_poll_s: float = field(default=0.0, metadata=bounds(0.0, 1.0, "s"))
 
     def check(self) -> None:
         """The motor channels are distinct."""

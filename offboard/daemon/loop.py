@@ -37,7 +37,6 @@ import gc
 import logging
 import math
 import os
-import select
 import time
 from collections import Counter, deque
 from collections.abc import Callable
@@ -93,6 +92,7 @@ from offboard.daemon.timing import LatencyStats, RateLimiter
 from offboard.daemon.vehicle_profile import VehicleProfile
 from offboard.io.flightlog import FlightLog
 from offboard.io.notify import Notifier
+from offboard.io.waiting import wait_readable
 from offboard.mavlink.messages import (
     CommandAck,
     Heartbeat,
@@ -232,6 +232,7 @@ class Daemon:
         self.wakeup_fd = wakeup_fd
         self.period_s = config.mpc.period_s
         self.lockstep = config.daemon.clock == "lockstep"
+        self._busy_poll_s = config.daemon.busy_poll_s
         self.safety = SafetyMonitor(config.safety, self.period_s, config.link.heartbeat_timeout_s)
         self.static_reference = StaticReference(reference_from_config(config.reference))
         # where the configured reference starts: just before t = 0 (a step at 0 is its point)
@@ -465,7 +466,7 @@ class Daemon:
                 )
                 reason = "no_vehicle"
                 break
-            readable, _, _ = select.select(fds, [], [], self._timeout(now))
+            readable = wait_readable(fds, self._timeout(now), self._busy_poll_s)
             now = self.clock()
             fresh: CompleteState | None = None
             if vehicle_fd in readable:
