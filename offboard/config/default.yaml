@@ -101,6 +101,7 @@ daemon:
   tlog: false                              # also record the vehicle link traffic
   log_max_mb: 1024.0                       # the runs' logs in log_dir take at most this (oldest deleted first)
   log_keep: 100                            # at most this many runs' logs kept in log_dir
+  busy_poll_s: 0.0                         # poll the links this long before sleeping (0.05: never sleep; costs a core)
 
 autopilot:                                 # PX4 / ArduPilot (attitude_rate output)
   hover_throttle: null                     # fallback if the vehicle gives no MPC_THR_HOVER / MOT_THST_HOVER; null: read it
