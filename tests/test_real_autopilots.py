@@ -9,11 +9,8 @@ offboard mode (PX4 OFFBOARD after the setpoint stream, ArduPilot GUIDED_NOGPS), 
 flies SET_ATTITUDE_TARGET body rates and thrust through the personality's 400 Hz rate loop.
 
 Targets (issue 13): the helix with RMS <= 5 cm, the 10 m step with <= 15 % overshoot, peak
-tilt <= 10 deg, for both autopilots: the step over every link, the helix over UDP (the helix
-over TCP or the pty in real time: ``offboard bench loop --realtime --autopilot A --link L``).
-The eight flights run four at a time: each personality's 400 Hz rate loop is Python, and six
-at once starved the emulators of this 2-core machine into late states (handovers) when its
-host ran slow. ``pytest -s`` prints each flight's figures.
+tilt <= 10 deg, for both autopilots over every link: twelve flights, three at a time (each
+personality's 400 Hz rate loop is Python). ``pytest -s`` prints each flight's figures.
 """
 
 from __future__ import annotations
@@ -81,17 +78,17 @@ class Flight:
         return f"{self.autopilot}-{self.link}-{self.kind}"
 
 
-FLIGHTS = (
-    *(Flight(a, "udp", "helix") for a in AUTOPILOTS),
-    *(Flight(a, "udp", "step") for a in AUTOPILOTS),
-    Flight("px4", "tcp", "step"),
-    Flight("ardupilot", "pty", "step"),
+FLIGHTS = tuple(
+    Flight(a, link, kind)
+    for a in AUTOPILOTS
+    for link in ("udp", "tcp", "pty")
+    for kind in ("helix", "step")
 )
-"""Both autopilots on UDP (helix and step), TCP and the pty each with one of them (the links'
-own lockstep tests fly both: tests/test_links_e2e.py)."""
+"""Both autopilots, every link, both manoeuvres."""
 PARALLEL = 3
-"""Flights at once: two rounds; four at once (eight Python processes with 400 Hz rate loops
-on two cores) starved an emulator into a 158 ms old state on a slow host."""
+"""Flights at once (four rounds): four at once (eight Python processes with 400 Hz rate loops
+on two cores) starved an emulator into a 158 ms old state on a slow host, before the
+emulator's rate loop, mixer and plant were made 2-3x cheaper."""
 
 
 def _fly(flight: Flight, root: Path) -> SitlResult | str:
