@@ -28,6 +28,7 @@ from offboard.daemon.params import (
     ParamSetup,
     restore_parameters,
 )
+from offboard.daemon.run import build_checked_controller
 from offboard.io.param_store import ParamStore
 from offboard.mavlink.messages import Peer
 from offboard.mavlink.messages.param import (
@@ -340,3 +341,24 @@ def test_a_failed_rebuild_keeps_the_controller_and_brings_the_old_values_back(
     assert value_of(service.config, PARAMS[0]) == 90.0
     assert json.loads((tmp_path / "params.json").read_text())["params"] == {"MPC_N": 90.0}
     assert host.texts == ["MPC rebuild failed: old values kept"]
+    assert host.gcs.values()[-1].param_id == "MPC_N"  # the ground stations hear the old value
+    assert host.gcs.values()[-1].value == 90.0
+
+
+def test_a_set_whose_controller_fails_its_trial_is_undone(tmp_path: Path) -> None:
+    # N = 1000 passes the bounds, but its MPC holds a hover and fails a 1 m step
+    # (offboard.core.control.trial): the daemon's builder refuses it, the old values stay
+    service, host, clock = _service(tmp_path, build=build_checked_controller)
+    old = host.controller
+    service.on_message(_set("MPC_N", 1000.0), clock.now)
+    assert host.gcs.values()[-1].value == 1000.0  # accepted on the bounds, then built
+    service.join(60.0)
+    service.poll(clock.now)
+    assert host.controller is old
+    assert host.config.mpc.prediction_horizon == 90
+    assert host.texts == ["MPC rebuild failed: old values kept"]
+    assert host.gcs.values()[-1].value == 90.0
+    service.on_message(_set("MPC_N", 60.0), clock.now)  # a fit one is swapped in
+    service.join(60.0)
+    service.poll(clock.now)
+    assert host.controller.horizon == 60

@@ -162,9 +162,10 @@ def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig)
         assert timed("get_param_float", param.get_param_float, "SES_TKOFF_ALT") == 10.0
         timed("set_param_float", param.set_param_float, "SES_TKOFF_ALT", 12.5)
         assert timed("get_param_float (after set)", param.get_param_float, "SES_TKOFF_ALT") == 12.5
-        # N = 1000: built on a worker thread and swapped in (the daemon is not commanding);
-        # test_params.py's blocked build is what shows that no tick waits for one
-        timed("set_param_float MPC_N", param.set_param_float, "MPC_N", 1000.0)
+        # N = 300: built on a worker thread, tried and swapped in (the daemon is not
+        # commanding); test_params.py's blocked build is what shows that no tick waits for
+        # one, and that N = 1000, which fails its trial, is undone
+        timed("set_param_float MPC_N", param.set_param_float, "MPC_N", 300.0)
         assert rig.daemon is not None
         rig.daemon.stderr.wait_for(lambda line: "controller rebuilt" in line, 10.0)
         for name, value in (("NO_SUCH_PARAM", 1.0), ("SES_TKOFF_ALT", 5000.0)):
@@ -187,7 +188,7 @@ def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig)
     assert senders == {1}
     path = rig.tmp_path / "state" / "params.json"
     stored = json.loads(path.read_text())
-    assert stored["params"] == {"SES_TKOFF_ALT": 12.5, "MPC_N": 1000.0}
+    assert stored["params"] == {"SES_TKOFF_ALT": 12.5, "MPC_N": 300.0}
     summary = rig.stop_daemon()
     print(f"daemon ticks {summary['ticks']}, jitter max {summary['jitter_max_ms']} ms, "
           f"overruns {summary['overruns']}")  # fmt: skip
@@ -197,7 +198,7 @@ def test_mavsdk_reads_sets_and_is_refused_and_values_survive_a_restart(rig: Rig)
     sdk, param = connect(rig.mavsdk_port)
     try:
         assert timed("get_param_float (restart)", param.get_param_float, "SES_TKOFF_ALT") == 12.5
-        assert param.get_param_float("MPC_N") == 1000.0
+        assert param.get_param_float("MPC_N") == 300.0
     finally:
         sdk.destroy()
     # a corrupt file: reported and ignored, the config file's values in force

@@ -149,6 +149,8 @@ class ParamService:
         self._clock = clock
         self.swaps = 0
         """Controllers swapped in."""
+        self._set_component = host.config.link.vehicle_component_id
+        """The component the latest accepted PARAM_SET addressed (a revert answers from it)."""
         for problem in setup.problems:
             _LOG.error("parameter restore", extra={"fields": {"problem": problem}})
         if setup.problems:
@@ -224,6 +226,7 @@ class ParamService:
                 self._send(outcome.spec, component)
             return
         spec = outcome.spec
+        self._set_component = component
         old = value_of(self.config, spec)
         self.config = outcome.config
         self._stored[spec.name] = outcome.value
@@ -276,7 +279,14 @@ class ParamService:
             self._ready = built.controller
             self._flying_candidate = built.config
             return
-        # the build failed: the MPC values the controller in force was built from come back
+        # the build failed (or its controller failed its trial): the MPC values the
+        # controller in force was built from come back, and the ground stations hear them
+        reverted = [
+            spec
+            for spec in PARAMS
+            if spec.apply is Apply.CONTROLLER
+            and value_of(self.config, spec) != value_of(self._flying_config, spec)
+        ]
         for spec in PARAMS:
             if spec.apply is Apply.CONTROLLER and spec.name in self._stored:
                 self._stored[spec.name] = value_of(self._flying_config, spec)
@@ -284,6 +294,8 @@ class ParamService:
         self.host.config = self.host.config.replace(mpc=self._flying_config.mpc)
         self._persist()
         self.host.status_text(Severity.ERROR, "MPC rebuild failed: old values kept")
+        for spec in reverted:
+            self._send(spec, self._set_component)
 
     # ------------------------------------------------------------------ the loop's calls
     @property

@@ -34,6 +34,8 @@ from offboard.config import Config, load_config
 from offboard.core.authority import GcsAuthority
 from offboard.core.control.base import Controller
 from offboard.core.control.flight import FlightController, make_flight_controller
+from offboard.core.control.trial import trial
+from offboard.core.model import VehicleParams
 from offboard.daemon.gcs import MissionGcsHandler
 from offboard.daemon.links import GcsLink, VehicleLink
 from offboard.daemon.logs import RunLogs
@@ -41,7 +43,7 @@ from offboard.daemon.loop import Daemon
 from offboard.daemon.params import restore_parameters
 from offboard.daemon.seams import DaemonPort, GcsHandler, GcsHandlerFactory
 from offboard.daemon.signing import DaemonSigning
-from offboard.errors import LinkError
+from offboard.errors import ConfigError, LinkError
 from offboard.io.endpoint import Endpoint, open_endpoint, takes_targets
 from offboard.io.logsetup import setup_logging
 from offboard.io.mission_store import MissionStore
@@ -119,7 +121,7 @@ def build_daemon(
         config, authorised=lambda sender: authority.trusts(sender.system_id, signed=True)
     )
     # a scripted controller is not rebuilt: MPC parameters then apply at the next start
-    build = None if controller is not None else _controller_builder
+    build = None if controller is not None else build_checked_controller
     config, params = restore_parameters(config, ParamStore.for_config(config), build)
     cfg = config.link
     logs = RunLogs.open(config, log_path=log_path)  # a log that cannot be written is reported
@@ -146,7 +148,9 @@ def build_daemon(
         config,
         vehicle,
         gcs,
-        make_flight_controller(config, time.perf_counter, controller),
+        make_flight_controller(config, time.perf_counter, controller)
+        if controller is not None
+        else build_checked_controller(config),
         notifier,
         flight_log=logs.flight_log,
         handler_factory=handler_factory or default_handler_factory(config, logs.faults),
@@ -157,9 +161,20 @@ def build_daemon(
     )
 
 
-def _controller_builder(config: Config) -> FlightController:
-    """The configured flight controller (timed on ``time.perf_counter``), for a rebuild."""
-    return make_flight_controller(config, time.perf_counter)
+def build_checked_controller(config: Config) -> FlightController:
+    """The configured flight controller (timed on ``time.perf_counter``), at start and for a
+    rebuild, after its trial (:mod:`offboard.core.control.trial`: a hover and a 1 m step
+    from the trim, every tick on the first rung).
+
+    Raises:
+        ConfigError: the controller fails its trial (a parameter set that would give it is
+            refused, the values in force kept; at start the daemon does not start).
+    """
+    controller = make_flight_controller(config, time.perf_counter)
+    unfit = trial(controller, VehicleParams.from_config(config.vehicle), config.mpc.period_s)
+    if unfit is not None:
+        raise ConfigError(f"the controller cannot fly: {unfit}", key="mpc")
+    return controller
 
 
 def _open_vehicle(config: Config, tlog: BinaryIO | None, signing: LinkSigning | None) -> Endpoint:
