@@ -279,3 +279,19 @@ def test_bind_and_route_source() -> None:
     assert peer.pinned_peer == ("127.0.0.1", 9)
     assert peer.peers == (("127.0.0.1", 9),)
     peer.close()
+
+
+def test_a_frame_of_an_unknown_id_earns_no_place(gcs_link: GcsLink) -> None:
+    # Bytes that look like the header of a message id pymavlink does not know parse as
+    # MAVLink_unknown with no checksum checked: garbage, not a ground station.
+    here = ("127.0.0.1", gcs_link.endpoint.local_port)
+    junk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    junk.bind(("127.0.0.1", 0))
+    junk.sendto(bytes.fromhex("fd00000001ffbe00000f0000"), here)  # MAVLink 2, id 15
+    junk.sendto(bytes.fromhex("fe030001bec80102030000"), here)  # MAVLink 1, id 200
+    viewer = Ground(255)
+    viewer.heartbeat(here)
+    drain(gcs_link, 3)
+    assert gcs_link.endpoint.peers == (viewer.address,)
+    junk.close()
+    viewer.close()

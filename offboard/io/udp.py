@@ -63,6 +63,7 @@ from offboard.mavlink.codec import (
     Mavlink,
     MavlinkMessage,
     frame_as_v1,
+    is_unverified,
     is_v1,
     sender_ids,
 )
@@ -378,9 +379,13 @@ class UdpEndpoint:
             messages: Sequence[MavlinkMessage] = parsed.messages
             if self.signing is not None:
                 messages = admit(self.signing, messages, self.counters, read_ns)
-            if messages and self._pinned is None:
+            # Only a checked frame earns its sender a place and a route: an unknown id's
+            # checksum cannot be checked, so garbage parses as one (ESC_STATUS, which the
+            # vehicle link decodes itself, comes with the checked state messages)
+            checked = [msg for msg in messages if not is_unverified(msg)]
+            if checked and self._pinned is None:
                 self._learn_peer(addr)
-            for msg in messages:
+            for msg in checked:
                 system_id, component_id = sender_ids(msg)
                 self.book.learn(addr, system_id, component_id, is_v1(msg))
             out.extend((msg, arrival_ns, read_ns) for msg in messages)

@@ -1287,6 +1287,13 @@ def frame_as_v1(frame: bytes) -> bytes | None:
     return header + payload + struct.pack("<H", crc.crc)
 
 
+def is_unverified(msg: MavlinkMessage) -> bool:
+    """Whether a received message is of an id pymavlink does not know (``MAVLink_unknown``):
+    without its CRC extra its checksum was not checked, so any bytes that look like a frame
+    header give one."""
+    return isinstance(msg, mavlink2.MAVLink_unknown)
+
+
 def is_v1(msg: MavlinkMessage) -> bool:
     """Whether a received message came in a MAVLink 1 frame."""
     return bool(msg.get_msgbuf()[:1] == _STX_V1_BYTE)
@@ -1457,6 +1464,7 @@ __all__ = [
     "frame_as_v1",
     "frame_of",
     "is_signed",
+    "is_unverified",
     "is_v1",
     "mark_signed",
     "new_mavlink",
