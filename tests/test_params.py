@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import struct
 import threading
 import time
 from pathlib import Path
@@ -88,6 +89,24 @@ def test_a_bad_set_is_refused_with_a_short_reason(
     assert isinstance(outcome, Refused)
     assert reason in outcome.reason
     assert len(outcome.reason) <= 50
+
+
+def test_every_closed_bound_can_be_set_from_the_wire() -> None:
+    # a bound such as 0.01 s arrives as the float32 0.00999999977: it is taken as the bound
+    for spec in PARAMS:
+        b = spec.bounds
+        for bound, is_open in ((b.lo, b.lo_open), (b.hi, b.hi_open)):
+            if is_open or (spec.integer and not float(bound).is_integer()):
+                continue
+            wire = struct.unpack("<f", struct.pack("<f", bound))[0]
+            outcome = check_set(Config(), spec.name, wire, REAL32, False)
+            if isinstance(outcome, Refused):
+                assert "not in" not in outcome.reason, outcome.reason  # (a section rule may say no)
+            else:
+                assert outcome.value == bound
+    just_below = struct.unpack("<f", struct.pack("<f", 0.0099))[0]
+    outcome = check_set(Config(), "LNK_HB_TIMEOUT", just_below, REAL32, False)
+    assert isinstance(outcome, Refused)
 
 
 def test_a_good_set_gives_a_validated_config() -> None:

@@ -93,6 +93,16 @@ def with_value(config: Config, spec: ParamSpec, value: float) -> Config:
     return dataclasses.replace(config, **{spec.section: rebuilt})
 
 
+def _snapped_to_bound(value: float, lo: float, hi: float, lo_open: bool, hi_open: bool) -> float:
+    """A wire value that is a closed bound rounded to float32 (0.01 arrives as 0.00999999977)
+    taken as that bound, so that every closed bound can be set; any other value as it is."""
+    if not lo_open and value == float32(lo):
+        return lo
+    if not hi_open and value == float32(hi):
+        return hi
+    return value
+
+
 def check_set(
     config: Config, name: str, value: float, param_type: int, in_flight: bool
 ) -> Accepted | Refused:
@@ -115,6 +125,7 @@ def check_set(
     if spec.integer and not float(value).is_integer():
         return Refused(spec, f"{name}: {_number(value)} is not whole")
     bounds = spec.bounds
+    value = _snapped_to_bound(value, bounds.lo, bounds.hi, bounds.lo_open, bounds.hi_open)
     if not bounds.contains(value):
         return Refused(spec, f"{name}: {_number(value)} not in {bounds.describe()}"[:50])
     if in_flight and not spec.in_flight:
