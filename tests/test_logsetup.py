@@ -49,6 +49,16 @@ def test_json_lines_are_unchanged() -> None:
     )
 
 
+def test_json_lines_are_strict_json_with_nan_and_infinities() -> None:
+    line = JsonFormatter().format(
+        record("parameter refused", value=float("nan"), pair=[1.0, float("-inf")], x=2.5)
+    )
+    data = json.loads(line, parse_constant=lambda name: pytest.fail(f"{name} in {line}"))
+    assert data["value"] == "nan"
+    assert data["pair"] == [1.0, "-inf"]
+    assert data["x"] == 2.5
+
+
 def test_text_lines_keep_every_field() -> None:
     line = TextFormatter().format(
         record(

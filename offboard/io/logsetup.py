@@ -10,7 +10,8 @@ Both formats keep every field:
 
 * ``json`` (the service's default, one object per line for the journal):
   ``{"time": 1765.123456, "level": "info", "logger": "offboard.daemon.loop",
-  "msg": "transition", "kind": "verdict", ...}``.
+  "msg": "transition", "kind": "verdict", ...}``; strict JSON (RFC 8259): a NaN or an
+  infinity, which it has no number for, is written as the string ``"nan"`` / ``"inf"``.
 * ``text`` (for a terminal): ``TIME LEVEL logger msg key=value key=value``, TIME in UTC ISO
   8601 with milliseconds, LEVEL upper case; a value that is empty or holds a space, a quote,
   an ``=`` or a control character is written as a JSON string (double quotes, backslash
@@ -23,6 +24,7 @@ from __future__ import annotations
 import datetime as dt
 import json
 import logging
+import math
 import sys
 from typing import Any
 
@@ -64,7 +66,22 @@ class JsonFormatter(logging.Formatter):
         data.update(_record_fields(record))
         if record.exc_info:
             data["exc"] = self.formatException(record.exc_info)
-        return json.dumps(data, default=str)
+        try:
+            return json.dumps(data, default=str, allow_nan=False)
+        except ValueError:  # NaN or an infinity (a refused value): strict JSON has no such number
+            return json.dumps(_strict(data), default=str)
+
+
+def _strict(value: Any) -> Any:
+    """``value`` with every non-finite float written as the string JSON lacks a number for
+    (``"nan"``, ``"inf"``, ``"-inf"``), inside lists, tuples and dicts too."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    if isinstance(value, dict):
+        return {key: _strict(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict(item) for item in value]
+    return value
 
 
 def text_value(value: Any) -> str:
