@@ -112,6 +112,7 @@ def test_esc_status_reaches_the_controller(tmp_path: Path, monkeypatch: pytest.M
     config = _rotor_config(make_config(tmp_path, motor_channels=(3, 2, 1, 0)))
     vehicle = FakeVehicle()
     running = start(vehicle, config)
+    seen.clear()  # (the controller's trial flew its ticks while the daemon was built)
     try:
         vehicle.state(1000)  # no ESC yet: open loop
         vehicle.expect("SET_ACTUATOR_CONTROL_TARGET")
