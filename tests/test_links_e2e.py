@@ -233,8 +233,10 @@ def test_the_daemon_reconnects_when_the_vehicle_link_comes_back(
             log = Lines(daemon, daemon.stderr)
             log.wait_for(lambda ln: _log_message(ln) == "vehicle link up", 20.0)
             # The restart shows as time_boot_ms going back by more than 1 s: let the first
-            # vehicle's clock (from its summary line) pass 2 s. A wait on a clock, not a sync.
-            time.sleep(max(0.0, 2.0 - (time.monotonic() - emulator_started)))
+            # vehicle's clock (from its summary line) pass 5 s. A wait on a clock, not a sync.
+            # (With 2 s, a loaded CI host once reconnected when the new vehicle's clock was
+            # within 1 s of the old one's last stamp: its states were in order, no restart.)
+            time.sleep(max(0.0, 5.0 - (time.monotonic() - emulator_started)))
             killed = time.monotonic()
             first.send_signal(stop)
             first.wait(10)
